@@ -1,0 +1,26 @@
+"""semloc.core — the math of MODEL.md on numpy/scipy. No ROS, no I/O beyond map files.
+
+===============================  ===========================================
+MODEL.md                         here
+===============================  ===========================================
+§1 the map                       :mod:`semloc.core.maps` (load_map, save_map)
+§2 transitions a_ji              :func:`semloc.core.model.build_transitions`
+§3 GUC                           :func:`semloc.core.model.guc`, ``guc_weights``
+§4 observation likelihood        :func:`semloc.core.model.observation_likelihood`
+§5 node filter (Eq. 1)           :meth:`SemanticLocalizer.step`
+§6 abstraction (Eq. 2)           :func:`semloc.core.model.abstract`
+§7 scene reclassification (3, 4) :func:`semloc.core.scene.reclassify`
+§8 scene assignment              :meth:`SemanticLocalizer._assign`
+§9 fusion (Eq. 5), propagation   :func:`semloc.core.model.fuse`, ``propagate``
+§10 run figures                  :mod:`semloc.core.metrics`
+===============================  ===========================================
+"""
+from semloc.core.events import Event, EventError, parse_event
+from semloc.core.filter import Detection, LevelEstimate, SemanticLocalizer, StepResult
+from semloc.core.maps import MapError, WorldMap, load_map, parse_map, save_map
+from semloc.core.metrics import format_figures, run_figures, step_record
+from semloc.core.params import ParamError, Params
+
+__all__ = ["Detection", "Event", "EventError", "LevelEstimate", "MapError", "ParamError", "Params",
+           "SemanticLocalizer", "StepResult", "WorldMap", "format_figures", "load_map", "parse_event",
+           "parse_map", "run_figures", "save_map", "step_record"]

@@ -1,0 +1,259 @@
+"""The hierarchical semantic filter: MODEL.md §5 (Eq. 1), §6 (Eq. 2), §8, §9 (Eqs. 5, 6).
+
+    loc = SemanticLocalizer(world)
+    res = loc.step(detections=[Detection(cls=1, p=0.9)], heading=0.3,
+                   scene=np.array([0.7, 0.1, 0.2]))
+    res.node, res.node_g, res.supernode, res.supernode_g, res.map_supernode_g
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from semloc.core.maps import WorldMap
+from semloc.core.model import (Transitions, abstract, build_transitions, detection_vector, fuse, guc_weights,
+                               map_estimate, most_confident, observation_likelihood, propagate, wrap_angle)
+from semloc.core.params import Params
+
+
+@dataclass
+class Detection:
+    """One detection (MODEL.md §4): class index ``cls`` with confidence ``p``,
+    and optionally the full class-probability vector ``probs`` (length C)."""
+
+    cls: int
+    p: float
+    probs: Optional[np.ndarray] = None
+
+
+@dataclass
+class LevelEstimate:
+    """Posterior at one level, without (``p``) and with (``p_g``) semantics."""
+
+    name: str
+    ids: list
+    p: np.ndarray
+    p_g: np.ndarray
+    map: int
+    map_g: int
+    tie: bool
+    tie_g: bool
+
+
+@dataclass
+class StepResult:
+    levels: list[LevelEstimate]
+    labels: list[Optional[int]]  # scene index per supernode (None = unlabelled)
+    lost: bool = False
+    fusion: str = "none"  # "applied", "none" (no scene posterior / semantics off), "degenerate" (Eq. 5 denominator 0), "lost"
+    assigned: Optional[tuple[int, int]] = None  # (supernode, scene) labelled at this step
+    delta_theta: Optional[float] = None
+
+    # Level 0 and 1 shortcuts.
+    @property
+    def node(self) -> np.ndarray:
+        return self.levels[0].p
+
+    @property
+    def node_g(self) -> np.ndarray:
+        return self.levels[0].p_g
+
+    @property
+    def supernode(self) -> np.ndarray:
+        return self.levels[1].p
+
+    @property
+    def supernode_g(self) -> np.ndarray:
+        return self.levels[1].p_g
+
+    @property
+    def map_node(self) -> int:
+        return self.levels[0].map
+
+    @property
+    def map_node_g(self) -> int:
+        return self.levels[0].map_g
+
+    @property
+    def map_supernode(self) -> int:
+        return self.levels[1].map
+
+    @property
+    def map_supernode_g(self) -> int:
+        return self.levels[1].map_g
+
+
+def world_transitions(world: WorldMap, p_stay: float, derive_bearing: bool = False) -> Transitions:
+    """§2/§3 transitions of a map: both directions of each undirected edge,
+    with β from ``bearing`` (a→b) and ``bearing_back`` (b→a)."""
+    idx = world.node_index
+    E = len(world.edges)
+    a = np.fromiter((idx[e.a] for e in world.edges), dtype=np.int64, count=E)
+    b = np.fromiter((idx[e.b] for e in world.edges), dtype=np.int64, count=E)
+    nan = float("nan")
+    fwd = np.array([nan if e.bearing is None else e.bearing for e in world.edges], dtype=float)
+    back = np.array([nan if e.bearing_back is None else e.bearing_back for e in world.edges], dtype=float)
+    if derive_bearing:  # documented option: β_ji = h_i − h_j when both headings are known
+        h = np.array([nan if n.heading is None else n.heading for n in world.nodes], dtype=float)
+        fwd = np.where(np.isnan(fwd), wrap_angle(h[b] - h[a]), fwd)
+        back = np.where(np.isnan(back), wrap_angle(h[a] - h[b]), back)
+    return build_transitions(world.N, np.concatenate([a, b]), np.concatenate([b, a]),
+                             np.concatenate([fwd, back]), p_stay=p_stay)
+
+
+class SemanticLocalizer:
+    """HMM node filter + abstraction + scene assignment + semantic fusion.
+
+    ``semantic=False`` runs the HMM and abstraction only (P^G = P).
+    """
+
+    def __init__(self, world: WorldMap, params: Optional[Params] = None, semantic: bool = True,
+                 initial_node=None, transitions: Optional[Transitions] = None):
+        self.world = world
+        self.params = params or world.params
+        self.semantic = semantic
+        self.tr = transitions or world_transitions(world, self.params.p_stay, self.params.derive_bearing)
+        self._w = np.empty_like(self.tr.a)
+        self._levels = world.levels
+        self.reset(initial_node)
+
+    # ---------------------------------------------------------------- state
+    def reset(self, initial_node=None, keep_labels: bool = True) -> None:
+        """Back to global localization (uniform), or certainty at ``initial_node``."""
+        N = self.world.N
+        if initial_node is None:
+            self.prior = np.full(N, 1.0 / N)
+        else:
+            self.prior = np.zeros(N)
+            self.prior[self.world.find_node(initial_node)] = 1.0
+        self.prev_heading: Optional[float] = None
+        self._buffer_owner: Optional[int] = None
+        self._buffer: list[np.ndarray] = []
+        if not keep_labels or not hasattr(self, "labels"):
+            self.labels: list[Optional[int]] = self.world.preset_labels()
+
+    def label_names(self) -> list[Optional[str]]:
+        return [None if k is None else self.world.scenes[k] for k in self.labels]
+
+    def world_with_labels(self) -> WorldMap:
+        """The map with the scene labels learned so far (for save_map)."""
+        return self.world.with_labels(self.label_names())
+
+    # ----------------------------------------------------------------- step
+    def likelihood(self, detections: Sequence[Detection]) -> Optional[np.ndarray]:
+        """MODEL.md §4. None for a prediction step (no detection: P(b|s) = 1)."""
+        if not detections:
+            return None
+        C, eps = self.world.C, self.params.eps_obs
+        if self.params.multi_object == "product":  # option: independent detections multiply
+            lik = np.ones(self.world.N)
+            for d in detections:
+                lik *= observation_likelihood(detection_vector(d.cls, d.p, C, d.probs), self.world.node_class, eps)
+            return lik
+        d = detections[most_confident([d.p for d in detections])]
+        return observation_likelihood(detection_vector(d.cls, d.p, C, d.probs), self.world.node_class, eps)
+
+    def predict(self, delta_theta: Optional[float]) -> np.ndarray:
+        """Σ_j P'(s_j)·a_ji·GUC_ji for every i (the sum of Eq. 1)."""
+        w = guc_weights(self.tr, delta_theta, self.params.kappa, self.params.eps_guc, out=self._w)
+        AT = self.tr.AT
+        if w is not None:
+            AT.data = w
+        pred = AT @ self.prior
+        AT.data = self.tr.a
+        return pred
+
+    def step(self, detections: Sequence[Detection] = (), heading: Optional[float] = None,
+             scene: Optional[np.ndarray] = None, level_evidence: Optional[Mapping[int, np.ndarray]] = None) -> StepResult:
+        """One observation step.
+
+        detections: this frame's detections (§4); heading: the robot's heading
+        (rad), Δθ_t is its change since the previous step's heading (§3; no
+        previous heading → GUC = 1); scene: P(ξ | O) of this frame over the
+        map's scenes (§7), or None; level_evidence: optional extra evidence
+        {level: weights over that level's entities} for levels >= 2 (§9).
+        """
+        prm = self.params
+        N = self.world.N
+        delta = None
+        if heading is not None and self.prev_heading is not None:
+            delta = float(wrap_angle(heading - self.prev_heading))
+        self.prev_heading = heading
+
+        # §5, Eq. 1
+        post = self.predict(delta)
+        lik = self.likelihood(detections)
+        if lik is not None:
+            post = post * lik
+        z = post.sum()
+        lost = not np.isfinite(z) or z <= 0.0
+        if lost:
+            post = np.full(N, 1.0 / N)
+        else:
+            post = post / z
+            if prm.alpha > 0.0:
+                post = (1.0 - prm.alpha) * post + prm.alpha / N
+
+        # §6, Eq. 2 at every level
+        sizes = [len(lv.ids) for lv in self._levels]
+        P = [post] + [abstract(post, lv.of_node, n) for lv, n in zip(self._levels[1:], sizes[1:])]
+
+        # §8 scene assignment, then §9 fusion and propagation
+        assigned = None
+        fusion = "none"
+        post_g = post
+        if self.semantic and not lost:
+            if scene is not None:
+                scene = np.asarray(scene, dtype=float)
+                assigned = self._assign(P[1], scene)
+                w = np.array([1.0 / self.world.K if k is None else scene[k] for k in self.labels])
+                P_SG, ok = fuse(P[1], w)
+                fusion = "applied" if ok else "degenerate"
+                if ok:
+                    post_g = propagate(post, self._levels[1].of_node, P[1], P_SG)
+            else:
+                self._clear_buffers()
+            for lvl in sorted(level_evidence or {}, reverse=True):
+                lv = self._levels[lvl]
+                P_l = abstract(post_g, lv.of_node, sizes[lvl])
+                P_lG, ok = fuse(P_l, np.asarray(level_evidence[lvl], dtype=float))
+                if ok:
+                    post_g = propagate(post_g, lv.of_node, P_l, P_lG)
+                    fusion = "applied"
+        else:
+            self._clear_buffers()
+        if lost:
+            fusion = "lost"
+        P_G = [post_g] + [abstract(post_g, lv.of_node, n) for lv, n in zip(self._levels[1:], sizes[1:])]
+
+        self.prior = post_g if (prm.feedback and self.semantic) else post
+        levels = []
+        for lv, p, pg in zip(self._levels, P, P_G):
+            m, tie = map_estimate(p, prm.tie_tol)
+            mg, tie_g = map_estimate(pg, prm.tie_tol)
+            levels.append(LevelEstimate(lv.name, lv.ids, p, pg, m, mg, tie, tie_g))
+        return StepResult(levels, list(self.labels), lost, fusion, assigned, delta)
+
+    # ------------------------------------------------------------- §8 helpers
+    def _clear_buffers(self) -> None:
+        self._buffer_owner, self._buffer = None, []
+
+    def _assign(self, P_S: np.ndarray, scene: np.ndarray) -> Optional[tuple[int, int]]:
+        """MODEL.md §8: buffer log P(ξ|O) for the unlabelled MAP supernode while
+        P(S_m*) ≥ τ_a; after n_a vectors label it with the argmax of their sum."""
+        m = int(np.argmax(P_S))
+        if self.labels[m] is not None or P_S[m] < self.params.tau_assign:
+            self._clear_buffers()
+            return None
+        if self._buffer_owner != m:  # every other buffer is emptied
+            self._buffer_owner, self._buffer = m, []
+        with np.errstate(divide="ignore"):
+            self._buffer.append(np.log(scene))
+        if len(self._buffer) < self.params.n_assign:
+            return None
+        k = int(np.argmax(np.sum(self._buffer, axis=0)))  # first on a tie
+        self.labels[m] = k
+        self._clear_buffers()
+        return (m, k)

@@ -1,0 +1,49 @@
+"""Scene reclassification with objects (MODEL.md §7, paper Eqs. 3 and 4).
+
+The co-occurrence matrix ``Cm[c, k] = P(O_c | ξ_k)`` is learned by counting
+labelled data with Laplace smoothing (+1) and normalizing each column over c.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+
+
+def cooccurrence(counts: np.ndarray) -> np.ndarray:
+    """MODEL.md §7: Cm[c, k] = (n_ck + 1) / Σ_c' (n_c'k + 1)."""
+    counts = np.asarray(counts, dtype=float)
+    sm = counts + 1.0
+    return sm / sm.sum(axis=0, keepdims=True)
+
+
+def count_cooccurrence(pairs: Iterable[tuple[int, int]], C: int, K: int) -> np.ndarray:
+    """Counts n_ck of (object class c seen in scene k) pairs."""
+    n = np.zeros((C, K))
+    for c, k in pairs:
+        n[c, k] += 1
+    return n
+
+
+def object_likelihood(Cm: np.ndarray, c: int, p: float) -> np.ndarray:
+    """MODEL.md §7: L_k = p·Cm[c, k] + (1 − p)/C for one detection of class c."""
+    C = Cm.shape[0]
+    return p * Cm[c] + (1.0 - p) / C
+
+
+def reclassify(P0: np.ndarray, Cm: np.ndarray, detections: Sequence[tuple[int, float]]) -> np.ndarray:
+    """MODEL.md §7 (Eqs. 3, 4): P(ξ_k | O) = L_k·P0(ξ_k) / Σ_k' L_k'·P0(ξ_k').
+
+    Several detections multiply their L_k; with none, P(ξ | O) = P0.
+    """
+    P0 = np.asarray(P0, dtype=float)
+    if not detections:
+        return P0.copy()
+    L = np.ones_like(P0)
+    for c, p in detections:
+        L *= object_likelihood(Cm, c, p)
+    num = L * P0
+    z = num.sum()  # Eq. 4: P(O) = Σ_k P(O | ξ_k)·P0(ξ_k)
+    if not np.isfinite(z) or z <= 0.0:
+        return P0.copy()
+    return num / z

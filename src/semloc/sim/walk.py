@@ -1,0 +1,139 @@
+"""A teleoperator's walk over the observations adjacency graph.
+
+The robot approaches and faces one object (a *view*, several frames), turns
+and drives to an adjacent one (a *transit*, with no object in view), and so
+on; through doors it passes into the next room. Optionally it is kidnapped:
+carried to a random node of another room.
+
+The walk is a list of :class:`Segment`; :func:`frame_schedule` expands it to
+per-frame ground truth at a frame rate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from semloc.core.maps import WorldMap
+
+
+@dataclass
+class Segment:
+    kind: str  # "view" (facing node) or "transit" (between node and next)
+    node: int  # index of the node viewed, or the node being left (transit)
+    duration: float  # seconds
+    heading: float  # true robot heading at the end of the segment (rad)
+    next_node: Optional[int] = None  # for transit
+    kidnap: bool = False  # the view right after a kidnap
+
+
+def neighbours(world: WorldMap) -> list[list[int]]:
+    nb: list[list[int]] = [[] for _ in range(world.N)]
+    for e in world.edges:
+        a, b = world.node_index[e.a], world.node_index[e.b]
+        nb[a].append(b)
+        nb[b].append(a)
+    return nb
+
+
+def node_heading(world: WorldMap, i: int, rng: np.random.Generator) -> float:
+    h = world.nodes[i].heading
+    return float(h if h is not None else rng.uniform(-math.pi, math.pi))
+
+
+def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, start: Optional[int] = None,
+                view_s=(1.2, 2.4), transit_s=(0.5, 1.3), kidnap_at: Optional[float] = None,
+                backtrack: float = 0.15) -> list[Segment]:
+    """A walk of about ``duration`` seconds. Each view lasts U(view_s) s, each
+    transit U(transit_s) s; the next node is a neighbour, rarely the one just
+    left (``backtrack``); a kidnap (at ``kidnap_at`` s) moves the robot to a
+    random node of another supernode."""
+    nb = neighbours(world)
+    i = int(rng.integers(world.N)) if start is None else start
+    prev = None
+    t = 0.0
+    segs: list[Segment] = []
+    heading = node_heading(world, i, rng)
+    kidnapped = False
+    while t < duration:
+        d = float(rng.uniform(*view_s))
+        heading = node_heading(world, i, rng)
+        segs.append(Segment("view", i, d, heading, kidnap=bool(kidnapped)))
+        kidnapped = False
+        t += d
+        if t >= duration:
+            break
+        if kidnap_at is not None and t >= kidnap_at and not any(s.kidnap for s in segs):
+            here = world.node_supernode[i]
+            others = np.flatnonzero(world.node_supernode != here)
+            if len(others):
+                i, prev, kidnapped = int(rng.choice(others)), None, True
+                continue
+        options = nb[i]
+        if not options:
+            continue  # an isolated node: keep looking at it
+        if prev is not None and len(options) > 1 and rng.random() > backtrack:
+            options = [o for o in options if o != prev] or options
+        j = int(rng.choice(options))
+        d = float(rng.uniform(*transit_s))
+        segs.append(Segment("transit", i, d, node_heading(world, j, rng), next_node=j))
+        t += d
+        prev, i = i, j
+    return segs
+
+
+@dataclass
+class FrameTruth:
+    t: float
+    node: Optional[int]  # node in view (None during transit)
+    at_node: int  # the node the robot is at (last viewed or being approached)
+    heading: float  # true heading (rad)
+    visibility: float  # 0..1: how much of the object is in view (approach/leave)
+    distance: float  # metres to the object
+    kidnap: bool
+    segment: int
+
+
+def frame_schedule(segs: list[Segment], fps: float, rng: np.random.Generator) -> list[FrameTruth]:
+    """Per-frame ground truth of a walk at ``fps``: during a view the robot
+    approaches (distance 3.5 → ~1.2 m) while facing the object; during a transit
+    it turns from one heading to the next with nothing in view."""
+    out: list[FrameTruth] = []
+    t = 0.0
+    dt = 1.0 / fps
+    prev_heading = segs[0].heading if segs else 0.0
+    for k, s in enumerate(segs):
+        n = max(1, int(round(s.duration * fps)))
+        d0, d1 = float(rng.uniform(2.8, 3.8)), float(rng.uniform(0.9, 1.6))
+        dh = math.atan2(math.sin(s.heading - prev_heading), math.cos(s.heading - prev_heading))
+        for f in range(n):
+            u = (f + 0.5) / n
+            if s.kind == "view":
+                vis = min(1.0, 0.35 + 3.0 * u, 4.0 * (1.0 - u) + 0.35)
+                out.append(FrameTruth(t, s.node, s.node, s.heading + 0.03 * math.sin(7 * u), min(1.0, vis),
+                                      d0 + (d1 - d0) * u, s.kidnap and f == 0, k))
+            else:
+                h = prev_heading + dh * u
+                out.append(FrameTruth(t, None, s.node if u < 0.5 else s.next_node, h, 0.0, 3.0, False, k))
+            t += dt
+        prev_heading = s.heading
+    return out
+
+
+class OdometryDrift:
+    """Odometry heading = true heading + a slowly drifting bias (random walk,
+    ``sigma`` rad/√s) + white noise (``noise`` rad)."""
+
+    def __init__(self, rng: np.random.Generator, sigma: float = 0.01, noise: float = 0.01):
+        self.rng, self.sigma, self.noise = rng, sigma, noise
+        self.bias = 0.0
+        self.last_t: Optional[float] = None
+
+    def __call__(self, t: float, true_heading: float) -> float:
+        if self.last_t is not None:
+            self.bias += self.sigma * math.sqrt(max(t - self.last_t, 0.0)) * float(self.rng.standard_normal())
+        self.last_t = t
+        h = true_heading + self.bias + self.noise * float(self.rng.standard_normal())
+        return math.atan2(math.sin(h), math.cos(h))

@@ -1,0 +1,423 @@
+semloc_map: 1
+name: building
+levels:
+- node
+- room
+- floor
+- building
+objects:
+- door
+- chair
+- table
+- monitor
+- cabinet
+- shelf
+- bicycle
+- whiteboard
+- sofa
+- sink
+- bed
+scenes:
+- laboratory
+- garage
+- classroom
+- office
+- kitchen
+- corridor
+supernodes:
+- {id: f0r00_corridor, parent: floor0}
+- {id: f0r01_office, parent: floor0}
+- {id: f0r02_office, parent: floor0}
+- {id: f0r03_laboratory, parent: floor0}
+- {id: f0r04_classroom, parent: floor0}
+- {id: f0r05_office, parent: floor0}
+- {id: f0r06_kitchen, parent: floor0}
+- {id: f0r07_laboratory, parent: floor0}
+- {id: f0r08_classroom, parent: floor0}
+- {id: f0r09_office, parent: floor0}
+- {id: f0r10_garage, parent: floor0}
+- {id: f0r11_office, parent: floor0}
+- {id: f0r12_classroom, parent: floor0}
+- {id: f0r13_laboratory, parent: floor0}
+- {id: f0r14_office, parent: floor0}
+- {id: f0r15_corridor, parent: floor0}
+- {id: f1r00_corridor, parent: floor1}
+- {id: f1r01_office, parent: floor1}
+- {id: f1r02_office, parent: floor1}
+- {id: f1r03_laboratory, parent: floor1}
+- {id: f1r04_classroom, parent: floor1}
+- {id: f1r05_office, parent: floor1}
+- {id: f1r06_kitchen, parent: floor1}
+- {id: f1r07_laboratory, parent: floor1}
+- {id: f1r08_classroom, parent: floor1}
+- {id: f1r09_office, parent: floor1}
+- {id: f1r10_garage, parent: floor1}
+- {id: f1r11_office, parent: floor1}
+- {id: f1r12_classroom, parent: floor1}
+- {id: f1r13_laboratory, parent: floor1}
+- {id: f1r14_office, parent: floor1}
+- {id: f1r15_corridor, parent: floor1}
+groups:
+- {id: floor0, parent: building}
+- {id: floor1, parent: building}
+nodes:
+- {id: 0, supernode: f0r00_corridor, object: sofa, kind: object, heading: 2.298}
+- {id: 1, supernode: f0r00_corridor, object: shelf, kind: object, heading: 2.242}
+- {id: 2, supernode: f0r00_corridor, object: door, kind: door, heading: 1.767}
+- {id: 3, supernode: f0r01_office, object: chair, kind: object, heading: -1.981}
+- {id: 4, supernode: f0r01_office, object: table, kind: object, heading: 0.075}
+- {id: 5, supernode: f0r01_office, object: monitor, kind: object, heading: 0.816}
+- {id: 6, supernode: f0r01_office, object: shelf, kind: object, heading: 1.841}
+- {id: 7, supernode: f0r01_office, object: door, kind: door, heading: -2.55}
+- {id: 8, supernode: f0r02_office, object: chair, kind: object, heading: 0.243}
+- {id: 9, supernode: f0r02_office, object: shelf, kind: object, heading: 2.453}
+- {id: 10, supernode: f0r02_office, object: table, kind: object, heading: 0.845}
+- {id: 11, supernode: f0r02_office, object: monitor, kind: object, heading: 0.6}
+- {id: 12, supernode: f0r02_office, object: door, kind: door, heading: -0.652}
+- {id: 13, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.084}
+- {id: 14, supernode: f0r03_laboratory, object: table, kind: object, heading: -2.745}
+- {id: 15, supernode: f0r03_laboratory, object: chair, kind: object, heading: -2.918}
+- {id: 16, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.385}
+- {id: 17, supernode: f0r03_laboratory, object: cabinet, kind: object, heading: 0.626}
+- {id: 18, supernode: f0r03_laboratory, object: door, kind: door, heading: 1.747}
+- {id: 19, supernode: f0r04_classroom, object: table, kind: object, heading: 0.12}
+- {id: 20, supernode: f0r04_classroom, object: chair, kind: object, heading: 0.881}
+- {id: 21, supernode: f0r04_classroom, object: table, kind: object, heading: -0.001}
+- {id: 22, supernode: f0r04_classroom, object: chair, kind: object, heading: 1.021}
+- {id: 23, supernode: f0r04_classroom, object: whiteboard, kind: object, heading: -0.268}
+- {id: 24, supernode: f0r04_classroom, object: door, kind: door, heading: -1.394}
+- {id: 25, supernode: f0r05_office, object: shelf, kind: object, heading: -1.161}
+- {id: 26, supernode: f0r05_office, object: chair, kind: object, heading: -1.699}
+- {id: 27, supernode: f0r05_office, object: monitor, kind: object, heading: -1.326}
+- {id: 28, supernode: f0r05_office, object: table, kind: object, heading: -2.7}
+- {id: 29, supernode: f0r05_office, object: door, kind: door, heading: 1.673}
+- {id: 30, supernode: f0r06_kitchen, object: chair, kind: object, heading: -0.713}
+- {id: 31, supernode: f0r06_kitchen, object: table, kind: object, heading: 2.878}
+- {id: 32, supernode: f0r06_kitchen, object: sink, kind: object, heading: 2.182}
+- {id: 33, supernode: f0r06_kitchen, object: cabinet, kind: object, heading: -3.138}
+- {id: 34, supernode: f0r06_kitchen, object: door, kind: door, heading: -1.824}
+- {id: 35, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -0.504}
+- {id: 36, supernode: f0r07_laboratory, object: chair, kind: object, heading: 0.416}
+- {id: 37, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -1.894}
+- {id: 38, supernode: f0r07_laboratory, object: cabinet, kind: object, heading: 1.099}
+- {id: 39, supernode: f0r07_laboratory, object: table, kind: object, heading: -1.025}
+- {id: 40, supernode: f0r07_laboratory, object: door, kind: door, heading: -1.186}
+- {id: 41, supernode: f0r08_classroom, object: table, kind: object, heading: -1.593}
+- {id: 42, supernode: f0r08_classroom, object: whiteboard, kind: object, heading: -2.507}
+- {id: 43, supernode: f0r08_classroom, object: table, kind: object, heading: -2.765}
+- {id: 44, supernode: f0r08_classroom, object: chair, kind: object, heading: 1.866}
+- {id: 45, supernode: f0r08_classroom, object: chair, kind: object, heading: -2.025}
+- {id: 46, supernode: f0r08_classroom, object: door, kind: door, heading: 0.373}
+- {id: 47, supernode: f0r09_office, object: chair, kind: object, heading: 3.049}
+- {id: 48, supernode: f0r09_office, object: table, kind: object, heading: 1.693}
+- {id: 49, supernode: f0r09_office, object: monitor, kind: object, heading: -0.507}
+- {id: 50, supernode: f0r09_office, object: shelf, kind: object, heading: -0.73}
+- {id: 51, supernode: f0r09_office, object: door, kind: door, heading: -0.661}
+- {id: 52, supernode: f0r10_garage, object: cabinet, kind: object, heading: 2.289}
+- {id: 53, supernode: f0r10_garage, object: bicycle, kind: object, heading: 2.984}
+- {id: 54, supernode: f0r10_garage, object: shelf, kind: object, heading: 0.583}
+- {id: 55, supernode: f0r10_garage, object: bicycle, kind: object, heading: 3.128}
+- {id: 56, supernode: f0r10_garage, object: door, kind: door, heading: -3.018}
+- {id: 57, supernode: f0r11_office, object: monitor, kind: object, heading: -2.877}
+- {id: 58, supernode: f0r11_office, object: table, kind: object, heading: -2.222}
+- {id: 59, supernode: f0r11_office, object: shelf, kind: object, heading: -0.367}
+- {id: 60, supernode: f0r11_office, object: chair, kind: object, heading: -3.081}
+- {id: 61, supernode: f0r11_office, object: door, kind: door, heading: 0.693}
+- {id: 62, supernode: f0r12_classroom, object: table, kind: object, heading: -2.575}
+- {id: 63, supernode: f0r12_classroom, object: table, kind: object, heading: 0.52}
+- {id: 64, supernode: f0r12_classroom, object: chair, kind: object, heading: -1.615}
+- {id: 65, supernode: f0r12_classroom, object: chair, kind: object, heading: 0.636}
+- {id: 66, supernode: f0r12_classroom, object: whiteboard, kind: object, heading: -0.806}
+- {id: 67, supernode: f0r12_classroom, object: door, kind: door, heading: -0.294}
+- {id: 68, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 2.303}
+- {id: 69, supernode: f0r13_laboratory, object: table, kind: object, heading: -1.993}
+- {id: 70, supernode: f0r13_laboratory, object: chair, kind: object, heading: -2.173}
+- {id: 71, supernode: f0r13_laboratory, object: cabinet, kind: object, heading: 2.566}
+- {id: 72, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 1.997}
+- {id: 73, supernode: f0r13_laboratory, object: door, kind: door, heading: -1.574}
+- {id: 74, supernode: f0r14_office, object: shelf, kind: object, heading: 1.175}
+- {id: 75, supernode: f0r14_office, object: monitor, kind: object, heading: -0.702}
+- {id: 76, supernode: f0r14_office, object: table, kind: object, heading: -0.11}
+- {id: 77, supernode: f0r14_office, object: chair, kind: object, heading: -2.648}
+- {id: 78, supernode: f0r14_office, object: door, kind: door, heading: -2.844}
+- {id: 79, supernode: f0r15_corridor, object: shelf, kind: object, heading: -2.898}
+- {id: 80, supernode: f0r15_corridor, object: sofa, kind: object, heading: 2.907}
+- {id: 81, supernode: f0r15_corridor, object: door, kind: door, heading: -1.644}
+- {id: 82, supernode: f1r00_corridor, object: sofa, kind: object, heading: -1.527}
+- {id: 83, supernode: f1r00_corridor, object: shelf, kind: object, heading: 2.034}
+- {id: 84, supernode: f1r00_corridor, object: door, kind: door, heading: 0.606}
+- {id: 85, supernode: f1r01_office, object: chair, kind: object, heading: 2.697}
+- {id: 86, supernode: f1r01_office, object: table, kind: object, heading: 2.998}
+- {id: 87, supernode: f1r01_office, object: shelf, kind: object, heading: -2.347}
+- {id: 88, supernode: f1r01_office, object: monitor, kind: object, heading: -0.13}
+- {id: 89, supernode: f1r01_office, object: door, kind: door, heading: 0.965}
+- {id: 90, supernode: f1r02_office, object: monitor, kind: object, heading: 2.622}
+- {id: 91, supernode: f1r02_office, object: shelf, kind: object, heading: -1.86}
+- {id: 92, supernode: f1r02_office, object: chair, kind: object, heading: -3.037}
+- {id: 93, supernode: f1r02_office, object: table, kind: object, heading: -1.45}
+- {id: 94, supernode: f1r02_office, object: door, kind: door, heading: -0.341}
+- {id: 95, supernode: f1r03_laboratory, object: chair, kind: object, heading: -0.824}
+- {id: 96, supernode: f1r03_laboratory, object: monitor, kind: object, heading: 0.453}
+- {id: 97, supernode: f1r03_laboratory, object: cabinet, kind: object, heading: -2.315}
+- {id: 98, supernode: f1r03_laboratory, object: monitor, kind: object, heading: -0.866}
+- {id: 99, supernode: f1r03_laboratory, object: table, kind: object, heading: 2.456}
+- {id: 100, supernode: f1r03_laboratory, object: door, kind: door, heading: 3.019}
+- {id: 101, supernode: f1r04_classroom, object: chair, kind: object, heading: 2.661}
+- {id: 102, supernode: f1r04_classroom, object: chair, kind: object, heading: -0.158}
+- {id: 103, supernode: f1r04_classroom, object: whiteboard, kind: object, heading: -0.896}
+- {id: 104, supernode: f1r04_classroom, object: table, kind: object, heading: -1.182}
+- {id: 105, supernode: f1r04_classroom, object: table, kind: object, heading: -2.931}
+- {id: 106, supernode: f1r04_classroom, object: door, kind: door, heading: 0.618}
+- {id: 107, supernode: f1r05_office, object: monitor, kind: object, heading: 1.448}
+- {id: 108, supernode: f1r05_office, object: shelf, kind: object, heading: -1.138}
+- {id: 109, supernode: f1r05_office, object: chair, kind: object, heading: 3.138}
+- {id: 110, supernode: f1r05_office, object: table, kind: object, heading: -2.669}
+- {id: 111, supernode: f1r05_office, object: door, kind: door, heading: 0.29}
+- {id: 112, supernode: f1r06_kitchen, object: table, kind: object, heading: 1.843}
+- {id: 113, supernode: f1r06_kitchen, object: cabinet, kind: object, heading: 2.608}
+- {id: 114, supernode: f1r06_kitchen, object: chair, kind: object, heading: -0.931}
+- {id: 115, supernode: f1r06_kitchen, object: sink, kind: object, heading: 1.163}
+- {id: 116, supernode: f1r06_kitchen, object: door, kind: door, heading: 2.519}
+- {id: 117, supernode: f1r07_laboratory, object: chair, kind: object, heading: 0.785}
+- {id: 118, supernode: f1r07_laboratory, object: monitor, kind: object, heading: -0.739}
+- {id: 119, supernode: f1r07_laboratory, object: monitor, kind: object, heading: 0.519}
+- {id: 120, supernode: f1r07_laboratory, object: table, kind: object, heading: 0.684}
+- {id: 121, supernode: f1r07_laboratory, object: cabinet, kind: object, heading: -2.638}
+- {id: 122, supernode: f1r07_laboratory, object: door, kind: door, heading: 0.876}
+- {id: 123, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.701}
+- {id: 124, supernode: f1r08_classroom, object: table, kind: object, heading: 1.477}
+- {id: 125, supernode: f1r08_classroom, object: table, kind: object, heading: 0.509}
+- {id: 126, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.374}
+- {id: 127, supernode: f1r08_classroom, object: whiteboard, kind: object, heading: 2.126}
+- {id: 128, supernode: f1r08_classroom, object: door, kind: door, heading: -2.615}
+- {id: 129, supernode: f1r09_office, object: monitor, kind: object, heading: -0.12}
+- {id: 130, supernode: f1r09_office, object: shelf, kind: object, heading: -1.695}
+- {id: 131, supernode: f1r09_office, object: chair, kind: object, heading: 1.246}
+- {id: 132, supernode: f1r09_office, object: table, kind: object, heading: -0.017}
+- {id: 133, supernode: f1r09_office, object: door, kind: door, heading: 0.719}
+- {id: 134, supernode: f1r10_garage, object: cabinet, kind: object, heading: -0.83}
+- {id: 135, supernode: f1r10_garage, object: shelf, kind: object, heading: -2.242}
+- {id: 136, supernode: f1r10_garage, object: bicycle, kind: object, heading: 0.702}
+- {id: 137, supernode: f1r10_garage, object: bicycle, kind: object, heading: 0.116}
+- {id: 138, supernode: f1r10_garage, object: door, kind: door, heading: 1.594}
+- {id: 139, supernode: f1r11_office, object: table, kind: object, heading: -0.011}
+- {id: 140, supernode: f1r11_office, object: chair, kind: object, heading: -1.624}
+- {id: 141, supernode: f1r11_office, object: shelf, kind: object, heading: -0.598}
+- {id: 142, supernode: f1r11_office, object: monitor, kind: object, heading: -1.567}
+- {id: 143, supernode: f1r11_office, object: door, kind: door, heading: 0.843}
+- {id: 144, supernode: f1r12_classroom, object: whiteboard, kind: object, heading: 0.522}
+- {id: 145, supernode: f1r12_classroom, object: chair, kind: object, heading: -1.153}
+- {id: 146, supernode: f1r12_classroom, object: chair, kind: object, heading: -2.286}
+- {id: 147, supernode: f1r12_classroom, object: table, kind: object, heading: -0.022}
+- {id: 148, supernode: f1r12_classroom, object: table, kind: object, heading: 2.118}
+- {id: 149, supernode: f1r12_classroom, object: door, kind: door, heading: 2.191}
+- {id: 150, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -0.31}
+- {id: 151, supernode: f1r13_laboratory, object: cabinet, kind: object, heading: -1.413}
+- {id: 152, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -1.796}
+- {id: 153, supernode: f1r13_laboratory, object: chair, kind: object, heading: -0.54}
+- {id: 154, supernode: f1r13_laboratory, object: table, kind: object, heading: 0.79}
+- {id: 155, supernode: f1r13_laboratory, object: door, kind: door, heading: -0.038}
+- {id: 156, supernode: f1r14_office, object: table, kind: object, heading: -1.129}
+- {id: 157, supernode: f1r14_office, object: chair, kind: object, heading: 2.065}
+- {id: 158, supernode: f1r14_office, object: shelf, kind: object, heading: -1.394}
+- {id: 159, supernode: f1r14_office, object: monitor, kind: object, heading: 0.676}
+- {id: 160, supernode: f1r14_office, object: door, kind: door, heading: 1.12}
+- {id: 161, supernode: f1r15_corridor, object: sofa, kind: object, heading: 0.443}
+- {id: 162, supernode: f1r15_corridor, object: shelf, kind: object, heading: -1.2}
+- {id: 163, supernode: f1r15_corridor, object: door, kind: door, heading: 1.832}
+- {id: 164, supernode: f0r00_corridor, object: door, kind: door, heading: 0.0}
+edges:
+- {from: 0, to: 1, bearing: -0.056, bearing_back: 0.056}
+- {from: 0, to: 2, bearing: -0.531, bearing_back: 0.531}
+- {from: 3, to: 4, bearing: 2.056, bearing_back: -2.056}
+- {from: 4, to: 5, bearing: 0.741, bearing_back: -0.741}
+- {from: 5, to: 6, bearing: 1.025, bearing_back: -1.025}
+- {from: 3, to: 6, bearing: -2.461, bearing_back: 2.461}
+- {from: 3, to: 7, bearing: -0.569, bearing_back: 0.569}
+- {from: 8, to: 9, bearing: 2.21, bearing_back: -2.21}
+- {from: 9, to: 10, bearing: -1.608, bearing_back: 1.608}
+- {from: 10, to: 11, bearing: -0.245, bearing_back: 0.245}
+- {from: 8, to: 11, bearing: 0.357, bearing_back: -0.357}
+- {from: 8, to: 12, bearing: -0.895, bearing_back: 0.895}
+- {from: 13, to: 14, bearing: 1.454, bearing_back: -1.454}
+- {from: 14, to: 15, bearing: -0.173, bearing_back: 0.173}
+- {from: 15, to: 16, bearing: -0.98, bearing_back: 0.98}
+- {from: 16, to: 17, bearing: -1.759, bearing_back: 1.759}
+- {from: 13, to: 17, bearing: -1.458, bearing_back: 1.458}
+- {from: 13, to: 18, bearing: -0.337, bearing_back: 0.337}
+- {from: 19, to: 20, bearing: 0.761, bearing_back: -0.761}
+- {from: 20, to: 21, bearing: -0.882, bearing_back: 0.882}
+- {from: 21, to: 22, bearing: 1.022, bearing_back: -1.022}
+- {from: 22, to: 23, bearing: -1.289, bearing_back: 1.289}
+- {from: 19, to: 23, bearing: -0.388, bearing_back: 0.388}
+- {from: 19, to: 24, bearing: -1.514, bearing_back: 1.514}
+- {from: 25, to: 26, bearing: -0.538, bearing_back: 0.538}
+- {from: 26, to: 27, bearing: 0.373, bearing_back: -0.373}
+- {from: 27, to: 28, bearing: -1.374, bearing_back: 1.374}
+- {from: 25, to: 28, bearing: -1.539, bearing_back: 1.539}
+- {from: 25, to: 29, bearing: 2.834, bearing_back: -2.834}
+- {from: 30, to: 31, bearing: -2.692, bearing_back: 2.692}
+- {from: 31, to: 32, bearing: -0.696, bearing_back: 0.696}
+- {from: 32, to: 33, bearing: 0.963, bearing_back: -0.963}
+- {from: 30, to: 33, bearing: -2.425, bearing_back: 2.425}
+- {from: 30, to: 34, bearing: -1.111, bearing_back: 1.111}
+- {from: 35, to: 36, bearing: 0.92, bearing_back: -0.92}
+- {from: 36, to: 37, bearing: -2.31, bearing_back: 2.31}
+- {from: 37, to: 38, bearing: 2.993, bearing_back: -2.993}
+- {from: 38, to: 39, bearing: -2.124, bearing_back: 2.124}
+- {from: 35, to: 39, bearing: -0.521, bearing_back: 0.521}
+- {from: 35, to: 40, bearing: -0.682, bearing_back: 0.682}
+- {from: 41, to: 42, bearing: -0.914, bearing_back: 0.914}
+- {from: 42, to: 43, bearing: -0.258, bearing_back: 0.258}
+- {from: 43, to: 44, bearing: -1.652, bearing_back: 1.652}
+- {from: 44, to: 45, bearing: 2.392, bearing_back: -2.392}
+- {from: 41, to: 45, bearing: -0.432, bearing_back: 0.432}
+- {from: 41, to: 46, bearing: 1.966, bearing_back: -1.966}
+- {from: 47, to: 48, bearing: -1.356, bearing_back: 1.356}
+- {from: 48, to: 49, bearing: -2.2, bearing_back: 2.2}
+- {from: 49, to: 50, bearing: -0.223, bearing_back: 0.223}
+- {from: 47, to: 50, bearing: 2.504, bearing_back: -2.504}
+- {from: 47, to: 51, bearing: 2.573, bearing_back: -2.573}
+- {from: 52, to: 53, bearing: 0.695, bearing_back: -0.695}
+- {from: 53, to: 54, bearing: -2.401, bearing_back: 2.401}
+- {from: 54, to: 55, bearing: 2.545, bearing_back: -2.545}
+- {from: 52, to: 55, bearing: 0.839, bearing_back: -0.839}
+- {from: 52, to: 56, bearing: 0.976, bearing_back: -0.976}
+- {from: 57, to: 58, bearing: 0.655, bearing_back: -0.655}
+- {from: 58, to: 59, bearing: 1.855, bearing_back: -1.855}
+- {from: 59, to: 60, bearing: -2.714, bearing_back: 2.714}
+- {from: 57, to: 60, bearing: -0.204, bearing_back: 0.204}
+- {from: 57, to: 61, bearing: -2.713, bearing_back: 2.713}
+- {from: 62, to: 63, bearing: 3.095, bearing_back: -3.095}
+- {from: 63, to: 64, bearing: -2.135, bearing_back: 2.135}
+- {from: 64, to: 65, bearing: 2.251, bearing_back: -2.251}
+- {from: 65, to: 66, bearing: -1.442, bearing_back: 1.442}
+- {from: 62, to: 66, bearing: 1.769, bearing_back: -1.769}
+- {from: 62, to: 67, bearing: 2.281, bearing_back: -2.281}
+- {from: 68, to: 69, bearing: 1.987, bearing_back: -1.987}
+- {from: 69, to: 70, bearing: -0.18, bearing_back: 0.18}
+- {from: 70, to: 71, bearing: -1.544, bearing_back: 1.544}
+- {from: 71, to: 72, bearing: -0.569, bearing_back: 0.569}
+- {from: 68, to: 72, bearing: -0.306, bearing_back: 0.306}
+- {from: 68, to: 73, bearing: 2.406, bearing_back: -2.406}
+- {from: 74, to: 75, bearing: -1.877, bearing_back: 1.877}
+- {from: 75, to: 76, bearing: 0.592, bearing_back: -0.592}
+- {from: 76, to: 77, bearing: -2.538, bearing_back: 2.538}
+- {from: 74, to: 77, bearing: 2.46, bearing_back: -2.46}
+- {from: 74, to: 78, bearing: 2.264, bearing_back: -2.264}
+- {from: 79, to: 80, bearing: -0.478, bearing_back: 0.478}
+- {from: 79, to: 81, bearing: 1.254, bearing_back: -1.254}
+- {from: 7, to: 1, bearing: -1.491, bearing_back: 1.491}
+- {from: 12, to: 1, bearing: 2.894, bearing_back: -2.894}
+- {from: 18, to: 1, bearing: 0.495, bearing_back: -0.495}
+- {from: 24, to: 1, bearing: -2.647, bearing_back: 2.647}
+- {from: 29, to: 1, bearing: 0.569, bearing_back: -0.569}
+- {from: 34, to: 1, bearing: -2.217, bearing_back: 2.217}
+- {from: 40, to: 1, bearing: -2.855, bearing_back: 2.855}
+- {from: 46, to: 80, bearing: 2.534, bearing_back: -2.534}
+- {from: 51, to: 80, bearing: -2.715, bearing_back: 2.715}
+- {from: 56, to: 80, bearing: -0.358, bearing_back: 0.358}
+- {from: 61, to: 80, bearing: 2.214, bearing_back: -2.214}
+- {from: 67, to: 80, bearing: -3.082, bearing_back: 3.082}
+- {from: 73, to: 80, bearing: -1.802, bearing_back: 1.802}
+- {from: 78, to: 80, bearing: -0.532, bearing_back: 0.532}
+- {from: 2, to: 80, bearing: 1.14, bearing_back: -1.14}
+- {from: 81, to: 1, bearing: -2.397, bearing_back: 2.397}
+- {from: 82, to: 83, bearing: -2.722, bearing_back: 2.722}
+- {from: 82, to: 84, bearing: 2.133, bearing_back: -2.133}
+- {from: 85, to: 86, bearing: 0.301, bearing_back: -0.301}
+- {from: 86, to: 87, bearing: 0.938, bearing_back: -0.938}
+- {from: 87, to: 88, bearing: 2.217, bearing_back: -2.217}
+- {from: 85, to: 88, bearing: -2.827, bearing_back: 2.827}
+- {from: 85, to: 89, bearing: -1.732, bearing_back: 1.732}
+- {from: 90, to: 91, bearing: 1.801, bearing_back: -1.801}
+- {from: 91, to: 92, bearing: -1.177, bearing_back: 1.177}
+- {from: 92, to: 93, bearing: 1.587, bearing_back: -1.587}
+- {from: 90, to: 93, bearing: 2.211, bearing_back: -2.211}
+- {from: 90, to: 94, bearing: -2.963, bearing_back: 2.963}
+- {from: 95, to: 96, bearing: 1.277, bearing_back: -1.277}
+- {from: 96, to: 97, bearing: -2.768, bearing_back: 2.768}
+- {from: 97, to: 98, bearing: 1.449, bearing_back: -1.449}
+- {from: 98, to: 99, bearing: -2.961, bearing_back: 2.961}
+- {from: 95, to: 99, bearing: -3.003, bearing_back: 3.003}
+- {from: 95, to: 100, bearing: -2.44, bearing_back: 2.44}
+- {from: 101, to: 102, bearing: -2.819, bearing_back: 2.819}
+- {from: 102, to: 103, bearing: -0.738, bearing_back: 0.738}
+- {from: 103, to: 104, bearing: -0.286, bearing_back: 0.286}
+- {from: 104, to: 105, bearing: -1.749, bearing_back: 1.749}
+- {from: 101, to: 105, bearing: 0.691, bearing_back: -0.691}
+- {from: 101, to: 106, bearing: -2.043, bearing_back: 2.043}
+- {from: 107, to: 108, bearing: -2.586, bearing_back: 2.586}
+- {from: 108, to: 109, bearing: -2.007, bearing_back: 2.007}
+- {from: 109, to: 110, bearing: 0.476, bearing_back: -0.476}
+- {from: 107, to: 110, bearing: 2.166, bearing_back: -2.166}
+- {from: 107, to: 111, bearing: -1.158, bearing_back: 1.158}
+- {from: 112, to: 113, bearing: 0.765, bearing_back: -0.765}
+- {from: 113, to: 114, bearing: 2.744, bearing_back: -2.744}
+- {from: 114, to: 115, bearing: 2.094, bearing_back: -2.094}
+- {from: 112, to: 115, bearing: -0.68, bearing_back: 0.68}
+- {from: 112, to: 116, bearing: 0.676, bearing_back: -0.676}
+- {from: 117, to: 118, bearing: -1.524, bearing_back: 1.524}
+- {from: 118, to: 119, bearing: 1.258, bearing_back: -1.258}
+- {from: 119, to: 120, bearing: 0.165, bearing_back: -0.165}
+- {from: 120, to: 121, bearing: 2.961, bearing_back: -2.961}
+- {from: 117, to: 121, bearing: 2.86, bearing_back: -2.86}
+- {from: 117, to: 122, bearing: 0.091, bearing_back: -0.091}
+- {from: 123, to: 124, bearing: 2.178, bearing_back: -2.178}
+- {from: 124, to: 125, bearing: -0.968, bearing_back: 0.968}
+- {from: 125, to: 126, bearing: -0.883, bearing_back: 0.883}
+- {from: 126, to: 127, bearing: 2.5, bearing_back: -2.5}
+- {from: 123, to: 127, bearing: 2.827, bearing_back: -2.827}
+- {from: 123, to: 128, bearing: -1.914, bearing_back: 1.914}
+- {from: 129, to: 130, bearing: -1.575, bearing_back: 1.575}
+- {from: 130, to: 131, bearing: 2.941, bearing_back: -2.941}
+- {from: 131, to: 132, bearing: -1.263, bearing_back: 1.263}
+- {from: 129, to: 132, bearing: 0.103, bearing_back: -0.103}
+- {from: 129, to: 133, bearing: 0.839, bearing_back: -0.839}
+- {from: 134, to: 135, bearing: -1.412, bearing_back: 1.412}
+- {from: 135, to: 136, bearing: 2.944, bearing_back: -2.944}
+- {from: 136, to: 137, bearing: -0.586, bearing_back: 0.586}
+- {from: 134, to: 137, bearing: 0.946, bearing_back: -0.946}
+- {from: 134, to: 138, bearing: 2.424, bearing_back: -2.424}
+- {from: 139, to: 140, bearing: -1.613, bearing_back: 1.613}
+- {from: 140, to: 141, bearing: 1.026, bearing_back: -1.026}
+- {from: 141, to: 142, bearing: -0.969, bearing_back: 0.969}
+- {from: 139, to: 142, bearing: -1.556, bearing_back: 1.556}
+- {from: 139, to: 143, bearing: 0.854, bearing_back: -0.854}
+- {from: 144, to: 145, bearing: -1.675, bearing_back: 1.675}
+- {from: 145, to: 146, bearing: -1.133, bearing_back: 1.133}
+- {from: 146, to: 147, bearing: 2.264, bearing_back: -2.264}
+- {from: 147, to: 148, bearing: 2.14, bearing_back: -2.14}
+- {from: 144, to: 148, bearing: 1.596, bearing_back: -1.596}
+- {from: 144, to: 149, bearing: 1.669, bearing_back: -1.669}
+- {from: 150, to: 151, bearing: -1.103, bearing_back: 1.103}
+- {from: 151, to: 152, bearing: -0.383, bearing_back: 0.383}
+- {from: 152, to: 153, bearing: 1.256, bearing_back: -1.256}
+- {from: 153, to: 154, bearing: 1.33, bearing_back: -1.33}
+- {from: 150, to: 154, bearing: 1.1, bearing_back: -1.1}
+- {from: 150, to: 155, bearing: 0.272, bearing_back: -0.272}
+- {from: 156, to: 157, bearing: -3.089, bearing_back: 3.089}
+- {from: 157, to: 158, bearing: 2.824, bearing_back: -2.824}
+- {from: 158, to: 159, bearing: 2.07, bearing_back: -2.07}
+- {from: 156, to: 159, bearing: 1.805, bearing_back: -1.805}
+- {from: 156, to: 160, bearing: 2.249, bearing_back: -2.249}
+- {from: 161, to: 162, bearing: -1.643, bearing_back: 1.643}
+- {from: 161, to: 163, bearing: 1.389, bearing_back: -1.389}
+- {from: 89, to: 83, bearing: 1.069, bearing_back: -1.069}
+- {from: 94, to: 83, bearing: 2.375, bearing_back: -2.375}
+- {from: 100, to: 83, bearing: -0.985, bearing_back: 0.985}
+- {from: 106, to: 83, bearing: 1.416, bearing_back: -1.416}
+- {from: 111, to: 83, bearing: 1.744, bearing_back: -1.744}
+- {from: 116, to: 83, bearing: -0.485, bearing_back: 0.485}
+- {from: 122, to: 83, bearing: 1.158, bearing_back: -1.158}
+- {from: 128, to: 162, bearing: 1.415, bearing_back: -1.415}
+- {from: 133, to: 162, bearing: -1.919, bearing_back: 1.919}
+- {from: 138, to: 162, bearing: -2.794, bearing_back: 2.794}
+- {from: 143, to: 162, bearing: -2.043, bearing_back: 2.043}
+- {from: 149, to: 162, bearing: 2.892, bearing_back: -2.892}
+- {from: 155, to: 162, bearing: -1.162, bearing_back: 1.162}
+- {from: 160, to: 162, bearing: -2.32, bearing_back: 2.32}
+- {from: 84, to: 162, bearing: -1.806, bearing_back: 1.806}
+- {from: 163, to: 83, bearing: 0.202, bearing_back: -0.202}
+- {from: 1, to: 164, bearing: -2.242, bearing_back: 2.242}
+- {from: 164, to: 83, bearing: 2.034, bearing_back: -2.034}
