@@ -1,0 +1,34 @@
+"""semloc.bridge: the robot's Zenoh link to monitors and teleop (layer 5, no ROS).
+
+* :class:`Bridge` (robot side) publishes pose, posteriors, scene and status,
+  serves the map and the full node posterior, and turns teleop commands into
+  ``on_cmd_vel(linear_x, angular_z)`` with clamping, a deadman and one driver
+  at a time;
+* :class:`MonitorClient` and :class:`TeleopClient` (laptop side) are what
+  ``semloc monitor`` and ``semloc teleop`` run;
+* :mod:`semloc.bridge.wire` is the byte-level format of docs/bridge.md.
+
+Zenoh is imported only when a session is opened, so ``wire`` works without it.
+"""
+from . import wire
+from .motion import Profile, VelocityLimiter, load_profile
+from .session import Keys, make_config
+
+__all__ = ["Bridge", "MonitorClient", "TeleopClient", "TeleopRefused", "Keys", "Profile", "VelocityLimiter",
+           "load_profile", "make_config", "wire"]
+
+
+def __getattr__(name):  # lazy: importing semloc.bridge.wire must not need zenoh
+    if name == "Bridge":
+        from .bridge import Bridge
+
+        return Bridge
+    if name == "MonitorClient":
+        from .monitor import MonitorClient
+
+        return MonitorClient
+    if name in ("TeleopClient", "TeleopRefused"):
+        from . import teleop
+
+        return getattr(teleop, name)
+    raise AttributeError(name)

@@ -1,0 +1,550 @@
+"""The robot side of the Zenoh link: :class:`Bridge`.
+
+It publishes what the pipeline computed (it computes nothing itself), serves
+the map and the full node posterior on request, holds the ``alive``
+liveliness token, and turns teleop commands into ``on_cmd_vel(linear_x,
+angular_z)`` calls with clamping, a deadman and a single-driver lease.
+See docs/bridge.md for the keys, the QoS and the byte-level wire format.
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+import time
+from typing import Callable, Dict, Optional, Sequence
+
+import numpy as np
+
+from . import wire
+from .motion import Profile, VelocityLimiter, load_profile
+from .session import Keys, auth_configured, make_config, open_session
+
+log = logging.getLogger("semloc.bridge")
+
+#: default per-topic rate limits (messages per second)
+DEFAULT_RATES = {"pose": 60.0, "supernodes": 30.0, "nodes": 30.0, "nodes_g": 30.0, "scene": 30.0, "status": 5.0}
+
+
+def qos(topic: str) -> dict:
+    """Zenoh publisher options per topic: pose and teleop above the rest, and
+    DROP congestion control everywhere so a stale sample is dropped, never queued."""
+    import zenoh
+
+    P, CC = zenoh.Priority, zenoh.CongestionControl
+    table = {
+        "cmd_vel": dict(priority=P.REAL_TIME, congestion_control=CC.DROP, express=True),
+        "pose": dict(priority=P.INTERACTIVE_HIGH, congestion_control=CC.DROP, express=True),
+        "supernodes": dict(priority=P.DATA, congestion_control=CC.DROP),
+        "nodes": dict(priority=P.DATA, congestion_control=CC.DROP),
+        "nodes_g": dict(priority=P.DATA, congestion_control=CC.DROP),
+        "scene": dict(priority=P.DATA, congestion_control=CC.DROP),
+        "status": dict(priority=P.DATA_LOW, congestion_control=CC.DROP),
+    }
+    return table[topic]
+
+
+class _Bucket:
+    """Token bucket: at most ``rate`` messages/s on average, bursts of ``burst``."""
+
+    def __init__(self, rate: float, burst: float = 2.0):
+        self.rate, self.burst = float(rate), float(burst)
+        self.tokens, self.t = self.burst, None
+
+    def take(self, now: float) -> bool:
+        if self.rate <= 0:
+            return True  # 0 or negative: unlimited
+        if self.t is not None:
+            self.tokens = min(self.burst, self.tokens + (now - self.t) * self.rate)
+        self.t = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+def map_info(world) -> dict:
+    """What the ``map`` queryable serves, from a ``semloc.core`` world (duck-typed)."""
+    if world is None:
+        return {}
+    if isinstance(world, dict):
+        return dict(world)
+    info = {
+        "node_ids": [str(x) for x in world.node_ids],
+        "supernode_ids": [str(x) for x in world.supernode_ids],
+        "scenes": [str(x) for x in getattr(world, "scenes", [])],
+    }
+    for attr in ("objects", "classes"):
+        if getattr(world, attr, None) is not None:
+            try:
+                info["objects"] = [str(x) for x in getattr(world, attr)]
+                break
+            except TypeError:
+                pass
+    sup = getattr(world, "node_supernode", None)
+    if sup is None:
+        sup = getattr(world, "sup", None)
+    if sup is not None:
+        sup = [info["supernode_ids"][int(s)] if not isinstance(s, str) else s for s in sup]
+        info["node_supernode"] = sup
+    for attr in ("path", "map_path", "source"):
+        if getattr(world, attr, None):
+            info["map_file"] = str(getattr(world, attr))
+            break
+    return info
+
+
+class Bridge:
+    """Publish a robot's localization on Zenoh and accept teleop commands.
+
+    Parameters
+    ----------
+    robot: the robot name, one key chunk (``semloc/<robot>/...``).
+    session: an open ``zenoh.Session`` to use (not closed by :meth:`close`);
+        else one is opened from ``config`` (a ``zenoh.Config``, a JSON5 path,
+        or ``None`` for a peer with multicast scouting off).
+    world: the map (``semloc.core.load_map`` result, or a dict) served on
+        ``semloc/<robot>/map``; if omitted, ids seen in publish calls are used.
+    profile: a :class:`Profile` or a YAML path (default firmware_config/robot/mobe.yaml).
+    on_cmd_vel: ``f(linear_x, angular_z)``, called for every clamped command
+        and for every deadman/release stop; must be quick.
+    rates: per-topic rate limits in messages/s, merged over :data:`DEFAULT_RATES`.
+    top_k: nodes sent in the compact node posterior.
+    deadman_timeout: seconds without a command before zero velocity
+        (default: the profile's, 0.5 s).
+    lease_timeout: seconds without a command after which a driver loses the
+        lease and another teleop may take over (default 2 x deadman).
+    hold_hz: after a stop, zero velocity is re-sent at this rate until the
+        next command ("keeps it there"); 0 sends it once.
+    status_hz: status is also published on its own at this rate.
+    require_auth: accept commands only if user/password authentication is
+        configured on the session (default: True when it is).
+    """
+
+    def __init__(self, robot: str, session=None, config=None, world=None, profile=None,
+                 on_cmd_vel: Optional[Callable[[float, float], None]] = None, rates: Optional[Dict[str, float]] = None,
+                 top_k: int = 32, deadman_timeout: Optional[float] = None, lease_timeout: Optional[float] = None,
+                 hold_hz: float = 5.0, status_hz: float = 1.0, require_auth: Optional[bool] = None,
+                 clock: Callable[[], float] = time.monotonic):
+        import zenoh
+
+        self.keys = Keys(robot)
+        self.robot = robot
+        self.clock = clock
+        self.profile = profile if isinstance(profile, Profile) else load_profile(profile)
+        self.deadman_timeout = float(deadman_timeout if deadman_timeout is not None else self.profile.deadman_timeout)
+        self.lease_timeout = float(lease_timeout if lease_timeout is not None else 2 * self.deadman_timeout)
+        self.hold_hz = float(hold_hz)
+        self.status_hz = float(status_hz)
+        self.top_k = int(top_k)
+        self.on_cmd_vel = on_cmd_vel
+        self._map = map_info(world)
+        unknown = set(rates or {}) - set(DEFAULT_RATES)
+        if unknown:
+            raise ValueError(f"rate limits for unknown topic(s): {', '.join(sorted(unknown))}")
+        self.rates = {**DEFAULT_RATES, **(rates or {})}
+        self._buckets = {t: _Bucket(r) for t, r in self.rates.items()}
+
+        if session is None:
+            if config is None or isinstance(config, (str, bytes)) or hasattr(config, "__fspath__"):
+                config = make_config(config)
+            self._auth = auth_configured(config)
+            self.session = open_session(config, f"bridge for robot {robot!r}")
+            self._own_session = True
+        else:
+            self.session = session
+            self._own_session = False
+            self._auth = bool(require_auth)
+        self.require_auth = self._auth if require_auth is None else bool(require_auth)
+        self.authenticated = self._auth
+
+        # counters (read through .counters)
+        self._lock = threading.RLock()  # publish-side state
+        self._cmd_lock = threading.RLock()  # teleop state and on_cmd_vel calls
+        self.sent = collections.Counter()
+        self.bytes_sent = collections.Counter()
+        self.rate_limited = collections.Counter()
+        self.errors = collections.Counter()
+        self.cmd = collections.Counter()  # accepted, refused, released, deadman, link_drop, zero_hold, ...
+        self.decoder = wire.Decoder()
+        self._seq = collections.Counter()
+        self._times = {t: collections.deque(maxlen=256) for t in self.rates}
+        self.last_error: Optional[str] = None
+        self._lost = False
+        self._user_status: dict = {}
+        self._last_stamp = 0.0
+        self._full = None  # (stamp, p, p_g) of the newest node posterior
+        self._t0 = clock()
+
+        # teleop state
+        self._limiter = VelocityLimiter(self.profile)
+        self.holder: Optional[int] = None
+        self._holder_t = 0.0
+        self._last_cmd_t: Optional[float] = None
+        self._active = False  # a command is in force (deadman armed)
+        self._tripped = False  # stopped by deadman/release/link drop: hold zero
+        self._last_zero = 0.0
+        self.last_output = (0.0, 0.0)
+        self.stop_events: list = []  # (monotonic time, reason) of every stop, newest last
+
+        s = self.session
+        self._pubs = {t: s.declare_publisher(getattr(self.keys, t), **qos(t)) for t in self.rates}
+        self._token = s.liveliness().declare_token(self.keys.alive)
+        self._entities = [
+            s.declare_queryable(self.keys.map, self._on_map_query),
+            s.declare_queryable(self.keys.posterior, self._on_posterior_query),
+            s.declare_queryable(self.keys.claim, self._on_claim_query),
+            s.declare_subscriber(self.keys.cmd_vel, self._on_cmd_sample),
+            s.liveliness().declare_subscriber(self.keys.drivers, self._on_driver_liveliness, history=True),
+        ]
+        self._zenoh = zenoh
+        self._stop = threading.Event()
+        self._watchdog = threading.Thread(target=self._watch, name=f"bridge-{robot}-watchdog", daemon=True)
+        self._watchdog.start()
+
+    # ------------------------------------------------------------ lifecycle
+    def close(self):
+        """Stop the robot if a command is in force, undeclare everything, close an own session."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._watchdog.join(timeout=1.0)
+        with self._cmd_lock:
+            if self._active:
+                self._halt("close")
+        for ent in [*self._entities, *self._pubs.values(), self._token]:
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+        if self._own_session:
+            try:
+                self.session.close()
+            except Exception:
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------ publishing
+    def _put(self, topic: str, build: Callable[[int], bytes], stamp: float) -> bool:
+        now = self.clock()
+        with self._lock:
+            self._last_stamp = stamp
+            if not self._buckets[topic].take(now):
+                self.rate_limited[topic] += 1
+                return False
+            seq = self._seq[topic] + 1
+            payload = build(seq)  # may raise ValueError on bad input: nothing sent, seq unchanged
+            self._seq[topic] = seq
+        try:
+            self._pubs[topic].put(payload)
+        except Exception as exc:  # a closed session or a full queue never stops the robot side
+            with self._lock:
+                self.errors[topic] += 1
+                self.last_error = f"{topic}: {exc}"
+            return False
+        with self._lock:
+            self.sent[topic] += 1
+            self.bytes_sent[topic] += len(payload)
+            self._times[topic].append(now)
+        return True
+
+    def publish_pose(self, node, supernode, scene_label=None, p_node=0.0, p_supernode=0.0, entropy=0.0,
+                     tie=False, lost=False, stamp: Optional[float] = None) -> bool:
+        """The semantic pose (MAP node and supernode with semantics). Returns whether it was sent."""
+        stamp = self._last_stamp if stamp is None else float(stamp)
+        self._lost = bool(lost)
+        return self._put("pose", lambda seq: wire.encode_pose(seq, stamp, node, supernode, scene_label, float(p_node),
+                                                             float(p_supernode), float(entropy), bool(tie), bool(lost)),
+                         stamp)
+
+    def publish_supernodes(self, ids: Sequence, p, p_g=None, stamp: Optional[float] = None) -> bool:
+        """All supernodes: P(S) and P(S^G) (map-file order)."""
+        stamp = self._last_stamp if stamp is None else float(stamp)
+        self._learn_ids("supernode_ids", ids, len(np.ravel(p)))
+        return self._put("supernodes", lambda seq: wire.encode_supernodes(seq, stamp, p, p_g), stamp)
+
+    def publish_nodes(self, ids: Sequence, p, stamp: Optional[float] = None, p_g=None) -> bool:
+        """Compact node posterior P(s) (top k and the rest), and P(s^G) on ``nodes_g`` if given.
+
+        The full vectors are kept for the ``posterior`` queryable whether or
+        not the rate limit lets this sample out. Returns whether P(s) was sent.
+        """
+        stamp = self._last_stamp if stamp is None else float(stamp)
+        p = np.asarray(p, dtype=np.float64).ravel()
+        pg = None if p_g is None else np.asarray(p_g, dtype=np.float64).ravel()
+        self._learn_ids("node_ids", ids, p.size)
+        with self._lock:
+            self._full = (stamp, p.copy(), (p if pg is None else pg).copy())
+        ok = self._put("nodes", lambda seq: wire.encode_nodes(seq, stamp, p, self.top_k, semantic=False), stamp)
+        if pg is not None:
+            self._put("nodes_g", lambda seq: wire.encode_nodes(seq, stamp, pg, self.top_k, semantic=True), stamp)
+        return ok
+
+    def publish_scene(self, names: Sequence[str], p0, p, stamp: Optional[float] = None) -> bool:
+        """Scene estimate: classifier P0(xi) and reclassified P(xi|O) over ``names``."""
+        stamp = self._last_stamp if stamp is None else float(stamp)
+        if "scenes" not in self._map:
+            self._map["scenes"] = [str(x) for x in names]
+        return self._put("scene", lambda seq: wire.encode_scene(seq, stamp, names, p0, p), stamp)
+
+    def publish_status(self, rates: Optional[dict] = None, lost: Optional[bool] = None,
+                       last_error: Optional[str] = None, **extra) -> bool:
+        """Robot status: pipeline ``rates`` (Hz by name), ``lost``, ``last_error``, any extra
+        JSON-able fields; the bridge adds its own publish rates, counters and teleop state."""
+        with self._lock:
+            if rates is not None:
+                self._user_status["rates"] = {str(k): float(v) for k, v in dict(rates).items()}
+            if lost is not None:
+                self._lost = bool(lost)
+            if last_error is not None:
+                self._user_status["last_error"] = str(last_error)
+            self._user_status.update(extra)
+        return self._send_status()
+
+    def _send_status(self) -> bool:
+        data = self.status()
+        return self._put("status", lambda seq: wire.encode_status(seq, self._last_stamp, data, self._lost),
+                         self._last_stamp)
+
+    def publish_result(self, result) -> dict:
+        """Publish one pipeline step: any object with ``.record()`` (dict with t, node,
+        supernode, node_g, supernode_g, ...) and ``.pose`` (SemanticPose); optional
+        ``.p0``/``.scene`` (scene estimate). Bad fields are recorded as ``last_error``
+        and the other topics still go out. Returns {topic: sent}."""
+        rec = result.record()
+        stamp = float(rec.get("t", self._last_stamp))
+        out = {}
+        pose = getattr(result, "pose", None)
+        jobs = []
+        if pose is not None:
+            jobs.append(("pose", lambda: self.publish_pose(
+                pose.node, pose.supernode, getattr(pose, "scene_label", None), pose.p_node, pose.p_supernode,
+                getattr(pose, "entropy", 0.0), getattr(pose, "tie", False), getattr(pose, "lost", False), stamp)))
+        sup_ids = self._map.get("supernode_ids") or list(range(len(rec["supernode"])))
+        node_ids = self._map.get("node_ids") or list(range(len(rec["node"])))
+        jobs.append(("supernodes", lambda: self.publish_supernodes(sup_ids, rec["supernode"], rec.get("supernode_g"),
+                                                                   stamp)))
+        jobs.append(("nodes", lambda: self.publish_nodes(node_ids, rec["node"], stamp, p_g=rec.get("node_g"))))
+        scene = getattr(result, "scene", None)
+        if scene is not None:
+            p0 = getattr(result, "p0", None)
+            names = self._map.get("scenes") or [str(i) for i in range(len(scene))]
+            jobs.append(("scene", lambda: self.publish_scene(names, scene if p0 is None else p0, scene, stamp)))
+        for topic, job in jobs:
+            try:
+                out[topic] = job()
+            except (ValueError, TypeError, KeyError, AttributeError) as exc:
+                with self._lock:
+                    self.errors[topic] += 1
+                    self.last_error = f"{topic}: {exc}"
+                out[topic] = False
+        if "lost" in rec:
+            self._lost = bool(rec["lost"])
+        return out
+
+    def _learn_ids(self, key: str, ids, n: int):
+        known = self._map.get(key)
+        if known is None:
+            if ids is not None:
+                self._map[key] = [str(x) for x in ids]
+        elif len(known) != n:
+            raise ValueError(f"{n} values but the map has {len(known)} {key.replace('_ids', '')}s")
+
+    # ------------------------------------------------------------ status
+    def measured_rates(self, window: float = 2.0) -> dict:
+        now = self.clock()
+        with self._lock:
+            return {t: round(sum(1 for x in d if now - x <= window) / window, 2) for t, d in self._times.items() if d}
+
+    def status(self) -> dict:
+        with self._lock:
+            st = {
+                "robot": self.robot,
+                "uptime": round(self.clock() - self._t0, 3),
+                "lost": self._lost,
+                "last_error": self._user_status.get("last_error") or self.last_error,
+                "rates": self._user_status.get("rates", {}),
+                "publish_rates": self.measured_rates(),
+                "sent": dict(self.sent),
+                "rate_limited": dict(self.rate_limited),
+                "errors": dict(self.errors),
+                "rejected": dict(self.decoder.rejected),
+                "auth": self.authenticated,
+            }
+            st.update({k: v for k, v in self._user_status.items() if k not in ("rates", "last_error")})
+        with self._cmd_lock:
+            st["teleop"] = {
+                "driver": None if self.holder is None else f"{self.holder:016x}",
+                "active": self._active,
+                "stopped": self._tripped,
+                "cmd_vel": list(self.last_output),
+                "counts": dict(self.cmd),
+            }
+        return st
+
+    @property
+    def counters(self) -> dict:
+        """Everything counted so far, for tests and the status message."""
+        with self._lock, self._cmd_lock:
+            return {"sent": dict(self.sent), "bytes": dict(self.bytes_sent), "rate_limited": dict(self.rate_limited),
+                    "errors": dict(self.errors), "rejected": dict(self.decoder.rejected), "cmd": dict(self.cmd)}
+
+    # ------------------------------------------------------------ queries
+    def _on_map_query(self, query):
+        try:
+            data = dict(self._map, robot=self.robot, wire_version=wire.VERSION, top_k=self.top_k,
+                        profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout)
+            query.reply(self.keys.map, wire.encode_map(0, self._last_stamp, data))
+        except Exception as exc:
+            self._note_error("map query", exc)
+
+    def _on_posterior_query(self, query):
+        try:
+            with self._lock:
+                full = self._full
+            if full is None:
+                query.reply_err(b"no node posterior published yet")
+                return
+            stamp, p, pg = full
+            query.reply(self.keys.posterior, wire.encode_nodes_full(self._seq["nodes"], stamp, p, pg))
+        except Exception as exc:
+            self._note_error("posterior query", exc)
+
+    def _on_claim_query(self, query):
+        try:
+            payload = query.payload
+            msg = self.decoder(payload.to_bytes() if payload is not None else b"", expect=wire.CLAIM)
+            if msg is None:
+                query.reply_err(f"malformed claim: {self.decoder.last_error}".encode())
+                return
+            if not self._cmd_allowed():
+                query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, 0, False, "authentication required"))
+                return
+            now = self.clock()
+            with self._cmd_lock:
+                if msg.release:
+                    if self.holder == msg.driver:
+                        self._release(now, "release")
+                    granted, reason = True, "released"
+                else:
+                    granted = self._grant(msg.driver, now)
+                    reason = "granted" if granted else f"robot is driven by {self.holder:016x}"
+                    if not granted:
+                        self.cmd["refused"] += 1
+                holder = self.holder or 0
+            query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, holder, granted, reason))
+        except Exception as exc:
+            self._note_error("claim query", exc)
+
+    def _note_error(self, what, exc):
+        with self._lock:
+            self.errors[what] += 1
+            self.last_error = f"{what}: {exc}"
+        log.warning("%s failed: %s", what, exc)
+
+    # ------------------------------------------------------------ teleop
+    def _cmd_allowed(self) -> bool:
+        """Commands need an authenticated session when authentication is required.
+
+        With user/password authentication in the Zenoh config, only peers that
+        authenticated can reach this session at all; ``require_auth`` on a
+        session without it refuses every command (fail closed)."""
+        return self.authenticated or not self.require_auth
+
+    def _grant(self, driver: int, now: float) -> bool:
+        if self.holder is not None and now - self._holder_t > self.lease_timeout:
+            self.cmd["lease_expired"] += 1
+            self.holder = None
+        if self.holder is None:
+            self.holder = driver
+        if self.holder == driver:
+            self._holder_t = now
+            return True
+        return False
+
+    def _emit(self, v: float, w: float):
+        self.last_output = (v, w)
+        cb = self.on_cmd_vel
+        if cb is not None:
+            try:
+                cb(v, w)
+            except Exception as exc:
+                self._note_error("on_cmd_vel", exc)
+
+    def _halt(self, reason: str):
+        now = self.clock()
+        self._limiter.stop(now)
+        self._active = False
+        self._tripped = True
+        self._last_zero = now
+        self.cmd[reason] += 1
+        self.stop_events.append((now, reason))
+        del self.stop_events[:-100]
+        self._emit(0.0, 0.0)
+
+    def _release(self, now: float, reason: str):
+        self.holder = None
+        self._halt(reason)
+
+    def _on_cmd_sample(self, sample):
+        payload = sample.payload.to_bytes()
+        msg = self.decoder(payload, expect=wire.CMD_VEL)
+        if msg is None:
+            return
+        if not self._cmd_allowed():
+            with self._cmd_lock:
+                self.cmd["unauthenticated"] += 1
+            return
+        now = self.clock()
+        with self._cmd_lock:
+            if not self._grant(msg.driver, now):
+                self.cmd["refused"] += 1
+                return
+            if msg.release:
+                self._release(now, "release")
+                return
+            self.cmd["accepted"] += 1
+            self._last_cmd_t = now
+            self._active = True
+            self._tripped = False
+            v, w = self._limiter(msg.linear_x, msg.angular_z, now)
+            if (v, w) != (msg.linear_x, msg.angular_z):
+                self.cmd["clamped"] += 1
+            self._emit(v, w)
+
+    def _on_driver_liveliness(self, sample):
+        try:
+            driver = int(str(sample.key_expr).rsplit("/", 1)[-1], 16)
+        except ValueError:
+            return
+        if sample.kind == self._zenoh.SampleKind.DELETE:
+            with self._cmd_lock:
+                if self.holder == driver:
+                    self._release(self.clock(), "link_drop")
+
+    def _watch(self):
+        period = 0.01
+        next_status = self.clock()
+        while not self._stop.wait(period):
+            now = self.clock()
+            with self._cmd_lock:
+                if self._active and self._last_cmd_t is not None and now - self._last_cmd_t > self.deadman_timeout:
+                    self._halt("deadman")
+                elif self._tripped and self.hold_hz > 0 and now - self._last_zero >= 1.0 / self.hold_hz:
+                    self._last_zero = now
+                    self.cmd["zero_hold"] += 1
+                    self._emit(0.0, 0.0)
+                if self.holder is not None and now - self._holder_t > self.lease_timeout:
+                    self.cmd["lease_expired"] += 1
+                    self.holder = None
+            if self.status_hz > 0 and now >= next_status:
+                next_status = now + 1.0 / self.status_hz
+                try:
+                    self._send_status()
+                except Exception as exc:
+                    self._note_error("status", exc)

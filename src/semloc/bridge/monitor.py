@@ -1,0 +1,267 @@
+"""The laptop side of the live view: :class:`MonitorClient`.
+
+Finds robots through their ``semloc/<robot>/alive`` liveliness tokens (with
+history, so a monitor started late or restarted sees robots at once), asks
+each for its map, decodes everything it publishes and keeps short histories
+for the plots. ``snapshot()`` gives a JSON-able view used by both the
+terminal and the web page of ``semloc monitor``.
+"""
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from typing import Dict, Optional
+
+import numpy as np
+
+from . import wire
+from .session import ALL_ALIVE, PREFIX, Keys, robot_of
+
+TOPICS = {"pose": wire.POSE, "supernodes": wire.SUPERNODES, "nodes": wire.NODES, "nodes_g": wire.NODES,
+          "scene": wire.SCENE, "status": wire.STATUS}
+
+
+class RobotView:
+    def __init__(self, name: str, history: int):
+        self.name = name
+        self.alive = False
+        self.ever_alive = False
+        self.map: Optional[dict] = None
+        self.map_error: Optional[str] = None
+        self.latest: Dict[str, object] = {}
+        self.last_rx: Dict[str, float] = {}
+        self.rx_times = {t: collections.deque(maxlen=128) for t in TOPICS}
+        self.last_seq: Dict[str, int] = {}
+        self.gaps = collections.Counter()
+        self.received = collections.Counter()
+        self.decoder = wire.Decoder()
+        # history for the plots: (stamp, max P(s), max P(s^G)) and (stamp, P(S), P(S^G), P(xi|O))
+        self.map_node_hist = collections.deque(maxlen=history)
+        self.sup_hist = collections.deque(maxlen=history)
+        self._pending_pg: Dict[float, float] = {}
+        self._pending_p: Dict[float, float] = {}
+        self.since = time.monotonic()
+        self.events = collections.deque(maxlen=50)
+
+
+class MonitorClient:
+    def __init__(self, session, robot: Optional[str] = None, history: int = 300):
+        self.session = session
+        self.only = robot
+        if robot is not None:
+            Keys(robot)  # validates the name
+        self.history = history
+        self.robots: Dict[str, RobotView] = {}
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        alive_key = Keys(robot).alive if robot else ALL_ALIVE
+        data_key = f"{PREFIX}/{robot}/*" if robot else f"{PREFIX}/*/*"
+        self._sub = session.declare_subscriber(data_key, self._on_sample)
+        self._live = session.liveliness().declare_subscriber(alive_key, self._on_alive, history=True)
+        self._worker = threading.Thread(target=self._fetch_maps, name="monitor-maps", daemon=True)
+        self._worker.start()
+
+    def close(self):
+        self._stop.set()
+        self._worker.join(timeout=2.0)
+        for ent in (self._sub, self._live):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------ intake
+    def _robot(self, name: str) -> RobotView:
+        with self._lock:
+            r = self.robots.get(name)
+            if r is None:
+                r = self.robots[name] = RobotView(name, self.history)
+            return r
+
+    def _on_alive(self, sample):
+        name = robot_of(sample.key_expr)
+        if name is None:
+            return
+        import zenoh
+
+        r = self._robot(name)
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                r.alive = r.ever_alive = True
+                r.map = None  # a (re)started bridge may serve a new map
+                r.events.append((time.time(), "alive"))
+            else:
+                r.alive = False
+                r.events.append((time.time(), "gone"))
+
+    def _on_sample(self, sample):
+        key = str(sample.key_expr)
+        name = robot_of(key)
+        topic = key.rsplit("/", 1)[-1]
+        if name is None or topic not in TOPICS:
+            return
+        r = self._robot(name)
+        msg = r.decoder(sample.payload.to_bytes(), expect=TOPICS[topic])
+        if msg is None:
+            return
+        now = time.monotonic()
+        with self._lock:
+            last = r.last_seq.get(topic)
+            if last is not None and msg.seq > last + 1:
+                r.gaps[topic] += msg.seq - last - 1
+            r.last_seq[topic] = msg.seq
+            r.latest[topic] = msg
+            r.last_rx[topic] = now
+            r.rx_times[topic].append(now)
+            r.received[topic] += 1
+            if topic in ("nodes", "nodes_g"):
+                pmax = float(msg.p[0]) if len(msg.p) else 0.0
+                mine, other = (r._pending_p, r._pending_pg) if topic == "nodes" else (r._pending_pg, r._pending_p)
+                if msg.stamp in other:
+                    o = other.pop(msg.stamp)
+                    p, pg = (pmax, o) if topic == "nodes" else (o, pmax)
+                    r.map_node_hist.append((msg.stamp, p, pg))
+                else:
+                    mine[msg.stamp] = pmax
+                    for d in (mine, other):
+                        while len(d) > 8:
+                            d.pop(next(iter(d)))
+            elif topic == "supernodes":
+                sc = r.latest.get("scene")
+                r.sup_hist.append((msg.stamp, msg.p, msg.p_g, None if sc is None else sc.p))
+
+    def _fetch_maps(self):
+        while not self._stop.wait(0.2):
+            with self._lock:
+                todo = [r for r in self.robots.values() if r.map is None and (r.alive or r.latest)]
+            for r in todo:
+                self.fetch_map(r.name)
+
+    def fetch_map(self, name: str, timeout: float = 1.0) -> Optional[dict]:
+        r = self._robot(name)
+        try:
+            for reply in self.session.get(Keys(name).map, timeout=timeout):
+                if reply.ok is not None:
+                    m = r.decoder(reply.ok.payload.to_bytes(), expect=wire.MAP)
+                    if m is not None:
+                        with self._lock:
+                            r.map = m
+                            r.map_error = None
+                        return m
+                elif reply.err is not None:
+                    r.map_error = reply.err.payload.to_bytes().decode("utf-8", "replace")
+        except Exception as exc:
+            r.map_error = str(exc)
+        return None
+
+    def fetch_posterior(self, name: str, timeout: float = 1.0) -> Optional[wire.NodesFull]:
+        """The full current node posterior (P(s), P(s^G) as float32) from the robot."""
+        r = self._robot(name)
+        for reply in self.session.get(Keys(name).posterior, timeout=timeout):
+            if reply.ok is not None:
+                return r.decoder(reply.ok.payload.to_bytes(), expect=wire.NODES_FULL)
+        return None
+
+    # ------------------------------------------------------------ views
+    def robot_names(self):
+        with self._lock:
+            return sorted(self.robots)
+
+    def snapshot(self, max_nodes: int = 40, max_hist: int = 120) -> dict:
+        now = time.monotonic()
+        out = {"time": time.time(), "robots": []}
+        with self._lock:
+            for name in sorted(self.robots):
+                r = self.robots[name]
+                out["robots"].append(_robot_snapshot(r, now, max_nodes, max_hist))
+        return out
+
+
+def _rate(times, now, window=2.0) -> float:
+    return round(sum(1 for t in times if now - t <= window) / window, 2)
+
+
+def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> dict:
+    m = r.map or {}
+    node_ids = m.get("node_ids") or []
+    sup_ids = m.get("supernode_ids") or []
+    pose = r.latest.get("pose")
+    sup = r.latest.get("supernodes")
+    nodes = r.latest.get("nodes")
+    nodes_g = r.latest.get("nodes_g")
+    scene = r.latest.get("scene")
+    status = r.latest.get("status")
+    last = max(r.last_rx.values()) if r.last_rx else None
+    age = None if last is None else round(now - last, 3)
+    snap = {
+        "name": r.name,
+        "alive": r.alive,
+        "map_loaded": r.map is not None,
+        "map_error": r.map_error,
+        "n_nodes": len(node_ids) or (nodes.n if nodes is not None else 0),
+        "age": age,
+        "link": _link_state(r, age),
+        "rates": {t: _rate(d, now) for t, d in r.rx_times.items()},
+        "received": dict(r.received),
+        "gaps": dict(r.gaps),
+        "rejected": dict(r.decoder.rejected),
+        "pose": None,
+        "scene": None,
+        "supernodes": None,
+        "nodes": None,
+        "history": [[round(t, 3), p, pg] for t, p, pg in list(r.map_node_hist)[-max_hist:]],
+        "sup_history": [],
+        "status": None if status is None else dict(status.data, lost=status.lost),
+        "labels": m.get("labels"),
+        "scenes": m.get("scenes") or (scene.names if scene is not None else []),
+    }
+    if pose is not None:
+        snap["pose"] = {"stamp": pose.stamp, "seq": pose.seq, "node": pose.node, "supernode": pose.supernode,
+                        "scene_label": pose.scene_label, "p_node": pose.p_node, "p_supernode": pose.p_supernode,
+                        "entropy": pose.entropy, "tie": pose.tie, "lost": pose.lost}
+    if scene is not None:
+        snap["scene"] = {"names": scene.names, "p0": scene.p0.round(5).tolist(), "p": scene.p.round(5).tolist(),
+                         "best": scene.names[int(np.argmax(scene.p))] if scene.names else None}
+    if sup is not None:
+        ids = sup_ids if len(sup_ids) == len(sup.p) else [str(i) for i in range(len(sup.p))]
+        snap["supernodes"] = {"ids": ids, "p": sup.p.round(5).tolist(), "p_g": sup.p_g.round(5).tolist()}
+        snap["sup_history"] = [[round(t, 3), p.round(4).tolist(), pg.round(4).tolist(),
+                                None if sc is None else sc.round(4).tolist()]
+                               for t, p, pg, sc in list(r.sup_hist)[-40:]]
+    if nodes is not None:
+        n = nodes.n
+        ids = node_ids if len(node_ids) == n else [str(i) for i in range(n)]
+        full = nodes.full()
+        full_g = nodes_g.full() if nodes_g is not None and nodes_g.n == n else None
+        if n <= max_nodes:
+            idx = list(range(n))
+        else:  # the most probable with or without semantics
+            pick = set(nodes.index[:max_nodes].tolist())
+            if nodes_g is not None:
+                pick |= set(nodes_g.index[: max_nodes // 2].tolist())
+            idx = sorted(pick, key=lambda i: -full[i])[:max_nodes]
+        snap["nodes"] = {
+            "ids": [ids[i] for i in idx],
+            "p": [round(float(full[i]), 5) for i in idx],
+            "p_g": None if full_g is None else [round(float(full_g[i]), 5) for i in idx],
+            "rest": round(float(nodes.rest), 5),
+            "map": ids[int(nodes.index[0])],
+            "map_g": None if nodes_g is None else ids[int(nodes_g.index[0])],
+            "n": n,
+        }
+    return snap
+
+
+def _link_state(r: RobotView, age) -> str:
+    if not r.alive:
+        return "gone" if r.ever_alive else "unknown"
+    if age is None:
+        return "waiting"
+    return "ok" if age < 2.0 else "stale"

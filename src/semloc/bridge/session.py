@@ -1,0 +1,121 @@
+"""Key expressions and Zenoh session configuration.
+
+Every key lives under ``semloc/<robot>/``; :class:`Keys` names them all so the
+bridge, the monitor, the teleop and docs/bridge.md agree.
+"""
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+PREFIX = "semloc"
+_ROBOT_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def check_robot_name(name: str) -> str:
+    """A robot name is one key chunk: letters, digits, ``_ . -`` (no ``/ * $ # ?``)."""
+    if not isinstance(name, str) or not _ROBOT_RE.match(name):
+        raise ValueError(f"robot name {name!r}: use 1-64 letters, digits, '_', '.' or '-'")
+    return name
+
+
+@dataclass(frozen=True)
+class Keys:
+    robot: str
+
+    def __post_init__(self):
+        check_robot_name(self.robot)
+
+    @property
+    def base(self) -> str:
+        return f"{PREFIX}/{self.robot}"
+
+    pose = property(lambda s: f"{s.base}/pose")
+    supernodes = property(lambda s: f"{s.base}/supernodes")
+    nodes = property(lambda s: f"{s.base}/nodes")
+    nodes_g = property(lambda s: f"{s.base}/nodes_g")
+    scene = property(lambda s: f"{s.base}/scene")
+    status = property(lambda s: f"{s.base}/status")
+    alive = property(lambda s: f"{s.base}/alive")
+    map = property(lambda s: f"{s.base}/map")
+    posterior = property(lambda s: f"{s.base}/posterior")
+    cmd_vel = property(lambda s: f"{s.base}/cmd_vel")
+    claim = property(lambda s: f"{s.base}/teleop/claim")
+    drivers = property(lambda s: f"{s.base}/teleop/drivers/*")
+
+    def driver(self, driver_id: int) -> str:
+        return f"{self.base}/teleop/drivers/{driver_id:016x}"
+
+
+ALL_ALIVE = f"{PREFIX}/*/alive"
+ALL_TOPICS = f"{PREFIX}/*/*"
+
+
+def robot_of(key: str) -> Optional[str]:
+    parts = str(key).split("/")
+    return parts[1] if len(parts) >= 3 and parts[0] == PREFIX else None
+
+
+def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Sequence[str]] = None,
+                connect: Optional[Sequence[str]] = None, multicast: Optional[bool] = None,
+                user: Optional[str] = None, password: Optional[str] = None, dictionary_file=None):
+    """A ``zenoh.Config`` from a JSON5 file (firmware_config/zenoh/*.json5) plus overrides.
+
+    With no file the defaults are a peer with multicast scouting off and no
+    endpoints. Overrides replace the file's values (``listen``/``connect`` are
+    endpoint lists such as ``["tcp/127.0.0.1:7447"]``).
+    """
+    import zenoh
+
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"zenoh config {path}: no such file")
+        try:
+            cfg = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises ZError with the parser's message
+            raise ValueError(f"zenoh config {path}: {exc}") from None
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps(mode or "peer"))
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+    if mode is not None:
+        if mode not in ("peer", "client", "router"):
+            raise ValueError(f"zenoh mode {mode!r}: use peer, client or router")
+        cfg.insert_json5("mode", json.dumps(mode))
+    if multicast is not None:
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
+    if listen is not None:
+        cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect is not None:
+        cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if user is not None or password is not None or dictionary_file is not None:
+        auth = {}
+        if user is not None:
+            auth["user"] = user
+            auth["password"] = password or ""
+        if dictionary_file is not None:
+            auth["dictionary_file"] = str(dictionary_file)
+        cfg.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    return cfg
+
+
+def auth_configured(cfg) -> bool:
+    """Whether user/password authentication is set in this config (a dictionary of accepted users)."""
+    try:
+        usrpwd = json.loads(cfg.get_json("transport/auth/usrpwd"))
+    except Exception:
+        return False
+    return bool(usrpwd and usrpwd.get("dictionary_file"))
+
+
+def open_session(cfg, what: str = "zenoh"):
+    import zenoh
+
+    try:
+        return zenoh.open(cfg)
+    except Exception as exc:
+        raise ValueError(f"{what}: cannot open the Zenoh session ({exc})") from None
