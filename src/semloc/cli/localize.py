@@ -71,7 +71,8 @@ def run(args) -> int:
                 print(f"semloc localize: skipped {msg}", file=sys.stderr)
                 continue
             res = loc.step(ev.detections, ev.heading, ev.scene)
-            rec = step_record(world, res, ev.t, ev.truth, kidnap=ev.kidnap, header=not records)
+            extra = {"scene": ev.scene.tolist()} if ev.scene is not None else None  # P(ξ|O), for the report's Fig. 6
+            rec = step_record(world, res, ev.t, ev.truth, kidnap=ev.kidnap, header=not records, extra=extra)
             out.write(rec)
             records.append({k: rec[k] for k in rec if k not in ("node", "node_g")})
 
