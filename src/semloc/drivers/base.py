@@ -17,6 +17,14 @@ class DriverError(RuntimeError):
     """A driver failure with a message that names the device, file or mode."""
 
 
+class DriverTimeout(DriverError):
+    """``read(timeout=...)`` found no frame in time; the stream is still alive.
+
+    Distinct from end of stream (``read`` returns None) so that a live camera
+    that is reconnecting does not end an iteration.
+    """
+
+
 @dataclass(frozen=True)
 class VideoMode:
     width: int
@@ -27,6 +35,38 @@ class VideoMode:
     @property
     def name(self) -> str:
         return {(320, 240): "QVGA", (640, 480): "VGA"}.get((self.width, self.height), f"{self.width}x{self.height}")
+
+    def __str__(self) -> str:
+        return f"{self.name} {self.width}x{self.height}@{self.fps}Hz {self.pixel_format}"
+
+    def same_geometry(self, other: "VideoMode") -> bool:
+        """Same resolution and frame rate (pixel format ignored)."""
+        return (self.width, self.height, self.fps) == (other.width, other.height, other.fps)
+
+    @classmethod
+    def parse(cls, spec: "str | VideoMode", pixel_format: str = "rgb8") -> "VideoMode":
+        """``"VGA"``, ``"QVGA"``, ``"640x480"``, ``"640x480@30"`` (30 Hz default) or a VideoMode."""
+        if isinstance(spec, VideoMode):
+            return spec
+        text = str(spec).strip()
+        named = {"QVGA": (320, 240), "VGA": (640, 480), "SXGA": (1280, 1024)}
+        head, _, fps_text = text.partition("@")
+        fps_text = fps_text.lower().removesuffix("hz").strip()
+        if head.upper() in named:
+            w, h = named[head.upper()]
+        else:
+            try:
+                w_text, h_text = head.lower().split("x")
+                w, h = int(w_text), int(h_text)
+            except ValueError:
+                raise DriverError(
+                    f"cannot parse video mode {spec!r}: use QVGA, VGA, WxH or WxH@FPS (e.g. 640x480@30)"
+                ) from None
+        try:
+            fps = int(fps_text) if fps_text else 30
+        except ValueError:
+            raise DriverError(f"cannot parse frame rate in video mode {spec!r}") from None
+        return cls(w, h, fps, pixel_format)
 
 
 @dataclass(frozen=True)
@@ -79,7 +119,9 @@ class Frame:
 class Driver(abc.ABC):
     """open(device) -> video_modes() -> start(mode) -> read()* -> close().
 
-    Also a context manager and an iterator over frames (ends at end of stream).
+    Also a context manager (``with`` opens it when not yet open and always
+    closes it) and an iterator over frames (ends at end of stream).
+    Implementations set ``self._is_open`` in open()/close().
     """
 
     @abc.abstractmethod
@@ -98,7 +140,16 @@ class Driver(abc.ABC):
     @abc.abstractmethod
     def close(self) -> None: ...
 
+    #: True for sources that end (recordings); False for live cameras.
+    finite: bool = False
+
+    @property
+    def is_open(self) -> bool:
+        return bool(getattr(self, "_is_open", False))
+
     def __enter__(self):
+        if not self.is_open:
+            self.open()
         return self
 
     def __exit__(self, *exc):
