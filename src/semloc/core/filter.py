@@ -13,8 +13,8 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from semloc.core.maps import WorldMap
-from semloc.core.model import (Transitions, abstract, build_transitions, detection_vector, fuse, guc_weights,
-                               map_estimate, most_confident, observation_likelihood, propagate, wrap_angle)
+from semloc.core.model import (Transitions, abstract, build_transitions, detection_vector, fuse, map_estimate,
+                               most_confident, observation_likelihood, predict, propagate, wrap_angle)
 from semloc.core.params import Params
 
 
@@ -45,11 +45,16 @@ class LevelEstimate:
 @dataclass
 class StepResult:
     levels: list[LevelEstimate]
-    labels: list[Optional[int]]  # scene index per supernode (None = unlabelled)
+    label_index: np.ndarray  # scene index per supernode, -1 = unlabelled
     lost: bool = False
     fusion: str = "none"  # "applied", "none" (no scene posterior / semantics off), "degenerate" (Eq. 5 denominator 0), "lost"
     assigned: Optional[tuple[int, int]] = None  # (supernode, scene) labelled at this step
     delta_theta: Optional[float] = None
+
+    @property
+    def labels(self) -> list[Optional[int]]:
+        """Scene index per supernode (None = unlabelled) as of this step."""
+        return [None if k < 0 else int(k) for k in self.label_index]
 
     # Level 0 and 1 shortcuts.
     @property
@@ -117,6 +122,7 @@ class SemanticLocalizer:
         self.tr = transitions or world_transitions(world, self.params.p_stay, self.params.derive_bearing)
         self._w = np.empty_like(self.tr.a)
         self._levels = world.levels
+        self._sizes = [len(lv.ids) for lv in self._levels]
         self.reset(initial_node)
 
     # ---------------------------------------------------------------- state
@@ -131,8 +137,13 @@ class SemanticLocalizer:
         self.prev_heading: Optional[float] = None
         self._buffer_owner: Optional[int] = None
         self._buffer: list[np.ndarray] = []
-        if not keep_labels or not hasattr(self, "labels"):
-            self.labels: list[Optional[int]] = self.world.preset_labels()
+        if not keep_labels or not hasattr(self, "_labels"):
+            self._labels = np.array([-1 if k is None else k for k in self.world.preset_labels()], dtype=np.int64)
+
+    @property
+    def labels(self) -> list[Optional[int]]:
+        """Scene index of each supernode's label (preset or learned), None where unlabelled."""
+        return [None if k < 0 else int(k) for k in self._labels]
 
     def label_names(self) -> list[Optional[str]]:
         return [None if k is None else self.world.scenes[k] for k in self.labels]
@@ -157,13 +168,7 @@ class SemanticLocalizer:
 
     def predict(self, delta_theta: Optional[float]) -> np.ndarray:
         """Σ_j P'(s_j)·a_ji·GUC_ji for every i (the sum of Eq. 1)."""
-        w = guc_weights(self.tr, delta_theta, self.params.kappa, self.params.eps_guc, out=self._w)
-        AT = self.tr.AT
-        if w is not None:
-            AT.data = w
-        pred = AT @ self.prior
-        AT.data = self.tr.a
-        return pred
+        return predict(self.tr, self.prior, delta_theta, self.params.kappa, self.params.eps_guc, out=self._w)
 
     def step(self, detections: Sequence[Detection] = (), heading: Optional[float] = None,
              scene: Optional[np.ndarray] = None, level_evidence: Optional[Mapping[int, np.ndarray]] = None) -> StepResult:
@@ -188,7 +193,7 @@ class SemanticLocalizer:
         if lik is not None:
             post = post * lik
         z = post.sum()
-        lost = not np.isfinite(z) or z <= 0.0
+        lost = bool(not np.isfinite(z) or z <= 0.0)
         if lost:
             post = np.full(N, 1.0 / N)
         else:
@@ -196,9 +201,9 @@ class SemanticLocalizer:
             if prm.alpha > 0.0:
                 post = (1.0 - prm.alpha) * post + prm.alpha / N
 
-        # §6, Eq. 2 at every level
-        sizes = [len(lv.ids) for lv in self._levels]
-        P = [post] + [abstract(post, lv.of_node, n) for lv, n in zip(self._levels[1:], sizes[1:])]
+        # §6, Eq. 2: level 1 from the nodes, each level above from the one below
+        P = self._abstract_all(post)
+        P_G = P
 
         # §8 scene assignment, then §9 fusion and propagation
         assigned = None
@@ -208,25 +213,27 @@ class SemanticLocalizer:
             if scene is not None:
                 scene = np.asarray(scene, dtype=float)
                 assigned = self._assign(P[1], scene)
-                w = np.array([1.0 / self.world.K if k is None else scene[k] for k in self.labels])
+                lab = self._labels
+                w = np.where(lab >= 0, scene[np.maximum(lab, 0)], 1.0 / self.world.K)
                 P_SG, ok = fuse(P[1], w)
                 fusion = "applied" if ok else "degenerate"
                 if ok:
                     post_g = propagate(post, self._levels[1].of_node, P[1], P_SG)
+                    P_G = [post_g] + self._abstract_up(P_SG, 1)
             else:
                 self._clear_buffers()
             for lvl in sorted(level_evidence or {}, reverse=True):
                 lv = self._levels[lvl]
-                P_l = abstract(post_g, lv.of_node, sizes[lvl])
+                P_l = P_G[lvl]
                 P_lG, ok = fuse(P_l, np.asarray(level_evidence[lvl], dtype=float))
                 if ok:
                     post_g = propagate(post_g, lv.of_node, P_l, P_lG)
+                    P_G = self._abstract_all(post_g)
                     fusion = "applied"
         else:
             self._clear_buffers()
         if lost:
             fusion = "lost"
-        P_G = [post_g] + [abstract(post_g, lv.of_node, n) for lv, n in zip(self._levels[1:], sizes[1:])]
 
         self.prior = post_g if (prm.feedback and self.semantic) else post
         levels = []
@@ -234,7 +241,17 @@ class SemanticLocalizer:
             m, tie = map_estimate(p, prm.tie_tol)
             mg, tie_g = map_estimate(pg, prm.tie_tol)
             levels.append(LevelEstimate(lv.name, lv.ids, p, pg, m, mg, tie, tie_g))
-        return StepResult(levels, list(self.labels), lost, fusion, assigned, delta)
+        return StepResult(levels, self._labels.copy(), lost, fusion, assigned, delta)
+
+    def _abstract_up(self, p_level: np.ndarray, level: int) -> list[np.ndarray]:
+        """Eq. 2 applied upward from ``level``: [P at level, level + 1, ...]."""
+        out = [p_level]
+        for lv, n in zip(self._levels[level:-1], self._sizes[level + 1:]):
+            out.append(abstract(out[-1], lv.parent, n))
+        return out
+
+    def _abstract_all(self, p_nodes: np.ndarray) -> list[np.ndarray]:
+        return [p_nodes] + self._abstract_up(abstract(p_nodes, self._levels[1].of_node, self._sizes[1]), 1)
 
     # ------------------------------------------------------------- §8 helpers
     def _clear_buffers(self) -> None:
@@ -244,7 +261,7 @@ class SemanticLocalizer:
         """MODEL.md §8: buffer log P(ξ|O) for the unlabelled MAP supernode while
         P(S_m*) ≥ τ_a; after n_a vectors label it with the argmax of their sum."""
         m = int(np.argmax(P_S))
-        if self.labels[m] is not None or P_S[m] < self.params.tau_assign:
+        if self._labels[m] >= 0 or P_S[m] < self.params.tau_assign:
             self._clear_buffers()
             return None
         if self._buffer_owner != m:  # every other buffer is emptied
@@ -254,6 +271,6 @@ class SemanticLocalizer:
         if len(self._buffer) < self.params.n_assign:
             return None
         k = int(np.argmax(np.sum(self._buffer, axis=0)))  # first on a tie
-        self.labels[m] = k
+        self._labels[m] = k
         self._clear_buffers()
         return (m, k)

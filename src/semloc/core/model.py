@@ -20,19 +20,38 @@ def wrap_angle(a):
 
 @dataclass
 class Transitions:
-    """a_ji and β_ji for every stored pair (j → i), CSR over i (MODEL.md §2, §3).
+    """a_ji and β_ji for every stored pair (j → i) (MODEL.md §2, §3).
 
-    ``AT`` holds a_ji at [i, j]; ``beta`` (aligned with ``AT.data``) holds β_ji,
-    NaN where the edge has none; β_jj = 0 on the diagonal.
+    The staying probabilities a_jj (β_jj = 0) are the vector ``stay``; the
+    moves j → i (i ≠ j) are the CSR matrix ``AT`` (a_ji at [i, j], so row i
+    lists the predecessors of i) with ``beta`` aligned with ``AT.data`` (NaN
+    where an edge has none). The GUC factors are precomputed per entry by
+    :meth:`prepare` so that one step costs a few vector passes over E.
     """
 
-    AT: sp.csr_matrix
-    a: np.ndarray  # a_ji, aligned with AT.data
-    beta: np.ndarray  # β_ji, NaN = missing
-    cos_beta: np.ndarray
-    sin_beta: np.ndarray
-    has_beta: np.ndarray  # bool mask
-    all_beta: bool  # every entry has a β (fast path)
+    stay: np.ndarray  # a_jj
+    AT: sp.csr_matrix  # a_ji, i != j
+    a: np.ndarray  # a_ji aligned with AT.data
+    beta: np.ndarray  # β_ji aligned with AT.data, NaN = missing
+    kappa: float = float("nan")
+    eps_g: float = float("nan")
+
+    def prepare(self, kappa: float, eps_g: float) -> None:
+        """Cache κ·cos β, κ·sin β, a·(1 − ε_g)·e^(−κ) and a·ε_g per entry.
+
+        GUC·a = a·ε + a·(1 − ε)·e^(−κ)·exp(κ cos β cos Δθ + κ sin β sin Δθ);
+        a missing β gets the factors (0, 0, 0, a) so that its weight is a (GUC = 1).
+        """
+        if kappa == self.kappa and eps_g == self.eps_g:
+            return
+        has = ~np.isnan(self.beta)
+        b0 = np.where(has, self.beta, 0.0)
+        self.kcos = np.where(has, kappa * np.cos(b0), 0.0)
+        self.ksin = np.where(has, kappa * np.sin(b0), 0.0)
+        self.a1 = np.where(has, self.a * (1.0 - eps_g) * np.exp(-kappa), 0.0)
+        self.aeps = np.where(has, self.a * eps_g, self.a)
+        self._tmp = np.empty_like(self.a)
+        self.kappa, self.eps_g = kappa, eps_g
 
     @property
     def N(self) -> int:
@@ -40,7 +59,12 @@ class Transitions:
 
     @property
     def nnz(self) -> int:
-        return self.AT.nnz
+        """Stored transition entries: N staying + 2E moves."""
+        return self.AT.nnz + self.N
+
+    def dense(self) -> np.ndarray:
+        """A with A[j, i] = a_ji (for tests and the dense baseline only)."""
+        return self.AT.T.toarray() + np.diag(self.stay)
 
 
 def build_transitions(N: int, src: np.ndarray, dst: np.ndarray, beta: Optional[np.ndarray] = None,
@@ -59,19 +83,13 @@ def build_transitions(N: int, src: np.ndarray, dst: np.ndarray, beta: Optional[n
     deg = np.bincount(src, minlength=N)
     stay = np.where(deg > 0, p_stay, 1.0)
     move = np.where(deg > 0, (1.0 - p_stay) / np.maximum(deg, 1), 0.0)
-    nodes = np.arange(N, dtype=np.int64)
-    rows = np.concatenate([nodes, dst])  # i
-    cols = np.concatenate([nodes, src])  # j
-    vals = np.concatenate([stay, move[src]])
-    betas = np.concatenate([np.zeros(N), beta])  # β_jj = 0
-    order = np.lexsort((cols, rows))
-    rows, cols, vals, betas = rows[order], cols[order], vals[order], betas[order]
+    order = np.lexsort((src, dst))
+    rows, cols, betas = dst[order], src[order], beta[order]
+    vals = move[cols]
     indptr = np.zeros(N + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=N), out=indptr[1:])
     AT = sp.csr_matrix((vals.copy(), cols, indptr), shape=(N, N))
-    has = ~np.isnan(betas)
-    b0 = np.where(has, betas, 0.0)
-    return Transitions(AT, vals, betas, np.cos(b0), np.sin(b0), has, bool(has.all()))
+    return Transitions(stay, AT, vals, betas)
 
 
 def guc(delta_theta: Optional[float], beta, kappa: float = 2.0, eps_g: float = 0.05):
@@ -88,26 +106,37 @@ def guc(delta_theta: Optional[float], beta, kappa: float = 2.0, eps_g: float = 0
 
 def guc_weights(tr: Transitions, delta_theta: Optional[float], kappa: float, eps_g: float,
                 out: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
-    """a_ji·GUC_ji for every stored entry (MODEL.md §3 applied to §2), or None
+    """a_ji·GUC_ji (MODEL.md §3 applied to §2) for every stored move, or None
     when there is no heading measurement (then the weights are a_ji).
 
-    Uses cos(Δθ − β) = cos Δθ·cos β + sin Δθ·sin β with cos β, sin β cached,
-    so a step costs a few vector operations over the E entries.
+    The same quantity as ``tr.a * guc(delta_theta, tr.beta, kappa, eps_g)``,
+    computed from the factors cached by :meth:`Transitions.prepare`.
     """
     if delta_theta is None:
         return None
-    c, s = np.cos(delta_theta), np.sin(delta_theta)
-    out = np.multiply(tr.cos_beta, c, out=out)
-    out += s * tr.sin_beta
-    out -= 1.0
-    out *= kappa
+    tr.prepare(kappa, eps_g)
+    out = np.multiply(tr.kcos, np.cos(delta_theta), out=out)
+    out += np.multiply(tr.ksin, np.sin(delta_theta), out=tr._tmp)
     np.exp(out, out=out)
-    out *= 1.0 - eps_g
-    out += eps_g
-    if not tr.all_beta:
-        out[~tr.has_beta] = 1.0
-    out *= tr.a
+    out *= tr.a1
+    out += tr.aeps
     return out
+
+
+def predict(tr: Transitions, prior: np.ndarray, delta_theta: Optional[float], kappa: float, eps_g: float,
+            out: Optional[np.ndarray] = None) -> np.ndarray:
+    """The sum of Eq. 1 (MODEL.md §5): Σ_j P'(s_j)·a_ji·GUC_ji for every i."""
+    w = guc_weights(tr, delta_theta, kappa, eps_g, out=out)
+    g_stay = 1.0 if delta_theta is None else float(guc(delta_theta, 0.0, kappa, eps_g))  # β_jj = 0
+    AT = tr.AT
+    if w is not None:
+        AT.data = w
+    try:
+        moved = AT @ prior
+    finally:
+        AT.data = tr.a
+    moved += (g_stay * tr.stay) * prior
+    return moved
 
 
 def detection_vector(cls: int, p: float, C: int, probs: Optional[np.ndarray] = None) -> np.ndarray:
@@ -123,7 +152,7 @@ def detection_vector(cls: int, p: float, C: int, probs: Optional[np.ndarray] = N
 def observation_likelihood(q: np.ndarray, node_class: np.ndarray, eps_o: float = 0.05) -> np.ndarray:
     """MODEL.md §4: P(b | s_i) = (1 − ε_o)·q(obj(i)) + ε_o / C."""
     C = q.shape[0]
-    return (1.0 - eps_o) * q[node_class] + eps_o / C
+    return ((1.0 - eps_o) * q + eps_o / C)[node_class]
 
 
 def most_confident(confidences: Sequence[float]) -> int:

@@ -1,0 +1,24 @@
+import os
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+WORLDS = os.path.join(ROOT, "worlds")
+
+
+@pytest.fixture
+def uc3m_path():
+    return os.path.join(WORLDS, "uc3m.yaml")
+
+
+@pytest.fixture
+def building_path():
+    return os.path.join(WORLDS, "building.yaml")
+
+
+@pytest.fixture
+def semloc_cmd():
+    """The installed `semloc` command (the venv's console script)."""
+    exe = os.path.join(os.path.dirname(sys.executable), "semloc")
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "semloc"]
