@@ -87,6 +87,10 @@ def map_info(world) -> dict:
     if sup is not None:
         sup = [info["supernode_ids"][int(s)] if not isinstance(s, str) else s for s in sup]
         info["node_supernode"] = sup
+    labels = getattr(world, "preset_labels", None)
+    labels = labels() if callable(labels) else labels
+    if labels is not None:
+        info["labels"] = [None if x is None else str(x) for x in labels]
     for attr in ("path", "map_path", "source"):
         if getattr(world, attr, None):
             info["map_file"] = str(getattr(world, attr))

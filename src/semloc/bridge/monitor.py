@@ -234,7 +234,7 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
         snap["supernodes"] = {"ids": ids, "p": sup.p.round(5).tolist(), "p_g": sup.p_g.round(5).tolist()}
         snap["sup_history"] = [[round(t, 3), p.round(4).tolist(), pg.round(4).tolist(),
                                 None if sc is None else sc.round(4).tolist()]
-                               for t, p, pg, sc in list(r.sup_hist)[-40:]]
+                               for t, p, pg, sc in list(r.sup_hist)[-24:]]
     if nodes is not None:
         n = nodes.n
         ids = node_ids if len(node_ids) == n else [str(i) for i in range(n)]

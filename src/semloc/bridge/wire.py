@@ -83,8 +83,9 @@ def quantize(p) -> np.ndarray:
     s = p.sum()
     if s <= 0:
         raise ValueError("probabilities add up to 0")
-    x = p * (QMAX / s)
-    q = np.floor(x).astype(np.int64)
+    p = p / p.max()  # scale first: tiny (denormal) inputs would overflow QMAX / s
+    x = p * (QMAX / p.sum())
+    q = np.minimum(np.floor(x), QMAX).astype(np.int64)
     short = QMAX - int(q.sum())
     if short > 0:
         # largest remainders first; stable so ties go to the lower index

@@ -1,0 +1,119 @@
+"""semloc teleop: drive a robot from the keyboard over Zenoh.
+
+    semloc teleop --connect tcp/ROBOT:7447 --robot mobe
+
+Keys (one per step, no Enter needed in a terminal): w/s faster forward/back,
+a/d turn left/right, space stop, q quit. Commands go to
+``semloc/<robot>/cmd_vel`` at --rate Hz, clamped to the robot profile; the
+robot's bridge stops it when they stop arriving (deadman) and accepts one
+driver at a time. Piped input (not a terminal) is read as the same keys.
+"""
+from __future__ import annotations
+
+import os
+import select
+import sys
+import time
+
+from semloc.cli import CLIError
+from semloc.cli.monitor import add_connection_arguments, open_from_args
+
+
+def add_arguments(p):
+    add_connection_arguments(p)
+    p.add_argument("--profile", metavar="FILE.yaml",
+                   help="robot profile with the speed/acceleration limits (default firmware_config/robot/mobe.yaml)")
+    p.add_argument("--rate", type=float, default=20.0, metavar="HZ", help="command rate (default 20 Hz)")
+    p.add_argument("--linear-step", type=float, metavar="M_S", help="speed change per w/s key (default max/5)")
+    p.add_argument("--angular-step", type=float, metavar="RAD_S", help="turn-rate change per a/d key (default max/5)")
+    p.add_argument("--wait", type=float, default=5.0, metavar="S",
+                   help="seconds to wait for the robot to appear (default 5)")
+
+
+def _find_robot(session, wanted, wait: float) -> str:
+    from semloc.bridge.session import ALL_ALIVE, Keys, robot_of
+
+    key = Keys(wanted).alive if wanted else ALL_ALIVE
+    t_end = time.monotonic() + wait
+    while True:
+        names = sorted({robot_of(r.ok.key_expr) for r in session.liveliness().get(key, timeout=1.0) if r.ok})
+        names = [n for n in names if n]
+        if wanted and wanted in names:
+            return wanted
+        if not wanted and len(names) == 1:
+            return names[0]
+        if not wanted and len(names) > 1:
+            raise CLIError(f"several robots found ({', '.join(names)}): choose one with --robot")
+        if time.monotonic() >= t_end:
+            what = f"robot {wanted!r}" if wanted else "any robot"
+            raise CLIError(f"no liveliness token from {what} within {wait} s: check --connect and that its bridge runs")
+        time.sleep(0.2)
+
+
+def _keys(stream):
+    """Yield keys from a terminal in raw mode, or characters from piped input; None = idle tick."""
+    fd = stream.fileno()
+    if os.isatty(fd):
+        import termios
+        import tty
+
+        old = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+        try:
+            while True:
+                r, _, _ = select.select([fd], [], [], 0.1)
+                yield os.read(fd, 1).decode("utf-8", "ignore") if r else None
+        finally:
+            termios.tcsetattr(fd, termios.TCSADRAIN, old)
+    else:
+        while True:
+            r, _, _ = select.select([fd], [], [], 0.1)
+            if not r:
+                yield None
+                continue
+            ch = os.read(fd, 1).decode("utf-8", "ignore")
+            if ch == "":
+                yield "q"  # end of input: let go
+                return
+            yield ch
+
+
+def run(args) -> int:
+    from semloc.bridge.motion import load_profile
+    from semloc.bridge.teleop import TeleopClient, TeleopRefused
+
+    try:
+        profile = load_profile(args.profile)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    if args.rate <= 1.0 / profile.deadman_timeout:
+        raise CLIError(f"--rate {args.rate}: must exceed {1.0 / profile.deadman_timeout:g} Hz "
+                       f"(the {profile.deadman_timeout} s deadman would stop the robot between commands)")
+    session = open_from_args(args, "semloc teleop")
+    client = None
+    try:
+        robot = _find_robot(session, args.robot, args.wait)
+        client = TeleopClient(session, robot, profile, rate_hz=args.rate, linear_step=args.linear_step,
+                              angular_step=args.angular_step)
+        try:
+            client.start()
+        except TeleopRefused as exc:
+            raise CLIError(str(exc)) from None
+        print(f"driving {robot!r} ({profile.name}: |v|<={profile.max_linear} m/s, |w|<={profile.max_angular} rad/s)"
+              " - w/s speed, a/d turn, space stop, q quit", file=sys.stderr, flush=True)
+        shown = None
+        for k in _keys(sys.stdin):
+            if k is not None and not client.key(k):
+                break
+            now = (round(client.limiter.v, 3), round(client.limiter.w, 3), client.target)
+            if now != shown:
+                shown = now
+                print(f"\rtarget v={client.target[0]:+.2f} w={client.target[1]:+.2f}  "
+                      f"sent v={client.limiter.v:+.2f} w={client.limiter.w:+.2f}   ", end="", file=sys.stderr,
+                      flush=True)
+        print(file=sys.stderr)
+    finally:
+        if client is not None:
+            client.close()
+        session.close()
+    return 0
