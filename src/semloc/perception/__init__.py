@@ -1,0 +1,21 @@
+"""semloc.perception — object and scene recognizers (layer 2: OpenCV, scikit-learn).
+
+* :class:`Recognizer` — ``Recognizer.load(models_dir=None)`` (None: the
+  shipped default models), ``check_vocabulary(objects, scenes)``,
+  ``for_world(objects, scenes)``, ``recognize(color, depth, intrinsics) ->
+  Recognition``.
+* :class:`ObjectDetection`, :class:`Recognition` — the outputs.
+* :class:`ModelError` — not a model file, wrong format version, corrupt
+  file, or a vocabulary that does not match the map.
+* :mod:`semloc.perception.training` — training and evaluation from labelled
+  frames (``semloc train``).
+
+Scene reclassification uses :func:`semloc.core.scene.reclassify` and
+:func:`semloc.core.scene.cooccurrence` (MODEL.md §7); see docs/perception.md.
+"""
+from semloc.perception.model_io import FORMAT_VERSION, ModelError
+from semloc.perception.recognizer import (BACKGROUND, ObjectDetection, Recognition, Recognizer, default_models_dir,
+                                          load_recognizer)
+
+__all__ = ["BACKGROUND", "FORMAT_VERSION", "ModelError", "ObjectDetection", "Recognition", "Recognizer",
+           "default_models_dir", "load_recognizer"]

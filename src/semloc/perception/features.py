@@ -1,0 +1,213 @@
+"""Region and frame features (OpenCV + numpy).
+
+Region features (object recognizer): HOG of the grey patch, a colour
+histogram of the region's foreground pixels (hue × saturation and value,
+HSV), and the region's metric geometry from depth and intrinsics (width and
+height in metres, distance, top and bottom height relative to the camera,
+fill ratio, whether the box touches the image border).
+
+Frame features (scene recognizer, MODEL.md §7 "global image features"): a
+hue × saturation histogram of the whole frame, a 4×4 grid of mean Lab
+colour, a 4×3 grid of gradient-orientation histograms, and depth statistics
+(fraction of valid pixels, a depth histogram and a 3×3 grid of median
+depths).
+
+HOG is computed here (Dalal–Triggs: unsigned gradients, 9 orientation bins
+with linear interpolation, 8×8-pixel cells, 2×2-cell blocks, L2-Hys) in
+vectorized numpy on cv2.Sobel gradients: OpenCV 5 no longer ships
+``cv2.HOGDescriptor`` in its main modules.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ObjectFeatureSettings:
+    patch: int = 48  # HOG patch side (pixels), a multiple of cell
+    cell: int = 8
+    bins: int = 9
+    hue_bins: int = 12
+    sat_bins: int = 4
+    val_bins: int = 6
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "ObjectFeatureSettings":
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+    @property
+    def dim(self) -> int:
+        c = self.patch // self.cell
+        return (c - 1) ** 2 * 4 * self.bins + self.hue_bins * self.sat_bins + self.val_bins + len(GEOMETRY_NAMES)
+
+
+@dataclass(frozen=True)
+class SceneFeatureSettings:
+    width: int = 64  # the frame is reduced to width × height first
+    height: int = 48
+    hue_bins: int = 8
+    sat_bins: int = 4
+    colour_grid: int = 4
+    grad_cells: tuple = (4, 3)  # (columns, rows)
+    bins: int = 9
+    depth_bins: int = 8
+    depth_max_m: float = 8.0
+    depth_grid: int = 3
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["grad_cells"] = list(self.grad_cells)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict) -> "SceneFeatureSettings":
+        kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
+        if "grad_cells" in kw:
+            kw["grad_cells"] = tuple(kw["grad_cells"])
+        return cls(**kw)
+
+
+GEOMETRY_NAMES = ("width_m", "height_m", "log_aspect", "distance_m", "top_m", "bottom_m", "fill", "at_border")
+
+
+# --------------------------------------------------------------------- HOG
+
+def _cell_histograms(gray: np.ndarray, cell: int, bins: int, cells_xy: tuple[int, int]) -> np.ndarray:
+    """Orientation histograms per cell of a batch of images (n, H, W) float32 → (n, cy, cx, bins)."""
+    n, H, W = gray.shape
+    gx = np.empty_like(gray)
+    gy = np.empty_like(gray)
+    for i in range(n):  # cv2.Sobel with ksize=1 is the centred [-1, 0, 1] derivative
+        gx[i] = cv2.Sobel(gray[i], cv2.CV_32F, 1, 0, ksize=1)
+        gy[i] = cv2.Sobel(gray[i], cv2.CV_32F, 0, 1, ksize=1)
+    mag = np.sqrt(gx * gx + gy * gy)
+    ang = np.arctan2(gy, gx)
+    ang = np.where(ang < 0, ang + np.pi, ang)  # unsigned, [0, π]
+    pos = ang * (bins / np.pi) - 0.5
+    lo = np.floor(pos)
+    w_hi = (pos - lo).astype(np.float32)
+    lo = lo.astype(np.int64) % bins
+    hi = (lo + 1) % bins
+    cx, cy = cells_xy
+    hist = np.zeros((n, cy, cx, bins), np.float32)
+    # cell index of each pixel
+    rows = np.minimum(np.arange(H) // cell, cy - 1)
+    cols = np.minimum(np.arange(W) // cell, cx - 1)
+    cell_id = (rows[:, None] * cx + cols[None, :]).ravel()
+    flat = hist.reshape(n, cy * cx * bins)
+    base = (np.arange(n)[:, None] * (cy * cx * bins))
+    idx_lo = (base + cell_id[None, :] * bins + lo.reshape(n, -1)).ravel()
+    idx_hi = (base + cell_id[None, :] * bins + hi.reshape(n, -1)).ravel()
+    m = mag.reshape(n, -1)
+    w = w_hi.reshape(n, -1)
+    out = np.bincount(idx_lo, weights=(m * (1 - w)).ravel(), minlength=flat.size)
+    out += np.bincount(idx_hi, weights=(m * w).ravel(), minlength=flat.size)
+    return out.reshape(n, cy, cx, bins).astype(np.float32)
+
+
+def hog(gray_patches: np.ndarray, cell: int = 8, bins: int = 9) -> np.ndarray:
+    """HOG of square patches (n, P, P) uint8/float → (n, (P/cell − 1)² · 4 · bins), L2-Hys blocks."""
+    g = np.asarray(gray_patches, dtype=np.float32)
+    n, P, _ = g.shape
+    c = P // cell
+    h = _cell_histograms(g, cell, bins, (c, c))
+    blocks = np.concatenate([h[:, :-1, :-1], h[:, :-1, 1:], h[:, 1:, :-1], h[:, 1:, 1:]], axis=-1)
+    blocks = blocks.reshape(n, (c - 1) * (c - 1), 4 * bins)
+    eps = 1e-3
+    blocks = blocks / np.sqrt((blocks ** 2).sum(-1, keepdims=True) + eps * eps)
+    blocks = np.minimum(blocks, 0.2)
+    blocks = blocks / np.sqrt((blocks ** 2).sum(-1, keepdims=True) + eps * eps)
+    return blocks.reshape(n, -1)
+
+
+# ------------------------------------------------------------------ regions
+
+def _hsv_hist(hsv: np.ndarray, mask, hue_bins: int, sat_bins: int, val_bins: int) -> np.ndarray:
+    hs = cv2.calcHist([hsv], [0, 1], mask, [hue_bins, sat_bins], [0, 180, 0, 256]).ravel()
+    v = cv2.calcHist([hsv], [2], mask, [val_bins], [0, 256]).ravel() if val_bins else np.zeros(0, np.float32)
+    hs = hs / max(hs.sum(), 1.0)
+    v = v / max(v.sum(), 1.0)
+    return np.sqrt(np.concatenate([hs, v]))  # Hellinger: linear models like square-rooted histograms
+
+
+def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: float, fy: float, cx: float, cy: float,
+                    settings: ObjectFeatureSettings = ObjectFeatureSettings()) -> np.ndarray:
+    """Features of each region: boxes (x, y, w, h) in pixels of ``color``; masks the region's
+    foreground (uint8, box-sized) or None; depth in mm → (n, settings.dim) float32."""
+    n = len(boxes)
+    s = settings
+    if n == 0:
+        return np.zeros((0, s.dim), np.float32)
+    H, W = color.shape[:2]
+    P = s.patch
+    grays = np.empty((n, P, P), np.float32)
+    colours = []
+    geom = np.zeros((n, len(GEOMETRY_NAMES)), np.float32)
+    for i, (x, y, w, h) in enumerate(boxes):
+        crop = color[y:y + h, x:x + w]
+        patch = cv2.resize(crop, (P, P), interpolation=cv2.INTER_AREA if w > P else cv2.INTER_LINEAR)
+        grays[i] = cv2.cvtColor(patch, cv2.COLOR_RGB2GRAY)
+        small = cv2.resize(crop, (24, 24), interpolation=cv2.INTER_AREA)
+        mask = masks[i] if masks is not None else None
+        m24 = None
+        if mask is not None:
+            m24 = cv2.resize(mask, (24, 24), interpolation=cv2.INTER_NEAREST)
+            if not m24.any():
+                m24 = None
+        colours.append(_hsv_hist(cv2.cvtColor(small, cv2.COLOR_RGB2HSV), m24, s.hue_bins, s.sat_bins, s.val_bins))
+        d = depth[y:y + h, x:x + w]
+        if mask is not None and mask.shape == d.shape:
+            vals = d[(mask > 0) & (d > 0)]
+        else:
+            vals = d[d > 0]
+        z = float(np.median(vals)) * 1e-3 if vals.size else 0.0
+        fill = float((mask > 0).mean()) if mask is not None else 1.0
+        border = float(x <= 1 or y <= 1 or x + w >= W - 1 or y + h >= H - 1)
+        geom[i] = (w * z / fx, h * z / fy, np.log(max(h, 1) / max(w, 1)), z,
+                   (y - cy) * z / fy, (y + h - cy) * z / fy, fill, border)
+    return np.concatenate([hog(grays, s.cell, s.bins), np.asarray(colours, np.float32), geom], axis=1)
+
+
+# -------------------------------------------------------------------- frame
+
+def frame_features(color: np.ndarray, depth: np.ndarray, settings: SceneFeatureSettings = SceneFeatureSettings()
+                   ) -> np.ndarray:
+    """Global features of one frame (colour RGB uint8, depth mm uint16) → 1-D float32."""
+    s = settings
+    small = cv2.resize(color, (s.width, s.height), interpolation=cv2.INTER_AREA)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    hs = cv2.calcHist([hsv], [0, 1], None, [s.hue_bins, s.sat_bins], [0, 180, 0, 256]).ravel()
+    hs = np.sqrt(hs / max(hs.sum(), 1.0))
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
+    g = s.colour_grid
+    grid = cv2.resize(lab, (g, g), interpolation=cv2.INTER_AREA).ravel()
+    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gc, gr = s.grad_cells
+    ch = _cell_histograms(gray[None], s.width // gc, s.bins, (gc, gr))[0]
+    ch = ch / (np.sqrt((ch ** 2).sum(-1, keepdims=True)) + 1.0)
+    # depth, on a decimated image (nearest, so holes stay holes)
+    dsmall = cv2.resize(depth, (s.width, s.height), interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
+    valid = dsmall > 0
+    frac = np.array([valid.mean()], np.float32)
+    if valid.any():
+        dh = np.histogram(np.minimum(dsmall[valid], s.depth_max_m - 1e-6), bins=s.depth_bins,
+                          range=(0.0, s.depth_max_m))[0].astype(np.float32)
+        dh /= dh.sum()
+    else:
+        dh = np.zeros(s.depth_bins, np.float32)
+    k = s.depth_grid
+    dg = np.zeros(k * k, np.float32)
+    rs = np.linspace(0, s.height, k + 1).astype(int)
+    cs = np.linspace(0, s.width, k + 1).astype(int)
+    for a in range(k):
+        for b in range(k):
+            cellv = dsmall[rs[a]:rs[a + 1], cs[b]:cs[b + 1]]
+            v = cellv[cellv > 0]
+            dg[a * k + b] = float(np.median(v)) / s.depth_max_m if v.size else 0.0
+    return np.concatenate([hs, grid, ch.ravel(), frac, np.sqrt(dh), dg]).astype(np.float32)
