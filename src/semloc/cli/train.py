@@ -1,0 +1,185 @@
+"""semloc train: learn the object SVM, the scene SVM and the co-occurrence matrix from recordings.
+
+    semloc train --recordings a.mcap b.mcap ... --out models/
+    semloc train --evaluate held_out.mcap --models models/ [--map worlds/uc3m.yaml]
+
+Recordings are MCAP files written by ``semloc simulate`` (or any recording
+with ``/semloc/ground_truth``), read through the MCAP replay driver. See
+docs/perception.md.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from semloc.cli import CLIError
+from semloc.cli.common import progress
+
+#: The default vocabulary: the union of the bundled worlds (worlds/uc3m.yaml, worlds/building.yaml).
+DEFAULT_OBJECTS = ["door", "chair", "table", "monitor", "cabinet", "shelf", "bicycle", "whiteboard", "sofa", "sink",
+                   "bed"]
+DEFAULT_SCENES = ["laboratory", "garage", "classroom", "office", "kitchen", "corridor"]
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--recordings", nargs="+", metavar="REC.mcap",
+                   help="labelled recordings to train on (MCAP with /semloc/ground_truth)")
+    p.add_argument("--out", metavar="DIR", default="models",
+                   help="directory to write objects.slm, scenes.slm and cooccurrence.slm into (default: models)")
+    p.add_argument("--map", action="append", metavar="MAP.yaml",
+                   help="take the vocabulary (object classes, scenes) from this map; repeatable (union). Default: "
+                        "the union of the bundled worlds. With --evaluate: report in this map's vocabulary")
+    p.add_argument("--evaluate", nargs="+", metavar="REC.mcap",
+                   help="do not train: evaluate the models of --models on these recordings (object precision and "
+                        "recall per class, confusion matrices, scene accuracy of P0 and P(xi|O))")
+    p.add_argument("--models", metavar="DIR", default=None,
+                   help="models to evaluate with --evaluate (default: the shipped default models)")
+    p.add_argument("--holdout-every", type=int, default=5, metavar="N",
+                   help="hold out every N-th block of frames from training and report figures on them "
+                        "(0: train on everything, no held-out figures; default 5)")
+    p.add_argument("--block", type=int, default=90, metavar="FRAMES",
+                   help="frames per hold-out block (default 90, 3 s at 30 FPS)")
+    p.add_argument("--max-frames", type=int, default=0, metavar="N",
+                   help="read at most N frames of each recording (0: all; for quick runs)")
+    p.add_argument("--min-gt-area", type=float, default=0.01, metavar="FRAC",
+                   help="ground-truth objects smaller than this fraction of the image are not counted in the "
+                        "figures (default 0.01)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the training (default 0)")
+    p.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
+
+
+def _vocabulary(maps):
+    if not maps:
+        return list(DEFAULT_OBJECTS), list(DEFAULT_SCENES)
+    from semloc.cli.common import load_world
+
+    objects, scenes = [], []
+    for m in maps:
+        w = load_world(m)
+        objects += [c for c in w.objects if c not in objects]
+        scenes += [s for s in w.scenes if s not in scenes]
+    return objects, scenes
+
+
+def _frames(path: str, max_frames: int = 0):
+    """(color, depth, intrinsics, truth) of every frame of a recording."""
+    from semloc.drivers import DriverError
+    from semloc.drivers.mcap_replay import MCAPReplayDriver
+
+    if not os.path.isfile(path):
+        raise CLIError(f"recording {path}: no such file")
+    try:
+        with MCAPReplayDriver(path, rate=0) as drv:
+            for n, fr in enumerate(drv):
+                if max_frames and n >= max_frames:
+                    return
+                yield fr.color, fr.depth, fr.intrinsics, fr.truth
+    except DriverError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def _count_frames(path: str) -> int | None:
+    """Number of colour messages from the MCAP summary (for the progress bar), None when unknown."""
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as f:
+            s = make_reader(f).get_summary()
+        if s is None or s.statistics is None:
+            return None
+        for cid, ch in s.channels.items():
+            if ch.topic.startswith("/camera/rgb/image_raw"):
+                return int(s.statistics.channel_message_counts.get(cid, 0)) or None
+    except Exception:
+        return None
+    return None
+
+
+def _bar(path: str, max_frames: int):
+    total = _count_frames(path)
+    if max_frames:
+        total = min(total, max_frames) if total else max_frames
+    return lambda it: progress(it, total=total, desc=os.path.basename(path), unit="frame")
+
+
+def _write_json(path, obj):
+    if not path:
+        return
+    try:
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(obj, f, indent=1)
+    except OSError as exc:
+        raise CLIError(f"--json {path}: {exc.strerror}") from None
+
+
+def run_evaluate(args) -> int:
+    from semloc.perception import ModelError, Recognizer
+    from semloc.perception.training import evaluate_frames, format_figures
+
+    try:
+        rec = Recognizer.load(args.models)
+        if args.map:
+            objects, scenes = _vocabulary(args.map)
+            rec = rec.for_world(objects, scenes)
+    except ModelError as exc:
+        raise CLIError(str(exc)) from None
+    out = {}
+    for path in args.evaluate:
+        fig = evaluate_frames(rec, _frames(path, args.max_frames), min_gt_area=args.min_gt_area,
+                              progress=_bar(path, args.max_frames))
+        if fig["frames"] == 0:
+            raise CLIError(f"recording {path} has no frame")
+        print(format_figures(fig, title=f"{path} with models {rec.path}"))
+        out[path] = fig
+    _write_json(args.json, out)
+    return 0
+
+
+def run(args) -> int:
+    if args.evaluate:
+        return run_evaluate(args)
+    if not args.recordings:
+        raise CLIError("give --recordings REC.mcap ... to train, or --evaluate REC.mcap to evaluate models")
+    if args.holdout_every < 0 or args.holdout_every == 1:
+        raise CLIError(f"--holdout-every {args.holdout_every}: use 0 (no hold-out) or N >= 2")
+    if args.block < 1:
+        raise CLIError(f"--block {args.block}: must be at least 1 frame")
+    for path in args.recordings:
+        if not os.path.isfile(path):
+            raise CLIError(f"recording {path}: no such file")
+    from semloc.perception import ModelError
+    from semloc.perception import training as T
+
+    objects, scenes = _vocabulary(args.map)
+    settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, min_gt_area=args.min_gt_area,
+                               seed=args.seed)
+    ds = None
+    offset = 0
+    for path in args.recordings:
+        ds = T.extract(_frames(path, args.max_frames), objects, scenes, settings, progress=_bar(path, args.max_frames),
+                       group_offset=offset, dataset=ds)
+        offset = max((f.group for f in ds.frames), default=-1) + 1
+    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+    if ds.unknown_classes:
+        log(f"semloc train: ignored ground-truth objects of classes outside the vocabulary: {ds.unknown_classes}")
+    if ds.unknown_scenes:
+        log(f"semloc train: ignored frames of scenes outside the vocabulary: {ds.unknown_scenes}")
+    held = ds.held_out(args.holdout_every)
+    trained_on = [os.path.basename(p) for p in args.recordings]
+    try:
+        figures = None
+        if held:
+            r = T.fit(ds, settings, exclude_groups=held, trained_on=trained_on, log=log)
+            figures = T.evaluate_dataset(r, ds, held)
+            print(T.format_figures(figures, f"held-out figures ({len(held)} blocks of {args.block} frames)"))
+        # the shipped models are fitted on every frame once the held-out figures are known
+        r = T.fit(ds, settings, trained_on=trained_on, log=log)
+    except (ModelError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    paths = T.save(r, args.out, figures)
+    _write_json(args.json, {"figures": figures, "models": paths})
+    print(f"wrote {', '.join(paths)} ({sum(os.path.getsize(p) for p in paths) / 1e6:.2f} MB); "
+          f"{ds.n_frames} frames, {len(r.classes)} object classes, {len(r.scenes)} scenes")
+    return 0
+
