@@ -486,20 +486,27 @@ class OpenNI2Driver(Driver):
         finally:
             vf.close()
         self._last_frame_time = time.monotonic()
-        self._pending["color" if is_color else "depth"] = (arr, ts, idx)
-        return self._pair()
+        return self._pair("color" if is_color else "depth", (arr, ts, idx))
 
-    def _pair(self) -> Optional[Frame]:
-        if "color" not in self._pending or "depth" not in self._pending:
-            return None
-        (color, tc, ic), (depth, td, id_) = self._pending["color"], self._pending["depth"]
+    def _pair(self, kind: str, item: tuple) -> Optional[Frame]:
+        """Pair by device timestamp: the new frame with the closest buffered frame of the other stream.
+
+        A few frames of each stream are kept, so a stream whose frames arrive
+        a frame late still pairs; everything older than a pair is dropped.
+        """
+        other = "depth" if kind == "color" else "color"
         tol_us = (self.sync_tolerance * 1e6 if self.sync_tolerance is not None
                   else 0.5e6 / max(1, self._mode.fps))
-        if abs(tc - td) > tol_us:
-            # keep the newer one; the older has no partner any more
-            del self._pending["color" if tc < td else "depth"]
+        ts = item[1]
+        best = min(self._pending.get(other, ()), key=lambda e: abs(e[1] - ts), default=None)
+        if best is None or abs(best[1] - ts) > tol_us:
+            buf = self._pending.setdefault(kind, [])
+            buf.append(item)
+            del buf[:-4]
             return None
-        self._pending.clear()
+        for k, t in ((kind, ts), (other, best[1])):
+            self._pending[k] = [e for e in self._pending.get(k, ()) if e[1] > t]
+        (color, tc, ic), (depth, td, id_) = (item, best) if kind == "color" else (best, item)
         ts = max(tc, td)
         if self._clock_offset is None:
             self._clock_offset = time.time_ns() - ts * 1000
