@@ -1,0 +1,103 @@
+"""The pipeline's frames → observation steps, through Pipeline.localize (no models)."""
+import numpy as np
+import pytest
+
+from semloc.core import load_map
+from semloc.perception import ObjectDetection
+from semloc.pipeline import Pipeline, PipelineConfig, PipelineInputError
+
+FPS = 30.0
+
+
+@pytest.fixture
+def world(uc3m_path):
+    return load_map(uc3m_path)
+
+
+def feed(pipe, plan, scene=None):
+    """plan: [(class or None, n_frames, p)], frames at 30 Hz; returns the stepped results."""
+    out, t, seq = [], 0.0, 0
+    for cls, n, p in plan:
+        for _ in range(n):
+            dets = [ObjectDetection(cls, p, {cls: p, "door": 1 - p} if cls != "door" else None)] if cls else []
+            r = pipe.localize(dets, scene, heading=0.1, t=t, seq=seq, truth={"node": 0, "scene": "laboratory"})
+            if r.stepped:
+                out.append(r)
+            t += 1 / FPS
+            seq += 1
+    r = pipe.flush()
+    if r is not None:
+        out.append(r)
+    return out
+
+
+def test_one_step_per_view(world):
+    pipe = Pipeline(world, load_models=False)
+    steps = feed(pipe, [("chair", 40, 0.9), (None, 20, 0), ("table", 30, 0.8), (None, 20, 0), ("monitor", 30, 0.7)])
+    assert [s.observation.cls for s in steps] == [world.object_index[c] for c in ("chair", "table", "monitor")]
+    assert [s.observation.n_frames for s in steps] == [40, 30, 30]
+    ob = steps[0].observation
+    assert ob.detections[0][1] == pytest.approx(0.9)
+    assert ob.detections[0][2][world.object_index["chair"]] == pytest.approx(0.9)
+    rec = steps[-1].record()
+    assert rec["step"] == 2 and rec["detections"][0]["class"] == "monitor"
+    assert abs(sum(rec["node_g"]) - 1) < 1e-9
+
+
+def test_short_spurious_views_are_dropped_and_gaps_tolerated(world):
+    pipe = Pipeline(world, load_models=False)
+    # 2 frames of a "bicycle" are spurious; a 5-frame gap (0.17 s < 0.3 s) inside the chair view is tolerated
+    steps = feed(pipe, [("bicycle", 2, 0.9), (None, 30, 0), ("chair", 20, 0.9), (None, 5, 0), ("chair", 20, 0.9)])
+    assert len(steps) == 1 and steps[0].observation.n_frames == 45
+    assert pipe.segmenter.dropped_views == 1
+
+
+def test_low_confidence_detections_do_not_make_views(world):
+    pipe = Pipeline(world, load_models=False)
+    assert feed(pipe, [("chair", 60, 0.3)]) == []
+
+
+def test_long_view_is_cut(world):
+    pipe = Pipeline(world, load_models=False, config=PipelineConfig(max_view_s=1.0))
+    steps = feed(pipe, [("chair", 100, 0.9)])
+    assert len(steps) == 4  # 3 cuts of 31 frames (1 s) plus the last 7 at the end
+
+
+def test_frame_policy_steps_every_frame(world):
+    pipe = Pipeline(world, load_models=False, config=PipelineConfig(step_policy="frame"))
+    steps = feed(pipe, [("chair", 5, 0.9), (None, 3, 0)])
+    assert len(steps) == 5
+
+
+def test_scene_vector_is_averaged_and_fused(world):
+    w = world.with_labels(["laboratory", "garage", "classroom"])
+    pipe = Pipeline(w, load_models=False)
+    steps = feed(pipe, [("chair", 10, 0.9)], scene=np.array([0.8, 0.1, 0.1]))
+    s = steps[0].step
+    assert s.fusion == "applied"
+    assert s.supernode_g[0] > s.supernode[0]  # evidence for the laboratory
+    assert steps[0].pose.scene_label == "laboratory"
+    assert steps[0].pose.supernode == "laboratory"
+
+
+@pytest.mark.parametrize("det,needle", [
+    (ObjectDetection("piano", 0.9), "unknown class 'piano'"),
+    (ObjectDetection("chair", float("nan")), "outside [0, 1]"),
+    (ObjectDetection("chair", 1.7), "outside [0, 1]"),
+    (ObjectDetection("", 0.5), "is not a name"),
+])
+def test_bad_detection_is_rejected_without_changing_state(world, det, needle):
+    pipe = Pipeline(world, load_models=False)
+    feed(pipe, [("chair", 10, 0.9)])
+    before = pipe.localizer.prior.copy()
+    with pytest.raises(PipelineInputError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        pipe.localize([det], None, None, t=10.0)
+    np.testing.assert_array_equal(pipe.localizer.prior, before)
+
+
+def test_bad_scene_vector_rejected(world):
+    pipe = Pipeline(world, load_models=False)
+    with pytest.raises(PipelineInputError, match="expected 3 probabilities"):
+        pipe.localize([], np.array([0.5, 0.5]), None, t=0.0)
+    with pytest.raises(PipelineInputError, match="finite"):
+        pipe.localize([], np.array([np.nan, 0.5, 0.5]), None, t=0.0)
