@@ -1,0 +1,68 @@
+"""``semloc report``: the HTML/PNG report (the paper's Figs. 6-8) from a run's JSON Lines.
+
+    semloc localize --map worlds/uc3m.yaml --events worlds/uc3m.events.jsonl --out run.jsonl
+    semloc report run.jsonl --out report/
+
+Works on the output of ``semloc localize`` and of ``semloc replay``; the
+perception-only parts (scene accuracy of P0 and P(ξ|O)) appear when the
+records carry them. See docs/report.md.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+from semloc.cli import CLIError
+
+
+def add_arguments(p):
+    p.add_argument("run", metavar="RUN.jsonl", help="a run's records (semloc localize --out or semloc replay output)")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory to write report.html, the PNGs and summary.json into")
+    p.add_argument("--title", help="the report's title (default: the run file's name)")
+    p.add_argument("--experiment", action="append", metavar="NAME.json",
+                   help="add an experiment written by `semloc experiment NAME --out DIR` (its DIR/NAME.json; repeatable)")
+    p.add_argument("--max-instants", type=int, default=40, metavar="N",
+                   help="at most N instants in Fig. 6 (evenly spaced; default 40)")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+
+
+def load_experiment(path: str) -> dict:
+    """An experiment's JSON (from semloc experiment --out) with its PNG beside it."""
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            e = json.load(fh)
+    except OSError as exc:
+        raise CLIError(f"--experiment {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise CLIError(f"--experiment {path}: invalid JSON: {exc.msg} at line {exc.lineno}") from None
+    if not isinstance(e, dict) or "name" not in e:
+        raise CLIError(f"--experiment {path}: not an experiment result (no 'name')")
+    png = os.path.join(os.path.dirname(os.path.abspath(path)), e.get("png_file") or f"{e['name']}.png")
+    if os.path.exists(png):
+        with open(png, "rb") as fh:
+            e["png"] = fh.read()
+    return e
+
+
+def run(args) -> int:
+    from semloc.report import ReportError, format_summary, load_records, write_report
+
+    if args.max_instants < 1:
+        raise CLIError(f"--max-instants {args.max_instants}: must be at least 1")
+    try:
+        records = load_records(args.run)
+    except ReportError as exc:
+        raise CLIError(str(exc)) from None
+    exps = [load_experiment(p) for p in args.experiment or []]
+    try:
+        summary = write_report(records, args.out, experiments=exps,
+                               title=args.title or f"semloc report: {os.path.basename(args.run)}",
+                               max_instants=args.max_instants)
+    except ReportError as exc:
+        raise CLIError(str(exc)) from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_summary(summary))
+        print(f"report written to {os.path.join(args.out, 'report.html')}")
+    return 0
