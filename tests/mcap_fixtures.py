@@ -85,8 +85,10 @@ def write_recording(
     chunk_size: int = 1024 * 1024,
     unmatched_color_every: int = 0,  # every k-th frame gets a colour with no depth partner (stamp + 1 ns)
     jpeg_quality: int = 95,
+    texture: bool = False,  # add camera-like noise (benchmarks: defeats zstd's best case)
 ) -> str:
     """Write ``n`` frames and return the path."""
+    rng = np.random.default_rng(0)
     path = os.fspath(path)
     fx, cx, cy = _intrinsics(width, height)
     with open(path, "wb") as f:
@@ -105,6 +107,8 @@ def write_recording(
                 tw.angular.z = 0.01 * i
                 w.write_message(CMD_VEL, tw, log_time=st)
             rgb = color_image(i, width, height)
+            if texture:
+                rgb = np.clip(rgb.astype(np.int16) + rng.integers(-12, 13, rgb.shape), 0, 255).astype(np.uint8)
             if color in ("raw", "bgr8"):
                 topic = COLOR_RAW
                 pix = rgb if color == "raw" else rgb[:, :, ::-1].copy()
@@ -126,6 +130,11 @@ def write_recording(
                     w.write_message(topic, msg, log_time=st + 1)
                     msg.header.stamp = genpy.Time(st // 10**9, st % 10**9)
             dep = depth_image(i, width, height)
+            if texture:
+                yy = np.arange(height, dtype=np.int32)[:, None]
+                dep = (dep.astype(np.int32) + 3 * yy + rng.integers(-4, 5, dep.shape)).clip(0, 65535)
+                dep[: height // 4, : width // 4] = 0
+                dep = dep.astype(np.uint16)
             if depth == "raw":
                 topic = DEPTH_RAW
                 msg = Image(header=_header(st, "camera_rgb_optical_frame", i), height=height, width=width,

@@ -23,6 +23,7 @@ def _check_frame(f: Frame, i: int, w=64, h=48, jpeg=False):
     """Frame f must be recording frame i (pixels, depth, stamp, side channels)."""
     assert f.color.shape == (h, w, 3) and f.color.dtype == np.uint8
     assert f.depth.shape == (h, w) and f.depth.dtype == np.uint16
+    assert f.color.flags.writeable and f.depth.flags.writeable and f.color.flags.c_contiguous
     tol = 4 if jpeg else 0
     assert abs(int(f.color[h // 2, w // 2, 0]) - mf.red(i)) <= tol
     # green is a left->right gradient, blue top->bottom: proves RGB order and orientation

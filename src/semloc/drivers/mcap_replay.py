@@ -78,6 +78,20 @@ class _Msg:
     decoded: object
 
 
+_DECODERS: dict[tuple, object] = {}
+
+
+def _decoder_for(message_encoding: str, schema):
+    """mcap_ros1's decoder for a schema, cached process-wide (generating the genpy class costs ~20 ms)."""
+    key = (message_encoding, getattr(schema, "encoding", None), getattr(schema, "name", None),
+           getattr(schema, "data", None))
+    if key not in _DECODERS:
+        from mcap_ros1.decoder import DecoderFactory
+
+        _DECODERS[key] = DecoderFactory().decoder_for(message_encoding, schema)
+    return _DECODERS[key]
+
+
 class _RecordScanner:
     """Walks an MCAP file record by record and yields decoded messages of chosen topics.
 
@@ -86,14 +100,11 @@ class _RecordScanner:
     """
 
     def __init__(self, path: str, topics: Optional[set[str]] = None):
-        from mcap_ros1.decoder import DecoderFactory
-
         self.path = path
         self.topics = topics
         self.schemas: dict[int, object] = {}
         self.channels: dict[int, object] = {}
         self._decoders: dict[int, object] = {}
-        self._factory = DecoderFactory()
         self.header_profile: Optional[str] = None
 
     # -- helpers
@@ -102,7 +113,7 @@ class _RecordScanner:
         if dec is None:
             ch = self.channels[channel_id]
             schema = self.schemas.get(ch.schema_id)
-            dec = self._factory.decoder_for(ch.message_encoding, schema)
+            dec = _decoder_for(ch.message_encoding, schema)
             if dec is None:
                 enc = getattr(schema, "encoding", None)
                 raise DriverError(
@@ -252,7 +263,9 @@ class _Synchronizer:
         self.pending: dict[int, _Pending] = {}
         self.info_by_stamp: dict[int, object] = {}
         self.latest_info = None
-        self.odom: list[tuple[int, float]] = []  # (stamp, yaw), appended in file order
+        self.odom_stamps: list[int] = []  # appended in file order
+        self.odom_yaws: list[float] = []
+        self.odom_sorted = True
         self.cmd_vel: deque = deque(maxlen=4096)  # (log_time, (vx, wz))
         self.truth: dict[int, dict] = {}
         self.watermark = -1
@@ -274,9 +287,12 @@ class _Synchronizer:
             self.latest_info = msg
         elif role == "odom":
             st = ros_images.stamp_ns(msg.header)
-            self.odom.append((st, ros_images.yaw_of_quaternion(msg.pose.pose.orientation)))
-            if len(self.odom) > 8192:
-                del self.odom[:4096]
+            if self.odom_stamps and st < self.odom_stamps[-1]:
+                self.odom_sorted = False
+            self.odom_stamps.append(st)
+            self.odom_yaws.append(ros_images.yaw_of_quaternion(msg.pose.pose.orientation))
+            if len(self.odom_stamps) > 8192:
+                del self.odom_stamps[:4096], self.odom_yaws[:4096]
         elif role == "cmd_vel":
             self.cmd_vel.append((m.log_time, (float(msg.linear.x), float(msg.angular.z))))
             return
@@ -298,13 +314,12 @@ class _Synchronizer:
         if info is None:
             info = self.latest_info
         heading = None
-        if self.odom:
-            stamps = [s for s, _ in self.odom]
-            if stamps == sorted(stamps):
-                i = bisect.bisect_right(stamps, st) - 1
-                heading = self.odom[i][1] if i >= 0 else None
-            else:  # out-of-order odometry: latest stamp at or before
-                best = max(((s, y) for s, y in self.odom if s <= st), default=None)
+        if self.odom_stamps:
+            if self.odom_sorted:
+                i = bisect.bisect_right(self.odom_stamps, st) - 1
+                heading = self.odom_yaws[i] if i >= 0 else None
+            else:  # out-of-order odometry: the latest stamp at or before the frame
+                best = max(((s, y) for s, y in zip(self.odom_stamps, self.odom_yaws) if s <= st), default=None)
                 heading = best[1] if best else None
         cmd = None
         for t, v in reversed(self.cmd_vel):

@@ -65,7 +65,8 @@ def decode_color_image(msg) -> np.ndarray:
         out = img[:, :, 2::-1]
     else:  # mono
         out = np.repeat(img, 3, axis=2)
-    return np.ascontiguousarray(out)
+    # a fresh, writable array (np.frombuffer on the message bytes is read-only)
+    return np.array(out, dtype=np.uint8, order="C", copy=True)
 
 
 def decode_depth_image(msg) -> np.ndarray:
