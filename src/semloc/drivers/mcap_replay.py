@@ -413,6 +413,8 @@ class MCAPReplayDriver(Driver):
 
     # ---- open / modes
     def open(self, device_id: str | None = None) -> None:
+        if self._is_open and (device_id is None or os.fspath(device_id) == self.path):
+            return  # already open (``with`` opened it)
         if device_id is not None:
             self.path = os.fspath(device_id)
         if not self.path:
