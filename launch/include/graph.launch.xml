@@ -1,0 +1,40 @@
+<?xml version="1.0"?>
+<!-- The semloc node graph, shared by robot.launch and replay.launch.
+     Include it inside the robot's namespace. Not meant to be launched alone. -->
+<launch>
+  <arg name="robot" doc="the robot's namespace (no leading slash)"/>
+  <arg name="driver" doc="camera source: openni2 or mcap"/>
+  <arg name="device_id" default="#1" doc="OpenNI2 device (driver openni2)"/>
+  <arg name="recording" default="" doc="MCAP file (driver mcap)"/>
+  <arg name="rate" default="1.0" doc="replay speed (driver mcap)"/>
+  <arg name="loop" default="false" doc="replay in a loop (driver mcap)"/>
+  <arg name="map" doc="map file"/>
+  <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
+  <arg name="semantic" default="true" doc="fuse scene recognition in"/>
+  <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names) for localization_node"/>
+  <arg name="respawn" default="false" doc="restart a node that dies"/>
+
+  <group ns="camera">
+    <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)">
+      <param name="driver" value="$(arg driver)"/>
+      <param name="device_id" type="str" value="$(arg device_id)"/>
+      <param name="recording" type="str" value="$(arg recording)"/>
+      <param name="rate" value="$(arg rate)"/>
+      <param name="loop" value="$(arg loop)"/>
+      <remap from="odom" to="/$(arg robot)/odom"/>
+      <remap from="ground_truth" to="/$(arg robot)/ground_truth"/>
+    </node>
+  </group>
+
+  <node pkg="semloc" type="recognition_node" name="recognition_node" output="screen" respawn="$(arg respawn)">
+    <param name="map" type="str" value="$(arg map)"/>
+    <param name="models" type="str" value="$(arg models)"/>
+  </node>
+
+  <node pkg="semloc" type="localization_node" name="localization_node" output="screen" respawn="$(arg respawn)">
+    <param name="map" type="str" value="$(arg map)"/>
+    <param name="models" type="str" value="$(arg models)"/>
+    <param name="semantic" value="$(arg semantic)"/>
+    <rosparam if="$(eval arg('params') != '')" command="load" file="$(arg params)"/>
+  </node>
+</launch>

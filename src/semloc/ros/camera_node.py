@@ -1,0 +1,174 @@
+"""camera_node: a semloc driver (OpenNI2 or MCAP replay) to openni2_camera's topics.
+
+Run it in a ``camera`` namespace (the launch files do) and it publishes what
+openni2_camera users know:
+
+    camera/rgb/image_raw     sensor_msgs/Image   rgb8
+    camera/rgb/camera_info   sensor_msgs/CameraInfo
+    camera/depth/image_raw   sensor_msgs/Image   16UC1, millimetres, registered to rgb
+    camera/depth/camera_info sensor_msgs/CameraInfo
+
+and, from a recording that has them, ``odom`` (nav_msgs/Odometry; the heading
+only) and ``ground_truth`` (std_msgs/String, JSON with the image stamp). The
+launch files remap ``odom`` and ``ground_truth`` to the robot's namespace.
+"""
+from __future__ import annotations
+
+import sys
+
+from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
+
+PARAMS = [
+    Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion) or "mcap" (replay a recording)'),
+    Param("device_id", "#1", str, 'OpenNI2 device: "#1" (first device), a URI or a serial number'),
+    Param("width", 640, int, "OpenNI2 video mode width"),
+    Param("height", 480, int, "OpenNI2 video mode height"),
+    Param("fps", 30, int, "OpenNI2 video mode frame rate"),
+    Param("recording", "", str, "MCAP file to replay (driver mcap)"),
+    Param("rate", 1.0, float, "replay speed (1 = real time, 0 = as fast as possible)"),
+    Param("loop", False, bool, "replay the recording again from the start when it ends"),
+    Param("start_offset", 0.0, float, "seconds of the recording to skip"),
+    Param("rgb_frame_id", "camera_rgb_optical_frame", str, "frame_id of the colour images and camera_info"),
+    Param("depth_frame_id", "camera_rgb_optical_frame", str, "frame_id of the depth images (registered to rgb)"),
+    Param("restamp", True, bool, "stamp messages with the publishing time (false: keep the source's stamps)"),
+    Param("publish_odom", True, bool, "publish the recording's odometry heading on odom"),
+    Param("odom_frame_id", "odom", str, "frame_id of odom"),
+    Param("base_frame_id", "base_link", str, "child_frame_id of odom"),
+    Param("publish_truth", True, bool, "publish a labelled recording's ground truth on ground_truth"),
+    Param("exit_at_end", False, bool, "shut the node down at the end of the recording (default: stay up, idle)"),
+]
+
+
+def driver_spec(p: dict) -> tuple[str, dict]:
+    """(open_driver spec, keyword arguments) from the node's parameters."""
+    if p["driver"] == "openni2":
+        return f"openni2://{p['device_id']}", {}
+    if p["driver"] == "mcap":
+        if not p["recording"]:
+            raise ParamError("parameter ~recording is required with ~driver mcap (the MCAP file to replay)")
+        return f"mcap://{p['recording']}", {"rate": p["rate"], "loop": p["loop"], "start_offset": p["start_offset"]}
+    raise ParamError(f'parameter ~driver={p["driver"]!r} must be "openni2" or "mcap"')
+
+
+def _video_mode(driver, p):
+    if p["driver"] != "openni2":
+        return None
+    modes = driver.video_modes()
+    for m in modes:
+        if (m.width, m.height, m.fps) == (p["width"], p["height"], p["fps"]) and m.pixel_format == "rgb8":
+            return m
+    for m in modes:
+        if (m.width, m.height, m.fps) == (p["width"], p["height"], p["fps"]):
+            return m
+    raise ParamError(f"no OpenNI2 mode {p['width']}x{p['height']}@{p['fps']} on {p['device_id']}; "
+                     f"the device offers {', '.join(f'{m.width}x{m.height}@{m.fps}' for m in modes)}")
+
+
+class CameraNode:
+    def __init__(self, p: dict, driver):
+        import rospy
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import CameraInfo, Image
+        from std_msgs.msg import String
+
+        self.p = p
+        self.driver = driver
+        self.bad = BadMessages()
+        self.frames = 0
+        self.pub_rgb = rospy.Publisher("rgb/image_raw", Image, queue_size=2)
+        self.pub_rgb_info = rospy.Publisher("rgb/camera_info", CameraInfo, queue_size=2)
+        self.pub_depth = rospy.Publisher("depth/image_raw", Image, queue_size=2)
+        self.pub_depth_info = rospy.Publisher("depth/camera_info", CameraInfo, queue_size=2)
+        self.pub_odom = rospy.Publisher("odom", Odometry, queue_size=10) if p["publish_odom"] else None
+        self.pub_truth = rospy.Publisher("ground_truth", String, queue_size=10) if p["publish_truth"] else None
+
+    def publish(self, frame) -> None:
+        import rospy
+
+        from semloc.ros import convert
+
+        p = self.p
+        stamp = rospy.Time.now() if p["restamp"] else convert.stamp_from_ns(frame.stamp_ns)
+        try:
+            rgb = convert.image_to_msg(frame.color, stamp, p["rgb_frame_id"], "rgb8")
+            depth = convert.image_to_msg(frame.depth, stamp, p["depth_frame_id"], "16UC1")
+        except (ValueError, TypeError) as exc:
+            self.bad.drop(f"driver frame {frame.seq}", exc)
+            return
+        # Odometry and truth first: a consumer of the image finds them already there.
+        if self.pub_odom is not None and frame.odom_heading is not None:
+            self.pub_odom.publish(convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"]))
+        if self.pub_truth is not None and frame.truth:
+            self.pub_truth.publish(convert.truth_msg(frame.truth, stamp))
+        self.pub_rgb_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["rgb_frame_id"]))
+        self.pub_depth_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["depth_frame_id"]))
+        self.pub_depth.publish(depth)
+        self.pub_rgb.publish(rgb)
+        self.frames += 1
+
+    def spin(self) -> int:
+        import rospy
+
+        from semloc.drivers import DriverError
+        from semloc.drivers.base import DriverTimeout
+
+        ended = False
+        while not rospy.is_shutdown():
+            if ended:
+                rospy.sleep(0.2)
+                continue
+            try:
+                frame = self.driver.read(timeout=0.5)
+            except DriverTimeout:
+                continue  # no frame due within 0.5 s: check for shutdown and wait again
+            except DriverError as exc:
+                if self.p["driver"] == "openni2":
+                    rospy.logerr(f"camera_node: {exc}")
+                    rospy.signal_shutdown(str(exc))  # robot.launch respawns the node
+                    break
+                rospy.logerr(f"camera_node: {exc}; no more frames")
+                frame = None
+            if frame is None:
+                if self.p["driver"] == "openni2":
+                    continue  # a timeout: the Xtion had no frame in 0.5 s
+                rospy.loginfo(f"camera_node: end of recording after {self.frames} frames")
+                if self.p["exit_at_end"]:
+                    rospy.signal_shutdown("end of recording")
+                    break
+                ended = True
+                continue
+            self.publish(frame)
+        return 0
+
+
+def main(argv=None) -> int:
+    import rospy
+
+    from semloc.drivers import DriverError
+
+    try:
+        from semloc.drivers import open_driver
+    except ImportError:  # older semloc.drivers without the re-export
+        from semloc.drivers.registry import open_driver
+
+    rospy.init_node("camera_node", argv=argv)
+    try:
+        p = read_params(PARAMS)
+        spec, kw = driver_spec(p)
+    except ParamError as exc:
+        return fatal(f"camera_node: {exc}")
+    try:
+        driver = open_driver(spec, **kw)  # made and opened
+        driver.start(_video_mode(driver, p))
+    except (DriverError, ParamError, OSError, ValueError) as exc:
+        return fatal(f"camera_node: cannot start {spec}: {exc}")
+    rospy.on_shutdown(driver.close)
+    rospy.loginfo(f"camera_node: streaming {spec} on {rospy.resolve_name('rgb/image_raw')}")
+    try:
+        return CameraNode(p, driver).spin()
+    finally:
+        driver.close()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

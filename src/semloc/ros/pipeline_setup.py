@@ -1,0 +1,68 @@
+"""Build a :class:`semloc.pipeline.Pipeline` from a node's rosparams.
+
+The model parameters of MODEL.md are private parameters of the node, named as
+in :class:`semloc.core.Params` (``~p_stay``, ``~kappa``, ...). A parameter that
+is not set keeps the map file's value, or MODEL.md's default when the map
+has none: rosparam overrides the map, the map overrides MODEL.md.
+"""
+from __future__ import annotations
+
+from semloc.ros.common import Param, ParamError
+
+_MODEL_HELP = {
+    "p_stay": "MODEL.md §2: probability of staying at a node (0.2)",
+    "kappa": "MODEL.md §3: GUC concentration κ (2.0)",
+    "eps_guc": "MODEL.md §3: GUC floor ε_g (0.05)",
+    "eps_obs": "MODEL.md §4: observation floor ε_o (0.05)",
+    "alpha": "MODEL.md §5: kidnap-recovery mixing α, 0 = off (0.0)",
+    "tau_assign": "MODEL.md §8: supernode probability needed to buffer scenes τ_a (0.5)",
+    "n_assign": "MODEL.md §8: scene vectors needed to assign a label n_a (10)",
+    "feedback": "MODEL.md §9: use P(s^G) as the next prior (false)",
+    "multi_object": 'MODEL.md §4: "single" (most confident detection) or "product" ("single")',
+    "derive_bearing": "MODEL.md §3: derive a missing β_ji from node headings (false)",
+    "tie_tol": "MODEL.md §6, §10: states within this of the maximum are a tie (1e-9)",
+}
+_MODEL_TYPES = {"n_assign": int, "feedback": bool, "derive_bearing": bool, "multi_object": str}
+
+PIPELINE_PARAMS = [
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
+    Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)"),
+    Param("semantic", True, bool, "fuse scene recognition in (MODEL.md §9); false = the plain HMM"),
+] + [Param(name, None, _MODEL_TYPES.get(name, float), help) for name, help in _MODEL_HELP.items()]
+
+
+def model_overrides(p: dict) -> dict:
+    from semloc.core import Params
+
+    return {k: p[k] for k in Params.names() if p.get(k) is not None}
+
+
+def make_pipeline(p: dict, need_recognizer: bool = False):
+    """The pipeline of the node's ``~map``, ``~models`` and model parameters."""
+    from semloc.core import MapError, ParamError as CoreParamError, load_map
+    from semloc.pipeline import Pipeline
+
+    if not p["map"]:
+        raise ParamError("parameter ~map is required (the map file, e.g. worlds/<name>.yaml)")
+    try:
+        world = load_map(p["map"])
+    except FileNotFoundError:
+        raise ParamError(f"parameter ~map={p['map']!r}: no such file") from None
+    except MapError as exc:
+        raise ParamError(f"parameter ~map={p['map']!r}: {exc}") from None
+    try:
+        params = world.params.updated(model_overrides(p))
+    except CoreParamError as exc:
+        raise ParamError(str(exc)) from None
+    recognizer = load_recognizer(p["models"], world) if need_recognizer else None
+    return Pipeline(world, recognizer=recognizer, params=params, semantic=p["semantic"])
+
+
+def load_recognizer(models: str, world):
+    """The recognizers trained in ``models`` (default: the shipped ones)."""
+    from semloc import perception
+
+    try:
+        return perception.load_recognizer(models or None, world=world)
+    except FileNotFoundError as exc:
+        raise ParamError(f"parameter ~models={models!r}: {exc}") from None

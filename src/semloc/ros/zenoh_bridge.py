@@ -1,0 +1,140 @@
+"""zenoh_bridge: the robot's ROS graph to :class:`semloc.bridge.Bridge` and back.
+
+Subscribes localization_node's outputs (``semantic_pose``, the four
+``*_distribution*`` topics, ``scene``), groups them by stamp and hands each
+complete step to ``Bridge.publish_result``; teleop commands that the bridge
+accepts (already clamped to the base profile, deadman included) go out on
+``cmd_vel`` (geometry_msgs/Twist). All the Zenoh logic lives in
+:mod:`semloc.bridge`; this node only converts.
+"""
+from __future__ import annotations
+
+import collections
+import sys
+import threading
+from dataclasses import dataclass, field
+from typing import Optional
+
+from semloc.ros.common import Param, ParamError, fatal, read_params
+
+PARAMS = [
+    Param("robot", "", str, "robot name, the Zenoh key chunk semloc/<robot>/... (default: the node's namespace)"),
+    Param("config", "", str, "Zenoh configuration file (JSON5; default: a peer, multicast scouting off)"),
+    Param("map", "", str, "map file served on semloc/<robot>/map (default: none, ids learned from the topics)"),
+    Param("base_profile", "", str, "robot base profile YAML with the teleop limits (default: firmware_config/robot/mobe.yaml)"),
+]
+
+_PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
+          "supernode": ("supernode_distribution", False), "supernode_g": ("supernode_distribution_semantic", True)}
+
+
+@dataclass
+class StepFromTopics:
+    """What Bridge.publish_result reads, rebuilt from one stamp's ROS messages."""
+
+    t: float
+    pose: object
+    probs: dict
+    p0: Optional[list] = None
+    scene: Optional[list] = None
+    lost: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def record(self) -> dict:
+        return {"t": self.t, **self.probs, "lost": self.lost}
+
+
+class ZenohBridgeNode:
+    def __init__(self, p: dict, bridge_factory):
+        import rospy
+        from geometry_msgs.msg import Twist
+
+        from semloc.msg import Distribution, SceneEstimate, SemanticPose
+
+        self.lock = threading.Lock()
+        self.steps = collections.OrderedDict()  # stamp_ns -> {part: msg}
+        self.scenes = collections.OrderedDict()
+        self.pub_cmd = rospy.Publisher("cmd_vel", Twist, queue_size=5)
+        self.bridge = bridge_factory(self.on_cmd_vel)
+        self.subs = [rospy.Subscriber("semantic_pose", SemanticPose, self.on_part, callback_args="pose", queue_size=20),
+                     rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20)]
+        for part, (topic, _) in _PARTS.items():
+            self.subs.append(rospy.Subscriber(topic, Distribution, self.on_part, callback_args=part, queue_size=20))
+
+    def on_cmd_vel(self, v: float, w: float):
+        from geometry_msgs.msg import Twist
+
+        msg = Twist()
+        msg.linear.x, msg.angular.z = float(v), float(w)
+        self.pub_cmd.publish(msg)
+
+    def on_scene(self, msg):
+        from semloc.ros.convert import stamp_to_ns
+
+        with self.lock:
+            self.scenes[stamp_to_ns(msg.header.stamp)] = msg
+            while len(self.scenes) > 30:
+                self.scenes.popitem(last=False)
+
+    def on_part(self, msg, part):
+        from semloc.ros.convert import stamp_to_ns
+
+        s = stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            parts = self.steps.setdefault(s, {})
+            parts[part] = msg
+            if len(parts) < 1 + len(_PARTS):
+                while len(self.steps) > 30:
+                    self.steps.popitem(last=False)
+                return
+            del self.steps[s]
+            for old in [o for o in self.steps if o < s]:  # never completed: superseded
+                del self.steps[old]
+            scene = self.scenes.pop(s, None)
+        pose = parts["pose"]
+        step = StepFromTopics(t=s * 1e-9, pose=pose, lost=bool(pose.lost),
+                              probs={k: list(parts[k].probabilities) for k in _PARTS})
+        if scene is not None and len(scene.posterior):
+            step.p0, step.scene = list(scene.p0) or None, list(scene.posterior)
+        try:
+            self.bridge.publish_result(step)
+        except Exception as exc:  # a Zenoh fault must not take the robot's ROS graph down
+            import rospy
+
+            rospy.logwarn_throttle(5.0, f"zenoh_bridge: publish failed: {exc}")
+
+
+def main(argv=None) -> int:
+    import rospy
+
+    rospy.init_node("zenoh_bridge", argv=argv)
+    try:
+        p = read_params(PARAMS)
+        robot = p["robot"] or rospy.get_namespace().strip("/").split("/")[-1] or "robot"
+        world = None
+        if p["map"]:
+            from semloc.core import load_map
+
+            world = load_map(p["map"])
+    except (ParamError, ValueError, OSError) as exc:
+        return fatal(f"zenoh_bridge: {exc}")
+
+    def factory(on_cmd_vel):
+        from semloc.bridge import Bridge
+
+        return Bridge(robot, config=p["config"] or None, world=world, profile=p["base_profile"] or None,
+                      on_cmd_vel=on_cmd_vel)
+
+    try:
+        node = ZenohBridgeNode(p, factory)
+    except Exception as exc:  # zenoh's own errors carry no common base class
+        return fatal(f"zenoh_bridge: cannot open the Zenoh bridge for robot {robot!r}: {exc}")
+    rospy.on_shutdown(node.bridge.close)
+    rospy.loginfo(f"zenoh_bridge: robot {robot!r} on Zenoh key semloc/{robot}/**")
+    rospy.spin()
+    node.bridge.close()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
