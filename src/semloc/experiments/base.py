@@ -149,6 +149,18 @@ class Trace:
         ok = (self.ok_g if semantic else self.ok)[level]
         return convergence([bool(v) for v in ok], self.starts)
 
+    def recovery(self, semantic: bool, level: int = 1, hold: int = 5) -> list[Optional[int]]:
+        """Per start/kidnap: steps until the MAP is right for ``hold`` steps in a
+        row (a robust companion of MODEL.md §10's convergence, which a single
+        late error resets); None if that never happens before the next start."""
+        ok = (self.ok_g if semantic else self.ok)[level]
+        bounds = list(self.starts) + [len(ok)]
+        out: list[Optional[int]] = []
+        for s, e in zip(bounds[:-1], bounds[1:]):
+            k = next((j for j in range(s, e - hold + 1) if ok[j:j + hold].all()), None)
+            out.append(None if k is None else k - s)
+        return out
+
     def confidently_wrong(self, semantic: bool, level: int = 1, conf: float = 0.8) -> tuple[float, int]:
         """(fraction of steps, longest run of consecutive steps) whose MAP is
         wrong with probability >= conf."""

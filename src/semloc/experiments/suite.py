@@ -65,11 +65,17 @@ def _agg(per: list[dict]) -> dict:
     return {k: stat([p[k] for p in per]) for k in per[0]}
 
 
-def _hurt_lines(what: str, a0: dict, a1: dict, level: str) -> list[str]:
+def _hurt_lines(what: str, a0: dict, a1: dict, level: str, big: float = 0.01) -> list[str]:
+    """Plain words when semantics lowers an accuracy: HURTS beyond ``big``
+    (1 point), 'slightly lower' below it."""
     if a0["mean"] is None or a1["mean"] is None:
         return []
-    if a1["mean"] < a0["mean"] - 1e-12:
-        return [f"{what}: semantics HURT {level} MAP accuracy ({100 * a0['mean']:.1f} % → {100 * a1['mean']:.1f} %)."]
+    d = a1["mean"] - a0["mean"]
+    if d <= -big:
+        return [f"{what}: semantics HURTS {level} MAP accuracy ({100 * a0['mean']:.1f} % → {100 * a1['mean']:.1f} %)."]
+    if d < -1e-12:
+        return [f"{what}: semantics lowers {level} MAP accuracy slightly ({100 * a0['mean']:.1f} % → "
+                f"{100 * a1['mean']:.1f} %, {100 * d:+.1f} points)."]
     return []
 
 
@@ -132,15 +138,16 @@ def exp_kidnap(seeds, quick, bar) -> ExperimentResult:
             if len(tr.starts) < 2:
                 continue
             k = tr.starts[1]
-            c, cg = tr.convergence(False)[1], tr.convergence(True)[1]
+            c, cg = tr.recovery(False)[1], tr.recovery(True)[1]
             per[a].append({"recovered": c is not None, "recovered_g": cg is not None, "steps": c, "steps_g": cg,
+                           "converge": tr.convergence(False)[1], "converge_g": tr.convergence(True)[1],
                            "acc_after": float(np.mean(tr.ok[1][k:])), "acc_after_g": float(np.mean(tr.ok_g[1][k:])),
                            "acc_before": float(np.mean(tr.ok[1][:k])), "acc_before_g": float(np.mean(tr.ok_g[1][:k]))})
     f: dict = {}
     rows = []
     for a in alphas:
         p = per[a]
-        d = {key: stat([x[key] for x in p]) for key in ("steps", "steps_g", "acc_after", "acc_after_g",
+        d = {key: stat([x[key] for x in p]) for key in ("steps", "steps_g", "converge", "converge_g", "acc_after", "acc_after_g",
                                                        "acc_before", "acc_before_g")}
         d["recovery_rate"] = float(np.mean([x["recovered"] for x in p])) if p else None
         d["recovery_rate_g"] = float(np.mean([x["recovered_g"] for x in p])) if p else None
@@ -153,6 +160,7 @@ def exp_kidnap(seeds, quick, bar) -> ExperimentResult:
             rows.append([f"α = {a}", "semantic" if sem else "HMM alone",
                          "n/a" if rr is None else f"{100 * rr:.0f} %",
                          "n/a" if st["mean"] is None else f"{st['mean']:.1f} ± {st['std']:.1f}",
+                         "n/a" if d[f"converge{g}"]["mean"] is None else f"{d[f'converge{g}']['mean']:.1f} ± {d[f'converge{g}']['std']:.1f}",
                          pct(d[f"acc_after{g}"]), pct(d[f"acc_before{g}"])])
     find = []
     for a in alphas:
@@ -184,9 +192,10 @@ def exp_kidnap(seeds, quick, bar) -> ExperimentResult:
     return ExperimentResult(
         "kidnap", "Kidnapped robot: recovery with and without semantics, α = 0 and α > 0",
         f"uc3m, {steps} steps; mid-run the robot is carried to a random node of another room (teleop_walk kidnap_at). "
-        "Steps to recover = steps from the kidnap to the first step from which the MAP room stays right "
-        "(MODEL.md §10), averaged over the runs that recover.",
-        f, {"columns": ["α", "model", "recovered", "steps to recover", "room acc. after", "room acc. before"], "rows": rows},
+        "Steps to recover = steps from the kidnap until the MAP room is right for 5 steps in a row, averaged over "
+        "the runs that recover; '§10 convergence' = MODEL.md's steps to the first step from which the MAP room stays "
+        "right until the end (one late error at a door resets it, so it is much noisier).",
+        f, {"columns": ["α", "model", "recovered", "steps to recover", "§10 convergence", "room acc. after", "room acc. before"], "rows": rows},
         find, png_bytes(fig), list(seeds), {"world": "uc3m", "steps": steps, "alphas": alphas})
 
 
@@ -412,13 +421,13 @@ def exp_feedback(seeds, quick, bar) -> ExperimentResult:
             evs = make_events(w, s, steps, SynthConfig(scene_acc=sa), kidnap_at=SEC_PER_STEP * steps / 2)
             for fb in (False, True):
                 tr = run_trace(w, evs, w.params.updated({"feedback": fb}))
-                conv = tr.convergence(True)
+                conv = tr.recovery(True)
                 _, lw = tr.confidently_wrong(True)
                 per[(sa, fb)].append({"acc_node_g": tr.accuracy(0, True), "acc_supernode_g": tr.accuracy(1, True),
                                       "recover_g": conv[1] if len(conv) > 1 else None, "longest_wrong_g": lw,
                                       "recovered_g": len(conv) > 1 and conv[1] is not None})
                 if not fb:
-                    c0 = tr.convergence(False)
+                    c0 = tr.recovery(False)
                     _, lw0 = tr.confidently_wrong(False)
                     hmm[sa].append({"acc_node": tr.accuracy(0, False), "acc_supernode": tr.accuracy(1, False),
                                     "recover": c0[1] if len(c0) > 1 else None, "longest_wrong": lw0})
@@ -441,11 +450,13 @@ def exp_feedback(seeds, quick, bar) -> ExperimentResult:
         d0, d1 = f[f"scene_acc={sa}"]["feedback=false"], f[f"scene_acc={sa}"]["feedback=true"]
         for lvl, key in (("node", "acc_node_g"), ("room", "acc_supernode_g")):
             a0, a1 = d0[key]["mean"], d1[key]["mean"]
-            if a1 < a0:
-                find.append(f"scene accuracy {sa}: feedback: true HURTS {lvl} accuracy ({100 * a0:.1f} % → {100 * a1:.1f} %).")
-            else:
-                find.append(f"scene accuracy {sa}: feedback: true gives {lvl} accuracy {100 * a1:.1f} % against "
-                            f"{100 * a0:.1f} % without feedback.")
+            hurt = _hurt_lines(f"scene accuracy {sa}, feedback: true", d0[key], d1[key], lvl)
+            find += hurt or [f"scene accuracy {sa}: feedback: true gives {lvl} accuracy {100 * a1:.1f} % against "
+                             f"{100 * a0:.1f} % without feedback."]
+        r0, r1 = _m(d0["recover_g"]), _m(d1["recover_g"])
+        if r0 is not None and r1 is not None:
+            find.append(f"scene accuracy {sa}: after the kidnap the room is recovered in {r1:.1f} steps with feedback, "
+                        f"{r0:.1f} without" + (" — feedback HURTS recovery." if r1 > r0 + 0.5 else "."))
         if _m(d1["longest_wrong_g"]) > _m(d0["longest_wrong_g"]):
             find.append(f"scene accuracy {sa}: with feedback the filter stays confidently wrong longer "
                         f"({_m(d0['longest_wrong_g']):.1f} → {_m(d1['longest_wrong_g']):.1f} steps): semantics HURTS there.")
@@ -499,16 +510,24 @@ def exp_noise(seeds, quick, bar) -> ExperimentResult:
         f[key] = pts
     find = []
     for key, (values, label) in sweeps.items():
-        for pt in f[key]:
-            for lvl, k in (("node", "node_pp"), ("room", "supernode_pp")):
-                if pt[k]["mean"] < 0:
-                    find.append(f"{label} = {pt['value']}: semantics HURTS — P(true {lvl}) {ppf(pt[k])}.")
-            for lvl, k in (("node", "dacc_node"), ("room", "dacc_sup")):
-                if pt[k]["mean"] < -0.05:
-                    find.append(f"{label} = {pt['value']}: semantics HURTS {lvl} MAP accuracy by {-pt[k]['mean']:.1f} points.")
         lo, hi = f[key][0], f[key][-1]
-        find.insert(0, f"{label} {lo['value']} → {hi['value']}: node gain {ppf(lo['node_pp'])} → {ppf(hi['node_pp'])}, "
-                       f"room gain {ppf(lo['supernode_pp'])} → {ppf(hi['supernode_pp'])}.")
+        find.append(f"{label} {lo['value']} → {hi['value']}: node gain {ppf(lo['node_pp'])} → {ppf(hi['node_pp'])}, "
+                    f"room gain {ppf(lo['supernode_pp'])} → {ppf(hi['supernode_pp'])}.")
+    for key, (values, label) in sweeps.items():
+        for lvl, k in (("node", "node_pp"), ("room", "supernode_pp")):
+            bad = [pt for pt in f[key] if pt[k]["mean"] < 0]
+            if bad:
+                find.append(f"Semantics HURTS P(true {lvl}) at {label} " +
+                            ", ".join(f"{pt['value']} ({pt[k]['mean']:+.2f} pp)" for pt in bad) + ".")
+        for lvl, k in (("node", "dacc_node"), ("room", "dacc_sup")):
+            bad = [pt for pt in f[key] if pt[k]["mean"] < -1e-9]
+            if bad:
+                worst = min(pt[k]["mean"] for pt in bad)
+                verb = "HURTS" if worst <= -1.0 else "lowers slightly"
+                find.append(f"Semantics {verb} {lvl} MAP accuracy at {label} " +
+                            ", ".join(str(pt["value"]) for pt in bad) + f" (by up to {-worst:.1f} points), "
+                            "while raising the mean probability of the true state: a wrong scene estimate "
+                            "sometimes flips a close MAP decision.")
     fig = Figure(figsize=(14, 4.2))
     for j, (key, (values, label)) in enumerate(sweeps.items()):
         ax = fig.add_subplot(1, 3, j + 1)

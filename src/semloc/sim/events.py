@@ -156,8 +156,10 @@ def _spread(rng: np.random.Generator, names: list[str], top: int, truth: int, p:
     # Keep the reported index the most probable one: mix towards uniform.
     uni = np.zeros(n)
     uni[others] = (1.0 - p) / len(others)
-    if rest.max() > p:
-        lam = min(1.0, (rest.max() - p) / max(rest.max() - uni.max(), 1e-12) + 1e-6)
+    u = (1.0 - p) / len(others)
+    cap = p - 0.3 * (p - u)  # strictly below p (u < p since p > 1/n)
+    if rest.max() > cap:
+        lam = min(1.0, (rest.max() - cap) / max(rest.max() - u, 1e-12))
         rest = (1.0 - lam) * rest + lam * uni
     v[others] = rest[others]
     return v / v.sum()
