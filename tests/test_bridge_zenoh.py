@@ -5,6 +5,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+from types import SimpleNamespace
 import threading
 import time
 
@@ -377,3 +378,72 @@ def test_teleop_cli_drives_from_piped_keys(robot):
     bad = subprocess.run([PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "nosuch",
                           "--wait", "0.5"], capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert bad.returncode == 2 and "no liveliness token from robot 'nosuch'" in bad.stderr
+
+
+def test_access_control_lets_viewers_watch_but_not_drive(tmp_path):
+    import json
+
+    users = tmp_path / "users.txt"
+    users.write_text("operator:op\nviewer:vw\n")
+    port = free_port()
+    cfg = make_config(listen=[f"tcp/127.0.0.1:{port}"], user="mobe", password="x", dictionary_file=users)
+    acl = {"enabled": True, "default_permission": "allow",
+           "rules": [{"id": "no-driving", "permission": "deny", "flows": ["ingress"], "messages": ["put", "query"],
+                      "key_exprs": ["semloc/*/cmd_vel", "semloc/*/teleop/claim"]}],
+           "subjects": [{"id": "viewers", "usernames": ["viewer"]}],
+           "policies": [{"rules": ["no-driving"], "subjects": ["viewers"]}]}
+    cfg.insert_json5("access_control", json.dumps(acl))
+    out = Outputs()
+    with Bridge("mobe", config=cfg, world=WORLD, on_cmd_vel=out) as b:
+        ep = f"tcp/127.0.0.1:{port}"
+        viewer = laptop(ep, user="viewer", password="vw")
+        mon = MonitorClient(viewer)
+        assert wait_for(lambda: mon.fetch_map("mobe") is not None)  # may watch
+        t = TeleopClient(viewer, "mobe")
+        with pytest.raises(TeleopRefused):
+            t.claim(timeout=1.0)
+        for _ in range(5):
+            t.send(0.1, 0.0)
+        time.sleep(0.3)
+        assert out.last() is None and b.holder is None  # may not drive
+        mon.close()
+        viewer.close()
+        op = laptop(ep, user="operator", password="op")
+        t = TeleopClient(op, "mobe")
+        assert t.claim()
+        t.send(0.05, 0.0)
+        assert wait_for(lambda: out.last() is not None)
+        t.close()
+        op.close()
+
+
+def test_through_the_real_pipeline_on_uc3m():
+    pipeline = pytest.importorskip("semloc.pipeline")
+    if not hasattr(pipeline, "Pipeline"):
+        pytest.skip("semloc.pipeline.Pipeline not written yet")
+    from semloc.core import load_map
+
+    world = load_map("worlds/uc3m.yaml")
+    pipe = pipeline.Pipeline(world, load_models=False)
+    port = free_port()
+    with Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]), world=world) as b:
+        s = laptop(f"tcp/127.0.0.1:{port}")
+        got = []
+        sub = s.declare_subscriber("semloc/mobe/nodes_g", lambda smp: got.append(wire.decode(smp.payload.to_bytes())))
+        time.sleep(0.3)
+        results = []
+        for k in range(60):
+            det = SimpleNamespace(cls=["chair", "table", "monitor"][(k // 3) % 3], p=0.9)
+            res = pipe.localize(detections=[det], scene=None, heading=None, t=0.1 * k)
+            if res.record() is not None and (not results or res.record()["t"] != results[-1].record()["t"]):
+                results.append(res)
+                b.publish_result(res)
+                time.sleep(0.05)
+            if len(results) == 5:
+                break
+        assert len(results) == 5, "the pipeline made fewer than 5 steps"
+        assert wait_for(lambda: len(got) == 5)
+        for res, msg in zip(results, got):
+            assert np.max(np.abs(msg.full() - np.asarray(res.record()["node_g"]))) <= Q
+        sub.undeclare()
+        s.close()

@@ -321,6 +321,8 @@ class Bridge:
         ``.p0``/``.scene`` (scene estimate). Bad fields are recorded as ``last_error``
         and the other topics still go out. Returns {topic: sent}."""
         rec = result.record()
+        if rec is None:  # the pipeline has not completed a step yet: nothing to publish
+            return {}
         stamp = float(rec.get("t", self._last_stamp))
         out = {}
         pose = getattr(result, "pose", None)
