@@ -5,6 +5,8 @@
 # entropy: Shannon entropy (nats) of the node distribution P(s^G).
 # tie: two or more states within 1e-9 of the maximum at either level.
 # lost: the filter step was refused and the filter reset to uniform.
+# step: index of the filter step this pose is from (one step per view of an
+#   object, so several images in a row carry the same step).
 Header header
 string node
 string supernode
@@ -14,3 +16,4 @@ float64 p_supernode
 float64 entropy
 bool tie
 bool lost
+int32 step

@@ -262,7 +262,7 @@ def distribution_msg(level: str, semantic: bool, ids: Sequence, probabilities, s
                         ids=[str(i) for i in ids], probabilities=[float(p) for p in probabilities])
 
 
-def pose_msg(pose, stamp, frame_id: str):
+def pose_msg(pose, stamp, frame_id: str, step: int = -1):
     """semloc.pipeline's SemanticPose dataclass -> semloc/SemanticPose."""
     from semloc.msg import SemanticPose
 
@@ -272,7 +272,7 @@ def pose_msg(pose, stamp, frame_id: str):
     return SemanticPose(header=_header(stamp, frame_id), node=s(pose.node), supernode=s(pose.supernode),
                         scene_label=s(pose.scene_label), p_node=float(pose.p_node),
                         p_supernode=float(pose.p_supernode), entropy=float(pose.entropy),
-                        tie=bool(pose.tie), lost=bool(pose.lost))
+                        tie=bool(pose.tie), lost=bool(pose.lost), step=int(step))
 
 
 def truth_msg(truth: Mapping, stamp) -> "object":

@@ -34,9 +34,9 @@ import threading
 import time
 
 from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
-from semloc.ros.pipeline_setup import PIPELINE_PARAMS, make_pipeline
+from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline, world_with_labels
 
-PARAMS = PIPELINE_PARAMS + [
+PARAMS = PIPELINE_PARAMS + CONFIG_PARAMS + [
     Param("initial_node", "", str, "start concentrated on this node id (default: uniform, global localization)"),
     Param("map_out", "", str, "where save_map writes when its request has no path (default: ~map itself)"),
     Param("frame_id", "map", str, "frame_id of the distributions and the semantic pose"),
@@ -71,7 +71,7 @@ class LocalizationNode:
         self.pending = collections.OrderedDict()  # stamp_ns -> (DetectionArray, arrival time)
         self.odom = collections.deque(maxlen=200)  # (stamp_ns, heading)
         self.odom_lock = threading.Lock()
-        self.steps = 0
+        self.frames = 0
         self.last_room = self.last_node = None
         self.pubs = {k: rospy.Publisher(t, Distribution, queue_size=10) for k, t in _TOPICS.items()}
         self.pub_pose = rospy.Publisher("semantic_pose", SemanticPose, queue_size=10)
@@ -173,13 +173,16 @@ class LocalizationNode:
         try:
             with self.lock:
                 result = self.pipeline.localize(detections, scene, self.heading_at(t_ns), t_ns * 1e-9)
-        except (ValueError, KeyError, ArithmeticError) as exc:
-            self.bad.drop("detections", f"the filter refused the step: {exc}")
+        except (ValueError, KeyError, ArithmeticError) as exc:  # PipelineInputError is a ValueError
+            self.bad.drop("detections", f"the pipeline refused the message: {exc}")
             return
+        self.frames += 1
+        if result.record() is None:
+            return  # no filter step yet (the first view of an object is still open)
         self.publish(result, stamp)
-        self.steps += 1
-        if self.steps % 50 == 0:
-            rospy.set_param("~stats/steps", self.steps)
+        if self.frames % 50 == 0:
+            rospy.set_param("~stats/frames", self.frames)
+            rospy.set_param("~stats/steps", self.pipeline.steps)
 
     def publish(self, result, stamp):
         from std_msgs.msg import String
@@ -194,7 +197,7 @@ class LocalizationNode:
             probs = rec[f"{level}_g" if semantic else level]
             pub.publish(convert.distribution_msg(level, semantic, ids[level], probs, stamp, fid))
         pose = result.pose
-        self.pub_pose.publish(convert.pose_msg(pose, stamp, fid))
+        self.pub_pose.publish(convert.pose_msg(pose, stamp, fid, result.step_index))
         room, node = str(pose.supernode), str(pose.node)
         if room != self.last_room:
             self.pub_room.publish(String(room))
@@ -237,7 +240,7 @@ class LocalizationNode:
         path = req.path or self.p["map_out"] or self.p["map"]
         try:
             with self.lock:
-                world = self.pipeline.world
+                world = world_with_labels(self.pipeline)
                 save_map(world, path)
         except (OSError, ValueError) as exc:
             return SaveMapResponse(success=False, message=f"cannot save the map to {path!r}: {exc}", path=path)

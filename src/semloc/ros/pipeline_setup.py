@@ -31,6 +31,20 @@ PIPELINE_PARAMS = [
 ] + [Param(name, None, _MODEL_TYPES.get(name, float), help) for name, help in _MODEL_HELP.items()]
 
 
+_CONFIG_HELP = {
+    "step_policy": 'docs/pipeline.md: "view" (one step per view of an object) or "frame" (one per message) ("view")',
+    "min_detection_p": "docs/pipeline.md: detections below this confidence neither open nor extend a view (0.5)",
+    "view_gap_s": "docs/pipeline.md: a view ends when its class has not been seen for this long, s (0.3)",
+    "min_view_frames": "docs/pipeline.md: a view seen in fewer frames is spurious and dropped (3)",
+    "max_view_s": "docs/pipeline.md: a longer view is cut into several steps, s (6.0)",
+    "secondary_fraction": "docs/pipeline.md: another class in this fraction of a view's frames is a secondary detection (0.5)",
+}
+_CONFIG_TYPES = {"step_policy": str, "min_view_frames": int}
+
+#: How frames become filter steps (semloc.pipeline.PipelineConfig); unset = the pipeline's default.
+CONFIG_PARAMS = [Param(name, None, _CONFIG_TYPES.get(name, float), help) for name, help in _CONFIG_HELP.items()]
+
+
 def model_overrides(p: dict) -> dict:
     from semloc.core import Params
 
@@ -54,15 +68,24 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
         params = world.params.updated(model_overrides(p))
     except CoreParamError as exc:
         raise ParamError(str(exc)) from None
-    recognizer = load_recognizer(p["models"], world) if need_recognizer else None
-    return Pipeline(world, recognizer=recognizer, params=params, semantic=p["semantic"])
+    if need_recognizer:
+        from semloc.perception import ModelError
 
-
-def load_recognizer(models: str, world):
-    """The recognizers trained in ``models`` (default: the shipped ones)."""
-    from semloc import perception
+        try:
+            return Pipeline(world, params=params, semantic=p["semantic"], models_dir=p["models"] or None)
+        except FileNotFoundError as exc:
+            raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
+        except ModelError as exc:
+            raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
+    from semloc.pipeline import PipelineConfig
 
     try:
-        return perception.load_recognizer(models or None, world=world)
-    except FileNotFoundError as exc:
-        raise ParamError(f"parameter ~models={models!r}: {exc}") from None
+        config = PipelineConfig().updated({k: p[k] for k in PipelineConfig.names() if p.get(k) is not None})
+    except (ValueError, TypeError) as exc:
+        raise ParamError(f"pipeline setting: {exc}") from None
+    return Pipeline(world, params=params, semantic=p["semantic"], config=config, load_models=False)
+
+
+def world_with_labels(pipeline):
+    """The pipeline's map with the scene labels learned so far."""
+    return pipeline.localizer.world_with_labels()
