@@ -1176,7 +1176,7 @@ class Renderer:
         grad = 1.0 + float(rng.uniform(-0.12, 0.12)) * self._xs
         light = (gain * self._vignette * grad[None, :])[:, :, None] * np.asarray(cast, np.float32)[None, None, :]
         color *= light
-        color += rng.standard_normal((H, W, 3), dtype=np.float32) * 2.5
+        color += rng.standard_normal((H, W, 3), dtype=np.float32) * 2.0
         color8 = np.clip(color, 0, 255).astype(np.uint8)
         depth = self._xtion_depth(zbuf, label, shiny, color8, shadows, rng)
         return RenderedFrame(color8, depth, objects, scene)
@@ -1184,14 +1184,16 @@ class Renderer:
     def _xtion_depth(self, z, label, shiny, color8, shadows, rng) -> np.ndarray:
         H, W = z.shape
         f = self.intr.fx
-        # disparity quantisation (1/8 px) with noise growing with distance
-        k = BASELINE * f * (640.0 / self.width) * 8.0  # in 1/8 px units at VGA scale
-        sigma = 0.35 + 0.1 * _lowres_noise(rng, H, W, 6, 8)
-        disp = k / np.maximum(z, 1e-3) + sigma * rng.standard_normal((H, W), dtype=np.float32)
+        # disparity quantisation (1/8 px) with noise growing with distance: the
+        # depth step grows as Z^2; the noise is mostly spatially correlated
+        # (block matching), with a little per-pixel jitter near step edges
+        k = BASELINE * f * (640.0 / self.width) * 8.0  # disparity in 1/8 px at VGA scale
+        corr = _lowres_noise(rng, H, W, H // 8, W // 8)
+        disp = k / np.maximum(z, 1e-3) + 0.45 * corr + 0.03 * rng.standard_normal((H, W), dtype=np.float32)
         zq = k / np.maximum(np.round(disp), 1.0)
         hole = (z < DEPTH_MIN) | (z > DEPTH_MAX) | ~np.isfinite(z)
-        far = z > 5.0
-        hole |= far & (rng.random((H, W), dtype=np.float32) < (z - 5.0) / 6.0)
+        blob = _lowres_noise(rng, H, W, H // 12, W // 12)
+        hole |= (z > 5.0) & (blob < (z - 5.0) / 2.5 - 1.6)  # sparse returns far away, in patches
         # IR shadow: left of each object, as wide as the projector parallax
         for k_, Zo, x0, x1, y0, y1 in shadows:
             bg = float(np.median(z[y0:y1, max(0, x0 - 3):x0])) if x0 > 0 else 6.0
@@ -1209,10 +1211,9 @@ class Renderer:
         dzy = np.abs(np.diff(z, axis=0, append=z[-1:, :]))
         edge = (dzx > 0.15) | (dzy > 0.15)
         edge = cv2.dilate(edge.astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool)
-        hole |= edge & (rng.random((H, W), dtype=np.float32) < 0.6)
+        hole |= edge & (blob > -0.8)
         # dark and shiny surfaces
         lum = color8[:, :, 1].astype(np.int16)
-        blob = _lowres_noise(rng, H, W, H // 12, W // 12)
         hole |= (lum < 38) & (blob > -0.6)
         hole |= shiny & (blob > -0.3)
         out = np.where(hole, 0.0, zq * 1000.0)

@@ -1,0 +1,110 @@
+"""``semloc simulate``: a simulated teleoperated RGB-D recording (MCAP, ROS 1).
+
+    semloc simulate --world worlds/uc3m.yaml --duration 120 --seed 7 --out rec.mcap
+
+The robot walks the world's adjacency graph like a teleoperator would and
+every frame is rendered as an Asus Xtion would see it (docs/simulate.md).
+"""
+from __future__ import annotations
+
+import math
+import os
+
+from semloc.cli import CLIError
+from semloc.cli.common import load_world, progress
+
+
+def _positive(kind):
+    def parse(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise ValueError(f"not a number: {text!r}") from None
+        if not (v > 0) or (isinstance(v, float) and not math.isfinite(v)):
+            raise ValueError(f"must be positive: {text!r}")
+        return v
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def add_arguments(p):
+    p.add_argument("--world", required=True, metavar="MAP.yaml", help="the world to drive through (a semloc map)")
+    p.add_argument("--duration", type=_positive(float), default=120.0, metavar="SECONDS",
+                   help="length of the recording in seconds (default 120)")
+    p.add_argument("--seed", type=int, default=0, help="random seed: fixes the walk, the rooms, the objects and "
+                   "every noise; the same seed gives the same file (default 0)")
+    p.add_argument("--out", required=True, metavar="OUT.mcap", help="the MCAP file to write")
+    p.add_argument("--resolution", choices=["qvga", "vga"], default="qvga", type=str.lower,
+                   help="image size: qvga = 320x240 (default), vga = 640x480")
+    p.add_argument("--fps", type=_positive(float), default=30.0, help="frame rate in Hz (default 30)")
+    p.add_argument("--raw", action="store_true",
+                   help="write uncompressed sensor_msgs/Image (rgb8, 16UC1) instead of JPEG colour and "
+                        "compressedDepth PNG depth")
+    p.add_argument("--kidnap-at", type=float, metavar="SECONDS",
+                   help="kidnap the robot (carry it to a random node of another room) at this time")
+    p.add_argument("--start-node", metavar="ID", help="the node the walk starts at (default: random)")
+    p.add_argument("--scene-of", action="append", metavar="ID=SCENE", default=[],
+                   help="the true scene of a supernode that has no preset scene and whose id names none "
+                        "(repeatable), e.g. --scene-of room7=office")
+    p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="JPEG quality 1-100 (default 80, as image_transport)")
+
+
+def _node_id(world, text):
+    for cand in ([int(text)] if text.lstrip("-").isdigit() else []) + [text]:
+        if cand in world.node_index:
+            return world.node_index[cand]
+    raise CLIError(f"--start-node {text!r}: no such node in the world (ids: {world.node_ids[0]!r} ... "
+                   f"{world.node_ids[-1]!r})")
+
+
+def run(args) -> int:
+    from semloc.sim.record import RESOLUTIONS, simulate
+    from semloc.sim.render import CLASSES, SCENES, true_scene
+
+    world = load_world(args.world)
+    scene_of = {}
+    for item in args.scene_of:
+        if "=" not in item:
+            raise CLIError(f"--scene-of {item!r}: expected ID=SCENE, e.g. --scene-of room7=office")
+        sid, scene = (x.strip() for x in item.split("=", 1))
+        if sid not in {str(s) for s in world.supernode_ids}:
+            raise CLIError(f"--scene-of {item!r}: no supernode {sid!r} in {args.world}")
+        if scene not in SCENES:
+            raise CLIError(f"--scene-of {item!r}: unknown scene {scene!r} (known: {', '.join(SCENES)})")
+        key = next(s for s in world.supernode_ids if str(s) == sid)
+        scene_of[key] = scene
+    for m in range(world.M):
+        try:
+            sc = true_scene(world, m, scene_of)
+        except ValueError as exc:
+            raise CLIError(f"{args.world}: {exc}") from None
+        if sc not in SCENES:
+            raise CLIError(f"{args.world}: supernode {world.supernode_ids[m]!r} has scene {sc!r}, which the "
+                           f"renderer cannot draw (known: {', '.join(SCENES)})")
+    unknown = sorted(set(world.objects) - set(CLASSES))
+    if unknown:
+        raise CLIError(f"{args.world}: object classes {', '.join(unknown)} cannot be rendered")
+    if args.kidnap_at is not None and not (0 <= args.kidnap_at < args.duration):
+        raise CLIError(f"--kidnap-at {args.kidnap_at:g}: must be within the recording (0 to {args.duration:g} s)")
+    if not 1 <= args.jpeg_quality <= 100:
+        raise CLIError(f"--jpeg-quality {args.jpeg_quality}: must be 1-100")
+    start = _node_id(world, args.start_node) if args.start_node is not None else None
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if os.path.isdir(args.out):
+        raise CLIError(f"--out {args.out}: is a directory")
+    if os.path.exists(out_dir) and not os.access(out_dir, os.W_OK):
+        raise CLIError(f"--out {args.out}: directory {out_dir} is not writable")
+    w, h = RESOLUTIONS[args.resolution]
+
+    def bar(frames):
+        return progress(frames, total=len(frames), desc="simulate", unit="frame")
+
+    try:
+        summary = simulate(world, args.out, duration=args.duration, seed=args.seed, width=w, height=h,
+                           fps=args.fps, raw=args.raw, kidnap_at=args.kidnap_at, start=start, scene_of=scene_of,
+                           jpeg_quality=args.jpeg_quality, progress=bar)
+    except OSError as exc:
+        raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
+    print(f"{summary}  [{summary.frames / max(summary.seconds, 1e-9):.0f} frames/s]")
+    return 0

@@ -1,0 +1,250 @@
+"""Simulated teleoperated RGB-D recordings: MCAP, ROS 1 profile.
+
+:func:`simulate` drives the robot over a world with
+:func:`semloc.sim.walk.teleop_walk`, renders every frame with
+:class:`semloc.sim.render.Renderer` and writes what an Xtion + a teleoperated
+base would record (the format :mod:`semloc.drivers.mcap_replay` reads):
+
+====================================================  ============================================
+topic                                                 type
+====================================================  ============================================
+``/camera/rgb/image_raw/compressed`` (default)        sensor_msgs/CompressedImage, JPEG,
+                                                      format ``"rgb8; jpeg compressed bgr8"``
+``/camera/rgb/image_raw`` (``raw=True``)              sensor_msgs/Image, rgb8
+``/camera/depth/image_raw/compressedDepth`` (default)  sensor_msgs/CompressedImage, format
+                                                      ``"16UC1; compressedDepth png"``: 12-byte
+                                                      ConfigHeader (int32 0, float32 0, float32 0)
+                                                      + lossless 16-bit PNG
+``/camera/depth/image_raw`` (``raw=True``)            sensor_msgs/Image, 16UC1, mm
+``/camera/rgb/camera_info``                           sensor_msgs/CameraInfo (Xtion intrinsics)
+``/odom``                                             nav_msgs/Odometry (odom -> base_link, yaw with
+                                                      drift, twist from the motion)
+``/cmd_vel``                                          geometry_msgs/Twist (teleop commands; 10 Hz and
+                                                      whenever they change)
+``/semloc/ground_truth``                              std_msgs/String, JSON per frame
+====================================================  ============================================
+
+Colour, depth, camera_info, odometry and ground truth of one frame share the
+header stamp and MCAP log_time.  The same arguments give the same bytes.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import tempfile
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from semloc.sim.render import Renderer, true_scene  # noqa: F401  (true_scene re-exported)
+from semloc.sim.walk import OdometryDrift, frame_schedule, teleop_walk
+
+T0_NS = 1_700_000_000_000_000_000  # recordings start at a fixed wall time: same seed, same bytes
+COLOR_RAW = "/camera/rgb/image_raw"
+COLOR_JPEG = "/camera/rgb/image_raw/compressed"
+DEPTH_RAW = "/camera/depth/image_raw"
+DEPTH_CD = "/camera/depth/image_raw/compressedDepth"
+INFO = "/camera/rgb/camera_info"
+ODOM, CMD_VEL, TRUTH = "/odom", "/cmd_vel", "/semloc/ground_truth"
+OPTICAL_FRAME = "camera_rgb_optical_frame"
+RESOLUTIONS = {"qvga": (320, 240), "vga": (640, 480)}
+TRANSIT_SPEED = 0.25  # m/s forward while turning between nodes
+COMPRESSED_DEPTH_HEADER = struct.pack("<iff", 0, 0.0, 0.0)  # image_transport ConfigHeader: PNG, no quantisation
+
+
+@dataclass
+class Summary:
+    path: str
+    frames: int
+    duration: float
+    size_bytes: int
+    width: int
+    height: int
+    fps: float
+    compressed: bool
+    seconds: float = 0.0  # wall time spent
+
+    def __str__(self) -> str:
+        mb = self.size_bytes / 1e6
+        kind = "JPEG/PNG" if self.compressed else "raw"
+        return (f"wrote {self.frames} frames ({self.duration:.1f} s at {self.fps:g} Hz, {self.width}x{self.height}, "
+                f"{kind}) = {mb:.1f} MB to {self.path}")
+
+
+def _stamp(ns: int):
+    import genpy
+
+    return genpy.Time(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _header(ns: int, frame_id: str, seq: int):
+    from std_msgs.msg import Header
+
+    return Header(seq=seq, stamp=_stamp(ns), frame_id=frame_id)
+
+
+def camera_info_msg(intr, ns: int, seq: int):
+    from sensor_msgs.msg import CameraInfo
+
+    fx, fy, cx, cy = intr.fx, intr.fy, intr.cx, intr.cy
+    return CameraInfo(header=_header(ns, OPTICAL_FRAME, seq), height=intr.height, width=intr.width,
+                      distortion_model="plumb_bob", D=[0.0] * 5, K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                      R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+def encode_color(rgb: np.ndarray, ns: int, seq: int, raw: bool, jpeg_quality: int = 80):
+    import cv2
+    from sensor_msgs.msg import CompressedImage, Image
+
+    h, w = rgb.shape[:2]
+    if raw:
+        return COLOR_RAW, Image(header=_header(ns, OPTICAL_FRAME, seq), height=h, width=w, encoding="rgb8",
+                                is_bigendian=0, step=w * 3, data=rgb.tobytes())
+    ok, buf = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    if not ok:  # pragma: no cover
+        raise RuntimeError("JPEG encoding failed")
+    return COLOR_JPEG, CompressedImage(header=_header(ns, OPTICAL_FRAME, seq), format="rgb8; jpeg compressed bgr8",
+                                       data=buf.tobytes())
+
+
+def encode_depth(depth: np.ndarray, ns: int, seq: int, raw: bool, png_level: int = 3):
+    import cv2
+    from sensor_msgs.msg import CompressedImage, Image
+
+    h, w = depth.shape
+    if raw:
+        return DEPTH_RAW, Image(header=_header(ns, OPTICAL_FRAME, seq), height=h, width=w, encoding="16UC1",
+                                is_bigendian=0, step=w * 2, data=depth.astype("<u2").tobytes())
+    ok, buf = cv2.imencode(".png", depth, [cv2.IMWRITE_PNG_COMPRESSION, int(png_level)])
+    if not ok:  # pragma: no cover
+        raise RuntimeError("PNG encoding failed")
+    return DEPTH_CD, CompressedImage(header=_header(ns, OPTICAL_FRAME, seq), format="16UC1; compressedDepth png",
+                                     data=COMPRESSED_DEPTH_HEADER + buf.tobytes())
+
+
+def _twist(vx: float, wz: float):
+    from geometry_msgs.msg import Twist
+
+    t = Twist()
+    t.linear.x, t.angular.z = float(vx), float(wz)
+    return t
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def segment_commands(frames, fps: float) -> list[tuple[float, float]]:
+    """The teleop command (linear m/s, angular rad/s) of each frame: constant
+    over a segment — forward at the approach speed while viewing, turning at
+    the rate that reaches the next heading during a transit."""
+    by_seg: dict[int, list[int]] = {}
+    for k, fr in enumerate(frames):
+        by_seg.setdefault(fr.segment, []).append(k)
+    out: list[tuple[float, float]] = [(0.0, 0.0)] * len(frames)
+    for seg, idx in by_seg.items():
+        a, b = frames[idx[0]], frames[idx[-1]]
+        dur = max(len(idx) / fps, 1.0 / fps)
+        if a.node is not None:  # view: approach
+            vx = max(0.0, (a.distance - b.distance) / max(dur - 1.0 / fps, 1.0 / fps))
+            wz = 0.0
+        else:  # transit: turn (and roll on)
+            nxt = frames[idx[-1] + 1].heading if idx[-1] + 1 < len(frames) else b.heading
+            prev = frames[idx[0] - 1].heading if idx[0] > 0 else a.heading
+            vx, wz = TRANSIT_SPEED, _wrap(nxt - prev) / dur
+        for k in idx:
+            out[k] = (round(vx, 6), round(wz, 6))
+    return out
+
+
+def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int = 320, height: int = 240,
+             fps: float = 30.0, raw: bool = False, kidnap_at: Optional[float] = None, start: Optional[int] = None,
+             scene_of: Optional[dict] = None, jpeg_quality: int = 80, progress: Optional[Callable] = None,
+             renderer: Optional[Renderer] = None) -> Summary:
+    """Render a walk of ``duration`` s over ``world`` into the MCAP file ``out``.
+
+    ``start``: index of the first node (random if None).  ``progress``: a
+    callable taking the frame iterable (e.g. a tqdm factory).  The file is
+    written to a temporary name beside ``out`` and renamed at the end, so a
+    failure never leaves a partial file at ``out``.
+    """
+    import time
+
+    from mcap_ros1.writer import Writer
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    t_start = time.perf_counter()
+    walk_rng = np.random.default_rng([seed, 1])
+    segs = teleop_walk(world, duration, walk_rng, start=start, kidnap_at=kidnap_at)
+    frames = frame_schedule(segs, fps, walk_rng)
+    frames = frames[:max(1, int(round(duration * fps)))]
+    odo = OdometryDrift(np.random.default_rng([seed, 2]))
+    render_rng = np.random.default_rng([seed, 4])
+    rend = renderer or Renderer(world, width, height, seed=seed, scene_of=scene_of)
+    scenes = [true_scene(world, m, scene_of) for m in range(world.M)]
+    cmds = segment_commands(frames, fps)
+    cmd_every = max(1, int(round(fps / 10.0)))
+
+    out = os.fspath(out)
+    d = os.path.dirname(os.path.abspath(out))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".%s." % os.path.basename(out), suffix=".tmp", dir=d)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            writer = Writer(fh)
+            x = y = 0.0
+            last_cmd = None
+            last_h = None
+            it = progress(frames) if progress else frames
+            for k, fr in enumerate(it):
+                ns = T0_NS + int(round(fr.t * 1e9))
+                vx, wz_cmd = cmds[k]
+                # odometry: integrate the motion along the drifting heading
+                h_odo = odo(fr.t, fr.heading)
+                dh = 0.0 if last_h is None else _wrap(fr.heading - last_h) * fps
+                last_h = fr.heading
+                x += vx / fps * math.cos(h_odo)
+                y += vx / fps * math.sin(h_odo)
+                if fr.kidnap:
+                    dh = 0.0
+                od = Odometry()
+                od.header = _header(ns, "odom", k)
+                od.child_frame_id = "base_link"
+                od.pose.pose.position.x, od.pose.pose.position.y = x, y
+                od.pose.pose.orientation.z = math.sin(h_odo / 2)
+                od.pose.pose.orientation.w = math.cos(h_odo / 2)
+                od.twist.twist.linear.x = vx
+                od.twist.twist.angular.z = dh
+                writer.write_message(ODOM, od, log_time=ns, publish_time=ns)
+                if (vx, wz_cmd) != last_cmd or k % cmd_every == 0:
+                    writer.write_message(CMD_VEL, _twist(vx, wz_cmd), log_time=ns, publish_time=ns)
+                    last_cmd = (vx, wz_cmd)
+                rf = rend.render(fr, render_rng)
+                topic, msg = encode_color(rf.color, ns, k, raw, jpeg_quality)
+                writer.write_message(topic, msg, log_time=ns, publish_time=ns)
+                topic, msg = encode_depth(rf.depth, ns, k, raw)
+                writer.write_message(topic, msg, log_time=ns, publish_time=ns)
+                writer.write_message(INFO, camera_info_msg(rend.intr, ns, k), log_time=ns, publish_time=ns)
+                m = int(world.node_supernode[fr.at_node])
+                truth = {"stamp_ns": ns, "node": None if fr.node is None else world.nodes[fr.node].id,
+                         "supernode": world.supernodes[m].id, "scene": scenes[m],
+                         "at_node": world.nodes[fr.at_node].id, "kidnap": bool(fr.kidnap), "objects": rf.objects}
+                writer.write_message(TRUTH, String(data=json.dumps(truth, separators=(",", ":"))), log_time=ns,
+                                     publish_time=ns)
+            writer.finish()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, out)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return Summary(out, len(frames), len(frames) / fps, os.path.getsize(out), rend.width, rend.height, fps,
+                   not raw, time.perf_counter() - t_start)
