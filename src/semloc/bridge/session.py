@@ -118,4 +118,4 @@ def open_session(cfg, what: str = "zenoh"):
     try:
         return zenoh.open(cfg)
     except Exception as exc:
-        raise ValueError(f"{what}: cannot open the Zenoh session ({exc})") from None
+        raise ValueError(f"cannot open the Zenoh session for {what} ({exc})") from None

@@ -172,7 +172,7 @@ def run(args) -> int:
             check_robot_name(args.robot)
         except ValueError as exc:
             raise CLIError(f"--robot: {exc}") from None
-    session = open_from_args(args, "semloc monitor")
+    session = open_from_args(args, "the monitor")
     monitor = MonitorClient(session, robot=args.robot, history=args.history)
     httpd = None
     try:

@@ -89,7 +89,7 @@ def run(args) -> int:
     if args.rate <= 1.0 / profile.deadman_timeout:
         raise CLIError(f"--rate {args.rate}: must exceed {1.0 / profile.deadman_timeout:g} Hz "
                        f"(the {profile.deadman_timeout} s deadman would stop the robot between commands)")
-    session = open_from_args(args, "semloc teleop")
+    session = open_from_args(args, "teleop")
     client = None
     try:
         robot = _find_robot(session, args.robot, args.wait)
