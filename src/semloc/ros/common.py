@@ -52,15 +52,17 @@ class BadMessages:
     """Counts dropped messages; logs each (throttled) and publishes the count.
 
     The count is published latched on ``~bad_messages`` (std_msgs/UInt32) and
-    mirrored in the parameter ``~stats/bad_messages``.
+    mirrored in the parameter ``~stats/bad_messages``. The first ``log_first``
+    drops are each logged; after that, one line every 5 s.
     """
 
-    def __init__(self):
+    def __init__(self, log_first: int = 20):
         import rospy
         from std_msgs.msg import UInt32
 
         self._lock = threading.Lock()
         self.count = 0
+        self.log_first = log_first
         self._pub = rospy.Publisher("~bad_messages", UInt32, queue_size=1, latch=True)
         self._pub.publish(UInt32(0))
 
@@ -71,7 +73,11 @@ class BadMessages:
         with self._lock:
             self.count += 1
             n = self.count
-        rospy.logwarn_throttle(1.0, f"dropped a bad message on {topic} (#{n} so far): {why}")
+        text = f"dropped a bad message on {topic} (#{n} so far): {why}"
+        if n <= self.log_first:
+            rospy.logwarn(text)
+        else:  # a flood of bad input must not flood rosout too
+            rospy.logwarn_throttle(5.0, text)
         self._pub.publish(UInt32(n))
         try:
             rospy.set_param("~stats/bad_messages", n)

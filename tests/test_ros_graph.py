@@ -1,0 +1,358 @@
+"""The ROS graph for real: a roscore of our own on loopback, roslaunch of the
+package's launch files, and a rospy subscriber in this process.
+
+* localization.launch fed with good and malformed detections (NaN, unknown
+  class, mismatched and empty arrays): the node keeps running and publishing,
+  counts what it dropped, and its services work.
+* replay.launch on a simulated recording: the semantic pose reaches the true
+  room for most of the run and every distribution sums to 1.
+
+Every fixture tears down what it started and checks that no process with
+this test's ROS_MASTER_URI is left.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
+
+pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _procs_with(uri: str) -> list[int]:
+    """Processes (other than this one) whose environment names our master."""
+    key = f"ROS_MASTER_URI={uri}".encode()
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{pid}/environ", "rb") as f:
+                if key in f.read().split(b"\0"):
+                    with open(f"/proc/{pid}/stat") as st:
+                        if st.read().split(") ", 1)[1].startswith("Z"):
+                            continue  # a zombie already exited
+                    out.append(int(pid))
+        except OSError:
+            pass
+    return out
+
+
+def _wait(cond, timeout: float, what: str, step: float = 0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _stop_group(proc: subprocess.Popen, timeout: float = 30.0):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
+
+
+class Launch:
+    """A roslaunch process of ours (its own session), stopped with SIGINT like a user's Ctrl-C."""
+
+    def __init__(self, env, log_dir, *args):
+        self.log = open(os.path.join(log_dir, f"roslaunch-{args[1] if len(args) > 1 else 'x'}-{time.time():.0f}.log"), "w")
+        self.proc = subprocess.Popen(["roslaunch", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self.log.flush()
+        with open(self.log.name) as f:
+            return f.read()
+
+    def stop(self):
+        _stop_group(self.proc)
+        self.log.close()
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    """roscore on a free loopback port; this process is a rospy node on it."""
+    import rosgraph
+    import rospy
+
+    tmp = tmp_path_factory.mktemp("ros")
+    port = _free_port()
+    uri = f"http://127.0.0.1:{port}"
+    env = dict(os.environ, ROS_MASTER_URI=uri, ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp / "log"),
+               ROS_HOME=str(tmp / "home"), PYTHONUNBUFFERED="1")
+    env.pop("ROS_HOSTNAME", None)
+    core_log = open(tmp / "roscore.log", "w")
+    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=core_log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    master = rosgraph.Master("/semloc_test", master_uri=uri)
+
+    def up():
+        try:
+            master.getPid()
+            return True
+        except Exception:
+            return False
+
+    saved = {k: os.environ.get(k) for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME")}
+    try:
+        _wait(up, 30, "roscore")
+        os.environ.update(ROS_MASTER_URI=uri, ROS_IP="127.0.0.1")
+        os.environ.pop("ROS_HOSTNAME", None)
+        rospy.init_node("semloc_test", anonymous=True, disable_signals=True)
+        yield {"env": env, "uri": uri, "tmp": tmp, "master": master}
+    finally:
+        rospy.signal_shutdown("tests done")
+        _stop_group(core)
+        core_log.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        left = _wait(lambda: not _procs_with(uri) or None, 20, "every ROS process to exit") if _procs_with(uri) else True
+        assert left and not _procs_with(uri)
+
+
+class Collector:
+    def __init__(self, topic, cls):
+        import rospy
+
+        self.msgs = []
+        self.lock = threading.Lock()
+        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=1000)
+
+    def _cb(self, m):
+        import rospy
+
+        with self.lock:
+            self.msgs.append((rospy.get_time(), m))
+
+    def snapshot(self):
+        with self.lock:
+            return list(self.msgs)
+
+    def close(self):
+        self.sub.unregister()
+
+
+# ------------------------------------------------------ localization_node
+@pytest.fixture(scope="module")
+def localization(ros):
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", "robot:=tloc", f"map:={UC3M}")
+    try:
+        _wait(lambda: "/tloc/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
+        assert launch.alive(), launch.output()
+        yield launch
+    finally:
+        launch.stop()
+        assert not _node_procs(ros["uri"]), "a process of localization.launch survived"
+
+
+def _nodes(ros):
+    try:
+        import rosnode
+
+        return set(rosnode.get_node_names())
+    except Exception:
+        return set()
+
+
+def _node_procs(uri):
+    """Our processes on the master other than roscore's own (rosmaster, rosout)."""
+    out = []
+    for pid in _procs_with(uri):
+        try:
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+        except OSError:
+            continue
+        if not any(k in cmd for k in (b"rosmaster", b"rosout", b"roscore")):
+            out.append(pid)
+    return out
+
+
+def _stamp(i):
+    import rospy
+
+    return rospy.Time(1_000 + i // 30, (i % 30) * 33_000_000)
+
+
+def _detections(i, cls, p=0.9, probs=None, names=()):
+    from semloc.msg import Detection, DetectionArray
+
+    m = DetectionArray(class_names=list(names))
+    m.header.stamp, m.header.frame_id = _stamp(i), "camera_rgb_optical_frame"
+    if cls is not None:
+        m.detections.append(Detection(class_name=cls, probability=p, class_probs=list(probs or [])))
+    return m
+
+
+def test_localization_node_survives_malformed_detections(ros, localization):
+    import rospy
+    from std_msgs.msg import String, UInt32
+
+    from semloc.msg import DetectionArray, Distribution, SemanticPose
+
+    poses = Collector("/tloc/semantic_pose", SemanticPose)
+    dists = Collector("/tloc/node_distribution_semantic", Distribution)
+    bad = Collector("/tloc/localization_node/bad_messages", UInt32)
+    room = Collector("/tloc/current_room", String)
+    pub = rospy.Publisher("/tloc/detections", DetectionArray, queue_size=200)
+    try:
+        _wait(lambda: pub.get_num_connections() > 0 and poses.sub.get_num_connections() > 0, 30, "connections")
+        # A walk through the laboratory: chair, table, monitor, cabinet (views of 8 frames each).
+        walk = ["chair", "table", "monitor", "cabinet", "chair", "table"]
+        i = 0
+        for cls in walk:
+            for _ in range(8):
+                pub.publish(_detections(i, cls))
+                i += 1
+                time.sleep(0.01)
+        _wait(lambda: poses.snapshot(), 20, "a semantic pose from good detections")
+        n_before = len(poses.snapshot())
+        # The bad ones: NaN probability, unknown class, a class vector with no class_names.
+        for m in (_detections(i, "chair", p=math.nan), _detections(i + 1, "unicorn"),
+                  _detections(i + 2, "chair", probs=[0.9])):
+            pub.publish(m)
+            time.sleep(0.05)
+        i += 3
+        pub.publish(_detections(i, None))  # empty detections array: a valid "nothing seen" message
+        i += 1
+        _wait(lambda: bad.snapshot() and bad.snapshot()[-1][1].data >= 3, 20, "the bad-message counter to reach 3")
+        for cls in ["whiteboard", "chair", "table", "monitor"]:
+            for _ in range(8):
+                pub.publish(_detections(i, cls))
+                i += 1
+                time.sleep(0.01)
+        _wait(lambda: len(poses.snapshot()) > n_before + 10, 20, "semantic poses after the bad messages")
+        assert localization.alive(), localization.output()
+        assert "/tloc/localization_node" in _nodes(ros)
+        assert bad.snapshot()[-1][1].data == 3  # exactly the three bad ones; the empty array is fine
+        out = localization.output()
+        assert "probability" in out and "unicorn" in out  # logged through rosout, naming the field
+        for _, d in dists.snapshot():
+            assert abs(sum(d.probabilities) - 1.0) < 1e-6 and len(d.ids) == 20 and d.semantic
+        assert room.snapshot() and room.snapshot()[-1][1].data in {"laboratory", "garage", "classroom"}
+    finally:
+        for c in (poses, dists, bad, room):
+            c.close()
+        pub.unregister()
+
+
+def test_localization_services(ros, localization, tmp_path):
+    import rospy
+    from std_srvs.srv import Trigger
+
+    from semloc.core import load_map
+    from semloc.msg import DetectionArray, Distribution
+    from semloc.srv import SaveMap, SetInitialNode
+
+    for s in ("global_localization", "set_initial_node", "save_map"):
+        rospy.wait_for_service(f"/tloc/{s}", timeout=20)
+    r = rospy.ServiceProxy("/tloc/set_initial_node", SetInitialNode)(node="nowhere")
+    assert not r.success and "nowhere" in r.message
+    assert rospy.ServiceProxy("/tloc/set_initial_node", SetInitialNode)(node="9").success
+    dists = Collector("/tloc/node_distribution", Distribution)
+    pub = rospy.Publisher("/tloc/detections", DetectionArray, queue_size=200)
+    try:
+        _wait(lambda: pub.get_num_connections() > 0 and dists.sub.get_num_connections() > 0, 30, "connections")
+        i = 10_000
+        for cls in ["bicycle", "shelf", "bicycle"]:  # garage objects, near node 9
+            for _ in range(8):
+                pub.publish(_detections(i, cls))
+                i += 1
+                time.sleep(0.01)
+        _wait(lambda: dists.snapshot(), 20, "a distribution after set_initial_node")
+        d = dists.snapshot()[-1][1]
+        garage = sum(p for nid, p in zip(d.ids, d.probabilities) if 8 <= int(nid) <= 12)
+        assert garage > 0.9  # started at node 9 (garage) and saw garage objects
+        r = rospy.ServiceProxy("/tloc/global_localization", Trigger)()
+        assert r.success and "uniform" in r.message
+        out = tmp_path / "learned.yaml"
+        r = rospy.ServiceProxy("/tloc/save_map", SaveMap)(path=str(out))
+        assert r.success and r.path == str(out)
+        assert load_map(out).node_ids == load_map(UC3M).node_ids
+        r = rospy.ServiceProxy("/tloc/save_map", SaveMap)(path=str(tmp_path / "no" / "such" / "dir.yaml"))
+        assert not r.success and "no/such" in r.message
+    finally:
+        dists.close()
+        pub.unregister()
+
+
+# ------------------------------------------------------------ replay.launch
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "uc3m.mcap"
+    semloc = os.path.join(os.path.dirname(sys.executable), "semloc")
+    out = subprocess.run([semloc, "simulate", "--world", UC3M, "--seed", "7", "--duration", "40", "--fps", "15",
+                          "--out", str(path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return str(path)
+
+
+def test_replay_launch_localizes_in_the_true_room(ros, recording):
+    from std_msgs.msg import String
+
+    from semloc.msg import Distribution, SemanticPose
+
+    poses = Collector("/mobe/semantic_pose", SemanticPose)
+    truth = Collector("/mobe/ground_truth", String)
+    dists = [Collector(f"/mobe/{t}", Distribution) for t in
+             ("node_distribution", "node_distribution_semantic", "supernode_distribution",
+              "supernode_distribution_semantic")]
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "replay.launch", f"recording:={recording}", "rate:=1.5")
+    try:
+        # the recording lasts 40 s; at rate 1.5 about 27 s, then camera_node says so
+        _wait(lambda: "end of recording" in launch.output() or not launch.alive(), 120, "the end of the replay", 0.5)
+        assert launch.alive(), launch.output()[-3000:]
+        time.sleep(1.0)  # the last frames through recognition and localization
+        truth_of = {}
+        for _, m in truth.snapshot():
+            doc = json.loads(m.data)
+            truth_of[doc["stamp_ns"]] = str(doc["supernode"])
+        got = [(p.header.stamp.to_nsec(), p) for _, p in poses.snapshot()]
+        assert len(truth_of) > 400 and len(got) > 50, (len(truth_of), len(got), launch.output()[-3000:])
+        matched = [(truth_of[s], p.supernode) for s, p in got if s in truth_of]
+        assert len(matched) == len(got)  # every pose carries the stamp of a camera image
+        right = sum(t == s for t, s in matched) / len(matched)
+        assert right > 0.6, f"the semantic pose was in the true room for only {100 * right:.0f} % of the run"
+        for c in dists:
+            msgs = c.snapshot()
+            assert len(msgs) >= len(got) - 5
+            for _, d in msgs:
+                assert abs(sum(d.probabilities) - 1.0) < 1e-6
+                assert all(p >= 0 for p in d.probabilities)
+        assert all(0.0 <= p.p_node <= 1.0 and 0.0 <= p.p_supernode <= 1.0 and math.isfinite(p.entropy) for _, p in got)
+    finally:
+        for c in (poses, truth, *dists):
+            c.close()
+        launch.stop()
+    assert not _node_procs(ros["uri"]), "a process of replay.launch survived"
