@@ -1191,7 +1191,7 @@ class Renderer:
         corr = _lowres_noise(rng, H, W, H // 8, W // 8)
         disp = k / np.maximum(z, 1e-3) + 0.45 * corr + 0.03 * rng.standard_normal((H, W), dtype=np.float32)
         zq = k / np.maximum(np.round(disp), 1.0)
-        hole = (z < DEPTH_MIN) | (z > DEPTH_MAX) | ~np.isfinite(z)
+        hole = (zq < DEPTH_MIN) | (zq > DEPTH_MAX) | ~np.isfinite(z)
         blob = _lowres_noise(rng, H, W, H // 12, W // 12)
         hole |= (z > 5.0) & (blob < (z - 5.0) / 2.5 - 1.6)  # sparse returns far away, in patches
         # IR shadow: left of each object, as wide as the projector parallax
