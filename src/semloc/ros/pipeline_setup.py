@@ -24,9 +24,16 @@ _MODEL_HELP = {
 }
 _MODEL_TYPES = {"n_assign": int, "feedback": bool, "derive_bearing": bool, "multi_object": str}
 
-PIPELINE_PARAMS = [
+#: recognition_node's: the map (its vocabulary and order) and the models.
+RECOGNITION_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
     Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)"),
+]
+#: localization_node's: the map, the models it checks the map against, and every MODEL.md parameter.
+PIPELINE_PARAMS = [
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
+    Param("models", "", str, "if set, check at start that these trained recognizers cover the map's "
+                             "vocabulary (what recognition_node will report); localization itself needs no model"),
     Param("semantic", True, bool, "fuse scene recognition in (MODEL.md §9); false = the plain HMM"),
 ] + [Param(name, None, _MODEL_TYPES.get(name, float), help) for name, help in _MODEL_HELP.items()]
 
@@ -72,12 +79,20 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
         from semloc.perception import ModelError
 
         try:
-            return Pipeline(world, params=params, semantic=p["semantic"], models_dir=p["models"] or None)
+            return Pipeline(world, params=params, semantic=p.get("semantic", True), models_dir=p["models"] or None)
         except FileNotFoundError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
         except ModelError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
     from semloc.pipeline import PipelineConfig
+
+    if p.get("models"):
+        from semloc.perception import ModelError, Recognizer
+
+        try:
+            Recognizer.load(p["models"]).check_vocabulary(world.objects, world.scenes)
+        except ModelError as exc:
+            raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
 
     try:
         config = PipelineConfig().updated({k: p[k] for k in PipelineConfig.names() if p.get(k) is not None})

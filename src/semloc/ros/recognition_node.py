@@ -18,9 +18,9 @@ import sys
 import threading
 
 from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
-from semloc.ros.pipeline_setup import PIPELINE_PARAMS, make_pipeline
+from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 
-PARAMS = PIPELINE_PARAMS + [
+PARAMS = RECOGNITION_PARAMS + [
     Param("use_depth", True, bool, "pair each colour image with the depth image of the same stamp"),
     Param("pair_window", 10, int, "unpaired images kept while waiting for their partner"),
 ]
