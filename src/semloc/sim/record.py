@@ -110,7 +110,7 @@ def encode_color(rgb: np.ndarray, ns: int, seq: int, raw: bool, jpeg_quality: in
                                        data=buf.tobytes())
 
 
-def encode_depth(depth: np.ndarray, ns: int, seq: int, raw: bool, png_level: int = 3):
+def encode_depth(depth: np.ndarray, ns: int, seq: int, raw: bool, png_level: int = 4):
     import cv2
     from sensor_msgs.msg import CompressedImage, Image
 

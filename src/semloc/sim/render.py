@@ -1176,10 +1176,19 @@ class Renderer:
         grad = 1.0 + float(rng.uniform(-0.12, 0.12)) * self._xs
         light = (gain * self._vignette * grad[None, :])[:, :, None] * np.asarray(cast, np.float32)[None, None, :]
         color *= light
-        color += rng.standard_normal((H, W, 3), dtype=np.float32) * 2.0
+        color += self._noise(rng, 3) * 2.0
         color8 = np.clip(color, 0, 255).astype(np.uint8)
         depth = self._xtion_depth(zbuf, label, shiny, color8, shadows, rng)
         return RenderedFrame(color8, depth, objects, scene)
+
+    def _noise(self, rng, channels: int) -> np.ndarray:
+        """Unit Gaussian pixel noise, H x W x channels: a random crop of a
+        fixed bank (drawn once from the seed), much cheaper than fresh draws."""
+        if getattr(self, "_bank", None) is None:
+            br = np.random.default_rng([self.seed, 13])
+            self._bank = br.standard_normal((2 * self.height, 2 * self.width, 3), dtype=np.float32)
+        y, x = int(rng.integers(self.height)), int(rng.integers(self.width))
+        return self._bank[y:y + self.height, x:x + self.width, :channels]
 
     def _xtion_depth(self, z, label, shiny, color8, shadows, rng) -> np.ndarray:
         H, W = z.shape
@@ -1189,7 +1198,7 @@ class Renderer:
         # (block matching), with a little per-pixel jitter near step edges
         k = BASELINE * f * (640.0 / self.width) * 8.0  # disparity in 1/8 px at VGA scale
         corr = _lowres_noise(rng, H, W, H // 8, W // 8)
-        disp = k / np.maximum(z, 1e-3) + 0.45 * corr + 0.03 * rng.standard_normal((H, W), dtype=np.float32)
+        disp = k / np.maximum(z, 1e-3) + 0.45 * corr + 0.03 * self._noise(rng, 1)[:, :, 0]
         zq = k / np.maximum(np.round(disp), 1.0)
         hole = (zq < DEPTH_MIN) | (zq > DEPTH_MAX) | ~np.isfinite(z)
         blob = _lowres_noise(rng, H, W, H // 12, W // 12)
