@@ -174,7 +174,8 @@ def localization(ros):
         yield launch
     finally:
         launch.stop()
-        assert not _node_procs(ros["uri"]), "a process of localization.launch survived"
+        left = _node_procs(ros["uri"])
+        assert not left, f"processes of localization.launch survived: {_describe(left)}"
 
 
 def _nodes(ros):
@@ -197,6 +198,16 @@ def _node_procs(uri):
         if not any(k in cmd for k in (b"rosmaster", b"rosout", b"roscore")):
             out.append(pid)
     return out
+
+
+def _describe(pids):
+    out = []
+    for pid in pids:
+        try:
+            out.append(f"{pid}: " + open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()[:200])
+        except OSError:
+            out.append(f"{pid}: (gone)")
+    return "; ".join(out)
 
 
 def _stamp(i):
@@ -328,7 +339,11 @@ def test_replay_launch_localizes_in_the_true_room(ros, recording):
     dists = [Collector(f"/mobe/{t}", Distribution) for t in
              ("node_distribution", "node_distribution_semantic", "supernode_distribution",
               "supernode_distribution_semantic")]
-    launch = Launch(ros["env"], ros["tmp"], "semloc", "replay.launch", f"recording:={recording}", "rate:=1.5")
+    # SEMLOC_TEST_MODELS: other trained models than the shipped ones (e.g. while retraining them)
+    models = os.environ.get("SEMLOC_TEST_MODELS", "")
+    before = set(_node_procs(ros["uri"]))  # e.g. localization.launch of the tests above, still up
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "replay.launch", f"recording:={recording}", "rate:=1.5",
+                    f"models:={models}")
     try:
         # the recording lasts 40 s; at rate 1.5 about 27 s, then camera_node says so
         _wait(lambda: "end of recording" in launch.output() or not launch.alive(), 120, "the end of the replay", 0.5)
@@ -355,4 +370,5 @@ def test_replay_launch_localizes_in_the_true_room(ros, recording):
         for c in (poses, truth, *dists):
             c.close()
         launch.stop()
-    assert not _node_procs(ros["uri"]), "a process of replay.launch survived"
+    left = set(_node_procs(ros["uri"])) - before
+    assert not left, f"processes of replay.launch survived: {_describe(left)}"
