@@ -45,7 +45,7 @@ def rendered_frames(width: int, height: int, n: int, seed: int = 150):
     out = []
     for ft in truths:
         res = r.render(ft, rng)
-        out.append((res[0], res[1]))
+        out.append((res.color, res.depth))
     return out
 
 

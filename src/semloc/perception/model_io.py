@@ -54,6 +54,7 @@ def write_model(path: str, kind: str, header: dict, arrays: dict) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(MAGIC + struct.pack("<I", len(head)) + head + payload)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a model is an ordinary readable file
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
