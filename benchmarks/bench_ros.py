@@ -47,13 +47,13 @@ def make_recording(path, duration, resolution, fps):
                     "--resolution", resolution, "--out", path], check=True, stdout=subprocess.DEVNULL)
 
 
-def offline_rate(path) -> tuple[float, int, float]:
+def offline_rate(path, models=None) -> tuple[float, int, float]:
     """Pipeline.process over every frame (rate 0): frames/s, frames, perception share."""
     from semloc.core import load_map
     from semloc.drivers.mcap_replay import MCAPReplayDriver
     from semloc.pipeline import Pipeline
 
-    pipe = Pipeline(load_map(UC3M))
+    pipe = Pipeline(load_map(UC3M), models_dir=models)
     drv = MCAPReplayDriver(path, rate=0)
     drv.open()
     drv.start()
@@ -70,7 +70,7 @@ def offline_rate(path) -> tuple[float, int, float]:
     return frames / t_all, frames, t_rec / t_all
 
 
-def ros_run(path, rate, duration, env, tmp):
+def ros_run(path, rate, duration, env, tmp, models=None):
     """replay.launch at ``rate``: latency of every pose and the rates seen by a subscriber."""
     import rospy
     from sensor_msgs.msg import CameraInfo
@@ -93,7 +93,8 @@ def ros_run(path, rate, duration, env, tmp):
     subs = [rospy.Subscriber("/mobe/semantic_pose", SemanticPose, on_pose, queue_size=1000),
             rospy.Subscriber("/mobe/camera/rgb/camera_info", CameraInfo, on_cam, queue_size=1000)]
     log = open(os.path.join(tmp, "roslaunch.log"), "w")
-    launch = subprocess.Popen(["roslaunch", "semloc", "replay.launch", f"recording:={path}", f"rate:={rate}"], env=env,
+    launch = subprocess.Popen(["roslaunch", "semloc", "replay.launch", f"recording:={path}", f"rate:={rate}",
+                               f"models:={models or ''}"], env=env,
                               stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
     try:
         t_end = time.monotonic() + duration / max(rate, 1e-9) + 60
@@ -123,6 +124,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of simulated recording (default 20)")
     ap.add_argument("--resolution", choices=["qvga", "vga"], default="vga", help="image size (default vga)")
     ap.add_argument("--fps", type=float, default=30.0, help="camera rate of the recording (default 30)")
+    ap.add_argument("--models", metavar="DIR", help="trained models (default: the shipped ones)")
     args = ap.parse_args(argv)
 
     import rosgraph
@@ -133,7 +135,7 @@ def main(argv=None) -> int:
         print(f"simulating {args.duration:.0f} s of uc3m at {args.resolution.upper()} {args.fps:.0f} Hz ...", file=sys.stderr)
         make_recording(rec, args.duration, args.resolution, args.fps)
         print("offline pipeline (no ROS) ...", file=sys.stderr)
-        off_fps, off_frames, rec_share = offline_rate(rec)
+        off_fps, off_frames, rec_share = offline_rate(rec, args.models)
 
         port = free_port()
         uri = f"http://127.0.0.1:{port}"
@@ -152,7 +154,7 @@ def main(argv=None) -> int:
             os.environ.update(ROS_MASTER_URI=uri, ROS_IP="127.0.0.1")
             rospy.init_node("bench_ros", anonymous=True, disable_signals=True)
             print("replay.launch at rate 1 (real time) ...", file=sys.stderr)
-            rt = ros_run(rec, 1.0, args.duration, env, tmp)
+            rt = ros_run(rec, 1.0, args.duration, env, tmp, args.models)
         finally:
             rospy.signal_shutdown("done")
             stop(core)
