@@ -358,6 +358,7 @@ def test_replay_launch_localizes_in_the_true_room(ros, recording):
         matched = [(truth_of[s], p.supernode) for s, p in got if s in truth_of]
         assert len(matched) == len(got)  # every pose carries the stamp of a camera image
         right = sum(t == s for t, s in matched) / len(matched)
+        print(f"replay.launch: {len(got)} poses for {len(truth_of)} frames, {100 * right:.1f} % in the true room")
         assert right > 0.6, f"the semantic pose was in the true room for only {100 * right:.0f} % of the run"
         for c in dists:
             msgs = c.snapshot()
@@ -372,3 +373,58 @@ def test_replay_launch_localizes_in_the_true_room(ros, recording):
         launch.stop()
     left = set(_node_procs(ros["uri"])) - before
     assert not left, f"processes of replay.launch survived: {_describe(left)}"
+
+
+# ------------------------------------------------------------- zenoh_bridge
+@pytest.mark.zenoh
+def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
+    """zenoh_bridge next to localization_node: poses reach a Zenoh client, and a
+    teleop command comes back on cmd_vel clamped to MOB-E's limits."""
+    import rospy
+    from geometry_msgs.msg import Twist
+
+    from semloc.bridge import TeleopClient, make_config, wire
+    from semloc.bridge.motion import load_profile
+    from semloc.bridge.session import open_session
+    from semloc.msg import DetectionArray
+
+    port = _free_port()
+    log = open(os.path.join(ros["tmp"], "zenoh_bridge.log"), "w")
+    node = subprocess.Popen([os.path.join(ROOT, "nodes", "zenoh_bridge"), "__ns:=/tloc", f"_map:={UC3M}",
+                             f"_listen:=tcp/127.0.0.1:{port}"], env=ros["env"], stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    cmd = Collector("/tloc/cmd_vel", Twist)
+    pub = rospy.Publisher("/tloc/detections", DetectionArray, queue_size=200)
+    session = None
+    poses = []
+    try:
+        _wait(lambda: "on Zenoh key" in open(log.name).read() or node.poll() is not None, 60, "zenoh_bridge")
+        assert node.poll() is None, open(log.name).read()
+        session = open_session(make_config(mode="client", connect=[f"tcp/127.0.0.1:{port}"]), "test client")
+        sub = session.declare_subscriber("semloc/tloc/pose", lambda s: poses.append(wire.decode(bytes(s.payload.to_bytes()))))
+        _wait(lambda: pub.get_num_connections() > 0, 30, "localization_node on detections")
+        time.sleep(1.0)  # the bridge's subscriptions to localization_node connect
+        i = 20_000
+        for cls in ["bicycle", "shelf", "cabinet", "bicycle", "shelf"]:
+            for _ in range(8):
+                pub.publish(_detections(i, cls))
+                i += 1
+                time.sleep(0.01)
+        _wait(lambda: poses, 20, "a pose on Zenoh")
+        assert poses[-1].supernode in {"laboratory", "garage", "classroom"} and 0 < poses[-1].p_supernode <= 1
+        teleop = TeleopClient(session, "tloc")
+        assert teleop.claim()
+        limit = load_profile(os.path.join(ROOT, "firmware_config", "robot", "mobe.yaml")).max_linear
+        for _ in range(20):
+            teleop.send(5.0, 0.0)  # far over the limit
+            time.sleep(0.05)
+        _wait(lambda: any(m.linear.x > 0 for _, m in cmd.snapshot()), 10, "cmd_vel from the bridge")
+        assert max(m.linear.x for _, m in cmd.snapshot()) <= limit + 1e-9
+        sub.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+        cmd.close()
+        pub.unregister()
+        _stop_group(node)
+        log.close()

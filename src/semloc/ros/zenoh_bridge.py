@@ -20,6 +20,8 @@ from semloc.ros.common import Param, ParamError, fatal, read_params
 PARAMS = [
     Param("robot", "", str, "robot name, the Zenoh key chunk semloc/<robot>/... (default: the node's namespace)"),
     Param("config", "", str, "Zenoh configuration file (JSON5; default: a peer, multicast scouting off)"),
+    Param("listen", "", str, 'Zenoh endpoints to listen on, comma-separated (e.g. "tcp/0.0.0.0:7447"); overrides ~config'),
+    Param("connect", "", str, "Zenoh endpoints to connect to, comma-separated (e.g. a router); overrides ~config"),
     Param("map", "", str, "map file served on semloc/<robot>/map (default: none, ids learned from the topics)"),
     Param("base_profile", "", str, "robot base profile YAML with the teleop limits (default: firmware_config/robot/mobe.yaml)"),
 ]
@@ -122,8 +124,13 @@ def main(argv=None) -> int:
     def factory(on_cmd_vel):
         from semloc.bridge import Bridge
 
-        return Bridge(robot, config=p["config"] or None, world=world, profile=p["base_profile"] or None,
-                      on_cmd_vel=on_cmd_vel)
+        from semloc.bridge import make_config
+
+        def endpoints(text):
+            return [e.strip() for e in text.split(",") if e.strip()] or None
+
+        config = make_config(p["config"] or None, listen=endpoints(p["listen"]), connect=endpoints(p["connect"]))
+        return Bridge(robot, config=config, world=world, profile=p["base_profile"] or None, on_cmd_vel=on_cmd_vel)
 
     try:
         node = ZenohBridgeNode(p, factory)
