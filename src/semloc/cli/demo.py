@@ -17,8 +17,17 @@ import time
 from semloc.cli import CLIError
 from semloc.cli.common import load_world, progress
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_WORLD = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(HERE))), "worlds", "uc3m.yaml")
+HERE = os.path.dirname(os.path.realpath(__file__))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(HERE)))
+
+
+def default_world() -> str:
+    """worlds/uc3m.yaml: in the working directory if there, else in the source tree."""
+    for base in (os.getcwd(), REPO):
+        path = os.path.join(base, "worlds", "uc3m.yaml")
+        if os.path.isfile(path):
+            return os.path.relpath(path) if base == os.getcwd() else path
+    raise CLIError("worlds/uc3m.yaml not found: give --world MAP.yaml")
 
 
 def add_arguments(p):
@@ -116,7 +125,7 @@ def run(args) -> int:
     from semloc.sim.record import simulate
 
     t_all = time.perf_counter()
-    world_path = args.world or DEFAULT_WORLD
+    world_path = args.world or default_world()
     world = load_world(world_path)
     out = args.out
     os.makedirs(out, exist_ok=True)
