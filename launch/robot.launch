@@ -12,7 +12,8 @@
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names) for localization_node"/>
   <arg name="bridge" default="false" doc="start the Zenoh bridge (semloc.bridge)"/>
-  <arg name="bridge_config" default="" doc="Zenoh bridge configuration file (empty: its defaults)"/>
+  <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5"
+       doc="Zenoh configuration of the bridge (default: listen on tcp/0.0.0.0:7447; robot-secure.json5 for TLS and users)"/>
 
   <group ns="$(arg robot)">
     <include file="$(find semloc)/launch/include/graph.launch.xml">
