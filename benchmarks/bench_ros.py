@@ -125,6 +125,8 @@ def main(argv=None) -> int:
     ap.add_argument("--resolution", choices=["qvga", "vga"], default="vga", help="image size (default vga)")
     ap.add_argument("--fps", type=float, default=30.0, help="camera rate of the recording (default 30)")
     ap.add_argument("--models", metavar="DIR", help="trained models (default: the shipped ones)")
+    ap.add_argument("--fast-rate", type=float, default=4.0,
+                    help="also replay at this speed to find the rate ROS sustains at most (0: skip; default 4)")
     args = ap.parse_args(argv)
 
     import rosgraph
@@ -155,6 +157,10 @@ def main(argv=None) -> int:
             rospy.init_node("bench_ros", anonymous=True, disable_signals=True)
             print("replay.launch at rate 1 (real time) ...", file=sys.stderr)
             rt = ros_run(rec, 1.0, args.duration, env, tmp, args.models)
+            fast = None
+            if args.fast_rate > 0:
+                print(f"replay.launch at rate {args.fast_rate:g} (the graph's ceiling) ...", file=sys.stderr)
+                fast = ros_run(rec, args.fast_rate, args.duration, env, tmp, args.models)
         finally:
             rospy.signal_shutdown("done")
             stop(core)
@@ -173,6 +179,12 @@ def main(argv=None) -> int:
           f"({rt['poses']} poses for {rt['frames']} frames; recognition dropped {rt['dropped']})")
     print(f"{'ROS rate / offline rate':<{w}} {rt['poses_hz'] / off_fps:>12.2f}")
     print(f"{'ROS rate / camera rate':<{w}} {rt['poses_hz'] / rt['camera_hz']:>12.2f}")
+    if fast is not None:
+        print(f"{f'camera rate offered at replay rate {args.fast_rate:g}':<{w}} {fast['camera_hz']:>9.1f} Hz")
+        print(f"{'semantic pose rate sustained there':<{w}} {fast['poses_hz']:>9.1f} Hz   "
+              f"(recognition dropped {fast['dropped']}; ROS / offline {fast['poses_hz'] / off_fps:.2f})")
+        fq = np.percentile(fast["latency"] * 1e3, 50) if len(fast["latency"]) else float("nan")
+        print(f"{'latency there, median':<{w}} {fq:>9.1f} ms")
     print(f"{'latency image stamp -> pose, median':<{w}} {q[0]:>9.1f} ms")
     print(f"{'latency, 90th percentile':<{w}} {q[1]:>9.1f} ms")
     print(f"{'latency, 99th percentile':<{w}} {q[2]:>9.1f} ms")

@@ -145,7 +145,7 @@ class RecognitionNode:
         self.pub_scene.publish(convert.scene_to_msg(world.scenes, rec.p0, rec.scene, stamp, fid))
         self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
         self.frames += 1
-        if self.frames % 100 == 0:
+        if self.frames % 30 == 0:
             rospy.set_param("~stats/frames", self.frames)
             rospy.set_param("~stats/dropped_frames", self.dropped)
 
