@@ -428,3 +428,32 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
         pub.unregister()
         _stop_group(node)
         log.close()
+
+
+def test_docs_bring_your_own_detector_example_runs(ros, localization, tmp_path):
+    """docs/ros.md's detector example, run as written, moves localization_node."""
+    import re
+
+    from std_msgs.msg import UInt32
+
+    from semloc.msg import SemanticPose
+
+    text = open(os.path.join(ROOT, "docs", "ros.md")).read()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S) if "my_detector" in b]
+    script = tmp_path / "my_detector.py"
+    script.write_text(code)
+    poses = Collector("/tloc/semantic_pose", SemanticPose)
+    bad = Collector("/tloc/localization_node/bad_messages", UInt32)
+    try:
+        _wait(lambda: poses.sub.get_num_connections() > 0, 30, "semantic_pose connection")
+        time.sleep(0.5)
+        n_bad = bad.snapshot()[-1][1].data if bad.snapshot() else 0
+        t0 = time.time()
+        out = subprocess.run([sys.executable, str(script)], env=dict(ros["env"], ROS_NAMESPACE="/tloc"),
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        _wait(lambda: [p for _, p in poses.snapshot() if p.header.stamp.to_sec() >= t0], 10, "poses from the example")
+        assert (bad.snapshot()[-1][1].data if bad.snapshot() else 0) == n_bad
+    finally:
+        poses.close()
+        bad.close()
