@@ -110,6 +110,10 @@ class Pipeline:
         self.localizer.reset(initial_node)
         self.segmenter.reset()
 
+    def world_with_labels(self) -> WorldMap:
+        """The map with the scene labels learned so far (for ``save_map``)."""
+        return self.localizer.world_with_labels()
+
     def recognize(self, frame):
         """Perception only: the frame's Recognition (world vocabulary and order)."""
         if self.recognizer is None:
