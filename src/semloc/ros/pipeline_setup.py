@@ -103,4 +103,4 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
 
 def world_with_labels(pipeline):
     """The pipeline's map with the scene labels learned so far."""
-    return pipeline.localizer.world_with_labels()
+    return pipeline.world_with_labels()
