@@ -101,3 +101,11 @@ def test_bad_scene_vector_rejected(world):
         pipe.localize([], np.array([0.5, 0.5]), None, t=0.0)
     with pytest.raises(PipelineInputError, match="finite"):
         pipe.localize([], np.array([np.nan, 0.5, 0.5]), None, t=0.0)
+
+
+def test_truth_from_another_world_is_a_clear_error(world):
+    pipe = Pipeline(world, load_models=False)
+    with pytest.raises(PipelineInputError, match="does not belong to the map"):
+        for k in range(20):
+            pipe.localize([ObjectDetection("chair", 0.9)], None, None, t=k / 30, truth={"supernode": "kitchen"})
+        pipe.flush()

@@ -31,7 +31,7 @@ def run(args) -> int:
     from semloc.core import format_figures
     from semloc.drivers import DriverError
     from semloc.perception.model_io import ModelError
-    from semloc.pipeline import PipelineConfig
+    from semloc.pipeline import PipelineConfig, PipelineInputError
     from semloc.pipeline.replay import replay_recording
 
     world = load_world(args.map, parse_param_overrides(args.param))
@@ -46,7 +46,7 @@ def run(args) -> int:
                                   config=config, rate=args.rate, out=args.out, events_out=args.events_out,
                                   max_frames=args.max_frames,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
-    except (ModelError, DriverError) as exc:
+    except (ModelError, DriverError, PipelineInputError) as exc:
         raise CLIError(str(exc)) from None
     fig = result.figures
     if args.json:

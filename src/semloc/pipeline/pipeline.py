@@ -208,8 +208,12 @@ class Pipeline:
             truth = {k: obs.truth.get(k) for k in ("node", "supernode", "scene") if obs.truth.get(k) is not None}
             if not truth:
                 truth = None
-        return step_record(w, s, obs.t, truth, kidnap=bool(obs.truth and obs.truth.get("kidnap")),
-                           header=self.steps == 1, extra=extra)
+        try:
+            return step_record(w, s, obs.t, truth, kidnap=bool(obs.truth and obs.truth.get("kidnap")),
+                               header=self.steps == 1, extra=extra)
+        except KeyError as exc:
+            raise PipelineInputError(f"ground truth {truth} does not belong to the map {w.path or w.name or ''}: "
+                                     f"{exc.args[0]} (was the recording made in another world?)") from None
 
     def _convert(self, d, k: int):
         """An ObjectDetection-like object → (class index, p, probs vector, d), or None
