@@ -80,7 +80,7 @@ def true_scene(world, supernode_index: int, scene_of: Optional[dict] = None) -> 
 class RenderedFrame:
     color: np.ndarray  # H x W x 3 uint8 RGB
     depth: np.ndarray  # H x W uint16 millimetres, 0 = no reading
-    objects: list  # [{"class": str, "node": id | None, "bbox": [x, y, w, h]}]
+    objects: list  # [{"class": str, "node": id | None, "bbox": [x, y, w, h], "visible": 0..1}]
     scene: str
 
 
@@ -205,6 +205,14 @@ class _Sprite:
     mat: np.ndarray
     w_m: float
     h_m: float
+    _fill: Optional[float] = None
+
+    @property
+    def fill(self) -> float:
+        """Fraction of the sprite's bounding rectangle its mask covers (cached)."""
+        if self._fill is None:
+            self._fill = float(np.count_nonzero(self.mask >= 128)) / max(1, self.mask.size)
+        return self._fill
 
     def yawed(self, yaw: float) -> "_Sprite":
         c = math.cos(yaw)
@@ -633,37 +641,53 @@ def make_sprite(object_class: str, rng: np.random.Generator, ppm: float) -> _Spr
 
 
 # --------------------------------------------------------------------------- rooms (panoramas)
-_PALE = [(236, 234, 226), (226, 223, 205), (210, 213, 214), (232, 226, 190), (200, 214, 222), (222, 222, 218)]
+# Each scene TYPE has its own characteristic look (wall paint, floor, clutter,
+# light), drawn from a type-specific distribution with moderate per-room
+# variation, so a scene classifier trained on some rooms generalises to others.
+# Laboratories and classrooms deliberately overlap (shared off-white walls and
+# grey lino, chairs and tables, windows and noticeboards in both) so they are
+# confused at times, as in the paper.
+_SHARED_WHITE = (230, 230, 224)
 _WALLS = {
-    "laboratory": (_PALE, [3, 1, 3, 1, 2, 3]),
-    "classroom": (_PALE, [2, 3, 1, 3, 2, 2]),
+    "laboratory": ([(206, 214, 220), (196, 210, 222), _SHARED_WHITE, (214, 214, 214), (226, 220, 200)],
+                   [3, 2, 3, 2, 1]),
+    "classroom": ([(232, 224, 190), (226, 220, 200), _SHARED_WHITE, (216, 224, 200), (206, 214, 220)],
+                  [3, 2, 3, 1, 1]),
     "garage": ([(150, 150, 145), (150, 82, 62), (120, 125, 130), (100, 100, 96)], [3, 2, 2, 1]),
     "office": ([(225, 215, 195), (205, 215, 230), (238, 238, 236), (222, 205, 200), (214, 222, 205)], [3, 2, 2, 1, 1]),
     "kitchen": ([(242, 242, 236), (232, 222, 168), (200, 226, 200), (240, 215, 190)], [3, 2, 2, 1]),
     "corridor": ([(196, 210, 186), (216, 204, 182), (226, 226, 220), (190, 200, 215)], [2, 2, 2, 1]),
 }
-_FLOORS = {
-    "laboratory": [("lino", (170, 170, 165)), ("lino", (186, 178, 160)), ("lino", (140, 150, 156))],
-    "classroom": [("lino", (176, 170, 160)), ("lino", (186, 178, 160)), ("lino", (150, 150, 150)), ("wood", (170, 120, 80))],
-    "garage": [("concrete", (112, 112, 106)), ("concrete", (96, 98, 96))],
-    "office": [("carpet", (78, 88, 120)), ("carpet", (100, 100, 100)), ("carpet", (118, 98, 80)), ("wood", (160, 112, 74))],
-    "kitchen": [("checker", (222, 222, 216)), ("checker", (178, 96, 64)), ("tiles", (200, 196, 186))],
-    "corridor": [("terrazzo", (186, 180, 170)), ("terrazzo", (160, 160, 152)), ("lino", (150, 150, 140))],
+_FLOORS = {  # (kind, colour, weight)
+    "laboratory": [("lino", (150, 158, 164), 3), ("lino", (132, 146, 150), 1), ("lino", (168, 168, 162), 3),
+                   ("lino", (186, 176, 156), 1)],
+    "classroom": [("lino", (186, 176, 156), 3), ("wood", (170, 120, 80), 1), ("lino", (168, 168, 162), 3),
+                  ("lino", (150, 158, 164), 1)],
+    "garage": [("concrete", (112, 112, 106), 1), ("concrete", (96, 98, 96), 1)],
+    "office": [("carpet", (78, 88, 120), 1), ("carpet", (100, 100, 100), 1), ("carpet", (118, 98, 80), 1),
+               ("wood", (160, 112, 74), 1)],
+    "kitchen": [("checker", (222, 222, 216), 1), ("checker", (178, 96, 64), 1), ("tiles", (200, 196, 186), 1)],
+    "corridor": [("terrazzo", (186, 180, 170), 1), ("terrazzo", (160, 160, 152), 1), ("lino", (150, 150, 140), 1)],
 }
+# light: (gain range, colour cast of the lamps as an RGB factor, per-room jitter of the cast)
+_LIGHT = {"laboratory": ((0.85, 1.15), (0.98, 1.0, 1.03)), "classroom": ((0.85, 1.15), (1.02, 1.0, 0.97)),
+          "garage": ((0.75, 1.0), (1.0, 1.0, 0.98)), "office": ((0.85, 1.1), (1.03, 1.0, 0.96)),
+          "kitchen": ((0.9, 1.15), (1.0, 1.0, 1.0)), "corridor": ((0.8, 1.05), (1.0, 1.01, 1.0))}
 _ROOM_SIZE = {"laboratory": (10.5, 15), "classroom": (10.5, 14), "garage": (11, 17), "office": (10, 12),
               "kitchen": (10, 12), "corridor": (10, 11)}
 _WALL_H = {"garage": (3.0, 4.0), "corridor": (2.6, 2.9)}
 _CLUTTER = {
-    "laboratory": {"window": 2, "poster": 2, "noticeboard": 1.5, "radiator": 1.5, "pipes": 1.5, "rack": 2.5,
-                   "bench": 2, "boxes": 1, "chalkboard": 0.3},
-    "classroom": {"window": 2.5, "poster": 2, "noticeboard": 2, "radiator": 1.5, "chalkboard": 2.5, "hooks": 1,
-                  "bench": 0.6, "pipes": 0.5, "rack": 0.3},
+    "laboratory": {"window": 2.0, "poster": 2.0, "noticeboard": 1.5, "radiator": 1.5, "pipes": 1.5, "rack": 2.0,
+                   "bench": 2.0, "boxes": 1, "chalkboard": 0.5},
+    "classroom": {"window": 2.5, "poster": 2.0, "noticeboard": 2, "radiator": 1.5, "chalkboard": 2.0, "hooks": 1.0,
+                  "bench": 0.8, "pipes": 0.5, "rack": 0.5},
     "garage": {"shutter": 2, "pegboard": 2, "tyres": 2, "boxes": 2, "pipes": 1.5, "extinguisher": 1, "window": 0.5},
     "office": {"window": 2, "painting": 2, "plant": 2, "radiator": 1, "boxes": 0.7, "noticeboard": 1, "poster": 0.5},
     "kitchen": {"counter": 3, "fridge": 1.5, "window": 1.5, "poster": 0.5, "radiator": 0.5, "plant": 0.5},
     "corridor": {"lockers": 2.5, "extinguisher": 1.5, "exit": 1.5, "noticeboard": 2, "hooks": 1, "plant": 1,
                  "poster": 1, "pipes": 1},
 }
+_N_CLUTTER = {"corridor": (12, 20), "laboratory": (10, 18), "classroom": (10, 18)}
 
 
 @dataclass
@@ -747,7 +771,8 @@ def make_panorama(scene: str, rng: np.random.Generator, width: int, height: int,
     wc[Z < 0.1] = np.asarray(_rgb(rng, (80, 70, 60), 20), np.float32)  # skirting board
     color[:] = wc
     # floor
-    kind, fc = _FLOORS[scene][int(rng.integers(len(_FLOORS[scene])))]
+    floors = _FLOORS[scene]
+    kind, fc, _ = _pick(rng, floors, [x[2] for x in floors])
     fc = np.asarray(_rgb(rng, fc, 10), np.float32)
     rr = np.where(floor, Zf, 0.0)
     fxw, fyw = px + rr * c[None, :], py + rr * s[None, :]
@@ -782,11 +807,12 @@ def make_panorama(scene: str, rng: np.random.Generator, width: int, height: int,
     vocab = _CLUTTER[scene]
     names = list(vocab)
     P = float(2 * (Lx + Ly))
-    n_items = int(rng.integers(7, 15)) if scene != "corridor" else int(rng.integers(12, 20))
+    n_items = int(rng.integers(*_N_CLUTTER.get(scene, (7, 15))))
     for _ in range(n_items):
         kind = _pick(rng, names, [vocab[k] for k in names])
         _clutter(kind, rng, color, depth, shiny, Sg, Z, Zw, wallm, P, wall_h)
-    light = (float(rng.uniform(0.8, 1.15)), tuple(float(x) for x in rng.uniform(0.94, 1.06, 3)))
+    gains, cast = _LIGHT[scene]
+    light = (float(rng.uniform(*gains)), tuple(float(c * x) for c, x in zip(cast, rng.uniform(0.97, 1.03, 3))))
     col8 = np.clip(color, 0, 255).astype(np.uint8)
     return _Panorama(col8, depth, shiny, scene, light)
 
@@ -1124,11 +1150,13 @@ class Renderer:
         label = np.full((H, W), -1, np.int16)
         bump = int(round(float(rng.normal(0, 0.6))))
         shadows = []
+        full_px = [0.0] * len(placed)
         for k, p in enumerate(placed):
             sp = p.sprite
             s = f / p.Z
             wpx = max(1, int(round(sp.w_m * s)))
             hpx = max(1, int(round(sp.h_m * s)))
+            full_px[k] = sp.fill * wpx * hpx
             u0 = int(round(p.u_left))
             v1 = int(round(cy + self.cam_h * s)) + bump  # floor contact row
             v0 = v1 - hpx
@@ -1170,8 +1198,11 @@ class Renderer:
             if len(xs) == 0:
                 continue
             bx0, by0 = int(xs.min()), int(ys.min())
+            # visible: the fraction of the object's (unoccluded, uncropped) pixels that are in the image
+            visible = min(1.0, len(xs) / max(full_px[k], 1.0))
             objects.append({"class": p.cls, "node": p.node,
-                            "bbox": [bx0, by0, int(xs.max()) - bx0 + 1, int(ys.max()) - by0 + 1]})
+                            "bbox": [bx0, by0, int(xs.max()) - bx0 + 1, int(ys.max()) - by0 + 1],
+                            "visible": round(visible, 3)})
         # lighting: gain, colour cast, a gradient across the image, vignetting, sensor noise
         grad = 1.0 + float(rng.uniform(-0.12, 0.12)) * self._xs
         light = (gain * self._vignette * grad[None, :])[:, :, None] * np.asarray(cast, np.float32)[None, None, :]
