@@ -45,6 +45,10 @@ def add_arguments(p) -> None:
     p.add_argument("--min-gt-area", type=float, default=0.01, metavar="FRAC",
                    help="ground-truth objects smaller than this fraction of the image are not counted in the "
                         "figures (default 0.01)")
+    p.add_argument("--min-visible", type=float, default=0.5, metavar="FRAC",
+                   help="ground-truth objects less than this fraction of which is in view (the ground truth's "
+                        "'visible': cut off by the image border or hidden) are not counted; a detection on one is "
+                        "neither right nor wrong (like KITTI's truncation levels; default 0.5, 0 counts all)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the training (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -127,7 +131,7 @@ def run_evaluate(args) -> int:
     out = {}
     for path in args.evaluate:
         fig = evaluate_frames(rec, _frames(path, args.max_frames), min_gt_area=args.min_gt_area,
-                              progress=_bar(path, args.max_frames))
+                              progress=_bar(path, args.max_frames), min_visible=args.min_visible)
         if fig["frames"] == 0:
             raise CLIError(f"recording {path} has no frame")
         print(format_figures(fig, title=f"{path} with models {rec.path}"))
@@ -153,7 +157,7 @@ def run(args) -> int:
 
     objects, scenes = _vocabulary(args.map)
     settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, min_gt_area=args.min_gt_area,
-                               seed=args.seed)
+                               min_visible=args.min_visible, seed=args.seed)
     ds = None
     offset = 0
     for path in args.recordings:

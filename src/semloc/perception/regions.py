@@ -3,17 +3,21 @@
 On a decimated depth image (about 160 pixels wide, nearest-neighbour so
 holes stay holes):
 
-1. the background depth is estimated by a grey-level *closing* (dilation then
-   erosion) of the depth with a horizontal line of ``background_width`` of
-   the image width: closing removes what is nearer than its surroundings and
-   narrower than the line, and keeps planes (floor rows, walls seen at an
-   angle) unchanged;
-2. foreground = valid pixels nearer than the background by more than
-   ``margin_m + margin_rel · depth``;
-3. the foreground is cut along depth jumps (``jump_m + jump_rel · depth``
-   between neighbours), so an object in front of another is its own region,
-   opened to drop speckle, and split into connected components;
-4. components smaller than ``min_area`` of the image or ``min_size_m`` in
+1. pixels farther than ``object_range_m`` are background (walls are farther
+   than any object), and so is the floor plane (camera height estimated per
+   frame); optionally (``background_width`` > 0) pixels must also be nearer
+   than a horizontal grey closing of the depth;
+2. holes that are *dark* in colour (``dark``: the IR misses dark surfaces,
+   e.g. a black bicycle frame or tyres) and touch the foreground join it, so
+   the valid fragments of a dark object become one region;
+3. holes enclosed by foreground within ``fill_holes`` pixels are filled, and
+   a small closing (``bridge``) joins thin parts (chair legs, bicycle tubes);
+4. connected components are split where their depths form clusters more than
+   ``split_gap_m + split_rel·z`` apart (an object beside or in front of one it
+   touches in the image), each cluster holding ≥ ``split_min`` of the pixels;
+5. a region's box bounds its pixels *with depth* (``box_from_valid``), so
+   filled holes such as the IR shadow strip beside an object never stretch it;
+   components smaller than ``min_area`` of the image or ``min_size_m`` in
    metres are dropped; the ``max_regions`` largest are kept.
 
 Boxes and masks are returned at the full resolution of the depth image.
@@ -22,6 +26,7 @@ A frame whose depth is all holes has no region.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Optional
 
 import cv2
 import numpy as np
@@ -41,6 +46,12 @@ class RegionSettings:
     jump_rel: float = 0.04
     bridge: int = 2
     fill_holes: int = 8  # holes enclosed by a region within this many (decimated) pixels join it
+    split_gap_m: float = 0.3  # > 0: split a region whose depths fall into clusters this far apart (+ split_rel·z)
+    split_rel: float = 0.05
+    split_min: float = 0.12  # a depth cluster must hold this fraction of the region's pixels to be its own region
+    dark: int = 45  # > 0: holes whose colour is darker than this grey level (dark surfaces the IR misses) join
+    dark_near: int = 2  # ... when within this many (decimated) pixels of a foreground region
+    box_from_valid: bool = True  # a region's box bounds its pixels with depth (not the holes filled into it)
     min_area: float = 0.004
     min_size_m: float = 0.12
     max_regions: int = 8
@@ -74,9 +85,69 @@ def floor_mask(d: np.ndarray, fy: float, cy: float, f: int, tol_m: float, tol_re
     return (d > 0) & (np.abs(Y - cam_h) < tol_m + tol_rel * d) & (v > 0)
 
 
+def _depth_clusters(z: np.ndarray, gap_m: float, rel: float, min_frac: float) -> list:
+    """Split points of a region's depths z (sorted): gaps wider than gap_m + rel·z between clusters
+    that each hold at least min_frac of the samples."""
+    if z.size < 20:
+        return []
+    q = np.sort(z)
+    jumps = np.diff(q)
+    thr = gap_m + rel * q[:-1]
+    cand = np.flatnonzero(jumps > thr)
+    cuts, last = [], 0
+    n = q.size
+    for i in cand:
+        if (i + 1 - last) >= min_frac * n and (n - i - 1) >= min_frac * n:
+            cuts.append(0.5 * (q[i] + q[i + 1]))
+            last = i + 1
+    return cuts
+
+
+def _split_by_depth(d, valid, labels, stats, n, s):
+    """Split components whose depths form separate clusters (an object in front of or beside another
+    one it touches in the image): every valid pixel goes to its depth cluster, every filled hole pixel
+    to the cluster of the nearest valid pixel of the component; then components again."""
+    out = np.zeros_like(labels)
+    nxt = 1
+    for i in range(1, n):
+        x, y, bw, bh, area = stats[i]
+        sub = labels[y:y + bh, x:x + bw] == i
+        zs = d[y:y + bh, x:x + bw]
+        vsel = sub & valid[y:y + bh, x:x + bw]
+        cuts = _depth_clusters(zs[vsel], s.split_gap_m, s.split_rel, s.split_min) if area >= 20 else []
+        if not cuts:
+            out[y:y + bh, x:x + bw][sub] = nxt
+            nxt += 1
+            continue
+        cl = np.zeros(sub.shape, np.int32)
+        cl[vsel] = np.searchsorted(np.asarray(cuts), zs[vsel]) + 1
+        holes = sub & ~vsel
+        if holes.any():
+            seeds = (cl == 0).astype(np.uint8)  # distance transform to the nearest labelled (zero) pixel
+            _, lab = cv2.distanceTransformWithLabels(seeds, cv2.DIST_L1, 3, labelType=cv2.DIST_LABEL_PIXEL)
+            idx = np.zeros(int(lab.max()) + 1, np.int32)
+            zy, zx = np.nonzero(cl > 0)
+            idx[lab[zy, zx]] = cl[zy, zx]
+            cl[holes] = idx[lab[holes]]
+        for k in range(1, len(cuts) + 2):
+            part = (cl == k).astype(np.uint8)
+            if not part.any():
+                continue
+            m2, lab2 = cv2.connectedComponents(part, connectivity=8)
+            for j in range(1, m2):
+                out[y:y + bh, x:x + bw][lab2 == j] = nxt
+                nxt += 1
+    stats = np.zeros((nxt, 5), np.int32)
+    for i in range(1, nxt):
+        ys, xs = np.nonzero(out == i)
+        stats[i] = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1, xs.size)
+    return nxt, out, stats
+
+
 def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
-                    settings: RegionSettings = RegionSettings()):
-    """(boxes, masks): boxes (x, y, w, h) in full-resolution pixels, masks uint8 arrays of the box size."""
+                    settings: RegionSettings = RegionSettings(), color: Optional[np.ndarray] = None):
+    """(boxes, masks): boxes (x, y, w, h) in full-resolution pixels, masks uint8 arrays of the box size.
+    ``color`` (RGB, registered) is used only with ``settings.dark``."""
     s = settings
     H, W = depth.shape
     f = max(1, int(round(W / float(s.work_width))))
@@ -106,6 +177,17 @@ def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: floa
         fg &= ~cut
     else:
         cut = None
+    if s.dark > 0 and color is not None:  # dark holes next to foreground: the dark parts of an object
+        g = color[::f, ::f].min(axis=2) if color.ndim == 3 else color[::f, ::f]
+        dark = (~valid) & (g[:h, :w] < s.dark)
+        if dark.any() and fg.any():
+            r = 2 * s.dark_near + 1
+            near = cv2.dilate(fg.astype(np.uint8), np.ones((r, r), np.uint8)).astype(bool)
+            nd, dl = cv2.connectedComponents(dark.astype(np.uint8), connectivity=8)
+            touch = np.zeros(nd, bool)
+            touch[np.unique(dl[near & dark])] = True
+            touch[0] = False
+            fg |= touch[dl]
     m = fg.astype(np.uint8)
     if s.fill_holes > 0:
         r = 2 * s.fill_holes + 1
@@ -118,6 +200,8 @@ def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: floa
     if cut is not None:  # bridging and filling never cross a depth jump
         m[cut] = 0
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if s.split_gap_m > 0 and n > 1:
+        n, labels, stats = _split_by_depth(d, valid, labels, stats, n, s)
     cands = []
     min_px = s.min_area * h * w
     for i in range(1, n):
@@ -128,6 +212,9 @@ def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: floa
         if not sel.any():
             continue
         z = float(np.median(d[y:y + bh, x:x + bw][sel]))
+        if s.box_from_valid:  # the box of the pixels with depth: filled holes (IR shadows) do not stretch it
+            ys, xs = np.nonzero(sel)
+            x, y, bw, bh = x + int(xs.min()), y + int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
         if max(bw * f * z / fx, bh * f * z / fy) < s.min_size_m:
             continue
         cands.append((int(area), i, x, y, bw, bh))

@@ -50,10 +50,33 @@ class TrainSettings:
     block: int = 90  # frames per hold-out block
     holdout_every: int = 5  # every n-th block is held out (0: no hold-out)
     min_gt_area: float = 0.01  # ground-truth boxes smaller than this fraction of the image are not counted
+    min_visible: float = 0.5  # ground-truth objects with less of them in view ("visible") are not counted
     seed: int = 0
 
     def to_json(self) -> dict:
         return asdict(self)
+
+
+def split_countable(objects: list, visible: list, width: int, height: int, min_gt_area: float,
+                    min_visible: float) -> tuple:
+    """(counted, ignored) ground-truth objects [(class, bbox)]: an object is not counted when its box is
+    smaller than ``min_gt_area`` of the image or less than ``min_visible`` of it is in view (cut off by the
+    image border or hidden by another object, like KITTI's truncation levels); a detection matched to an
+    ignored object is neither right nor wrong."""
+    counted, ignored = [], []
+    for (c, b), v in zip(objects, visible):
+        ok = b[2] * b[3] >= min_gt_area * width * height and v >= min_visible
+        (counted if ok else ignored).append((c, b))
+    return counted, [b for _, b in ignored]
+
+
+def inside(a, b) -> float:
+    """The fraction of box a's area inside box b (KITTI's criterion for detections in don't-care areas)."""
+    ax, ay, aw, ah = a
+    bx, by, bw, bh = b
+    ix = max(0, min(ax + aw, bx + bw) - max(ax, bx))
+    iy = max(0, min(ay + ah, by + bh) - max(ay, by))
+    return ix * iy / (aw * ah) if aw * ah > 0 else 0.0
 
 
 def iou(a, b) -> float:
@@ -79,6 +102,7 @@ class FrameRecord:
     scene: int  # index into scenes, −1 unknown
     scene_train: bool
     region_train: bool = True
+    ignore: list = field(default_factory=list)  # boxes of ground-truth objects too small or too cut off to count
 
 
 @dataclass
@@ -117,19 +141,19 @@ def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSetti
         scene = kidx.get(truth.get("scene"), -1)
         if truth.get("scene") is not None and scene < 0:
             ds.unknown_scenes[truth["scene"]] = ds.unknown_scenes.get(truth["scene"], 0) + 1
-        gt_all = []
+        gt_all, vis = [], []
         for o in truth.get("objects") or []:
             c = cidx.get(o.get("class"))
             if c is None:
                 ds.unknown_classes[o.get("class")] = ds.unknown_classes.get(o.get("class"), 0) + 1
                 continue
             gt_all.append((c, tuple(int(v) for v in o["bbox"])))
+            vis.append(float(o.get("visible", 1.0)))
         cnt = ds.counts.setdefault(group, np.zeros((C, K)))
         if scene >= 0:
             cnt += count_cooccurrence([(c, scene) for c, _ in gt_all], C, K)
-        min_area = settings.min_gt_area * W * H
-        gt = [(c, b) for c, b in gt_all if b[2] * b[3] >= min_area]
-        boxes, masks = propose_regions(depth, fx, fy, cx, cy, regions)
+        gt, ignore = split_countable(gt_all, vis, W, H, settings.min_gt_area, settings.min_visible)
+        boxes, masks = propose_regions(depth, fx, fy, cx, cy, regions, color)
         X = region_features(color, depth, boxes, masks, fx, fy, cx, cy, object_features)
         labels = np.full(len(boxes), -1, np.int64)
         for r, b in enumerate(boxes):
@@ -145,7 +169,7 @@ def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSetti
         sx = frame_features(color, depth, scene_features) if scene >= 0 else None
         ds.frames.append(FrameRecord(group, boxes, X, labels, gt, sx, scene,
                                      scene_train=(n % settings.scene_step == 0),
-                                     region_train=(n % settings.region_step == 0)))
+                                     region_train=(n % settings.region_step == 0), ignore=ignore))
         ds.n_frames += 1
     return ds
 
@@ -227,7 +251,8 @@ class Evaluation:
 
     def add(self, detections: list, gt: list, p0=None, post=None, scene: int = -1, ignore_boxes=()):
         """detections: [(class index, bbox)]; gt: [(class index, bbox)] to count; ignore_boxes:
-        ground-truth boxes too small to count (a detection on one is neither right nor wrong)."""
+        ground-truth boxes not counted (too small, or mostly out of view): a detection not matched to a
+        counted object that lies at least half inside one of them is neither right nor wrong."""
         C = len(self.classes)
         self.frames += 1
         pairs = sorted(((iou(d[1], g[1]), i, j) for i, d in enumerate(detections) for j, g in enumerate(gt)),
@@ -245,7 +270,7 @@ class Evaluation:
             if j not in used_g:
                 self.obj_conf[g[0], C] += 1
         for i, d in enumerate(detections):
-            if i not in used_d and not any(iou(d[1], b) >= self.iou_match for b in ignore_boxes):
+            if i not in used_d and not any(inside(d[1], b) >= 0.5 for b in ignore_boxes):
                 self.obj_conf[C, d[0]] += 1
         if scene >= 0 and p0 is not None:
             a0, a1 = int(np.argmax(p0)), int(np.argmax(post))
@@ -287,13 +312,13 @@ def evaluate_dataset(recognizer: Recognizer, ds: Dataset, groups: Optional[set] 
         if f.scene_x is not None:
             p0 = r.scene_prior_from_features(f.scene_x)
             post = r.reclassify(p0, dets)
-        ev.add([(r.classes.index(d.cls), d.bbox) for d in dets], f.gt, p0, post, f.scene)
+        ev.add([(r.classes.index(d.cls), d.bbox) for d in dets], f.gt, p0, post, f.scene, ignore_boxes=f.ignore)
     return ev.figures()
 
 
 def evaluate_frames(recognizer: Recognizer, samples: Iterable, classes: Optional[list] = None,
                     scenes: Optional[list] = None, min_gt_area: float = 0.01, iou_match: float = 0.5,
-                    progress: Optional[Callable] = None) -> dict:
+                    progress: Optional[Callable] = None, min_visible: float = 0.5) -> dict:
     """Figures of ``recognizer`` run end to end on labelled frames."""
     r = recognizer.for_world(classes or recognizer.classes, scenes or recognizer.scenes)
     cidx = {c: i for i, c in enumerate(r.classes)}
@@ -304,14 +329,11 @@ def evaluate_frames(recognizer: Recognizer, samples: Iterable, classes: Optional
         truth = truth or {}
         rec = r.recognize(color, depth, intrinsics)
         H, W = np.asarray(depth).shape[:2] if depth is not None else np.asarray(color).shape[:2]
-        gt, small = [], []
-        for o in truth.get("objects") or []:
-            if o.get("class") not in cidx:
-                continue
-            b = tuple(int(v) for v in o["bbox"])
-            (gt if b[2] * b[3] >= min_gt_area * W * H else small).append((cidx[o["class"]], b))
+        objs = [o for o in truth.get("objects") or [] if o.get("class") in cidx]
+        gt, ignore = split_countable([(cidx[o["class"]], tuple(int(v) for v in o["bbox"])) for o in objs],
+                                     [float(o.get("visible", 1.0)) for o in objs], W, H, min_gt_area, min_visible)
         ev.add([(cidx[d.cls], d.bbox) for d in rec.detections], gt, rec.p0, rec.scene,
-               kidx.get(truth.get("scene"), -1), ignore_boxes=[b for _, b in small])
+               kidx.get(truth.get("scene"), -1), ignore_boxes=ignore)
     return ev.figures()
 
 
