@@ -27,6 +27,8 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from semloc.util import json_default
+
 VERSION = 1
 HEADER = struct.Struct("<BBHId")  # version, type, flags, seq, stamp
 HEADER_SIZE = HEADER.size  # 16
@@ -278,15 +280,9 @@ def encode_scene(seq, stamp, names: Sequence[str], p0, p) -> bytes:
 
 
 def _json_bytes(obj) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode("utf-8")
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=json_default).encode("utf-8")
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
 def encode_status(seq, stamp, data: dict, lost: bool = False) -> bytes:

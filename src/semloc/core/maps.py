@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from typing import Any, Hashable, Optional, Sequence
 
@@ -28,6 +27,7 @@ import numpy as np
 import yaml
 
 from semloc.core.params import ParamError, Params
+from semloc.util import atomic_write
 
 FORMAT_VERSION = 1
 KINDS = ("object", "door")
@@ -484,13 +484,4 @@ def save_map(world: WorldMap, path: str | os.PathLike) -> None:
     path = os.fspath(path)
     text = dump_map(world)
     parse_map(yaml.load(text, Loader=_Loader), source=path)  # never write a map we could not load
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".semloc-map-", suffix=".yaml", dir=d)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, text)

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 
 from semloc.core.metrics import PAPER, format_figures, run_figures
+from semloc.util import atomic_write, json_default
 
 __all__ = ["ReportError", "load_records", "scene_accuracy", "summarize", "findings", "format_summary", "write_report"]
 
@@ -178,18 +178,6 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _write_bytes(path: str, data: bytes) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp.", suffix=os.path.splitext(path)[1])
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_report(records: Sequence[dict], out_dir: str, frames: Optional[Sequence] = None,
@@ -248,22 +236,16 @@ def write_report(records: Sequence[dict], out_dir: str, frames: Optional[Sequenc
         png = e.get("png")
         if png:
             fname = f"exp_{e['name']}.png"
-            _write_bytes(os.path.join(out_dir, fname), png)
+            atomic_write(os.path.join(out_dir, fname), png)
             e["png_file"] = fname
     for _, fname, png, _ in images:
-        _write_bytes(os.path.join(out_dir, fname), png)
+        atomic_write(os.path.join(out_dir, fname), png)
     summary["files"] = ["report.html", "summary.json"] + [f for _, f, _, _ in images] + \
         [e["png_file"] for e in exps if e.get("png_file")]
     html = render_html(summary, images, exps)
-    _write_bytes(os.path.join(out_dir, "report.html"), html.encode("utf-8"))
-    _write_bytes(os.path.join(out_dir, "summary.json"),
-                 (json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n").encode("utf-8"))
+    atomic_write(os.path.join(out_dir, "report.html"), html.encode("utf-8"))
+    atomic_write(os.path.join(out_dir, "summary.json"),
+                 (json.dumps(summary, indent=2, allow_nan=False, default=json_default) + "\n").encode("utf-8"))
     return summary
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")

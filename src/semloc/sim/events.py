@@ -43,6 +43,7 @@ import numpy as np
 
 from semloc.core.maps import WorldMap
 from semloc.sim.walk import OdometryDrift, Segment, teleop_walk
+from semloc.util import atomic_write
 
 # Classes that look alike to a detector (the first choice of a confusion).
 SIMILAR_OBJECTS = {
@@ -314,22 +315,7 @@ def measured_accuracy(world: WorldMap, events: list[dict]) -> dict:
 
 def write_events(events: list[dict], path: str) -> None:
     """Write events as JSON Lines (atomically: a temporary file, then renamed)."""
-    import os
-    import tempfile
-
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".events.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            for ev in events:
-                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, "".join(json.dumps(ev, separators=(",", ":")) + "\n" for ev in events))
 
 
 def main(argv=None) -> int:

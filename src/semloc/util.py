@@ -1,0 +1,35 @@
+"""Small helpers every layer may use (no semloc imports)."""
+from __future__ import annotations
+
+import os
+import tempfile
+from typing import Union
+
+
+def atomic_write(path: Union[str, os.PathLike], data: Union[bytes, str], mode: int = 0o644) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same
+    directory renamed over it: a fault never leaves a half-written file."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".semloc-", suffix=os.path.splitext(path)[1] + ".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def json_default(o):
+    """``json.dumps(default=...)`` for numpy scalars and arrays."""
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
