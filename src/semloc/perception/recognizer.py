@@ -203,7 +203,7 @@ class Recognizer:
         H, W = depth.shape
         fx, fy, cx, cy = _intrinsics(intrinsics, W, H)
         t0 = time.perf_counter()
-        boxes, masks = propose_regions(depth, fx, fy, cx, cy, self.region_settings)
+        boxes, masks = propose_regions(depth, fx, fy, cx, cy, self.region_settings, color)
         t1 = time.perf_counter()
         X = region_features(color, depth, boxes, masks, fx, fy, cx, cy, self.object_features)
         t2 = time.perf_counter()
