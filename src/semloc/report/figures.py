@@ -220,13 +220,18 @@ def fig7_steps(records: Sequence[dict]) -> Optional[tuple[int, int, str]]:
         i, _, _ = truth_of(r, h)
         ok = i is not None and int(np.argmax(pg)) == i
         fixed = i is not None and int(np.argmax(p)) != i and ok
-        scored.append((not fixed, not ok, _margin(p), k))
+        # Semantics cannot separate two nodes of the same room (Eq. 6 keeps
+        # their ratio): prefer near-ties whose top two it does separate.
+        b, a = np.argsort(p)[-2:]
+        separated = p[b] > 0 and pg[b] > 0 and abs((pg[a] / pg[b]) / (p[a] / p[b]) - 1.0) > 0.05
+        scored.append((not fixed, not separated, not ok, _margin(p), k))
     scored.sort()
-    k = scored[0][3]
+    k = scored[0][-1]
     how = ("the closest to a tie (no exact tie in this run): semantics makes the MAP node right" if not scored[0][0]
-           else "the closest to a tie (no exact tie in this run)")
+           else "the closest to a tie between rooms (no exact tie in this run): semantics separates them"
+           if not scored[0][1] else "the closest to a tie (no exact tie in this run)")
     if k == best and len(scored) > 1:
-        k = scored[1][3]
+        k = scored[1][-1]
     return best, k, how
 
 
@@ -252,7 +257,9 @@ def fig7(records: Sequence[dict], steps: Optional[tuple[int, int]] = None) -> Op
                         fontsize=8, arrowprops=dict(arrowstyle="-|>", color="black", lw=0.8))
         ax.set_ylim(0, min(1.0, max(p.max(), pg.max()) * 1.25 + 0.02))
         ax.set_ylabel("probability")
-        ax.set_title(f"step {k} (t = {r.get('t')}) — {title}", fontsize=10)
+        t0 = records[0].get("t")
+        when = f"t = {r['t'] - t0:.1f} s" if isinstance(r.get("t"), (int, float)) and isinstance(t0, (int, float)) else f"t = {r.get('t')}"
+        ax.set_title(f"step {k} ({when}) — {title}", fontsize=10)
         if len(ids) <= 60:
             ax.set_xticks(x)
             ax.set_xticklabels([str(v) for v in ids], fontsize=7, rotation=90 if len(ids) > 30 else 0)
