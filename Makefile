@@ -20,11 +20,12 @@ RUN       := source $(CURDIR)/scripts/semloc_env.sh &&
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
-.PHONY: help setup apt venv catkin test demo bench clean
+.PHONY: help setup apt venv catkin test demo bench evaluate clean
 help:
 	@echo "make demo   - set up (apt, venv, pip, catkin) and run the paper's experiment"
 	@echo "make test   - set up and run the whole test suite"
 	@echo "make bench  - set up and run the benchmarks (figures, not pass/fail)"
+	@echo "make evaluate - reproduce the README's accuracy figures (held-out recordings, ~15 min)"
 	@echo "make clean  - remove the venv, the catkin workspace and generated files"
 
 setup: apt venv catkin
@@ -65,6 +66,9 @@ demo: setup
 
 bench: setup
 	@$(RUN) cd $(CURDIR) && for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+evaluate: setup
+	@$(RUN) cd $(CURDIR) && scripts/evaluate.sh
 
 clean:
 	rm -rf $(VENV) $(WS) demo-report .pytest_cache
