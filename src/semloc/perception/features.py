@@ -4,7 +4,9 @@ Region features (object recognizer): HOG of the grey patch, a colour
 histogram of the region's foreground pixels (hue × saturation and value,
 HSV), and the region's metric geometry from depth and intrinsics (width and
 height in metres, distance, top and bottom height relative to the camera,
-fill ratio, whether the box touches the image border).
+fill ratio, whether the box touches the top, the bottom or a side of the image), and width and height again
+as triangular soft bins 0.2 m apart, so the linear classifier can prefer a range of sizes (a door is 0.9–1.2 m
+wide, a cabinet 0.6–1.1 m).
 
 Frame features (scene recognizer, MODEL.md §7 "global image features"): a
 hue × saturation histogram of the whole frame, a 4×4 grid of mean Lab
@@ -33,18 +35,23 @@ class ObjectFeatureSettings:
     hue_bins: int = 12
     sat_bins: int = 4
     val_bins: int = 6
+    size_bins: int = 13  # > 0: width and height (m) also as soft bins 0.2 m apart (non-monotonic size cues)
+    size_step_m: float = 0.2
 
     def to_json(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_json(cls, d: dict) -> "ObjectFeatureSettings":
+        d = dict(d)
+        d.setdefault("size_bins", 0)  # models written before size bins existed
         return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
     @property
     def dim(self) -> int:
         c = self.patch // self.cell
-        return (c - 1) ** 2 * 4 * self.bins + self.hue_bins * self.sat_bins + self.val_bins + len(GEOMETRY_NAMES)
+        return ((c - 1) ** 2 * 4 * self.bins + self.hue_bins * self.sat_bins + self.val_bins + len(GEOMETRY_NAMES)
+                + 2 * self.size_bins)
 
 
 @dataclass(frozen=True)
@@ -73,7 +80,8 @@ class SceneFeatureSettings:
         return cls(**kw)
 
 
-GEOMETRY_NAMES = ("width_m", "height_m", "log_aspect", "distance_m", "top_m", "bottom_m", "fill", "at_border")
+GEOMETRY_NAMES = ("width_m", "height_m", "log_aspect", "distance_m", "top_m", "bottom_m", "fill", "at_top",
+                  "at_bottom", "at_side")
 
 
 # --------------------------------------------------------------------- HOG
@@ -168,10 +176,15 @@ def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: floa
             vals = d[d > 0]
         z = float(np.median(vals)) * 1e-3 if vals.size else 0.0
         fill = float((mask > 0).mean()) if mask is not None else 1.0
-        border = float(x <= 1 or y <= 1 or x + w >= W - 1 or y + h >= H - 1)
         geom[i] = (w * z / fx, h * z / fy, np.log(max(h, 1) / max(w, 1)), z,
-                   (y - cy) * z / fy, (y + h - cy) * z / fy, fill, border)
-    return np.concatenate([hog(grays, s.cell, s.bins), np.asarray(colours, np.float32), geom], axis=1)
+                   (y - cy) * z / fy, (y + h - cy) * z / fy, fill,
+                   float(y <= 1), float(y + h >= H - 1), float(x <= 1 or x + w >= W - 1))
+    parts = [hog(grays, s.cell, s.bins), np.asarray(colours, np.float32), geom]
+    if s.size_bins > 0:  # triangular soft bins of width and height: a linear model can prefer a size range
+        centres = np.arange(s.size_bins, dtype=np.float32) * s.size_step_m
+        for col in (0, 1):
+            parts.append(np.maximum(0.0, 1.0 - np.abs(geom[:, col:col + 1] - centres[None, :]) / s.size_step_m))
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 # -------------------------------------------------------------------- frame

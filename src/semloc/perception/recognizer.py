@@ -107,6 +107,10 @@ class Recognizer:
         self.object_features = ObjectFeatureSettings.from_json(objects_header.get("features", {}))
         self.scene_features = SceneFeatureSettings.from_json(scenes_header.get("features", {}))
         self.min_probability = float(objects_header.get("min_probability", 0.5))
+        nms = objects_header.get("nms", {})
+        self.nms_iou = float(nms.get("iou", 1.0))  # models without the setting: no suppression
+        self.nms_inside = float(nms.get("inside", 1.0))
+        self.nms_inside_any = float(nms.get("inside_any", 1.0))
         svm_classes = list(object_svm.classes)
         if not svm_classes or svm_classes[0] != BACKGROUND:
             raise ModelError(f"object model {path}: first class must be {BACKGROUND!r}, got {svm_classes[:1]}")
@@ -216,17 +220,29 @@ class Recognizer:
         return out
 
     def decide(self, X: np.ndarray, boxes, masks=None, depth=None, intrinsics=None) -> list:
-        """Detections from region features: regions whose best object class beats background
-        and has p ≥ min_probability; position from the median depth of the region's mask."""
+        """Detections from candidate-region features: regions whose best object class beats background
+        and has p ≥ min_probability, then non-maximum suppression (most probable first: a region is
+        dropped when its IoU with a kept one exceeds ``nms_iou``, or it lies ``nms_inside`` inside a
+        kept one of its class, or ``nms_inside_any`` inside any kept one); position from the median
+        depth of the region's mask."""
         out = []
         if not len(boxes):
             return out
         P = self.object_svm.predict_proba(X)[:, self._obj_cols]
         P /= P.sum(1, keepdims=True)
-        for r, ((x, y, w, h), pr) in enumerate(zip(boxes, P)):
-            k = int(np.argmax(pr[1:])) + 1
-            if pr[k] < pr[0] or pr[k] < self.min_probability:
+        best = np.argmax(P[:, 1:], 1) + 1
+        pb = P[np.arange(len(P)), best]
+        ok = np.flatnonzero((pb >= P[:, 0]) & (pb >= self.min_probability))
+        kept = []
+        for r in ok[np.argsort(-pb[ok], kind="stable")]:
+            b, k = boxes[r], best[r]
+            if any(_iou(b, boxes[q]) > self.nms_iou
+                   or _inside(b, boxes[q]) > (self.nms_inside if best[q] == k else self.nms_inside_any)
+                   for q in kept):
                 continue
+            kept.append(r)
+        for r in kept:
+            (x, y, w, h), pr, k = boxes[r], P[r], best[r]
             obj = pr[1:] / pr[1:].sum()
             pos = None
             if depth is not None:
@@ -292,6 +308,23 @@ class Recognizer:
                 "model_classes": self.model_classes, "model_scenes": self.model_scenes,
                 "trained_on": self.objects_header.get("trained_on"),
                 "figures": self.objects_header.get("figures")}
+
+
+def _inter(a, b) -> float:
+    ix = max(0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
+    iy = max(0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
+    return float(ix * iy)
+
+
+def _iou(a, b) -> float:
+    i = _inter(a, b)
+    u = a[2] * a[3] + b[2] * b[3] - i
+    return i / u if u > 0 else 0.0
+
+
+def _inside(a, b) -> float:
+    """The fraction of box a inside box b."""
+    return _inter(a, b) / (a[2] * a[3]) if a[2] * a[3] > 0 else 0.0
 
 
 def _check_images(color, depth):

@@ -56,6 +56,12 @@ class RegionSettings:
     min_size_m: float = 0.12
     max_regions: int = 8
     max_depth_m: float = 8.0
+    # extra candidate regions per component (scored by the classifier, then non-maximum suppression)
+    to_floor: float = 0.15  # > 0: a region ending this fraction of its height above the floor also as a box down to it
+    col_split: float = 0.2  # > 0: split a region where its top edge jumps by this fraction of its height
+    col_split_m: float = 0.15  # ... or its column median depth jumps by this much (+ split_rel·z)
+    merge_gap_m: float = 0.3  # > 0: two regions at about the same depth this close side by side also as one
+    max_candidates: int = 24
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -68,6 +74,11 @@ class RegionSettings:
 def floor_mask(d: np.ndarray, fy: float, cy: float, f: int, tol_m: float, tol_rel: float) -> np.ndarray:
     """Pixels on the floor plane of a level camera: Y = (v − cy)·z/fy equals the camera height, which is
     estimated per frame as the mode of Y over the lower half of the image (no floor: all False)."""
+    return _floor(d, fy, cy, f, tol_m, tol_rel)[0]
+
+
+def _floor(d, fy, cy, f, tol_m, tol_rel):
+    """(floor mask, camera height in metres or None)."""
     h, w = d.shape
     v = (np.arange(h, dtype=np.float32) * f + (f - 1) / 2.0 - cy)[:, None]
     Y = v * d / fy
@@ -75,14 +86,52 @@ def floor_mask(d: np.ndarray, fy: float, cy: float, f: int, tol_m: float, tol_re
     ys = Y[h // 2 + 1:][low]
     ys = ys[(ys > 0.2) & (ys < 2.5)]
     if ys.size < 0.05 * low.size or ys.size < 20:
-        return np.zeros_like(d, bool)
+        return np.zeros_like(d, bool), None
     hist, edges = np.histogram(ys, bins=115, range=(0.2, 2.5))
     j = int(np.argmax(hist))
     if hist[j] < 0.02 * low.size:
-        return np.zeros_like(d, bool)
+        return np.zeros_like(d, bool), None
     sel = ys[(ys >= edges[max(0, j - 1)]) & (ys <= edges[min(len(edges) - 1, j + 2)])]
     cam_h = float(np.median(sel))
-    return (d > 0) & (np.abs(Y - cam_h) < tol_m + tol_rel * d) & (v > 0)
+    return (d > 0) & (np.abs(Y - cam_h) < tol_m + tol_rel * d) & (v > 0), cam_h
+
+
+def _column_splits(sub: np.ndarray, dz: np.ndarray, vsel: np.ndarray, s) -> list:
+    """Columns where a region (bool mask ``sub`` of its box) is likely two objects side by side: its top
+    edge jumps by ``col_split`` of its height, or the median depth of its columns jumps by ``col_split_m``
+    (+ split_rel·z). At most two, the strongest; each side keeps ≥ 15 % of the width."""
+    bh, bw = sub.shape
+    if bw < 8 or bh < 6:
+        return []
+    any_c = sub.any(0)
+    top = np.where(any_c, sub.argmax(0), bh).astype(np.float32)
+    cnt = vsel.sum(0)
+    zsum = np.where(vsel, dz, 0.0).sum(0)
+    zc = np.where(cnt > 0, zsum / np.maximum(cnt, 1), np.nan)
+    # a 3-column median against single-column noise
+    pad = np.pad(top, 1, mode="edge")
+    top = np.median(np.stack([pad[:-2], pad[1:-1], pad[2:]]), 0)
+    score = np.zeros(bw - 1, np.float32)
+    if s.col_split > 0:
+        score = np.maximum(score, np.abs(np.diff(top)) / (s.col_split * bh))
+    if s.col_split_m > 0:
+        zf = zc.copy()
+        ok = ~np.isnan(zf)
+        if ok.sum() >= 4:
+            idx = np.arange(bw)
+            zf = np.interp(idx, idx[ok], zf[ok])
+            pz = np.pad(zf, 1, mode="edge")
+            zf = np.median(np.stack([pz[:-2], pz[1:-1], pz[2:]]), 0)
+            jump = np.abs(np.diff(zf)) / (s.col_split_m + s.split_rel * np.minimum(zf[1:], zf[:-1]))
+            score = np.maximum(score, jump)
+    lo, hi = max(2, int(0.15 * bw)), min(bw - 2, int(0.85 * bw))
+    out = []
+    for c in np.argsort(-score):
+        if score[c] < 1.0 or len(out) == 2:
+            break
+        if lo <= c + 1 <= hi and all(abs(c + 1 - o) > 0.15 * bw for o in out):
+            out.append(int(c) + 1)
+    return out
 
 
 def _depth_clusters(z: np.ndarray, gap_m: float, rel: float, min_frac: float) -> list:
@@ -164,8 +213,10 @@ def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: floa
         k = max(3, int(round(s.background_width * w)) | 1)
         bg = cv2.morphologyEx(d, cv2.MORPH_CLOSE, np.ones((1, k), np.uint8), borderType=cv2.BORDER_REPLICATE)
         fg &= d < bg - (s.margin_m + s.margin_rel * bg)
+    cam_h = None
     if s.floor:
-        fg &= ~floor_mask(d, fy, cy, f, s.floor_tol_m, s.floor_tol_rel)
+        fl, cam_h = _floor(d, fy, cy, f, s.floor_tol_m, s.floor_tol_rel)
+        fg &= ~fl
     if s.jump_m > 0:  # cut along depth jumps
         jump = s.jump_m + s.jump_rel * d
         cut = np.zeros_like(fg)
@@ -202,29 +253,118 @@ def propose_regions(depth: np.ndarray, fx: float, fy: float, cx: float, cy: floa
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     if s.split_gap_m > 0 and n > 1:
         n, labels, stats = _split_by_depth(d, valid, labels, stats, n, s)
-    cands = []
     min_px = s.min_area * h * w
+    base = []
     for i in range(1, n):
         x, y, bw, bh, area = stats[i]
         if area < min_px:
             continue
-        sel = fg[y:y + bh, x:x + bw] & (labels[y:y + bh, x:x + bw] == i) & valid[y:y + bh, x:x + bw]
-        if not sel.any():
+        base.append((int(area), i, int(x), int(y), int(bw), int(bh)))
+    base.sort(reverse=True)
+    cands = []  # (x, y, bw, bh, mask of the box, explicit box?) at the decimated scale
+    objlike = None
+    for area, i, x, y, bw, bh in base[: s.max_regions]:
+        sub = (labels[y:y + bh, x:x + bw] == i) & fg[y:y + bh, x:x + bw]
+        cand = _candidate(sub, x, y, valid, d, fx, fy, f, s)
+        if cand is None:
             continue
-        z = float(np.median(d[y:y + bh, x:x + bw][sel]))
-        if s.box_from_valid:  # the box of the pixels with depth: filled holes (IR shadows) do not stretch it
-            ys, xs = np.nonzero(sel)
-            x, y, bw, bh = x + int(xs.min()), y + int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
-        if max(bw * f * z / fx, bh * f * z / fy) < s.min_size_m:
-            continue
-        cands.append((int(area), i, x, y, bw, bh))
-    cands.sort(reverse=True)
+        cands.append(cand)
+        extra = []
+        if s.col_split > 0 or s.col_split_m > 0:
+            vsel = sub & valid[y:y + bh, x:x + bw]
+            for c in _column_splits(sub, d[y:y + bh, x:x + bw], vsel, s):
+                left, right = sub.copy(), sub.copy()
+                left[:, c:] = False
+                right[:, :c] = False
+                extra += [_candidate(left, x, y, valid, d, fx, fy, f, s),
+                          _candidate(right, x, y, valid, d, fx, fy, f, s)]
+        if s.to_floor > 0 and cam_h is not None:
+            if objlike is None:  # pixels an object standing on the floor may cover: not floor, not far wall
+                objlike = ~valid | fg
+            for c in [cand] + [e for e in extra if e is not None]:
+                e = _to_floor(c, objlike, d, valid, cam_h, fy, cy, f, s, h)
+                if e is not None:
+                    extra.append(e)
+        cands += [e for e in extra if e is not None]
+    if s.merge_gap_m > 0 and len(base) > 1:  # fragments of one object (bicycle wheels, chair parts)
+        cands += _merged(base[: s.max_regions], labels, fg, valid, d, fx, fy, cy, f, s, cam_h, h)
     boxes, masks = [], []
-    for area, i, x, y, bw, bh in cands[: s.max_regions]:
+    for x, y, bw, bh, small in cands[: s.max_candidates]:
         X, Y = x * f, y * f
         Wb, Hb = min(bw * f, W - X), min(bh * f, H - Y)
-        small = ((labels[y:y + bh, x:x + bw] == i) & fg[y:y + bh, x:x + bw]).astype(np.uint8)
-        mask = cv2.resize(small, (bw * f, bh * f), interpolation=cv2.INTER_NEAREST)[:Hb, :Wb]
+        mask = cv2.resize(small.astype(np.uint8), (bw * f, bh * f), interpolation=cv2.INTER_NEAREST)[:Hb, :Wb]
         boxes.append((int(X), int(Y), int(Wb), int(Hb)))
         masks.append(mask)
     return boxes, masks
+
+
+def _merged(base, labels, fg, valid, d, fx, fy, cy, f, s, cam_h, h):
+    """Unions of two components at about the same depth (within split_gap_m + split_rel·z) whose boxes
+    overlap vertically and are at most ``merge_gap_m`` apart horizontally (and their floor extensions)."""
+    info = []
+    for area, i, x, y, bw, bh in base:
+        m = (labels[y:y + bh, x:x + bw] == i) & fg[y:y + bh, x:x + bw]
+        v = m & valid[y:y + bh, x:x + bw]
+        if not v.any():
+            continue
+        info.append((i, x, y, bw, bh, float(np.median(d[y:y + bh, x:x + bw][v]))))
+    out = []
+    for a in range(len(info)):
+        for b in range(a + 1, len(info)):
+            i, x, y, bw, bh, za = info[a]
+            j, x2, y2, bw2, bh2, zb = info[b]
+            z = min(za, zb)
+            if abs(za - zb) > s.split_gap_m + s.split_rel * z:
+                continue
+            gap = max(x, x2) - min(x + bw, x2 + bw2)  # < 0: overlapping columns
+            if gap * f * z / fx > s.merge_gap_m or min(y + bh, y2 + bh2) <= max(y, y2):
+                continue
+            X0, Y0 = min(x, x2), min(y, y2)
+            X1, Y1 = max(x + bw, x2 + bw2), max(y + bh, y2 + bh2)
+            lab = labels[Y0:Y1, X0:X1]
+            sub = ((lab == i) | (lab == j)) & fg[Y0:Y1, X0:X1]
+            c = _candidate(sub, X0, Y0, valid, d, fx, fy, f, s)
+            if c is None:
+                continue
+            out.append(c)
+            if s.to_floor > 0 and cam_h is not None:
+                e = _to_floor(c, ~valid | fg, d, valid, cam_h, fy, cy, f, s, h)
+                if e is not None:
+                    out.append(e)
+    return out
+
+
+def _candidate(sub, x, y, valid, d, fx, fy, f, s):
+    """(x, y, bw, bh, mask) of the pixels ``sub`` of the box at (x, y) (decimated), or None when it is too
+    small or has no depth; the box bounds the pixels with depth when ``box_from_valid``."""
+    if not sub.any():
+        return None
+    bh, bw = sub.shape
+    sel = sub & valid[y:y + bh, x:x + bw]
+    if not sel.any():
+        return None
+    z = float(np.median(d[y:y + bh, x:x + bw][sel]))
+    ys, xs = np.nonzero(sel if s.box_from_valid else sub)
+    x0, y0, x1, y1 = int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+    if max((x1 - x0) * f * z / fx, (y1 - y0) * f * z / fy) < s.min_size_m:
+        return None
+    return (x + x0, y + y0, x1 - x0, y1 - y0, sub[y0:y1, x0:x1])
+
+
+def _to_floor(c, objlike, d, valid, cam_h, fy, cy, f, s, h):
+    """The candidate ``c`` extended down to the floor row of its depth (objects stand on the floor; thin
+    legs are often holes), when it ends more than ``to_floor`` of its height above it; None otherwise."""
+    x, y, bw, bh, small = c
+    zs = d[y:y + bh, x:x + bw][small & valid[y:y + bh, x:x + bw]]
+    if not zs.size:
+        return None
+    z = float(np.percentile(zs, 25))
+    v_floor = cy + cam_h * fy / z  # full-resolution row where the floor meets an object at depth z
+    yb = min(h, int(round((v_floor - (f - 1) / 2.0) / f)) + 1)
+    if yb - (y + bh) <= max(1, s.to_floor * bh):
+        return None
+    ext = np.zeros((yb - y, bw), bool)
+    ext[:bh] = small
+    cols = small.any(0)
+    ext[bh:] = objlike[y + bh:yb, x:x + bw] & cols[None, :]
+    return (x, y, bw, yb - y, ext)

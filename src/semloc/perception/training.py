@@ -9,7 +9,8 @@ driver), so this layer imports neither drivers nor the simulator.
 * Object SVM: every candidate region (:mod:`semloc.perception.regions`) is
   labelled with the class of the ground-truth box it overlaps best when the
   intersection over union is at least ``iou_positive`` (0.5), as
-  ``background`` below ``iou_negative`` (0.2), and left out in between.
+  ``background`` below ``iou_negative`` (0.4: a candidate that covers only part of an object, or
+  two objects, must lose against the one that covers it), and left out in between.
 * Scene SVM: the global features of every ``scene_step``-th frame with the
   frame's scene.
 * Co-occurrence counts n[c, k]: one per ground-truth object of class c in a
@@ -40,13 +41,16 @@ from semloc.perception.regions import RegionSettings, propose_regions
 @dataclass
 class TrainSettings:
     iou_positive: float = 0.5
-    iou_negative: float = 0.2
+    iou_negative: float = 0.4  # candidate regions that cover part of an object (or two) are background too
     region_step: int = 2  # regions of every n-th frame train the object SVM
     scene_step: int = 2
-    max_background_per_frame: int = 4
-    object_C: float = 0.05
+    max_background_per_frame: int = 6
+    object_C: float = 0.1
     scene_C: float = 0.05
     min_probability: float = 0.5
+    nms_iou: float = 0.4  # non-maximum suppression of overlapping candidate regions (see Recognizer.decide)
+    nms_inside: float = 0.7
+    nms_inside_any: float = 0.9
     block: int = 90  # frames per hold-out block
     holdout_every: int = 5  # every n-th block is held out (0: no hold-out)
     min_gt_area: float = 0.01  # ground-truth boxes smaller than this fraction of the image are not counted
@@ -214,7 +218,8 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
                  np.zeros((len(ds.classes), len(ds.scenes))))
     common = {"trained_on": trained_on or [], "train_settings": settings.to_json()}
     oh = dict(common, classes=obj_classes, regions=regions.to_json(), features=object_features.to_json(),
-              min_probability=settings.min_probability, samples=n_per.tolist())
+              min_probability=settings.min_probability, samples=n_per.tolist(),
+              nms={"iou": settings.nms_iou, "inside": settings.nms_inside, "inside_any": settings.nms_inside_any})
     sh = dict(common, classes=list(ds.scenes), features=scene_features.to_json(), samples=n_sc.tolist())
     ch = dict(common, classes=list(ds.classes), scenes=list(ds.scenes))
     return Recognizer(oh, osvm, sh, ssvm, counts, ch)
