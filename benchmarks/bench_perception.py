@@ -8,8 +8,10 @@ semloc.core filter on the uc3m map).  Frames are rendered by the simulator
 (uc3m world, seed 150: not an evaluation seed).
 
 Baselines measured in the same run: the bare decode (what any consumer of
-the recording pays) and the region stage without decimation
-(``work_width`` = the full width), to show what the decimated depth buys.
+the recording pays), the region stage without decimation (``work_width`` =
+the full width), to show what the decimated depth buys, and the region stage
+with one candidate per depth component (no floor extension, column splits or
+merges), to show what the extra candidates cost.
 
     .venv/bin/python benchmarks/bench_perception.py [--frames 60] [--models DIR]
 """
@@ -65,8 +67,11 @@ def bench(width, height, frames, recognizer, world, repeats):
     loc = SemanticLocalizer(world)
     cidx = {c: i for i, c in enumerate(world.objects)}
     t = dict(decode=0.0, regions=0.0, features=0.0, classifiers=0.0, core=0.0)
-    naive = 0.0
+    naive = single = 0.0
+    ncand = nsingle = 0
     full = RegionSettings(**{**recognizer.region_settings.to_json(), "work_width": width})
+    one = RegionSettings(**{**recognizer.region_settings.to_json(), "to_floor": 0.0, "col_split": 0.0,
+                            "col_split_m": 0.0, "merge_gap_m": 0.0})
     n = 0
     fx = 570.3 * width / 640.0
     intr = (fx, fx, (width - 1) / 2.0, (height - 1) / 2.0)
@@ -84,8 +89,12 @@ def bench(width, height, frames, recognizer, world, repeats):
             t0 = time.perf_counter()
             propose_regions(depth, *intr, full)
             naive += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            nsingle += len(propose_regions(depth, *intr, one, color)[0])
+            single += time.perf_counter() - t0
+            ncand += len(propose_regions(depth, *intr, recognizer.region_settings, color)[0])
             n += 1
-    return {k: v / n for k, v in t.items()}, naive / n
+    return {k: v / n for k, v in t.items()}, (naive / n, single / n, ncand / n, nsingle / n)
 
 
 def main(argv=None) -> int:
@@ -116,8 +125,10 @@ def main(argv=None) -> int:
     for name, per, naive in rows:
         tot = sum(per.values())
         print(f"  {name}: end to end / decode alone = {tot / per['decode']:.2f}x; "
-              f"regions decimated {per['regions'] * 1e3:.2f} ms vs full resolution {naive * 1e3:.2f} ms "
-              f"({naive / max(per['regions'], 1e-9):.1f}x faster)")
+              f"regions decimated {per['regions'] * 1e3:.2f} ms vs full resolution {naive[0] * 1e3:.2f} ms "
+              f"({naive[0] / max(per['regions'], 1e-9):.1f}x faster); {naive[2]:.1f} candidates a frame "
+              f"vs {naive[3]:.1f} with one per component ({naive[1] * 1e3:.2f} ms, candidates cost "
+              f"{per['regions'] / max(naive[1], 1e-9):.2f}x in the region stage)")
     return 0
 
 

@@ -37,6 +37,7 @@ class ObjectFeatureSettings:
     val_bins: int = 6
     size_bins: int = 13  # > 0: width and height (m) also as soft bins 0.2 m apart (non-monotonic size cues)
     size_step_m: float = 0.2
+    depth_cols: int = 4  # > 0: median depth of this many column strips of the region minus its median (m), and IQR
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -44,14 +45,15 @@ class ObjectFeatureSettings:
     @classmethod
     def from_json(cls, d: dict) -> "ObjectFeatureSettings":
         d = dict(d)
-        d.setdefault("size_bins", 0)  # models written before size bins existed
+        d.setdefault("size_bins", 0)  # models written before size bins / depth shape existed
+        d.setdefault("depth_cols", 0)
         return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
     @property
     def dim(self) -> int:
         c = self.patch // self.cell
         return ((c - 1) ** 2 * 4 * self.bins + self.hue_bins * self.sat_bins + self.val_bins + len(GEOMETRY_NAMES)
-                + 2 * self.size_bins)
+                + 2 * self.size_bins + (self.depth_cols + 1 if self.depth_cols > 0 else 0))
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,8 @@ def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: floa
     grays = np.empty((n, P, P), np.float32)
     colours = []
     geom = np.zeros((n, len(GEOMETRY_NAMES)), np.float32)
+    nd = s.depth_cols
+    shape = np.zeros((n, nd + 1 if nd > 0 else 0), np.float32)
     for i, (x, y, w, h) in enumerate(boxes):
         crop = color[y:y + h, x:x + w]
         patch = cv2.resize(crop, (P, P), interpolation=cv2.INTER_AREA if w > P else cv2.INTER_LINEAR)
@@ -175,11 +179,21 @@ def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: floa
         else:
             vals = d[d > 0]
         z = float(np.median(vals)) * 1e-3 if vals.size else 0.0
+        if nd > 0 and vals.size:  # the region's depth profile across: flat (door, board) or receding (a side)
+            valid = (d > 0) if mask is None or mask.shape != d.shape else (mask > 0) & (d > 0)
+            edges = np.linspace(0, w, nd + 1).astype(int)
+            for k in range(nd):
+                v = d[:, edges[k]:edges[k + 1]][valid[:, edges[k]:edges[k + 1]]]
+                shape[i, k] = float(np.clip(np.median(v) * 1e-3 - z, -1.0, 1.0)) if v.size else 0.0
+            q1, q3 = np.percentile(vals, (25, 75))
+            shape[i, nd] = min(1.0, float(q3 - q1) * 1e-3)
         fill = float((mask > 0).mean()) if mask is not None else 1.0
         geom[i] = (w * z / fx, h * z / fy, np.log(max(h, 1) / max(w, 1)), z,
                    (y - cy) * z / fy, (y + h - cy) * z / fy, fill,
                    float(y <= 1), float(y + h >= H - 1), float(x <= 1 or x + w >= W - 1))
     parts = [hog(grays, s.cell, s.bins), np.asarray(colours, np.float32), geom]
+    if nd > 0:
+        parts.append(shape)
     if s.size_bins > 0:  # triangular soft bins of width and height: a linear model can prefer a size range
         centres = np.arange(s.size_bins, dtype=np.float32) * s.size_step_m
         for col in (0, 1):

@@ -7,7 +7,7 @@
 #   building  seeds 100-111   90 s each at 5 Hz, QVGA (every scene type; many rooms per seed)
 # Each seed draws its own rooms (the renderer's per-type appearance
 # distributions), so the scene model sees 40+ rooms of every type.
-# About 4 min of simulation and 3 min of training on 2 cores.
+# About 4 min of simulation and 7.5 min of training (held-out fit, then the final fit) on 2 cores.
 # Usage (from the repository root, in the project environment):
 #   source scripts/semloc_env.sh && src/semloc/data/models/regenerate.sh [WORKDIR]
 set -euo pipefail
