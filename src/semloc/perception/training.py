@@ -48,7 +48,7 @@ class TrainSettings:
     object_C: float = 0.1
     scene_C: float = 0.05
     min_probability: float = 0.5
-    nms_iou: float = 0.4  # non-maximum suppression of overlapping candidate regions (see Recognizer.decide)
+    nms_iou: float = 0.3  # non-maximum suppression of overlapping candidate regions (see Recognizer.decide)
     nms_inside: float = 0.7
     nms_inside_any: float = 0.9
     block: int = 90  # frames per hold-out block
