@@ -6,12 +6,16 @@ import tempfile
 from typing import Union
 
 
-def atomic_write(path: Union[str, os.PathLike], data: Union[bytes, str], mode: int = 0o644) -> None:
+def atomic_write(path: Union[str, os.PathLike], data: Union[bytes, str], mode: int = 0o644,
+                 make_dirs: bool = False) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same
-    directory renamed over it: a fault never leaves a half-written file."""
+    directory renamed over it: a fault never leaves a half-written file.
+    A missing directory is an error unless ``make_dirs`` (a mistyped path
+    should not quietly create directories)."""
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
+    if make_dirs:
+        os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".semloc-", suffix=os.path.splitext(path)[1] + ".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:

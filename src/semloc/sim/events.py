@@ -315,7 +315,7 @@ def measured_accuracy(world: WorldMap, events: list[dict]) -> dict:
 
 def write_events(events: list[dict], path: str) -> None:
     """Write events as JSON Lines (atomically: a temporary file, then renamed)."""
-    atomic_write(path, "".join(json.dumps(ev, separators=(",", ":")) + "\n" for ev in events))
+    atomic_write(path, "".join(json.dumps(ev, separators=(",", ":")) + "\n" for ev in events), make_dirs=True)
 
 
 def main(argv=None) -> int:
