@@ -3,7 +3,7 @@
 #   1. perception on held-out uc3m recordings (seeds 1-3, never used in training):
 #      object precision/recall per class, scene accuracy of P0 and P(ξ|O);
 #   2. the full pipeline on the same seeds: MODEL.md §10 figures;
-#   3. the full pipeline over 5 seeds (mean ± std), through `semloc demo --pipeline-seeds`.
+#   3. the full pipeline over 6 seeds (mean ± std), through `semloc demo --pipeline-seeds`.
 # Output: out/evaluate/*.txt (and the recordings, deleted at the end unless KEEP=1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +16,7 @@ for s in $seeds; do
   semloc simulate --world worlds/uc3m.yaml --seed "$s" --duration 120 --out "$out/uc3m-$s.mcap" >/dev/null
   semloc replay "$out/uc3m-$s.mcap" --map worlds/uc3m.yaml --out "$out/run-seed$s.jsonl" | tee "$out/pipeline-seed$s.txt"
 done
-semloc demo --out "$out/seeds" --experiments none --duration 30 --pipeline-seeds "${PIPELINE_SEEDS:-5}" \
+semloc demo --out "$out/seeds" --experiments none --duration 30 --pipeline-seeds "${PIPELINE_SEEDS:-6}" \
   --pipeline-duration "${PIPELINE_DURATION:-90}" | tee "$out/pipeline-seeds.txt"
 [ "${KEEP:-0}" = 1 ] || rm -f "$out"/*.mcap
 echo "figures in $out/"
