@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import sys
 import threading
 import time
@@ -24,14 +23,7 @@ sys.path.insert(0, "src")
 from semloc.bridge import make_config, wire  # noqa: E402
 from semloc.bridge.bridge import qos  # noqa: E402
 from semloc.bridge.session import open_session  # noqa: E402
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
+from semloc.util import free_port  # noqa: E402
 
 
 ENCODINGS = {

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -20,25 +19,10 @@ import threading
 import time
 
 import numpy as np
+from semloc.util import free_port, stop_process_group  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc, timeout=30):
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
 
 
 def make_recording(path, duration, resolution, fps):
@@ -110,7 +94,7 @@ def ros_run(path, rate, duration, env, tmp, models=None):
     finally:
         for s in subs:
             s.unregister()
-        stop(launch)
+        stop_process_group(launch)
         log.close()
     with lock:
         cams = np.array(sorted(cam_stamps))
@@ -163,7 +147,7 @@ def main(argv=None) -> int:
                 fast = ros_run(rec, args.fast_rate, args.duration, env, tmp, args.models)
         finally:
             rospy.signal_shutdown("done")
-            stop(core)
+            stop_process_group(core)
 
     lat_ms = rt["latency"] * 1e3
     q = np.percentile(lat_ms, [50, 90, 99]) if len(lat_ms) else [float("nan")] * 3

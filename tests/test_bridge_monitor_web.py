@@ -1,6 +1,5 @@
 """The web monitor in a real headless browser (Debian's chromium) against a live bridge on loopback."""
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -14,6 +13,7 @@ cv2 = pytest.importorskip("cv2")
 
 from semloc.bridge import Bridge, make_config  # noqa: E402
 from semloc.bridge.demo import synthetic_steps  # noqa: E402
+from semloc.util import free_port  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
@@ -22,14 +22,6 @@ pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
 SUP = ["laboratory", "garage", "classroom"]
 NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
 NODES = [f"n{i}" for i in range(20)]
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def chromium(tmp_path, url, *extra):

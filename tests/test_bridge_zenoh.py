@@ -1,7 +1,6 @@
 """Bridge, monitor and teleop over real Zenoh sessions on loopback."""
 import os
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -18,6 +17,7 @@ from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, ma
 from semloc.bridge.demo import synthetic_steps  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
 from semloc.bridge.session import Keys, open_session  # noqa: E402
+from semloc.util import free_port  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
 Q = 1.0 / wire.QMAX
@@ -26,14 +26,6 @@ SUP_IDS = ["laboratory", "garage", "classroom"]
 NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
 WORLD = {"node_ids": NODE_IDS, "supernode_ids": SUP_IDS, "scenes": SUP_IDS, "node_supernode": NODE_SUP}
 PY = sys.executable
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def near(a, b, tol=1e-6):

@@ -16,13 +16,13 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 
 import pytest
+from semloc.util import free_port, stop_process_group  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -30,12 +30,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
 
 pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _procs_with(uri: str) -> list[int]:
@@ -67,16 +61,6 @@ def _wait(cond, timeout: float, what: str, step: float = 0.05):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-def _stop_group(proc: subprocess.Popen, timeout: float = 30.0):
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
-
-
 class Launch:
     """A roslaunch process of ours (its own session), stopped with SIGINT like a user's Ctrl-C."""
 
@@ -94,7 +78,7 @@ class Launch:
             return f.read()
 
     def stop(self):
-        _stop_group(self.proc)
+        stop_process_group(self.proc)
         self.log.close()
 
 
@@ -105,7 +89,7 @@ def ros(tmp_path_factory):
     import rospy
 
     tmp = tmp_path_factory.mktemp("ros")
-    port = _free_port()
+    port = free_port()
     uri = f"http://127.0.0.1:{port}"
     env = dict(os.environ, ROS_MASTER_URI=uri, ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp / "log"),
                ROS_HOME=str(tmp / "home"), PYTHONUNBUFFERED="1")
@@ -131,7 +115,7 @@ def ros(tmp_path_factory):
         yield {"env": env, "uri": uri, "tmp": tmp, "master": master}
     finally:
         rospy.signal_shutdown("tests done")
-        _stop_group(core)
+        stop_process_group(core)
         core_log.close()
         for k, v in saved.items():
             if v is None:
@@ -388,7 +372,7 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
     from semloc.bridge.session import open_session
     from semloc.msg import DetectionArray
 
-    port = _free_port()
+    port = free_port()
     log = open(os.path.join(ros["tmp"], "zenoh_bridge.log"), "w")
     node = subprocess.Popen([os.path.join(ROOT, "nodes", "zenoh_bridge"), "__ns:=/tloc", f"_map:={UC3M}",
                              f"_listen:=tcp/127.0.0.1:{port}"], env=ros["env"], stdout=log, stderr=subprocess.STDOUT,
@@ -426,7 +410,7 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
             session.close()
         cmd.close()
         pub.unregister()
-        _stop_group(node)
+        stop_process_group(node)
         log.close()
 
 
