@@ -17,17 +17,8 @@ from typing import Optional
 
 import numpy as np
 
-
-@dataclass
-class SyntheticPose:
-    node: str
-    supernode: str
-    scene_label: Optional[str]
-    p_node: float
-    p_supernode: float
-    entropy: float
-    tie: bool = False
-    lost: bool = False
+from semloc.core.model import entropy
+from semloc.pipeline.pipeline import SemanticPose
 
 
 @dataclass
@@ -56,12 +47,11 @@ class SyntheticResult:
                 "labels": self.labels, "lost": False, "tie_node": False, "tie_supernode": False}
 
     @property
-    def pose(self) -> SyntheticPose:
+    def pose(self) -> SemanticPose:
         ig, mg = int(np.argmax(self.node_g)), int(np.argmax(self.supernode_g))
-        p = self.node_g[self.node_g > 0]
         label = self.labels[mg] if self.labels else None
-        return SyntheticPose(self.node_ids[ig], self.supernode_ids[mg], label, float(self.node_g[ig]),
-                             float(self.supernode_g[mg]), float(-(p * np.log(p)).sum()))
+        return SemanticPose(self.node_ids[ig], self.supernode_ids[mg], label, float(self.node_g[ig]),
+                            float(self.supernode_g[mg]), entropy(self.node_g), tie=False, lost=False)
 
 
 def synthetic_steps(node_ids, node_sup, supernode_ids, scenes, seed: int = 0, dt: float = 1 / 30):
