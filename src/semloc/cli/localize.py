@@ -32,7 +32,8 @@ def _count_lines(path):
 
 
 def run(args) -> int:
-    from semloc.core import EventError, SemanticLocalizer, format_figures, run_figures, save_map, step_record
+    from semloc.core import (EventError, SemanticLocalizer, format_figures, parse_event, run_figures, save_map,
+                             step_record)
 
     world = load_world(args.map, parse_param_overrides(args.param))
     initial = args.initial_node
@@ -60,8 +61,6 @@ def run(args) -> int:
                     obj = json.loads(line)
                 except json.JSONDecodeError as exc:
                     raise EventError("<json>", f"invalid JSON: {exc.msg} at column {exc.colno}") from None
-                from semloc.core.events import parse_event
-
                 ev = parse_event(obj, world)
             except EventError as exc:
                 msg = f"{args.events}:{lineno}: {exc}"

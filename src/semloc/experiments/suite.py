@@ -463,20 +463,15 @@ def exp_feedback(seeds, quick, bar) -> ExperimentResult:
     fig = Figure(figsize=(10, 4.2))
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     groups = ["scene acc. 0.8", "scene acc. 0.5"]
-    ser = {}
-    for lab, getter, col in (("HMM alone", lambda sa: f[f"scene_acc={sa}"]["hmm"]["acc_supernode"], LIGHT_GREEN),
-                             ("feedback: false", lambda sa: f[f"scene_acc={sa}"]["feedback=false"]["acc_supernode_g"], "#2f6fd0"),
-                             ("feedback: true", lambda sa: f[f"scene_acc={sa}"]["feedback=true"]["acc_supernode_g"], "#e07b24")):
-        ser[lab] = ([_m(getter(sa)) for sa in (0.8, 0.5)], [_s(getter(sa)) for sa in (0.8, 0.5)], col)
-    _bars(ax1, groups, ser, "room MAP accuracy", "room accuracy", annotate=True)
-    ax1.set_ylim(0, 1.1)
-    ser = {}
-    for lab, getter, col in (("HMM alone", lambda sa: f[f"scene_acc={sa}"]["hmm"]["acc_node"], LIGHT_GREEN),
-                             ("feedback: false", lambda sa: f[f"scene_acc={sa}"]["feedback=false"]["acc_node_g"], "#2f6fd0"),
-                             ("feedback: true", lambda sa: f[f"scene_acc={sa}"]["feedback=true"]["acc_node_g"], "#e07b24")):
-        ser[lab] = ([_m(getter(sa)) for sa in (0.8, 0.5)], [_s(getter(sa)) for sa in (0.8, 0.5)], col)
-    _bars(ax2, groups, ser, "node MAP accuracy", "node accuracy", annotate=True)
-    ax2.set_ylim(0, 1.1)
+    for ax, level, name in ((ax1, "supernode", "room"), (ax2, "node", "node")):
+        ser = {}
+        for lab, run, key, col in (("HMM alone", "hmm", f"acc_{level}", LIGHT_GREEN),
+                                   ("feedback: false", "feedback=false", f"acc_{level}_g", "#2f6fd0"),
+                                   ("feedback: true", "feedback=true", f"acc_{level}_g", "#e07b24")):
+            vals = [f[f"scene_acc={sa}"][run][key] for sa in (0.8, 0.5)]
+            ser[lab] = ([_m(v) for v in vals], [_s(v) for v in vals], col)
+        _bars(ax, groups, ser, f"{name} MAP accuracy", f"{name} accuracy", annotate=True)
+        ax.set_ylim(0, 1.1)
     fig.tight_layout()
     return ExperimentResult(
         "feedback", "Feedback: P(s^G) as the next prior (feedback: true) against the paper's false",
