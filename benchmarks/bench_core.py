@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Time of one filter step with semantics (MODEL.md §3–9) on generated maps of
+"""Time of one filter step with semantics (docs/model.md §3–9) on generated maps of
 20, 10^3, 10^4, 10^5 and 10^6 nodes, beside a dense numpy forward step
 (``prior @ A * likelihood``) measured in the same run where A fits in memory.
 

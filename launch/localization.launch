@@ -8,7 +8,7 @@
   <arg name="robot" default="mobe" doc="namespace of the node and its topics"/>
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
   <arg name="semantic" default="true" doc="fuse scene estimates in when they are published"/>
-  <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names)"/>
+  <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names)"/>
   <arg name="detections" default="detections" doc="topic of your detector's semloc/DetectionArray"/>
   <arg name="scene" default="scene" doc="topic of semloc/SceneEstimate (optional)"/>
   <arg name="odom" default="odom" doc="topic of nav_msgs/Odometry (optional)"/>

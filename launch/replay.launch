@@ -10,7 +10,7 @@
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
-  <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names) for localization_node"/>
+  <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
 
   <group ns="$(arg robot)">
     <include file="$(find semloc)/launch/include/graph.launch.xml">

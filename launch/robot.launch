@@ -10,7 +10,7 @@
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
   <arg name="device_id" default="#1" doc="OpenNI2 device: #1 (first), a URI or a serial number"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
-  <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names) for localization_node"/>
+  <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
   <arg name="bridge" default="false" doc="start the Zenoh bridge (semloc.bridge)"/>
   <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5"
        doc="Zenoh configuration of the bridge (default: listen on tcp/0.0.0.0:7447; robot-secure.json5 for TLS and users)"/>

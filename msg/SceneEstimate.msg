@@ -1,4 +1,4 @@
-# Scene recognition of one image (MODEL.md section 7).
+# Scene recognition of one image (docs/model.md section 7).
 # p0: the classifier's initial prediction P0(xi_k), aligned with scene_names.
 # posterior: P(xi_k | O), reclassified with the image's detections.
 Header header

@@ -2,7 +2,7 @@
 # Reproduce the accuracy figures quoted in the README (what `make evaluate` runs):
 #   1. perception on held-out uc3m recordings (seeds 1-3, never used in training):
 #      object precision/recall per class, scene accuracy of P0 and P(ξ|O);
-#   2. the full pipeline on the same seeds: MODEL.md §10 figures;
+#   2. the full pipeline on the same seeds: docs/model.md §10 figures;
 #   3. the full pipeline over 6 seeds (mean ± std), through `semloc demo --pipeline-seeds`.
 # Output: out/evaluate/*.txt (and the recordings, deleted at the end unless KEEP=1).
 set -euo pipefail

@@ -1,4 +1,4 @@
-"""MODEL.md §1: every rule enforced at load, with an error naming entry and line."""
+"""docs/model.md §1: every rule enforced at load, with an error naming entry and line."""
 import textwrap
 
 import pytest

@@ -1,4 +1,4 @@
-"""Hand-computed expectations for every equation of MODEL.md §2–9."""
+"""Hand-computed expectations for every equation of docs/model.md §2–9."""
 import math
 
 import numpy as np

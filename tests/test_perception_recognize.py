@@ -36,7 +36,7 @@ def test_frame_with_no_object(rec, renderer):
         _check_distributions(r, rec)
         empty += not r.detections
         if not r.detections:
-            np.testing.assert_array_equal(r.scene, r.p0)  # MODEL.md §7: no detection, P(ξ|O) = P0
+            np.testing.assert_array_equal(r.scene, r.p0)  # docs/model.md §7: no detection, P(ξ|O) = P0
     assert empty >= 3
 
 
@@ -60,7 +60,7 @@ def test_frame_with_several_objects(rec, renderer):
             assert 0 <= x and 0 <= y and x + w <= 320 and y + h <= 240
             if d.cls == "chair":
                 assert d.position[2] == pytest.approx(2.2, abs=0.5)
-        # reclassification is MODEL.md §7 through semloc.core.scene, with every detection
+        # reclassification is docs/model.md §7 through semloc.core.scene, with every detection
         obs = [(rec.classes.index(d.cls), d.p) for d in r.detections]
         np.testing.assert_allclose(r.scene, reclassify(r.p0, rec.Cm, obs))
     assert total >= 8 and hits / total >= 0.75

@@ -35,7 +35,7 @@ def report(run_jsonl, tmp_path_factory):
 
 
 def recompute(path):
-    """The MODEL.md §10 figures straight from the JSONL (no semloc.core.metrics)."""
+    """The docs/model.md §10 figures straight from the JSONL (no semloc.core.metrics)."""
     recs = [json.loads(line) for line in open(path, encoding="utf-8") if line.strip()]
     nids, sids, scenes = recs[0]["node_ids"], recs[0]["supernode_ids"], recs[0]["scenes"]
     dn, ds, acc = [], [], {"node": [], "node_g": [], "supernode": [], "supernode_g": []}

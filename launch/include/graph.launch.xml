@@ -11,7 +11,7 @@
   <arg name="map" doc="map file"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
-  <arg name="params" default="" doc="YAML file of model parameters (MODEL.md names) for localization_node"/>
+  <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
   <arg name="respawn" default="false" doc="restart a node that dies"/>
 
   <group ns="camera">

@@ -25,7 +25,7 @@ def parse_param_overrides(items) -> dict:
 def add_map_arguments(p, required=True):
     p.add_argument("--map", required=required, metavar="MAP.yaml", help="the hierarchical map (docs/map-format.md)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="override a MODEL.md parameter of the map (repeatable), e.g. --param alpha=0.05")
+                   help="override a docs/model.md parameter of the map (repeatable), e.g. --param alpha=0.05")
 
 
 def load_world(path: str, overrides=None):

@@ -5,7 +5,7 @@
    same pipeline the ROS nodes use;
 3. run the experiments beyond the paper (event-level, several seeds each);
 4. write demo-report/: report.html, fig6/7/8.png, frames, summary.json, and
-   print the MODEL.md §10 table next to the paper's figures.
+   print the docs/model.md §10 table next to the paper's figures.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``semloc localize``: the filter of MODEL.md on an event log from any detector.
+"""``semloc localize``: the filter of docs/model.md on an event log from any detector.
 
     semloc localize --map worlds/uc3m.yaml --events run.events.jsonl --out run.jsonl
 

@@ -2,7 +2,7 @@
 
     semloc replay rec.mcap --map worlds/uc3m.yaml --out run.jsonl
 
-Prints the MODEL.md §10 figures against the recording's ground truth.
+Prints the docs/model.md §10 figures against the recording's ground truth.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
-"""semloc.core — the math of MODEL.md on numpy/scipy. No ROS, no I/O beyond map files.
+"""semloc.core — the math of docs/model.md on numpy/scipy. No ROS, no I/O beyond map files.
 
 ===============================  ===========================================
-MODEL.md                         here
+docs/model.md                         here
 ===============================  ===========================================
 §1 the map                       :mod:`semloc.core.maps` (load_map, save_map)
 §2 transitions a_ji              :func:`semloc.core.model.build_transitions`

@@ -1,4 +1,4 @@
-"""The hierarchical semantic filter: MODEL.md §5 (Eq. 1), §6 (Eq. 2), §8, §9 (Eqs. 5, 6).
+"""The hierarchical semantic filter: docs/model.md §5 (Eq. 1), §6 (Eq. 2), §8, §9 (Eqs. 5, 6).
 
     loc = SemanticLocalizer(world)
     res = loc.step(detections=[Detection(cls=1, p=0.9)], heading=0.3,
@@ -20,7 +20,7 @@ from semloc.core.params import Params
 
 @dataclass
 class Detection:
-    """One detection (MODEL.md §4): class index ``cls`` with confidence ``p``,
+    """One detection (docs/model.md §4): class index ``cls`` with confidence ``p``,
     and optionally the full class-probability vector ``probs`` (length C)."""
 
     cls: int
@@ -154,7 +154,7 @@ class SemanticLocalizer:
 
     # ----------------------------------------------------------------- step
     def likelihood(self, detections: Sequence[Detection]) -> Optional[np.ndarray]:
-        """MODEL.md §4. None for a prediction step (no detection: P(b|s) = 1)."""
+        """docs/model.md §4. None for a prediction step (no detection: P(b|s) = 1)."""
         if not detections:
             return None
         C, eps = self.world.C, self.params.eps_obs
@@ -258,7 +258,7 @@ class SemanticLocalizer:
         self._buffer_owner, self._buffer = None, []
 
     def _assign(self, P_S: np.ndarray, scene: np.ndarray) -> Optional[tuple[int, int]]:
-        """MODEL.md §8: buffer log P(ξ|O) for the unlabelled MAP supernode while
+        """docs/model.md §8: buffer log P(ξ|O) for the unlabelled MAP supernode while
         P(S_m*) ≥ τ_a; after n_a vectors label it with the argmax of their sum."""
         m = int(np.argmax(P_S))
         if self._labels[m] >= 0 or P_S[m] < self.params.tau_assign:

@@ -1,4 +1,4 @@
-"""The hierarchical map (MODEL.md §1): load, validate, save.
+"""The hierarchical map (docs/model.md §1): load, validate, save.
 
 A map file is YAML (format documented in docs/map-format.md)::
 
@@ -13,7 +13,7 @@ A map file is YAML (format documented in docs/map-format.md)::
       - {from: 0, to: 1, bearing: 0.5, bearing_back: -2.6}
     params: {p_stay: 0.2}
 
-Every rule of MODEL.md §1 is checked at load; a violation raises
+Every rule of docs/model.md §1 is checked at load; a violation raises
 :class:`MapError` naming the entry and its line in the file.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ KINDS = ("object", "door")
 
 
 class MapError(ValueError):
-    """A map that breaks MODEL.md §1; the message names the entry (and line)."""
+    """A map that breaks docs/model.md §1; the message names the entry (and line)."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ class WorldMap:
         return [None if s.scene is None else self.scene_index[s.scene] for s in self.supernodes]
 
     def supernode_edges(self) -> list[tuple]:
-        """Level-1 edges (supernode a, supernode b, door node id), MODEL.md §1."""
+        """Level-1 edges (supernode a, supernode b, door node id), docs/model.md §1."""
         out = set()
         for e in self.edges:
             na, nb = self.nodes[self.node_index[e.a]], self.nodes[self.node_index[e.b]]
@@ -418,7 +418,7 @@ def _check_chains(supernodes: list[Supernode], groups: list[Group], source: str)
 
 
 def load_map(path: str | os.PathLike) -> WorldMap:
-    """Load and validate a map file (MODEL.md §1). Raises MapError naming the entry."""
+    """Load and validate a map file (docs/model.md §1). Raises MapError naming the entry."""
     path = os.fspath(path)
     try:
         with open(path, "r", encoding="utf-8") as fh:

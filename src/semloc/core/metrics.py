@@ -1,4 +1,4 @@
-"""Run records and the figures of MODEL.md §10.
+"""Run records and the figures of docs/model.md §10.
 
 A *record* is the JSON object written for one step (``semloc localize`` and
 ``semloc replay`` share it). The first record of a run also carries the
@@ -36,7 +36,7 @@ def truth_indices(world: WorldMap, truth: Optional[dict]) -> tuple[Optional[int]
 
 
 def step_eval(res: StepResult, i: Optional[int], m: Optional[int]) -> Optional[dict]:
-    """MODEL.md §10 per step: P(s*), P(s*^G), P(S*), P(S*^G) and MAP correctness."""
+    """docs/model.md §10 per step: P(s*), P(s*^G), P(S*), P(S*^G) and MAP correctness."""
     if i is None and m is None:
         return None
     out: dict = {}
@@ -89,7 +89,7 @@ def _mean(xs: Sequence[float]) -> Optional[float]:
 
 
 def convergence(ok: Sequence[Optional[bool]], starts: Sequence[int]) -> list[Optional[int]]:
-    """Steps to converge after each start (MODEL.md §10): from each start, the
+    """Steps to converge after each start (docs/model.md §10): from each start, the
     number of steps to the first step from which the MAP stays correct until the
     next start; None if it never does. Steps without truth (None) are skipped."""
     bounds = list(starts) + [len(ok)]
@@ -107,7 +107,7 @@ def convergence(ok: Sequence[Optional[bool]], starts: Sequence[int]) -> list[Opt
 
 
 def run_figures(records: Iterable[dict]) -> dict:
-    """MODEL.md §10 over a run, computed from its records alone."""
+    """docs/model.md §10 over a run, computed from its records alone."""
     recs = list(records)
     ev = [r.get("eval") or {} for r in recs]
     dn = [e["p_node_g"] - e["p_node"] for e in ev if "p_node" in e]

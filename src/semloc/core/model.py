@@ -1,4 +1,4 @@
-"""The HMM's pieces: transitions (MODEL.md §2), GUC (§3), observation likelihood (§4).
+"""The HMM's pieces: transitions (docs/model.md §2), GUC (§3), observation likelihood (§4).
 
 Conventions: N nodes, C object classes. Transition entries are stored as the
 sparse matrix ``AT`` = Aᵀ in CSR form, so that row i lists the predecessors j
@@ -20,7 +20,7 @@ def wrap_angle(a):
 
 @dataclass
 class Transitions:
-    """a_ji and β_ji for every stored pair (j → i) (MODEL.md §2, §3).
+    """a_ji and β_ji for every stored pair (j → i) (docs/model.md §2, §3).
 
     The staying probabilities a_jj (β_jj = 0) are the vector ``stay``; the
     moves j → i (i ≠ j) are the CSR matrix ``AT`` (a_ji at [i, j], so row i
@@ -69,7 +69,7 @@ class Transitions:
 
 def build_transitions(N: int, src: np.ndarray, dst: np.ndarray, beta: Optional[np.ndarray] = None,
                       p_stay: float = 0.2) -> Transitions:
-    """MODEL.md §2: a_jj = p_stay, a_ji = (1 − p_stay)/d_j for each neighbour i of j;
+    """docs/model.md §2: a_jj = p_stay, a_ji = (1 − p_stay)/d_j for each neighbour i of j;
     a node with no neighbour keeps a_jj = 1. Cost O(N + E).
 
     ``src``/``dst`` list directed uses j → i (give both directions of an
@@ -93,7 +93,7 @@ def build_transitions(N: int, src: np.ndarray, dst: np.ndarray, beta: Optional[n
 
 
 def guc(delta_theta: Optional[float], beta, kappa: float = 2.0, eps_g: float = 0.05):
-    """MODEL.md §3: GUC_ji = ε_g + (1 − ε_g)·exp(κ·(cos(Δθ_t − β_ji) − 1)).
+    """docs/model.md §3: GUC_ji = ε_g + (1 − ε_g)·exp(κ·(cos(Δθ_t − β_ji) − 1)).
 
     No heading measurement (``delta_theta`` None) or no β (NaN): GUC = 1.
     """
@@ -106,7 +106,7 @@ def guc(delta_theta: Optional[float], beta, kappa: float = 2.0, eps_g: float = 0
 
 def guc_weights(tr: Transitions, delta_theta: Optional[float], kappa: float, eps_g: float,
                 out: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
-    """a_ji·GUC_ji (MODEL.md §3 applied to §2) for every stored move, or None
+    """a_ji·GUC_ji (docs/model.md §3 applied to §2) for every stored move, or None
     when there is no heading measurement (then the weights are a_ji).
 
     The same quantity as ``tr.a * guc(delta_theta, tr.beta, kappa, eps_g)``,
@@ -125,7 +125,7 @@ def guc_weights(tr: Transitions, delta_theta: Optional[float], kappa: float, eps
 
 def predict(tr: Transitions, prior: np.ndarray, delta_theta: Optional[float], kappa: float, eps_g: float,
             out: Optional[np.ndarray] = None) -> np.ndarray:
-    """The sum of Eq. 1 (MODEL.md §5): Σ_j P'(s_j)·a_ji·GUC_ji for every i."""
+    """The sum of Eq. 1 (docs/model.md §5): Σ_j P'(s_j)·a_ji·GUC_ji for every i."""
     w = guc_weights(tr, delta_theta, kappa, eps_g, out=out)
     g_stay = 1.0 if delta_theta is None else float(guc(delta_theta, 0.0, kappa, eps_g))  # β_jj = 0
     AT = tr.AT
@@ -140,7 +140,7 @@ def predict(tr: Transitions, prior: np.ndarray, delta_theta: Optional[float], ka
 
 
 def detection_vector(cls: int, p: float, C: int, probs: Optional[np.ndarray] = None) -> np.ndarray:
-    """MODEL.md §4: the class-probability vector q of one detection. With only
+    """docs/model.md §4: the class-probability vector q of one detection. With only
     the top class c and its probability p: q(c) = p, (1 − p)/(C − 1) elsewhere."""
     if probs is not None:
         return np.asarray(probs, dtype=float)
@@ -150,31 +150,31 @@ def detection_vector(cls: int, p: float, C: int, probs: Optional[np.ndarray] = N
 
 
 def observation_likelihood(q: np.ndarray, node_class: np.ndarray, eps_o: float = 0.05) -> np.ndarray:
-    """MODEL.md §4: P(b | s_i) = (1 − ε_o)·q(obj(i)) + ε_o / C."""
+    """docs/model.md §4: P(b | s_i) = (1 − ε_o)·q(obj(i)) + ε_o / C."""
     C = q.shape[0]
     return ((1.0 - eps_o) * q + eps_o / C)[node_class]
 
 
 def most_confident(confidences: Sequence[float]) -> int:
-    """Index of the most confident detection, the first on a tie (MODEL.md §4)."""
+    """Index of the most confident detection, the first on a tie (docs/model.md §4)."""
     return int(np.argmax(np.asarray(confidences, dtype=float)))
 
 
 def abstract(p: np.ndarray, of_node: np.ndarray, size: int) -> np.ndarray:
-    """MODEL.md §6 (paper Eq. 2): P(S_m) = Σ_{i: sup(i) = m} P(s_i)."""
+    """docs/model.md §6 (paper Eq. 2): P(S_m) = Σ_{i: sup(i) = m} P(s_i)."""
     return np.bincount(of_node, weights=p, minlength=size)
 
 
 def map_estimate(p: np.ndarray, tol: float = 1e-9) -> tuple[int, bool]:
     """MAP index (first of the maxima) and whether it is a tie: two or more
-    states within ``tol`` of the maximum (MODEL.md §6, §10)."""
+    states within ``tol`` of the maximum (docs/model.md §6, §10)."""
     k = int(np.argmax(p))
     tie = int(np.count_nonzero(p >= p[k] - tol)) >= 2
     return k, tie
 
 
 def fuse(P_S: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
-    """MODEL.md §9 (paper Eq. 5): P(S_m^G) = P(S_m)·w_m / Σ_m' P(S_m')·w_m'.
+    """docs/model.md §9 (paper Eq. 5): P(S_m^G) = P(S_m)·w_m / Σ_m' P(S_m')·w_m'.
 
     Returns (P(S^G), ok); a zero or non-finite denominator keeps P(S^G) = P(S)
     and ok = False.
@@ -187,7 +187,7 @@ def fuse(P_S: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def propagate(p_nodes: np.ndarray, of_node: np.ndarray, P_S: np.ndarray, P_SG: np.ndarray) -> np.ndarray:
-    """MODEL.md §9 (paper Eq. 6): P(s_i^G) = P(s_i)·P(S^G_sup(i)) / P(S_sup(i)),
+    """docs/model.md §9 (paper Eq. 6): P(s_i^G) = P(s_i)·P(S^G_sup(i)) / P(S_sup(i)),
     0 where P(S) = 0."""
     ratio = np.divide(P_SG, P_S, out=np.zeros_like(P_SG), where=P_S > 0)
     return p_nodes * ratio[of_node]

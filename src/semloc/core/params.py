@@ -1,4 +1,4 @@
-"""Model parameters (MODEL.md defaults), overridable from the map file or node parameters."""
+"""Model parameters (docs/model.md defaults), overridable from the map file or node parameters."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
@@ -11,9 +11,9 @@ class ParamError(ValueError):
 
 @dataclass(frozen=True)
 class Params:
-    """Every number MODEL.md fixes, plus the documented choices it leaves open.
+    """Every number docs/model.md fixes, plus the documented choices it leaves open.
 
-    MODEL.md:
+    docs/model.md:
       p_stay      §2  probability of staying at a node                  0.2
       kappa       §3  GUC concentration κ                               2.0
       eps_guc     §3  GUC floor ε_g                                     0.05
@@ -22,7 +22,7 @@ class Params:
       tau_assign  §8  supernode probability needed to buffer scenes τ_a 0.5
       n_assign    §8  scene vectors needed to assign a label n_a        10
       feedback    §9  use P(s^G) as the next prior                      False
-    Choices MODEL.md leaves open (documented in docs/model.md):
+    Choices docs/model.md leaves open (documented in docs/model.md):
       multi_object   §4  "single" (paper: most confident detection) or
                          "product" (independent detections multiply)   "single"
       derive_bearing §3  derive a missing β_ji from node headings h_i − h_j False

@@ -1,4 +1,4 @@
-"""Scene reclassification with objects (MODEL.md §7, paper Eqs. 3 and 4).
+"""Scene reclassification with objects (docs/model.md §7, paper Eqs. 3 and 4).
 
 The co-occurrence matrix ``Cm[c, k] = P(O_c | ξ_k)`` is learned by counting
 labelled data with Laplace smoothing (+1) and normalizing each column over c.
@@ -11,7 +11,7 @@ import numpy as np
 
 
 def cooccurrence(counts: np.ndarray) -> np.ndarray:
-    """MODEL.md §7: Cm[c, k] = (n_ck + 1) / Σ_c' (n_c'k + 1)."""
+    """docs/model.md §7: Cm[c, k] = (n_ck + 1) / Σ_c' (n_c'k + 1)."""
     counts = np.asarray(counts, dtype=float)
     sm = counts + 1.0
     return sm / sm.sum(axis=0, keepdims=True)
@@ -26,13 +26,13 @@ def count_cooccurrence(pairs: Iterable[tuple[int, int]], C: int, K: int) -> np.n
 
 
 def object_likelihood(Cm: np.ndarray, c: int, p: float) -> np.ndarray:
-    """MODEL.md §7: L_k = p·Cm[c, k] + (1 − p)/C for one detection of class c."""
+    """docs/model.md §7: L_k = p·Cm[c, k] + (1 − p)/C for one detection of class c."""
     C = Cm.shape[0]
     return p * Cm[c] + (1.0 - p) / C
 
 
 def reclassify(P0: np.ndarray, Cm: np.ndarray, detections: Sequence[tuple[int, float]]) -> np.ndarray:
-    """MODEL.md §7 (Eqs. 3, 4): P(ξ_k | O) = L_k·P0(ξ_k) / Σ_k' L_k'·P0(ξ_k').
+    """docs/model.md §7 (Eqs. 3, 4): P(ξ_k | O) = L_k·P0(ξ_k) / Σ_k' L_k'·P0(ξ_k').
 
     Several detections multiply their L_k; with none, P(ξ | O) = P0.
     """

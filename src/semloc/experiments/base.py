@@ -151,7 +151,7 @@ class Trace:
 
     def recovery(self, semantic: bool, level: int = 1, hold: int = 5) -> list[Optional[int]]:
         """Per start/kidnap: steps until the MAP is right for ``hold`` steps in a
-        row (a robust companion of MODEL.md §10's convergence, which a single
+        row (a robust companion of docs/model.md §10's convergence, which a single
         late error resets); None if that never happens before the next start."""
         ok = (self.ok_g if semantic else self.ok)[level]
         bounds = list(self.starts) + [len(ok)]

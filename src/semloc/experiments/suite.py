@@ -193,7 +193,7 @@ def exp_kidnap(seeds, quick, bar) -> ExperimentResult:
         "kidnap", "Kidnapped robot: recovery with and without semantics, α = 0 and α > 0",
         f"uc3m, {steps} steps; mid-run the robot is carried to a random node of another room (teleop_walk kidnap_at). "
         "Steps to recover = steps from the kidnap until the MAP room is right for 5 steps in a row, averaged over "
-        "the runs that recover; '§10 convergence' = MODEL.md's steps to the first step from which the MAP room stays "
+        "the runs that recover; '§10 convergence' = docs/model.md's steps to the first step from which the MAP room stays "
         "right until the end (one late error at a door resets it, so it is much noisier).",
         f, {"columns": ["α", "model", "recovered", "steps to recover", "§10 convergence", "room acc. after", "room acc. before"], "rows": rows},
         find, png_bytes(fig), list(seeds), {"world": "uc3m", "steps": steps, "alphas": alphas})

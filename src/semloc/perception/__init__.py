@@ -11,7 +11,7 @@
   frames (``semloc train``).
 
 Scene reclassification uses :func:`semloc.core.scene.reclassify` and
-:func:`semloc.core.scene.cooccurrence` (MODEL.md §7); see docs/perception.md.
+:func:`semloc.core.scene.cooccurrence` (docs/model.md §7); see docs/perception.md.
 """
 from semloc.perception.model_io import FORMAT_VERSION, ModelError
 from semloc.perception.recognizer import (BACKGROUND, ObjectDetection, Recognition, Recognizer, default_models_dir,

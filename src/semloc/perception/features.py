@@ -8,7 +8,7 @@ fill ratio, whether the box touches the top, the bottom or a side of the image),
 as triangular soft bins 0.2 m apart, so the linear classifier can prefer a range of sizes (a door is 0.9–1.2 m
 wide, a cabinet 0.6–1.1 m).
 
-Frame features (scene recognizer, MODEL.md §7 "global image features"): a
+Frame features (scene recognizer, docs/model.md §7 "global image features"): a
 hue × saturation histogram of the whole frame, a 4×4 grid of mean Lab
 colour, a 4×3 grid of gradient-orientation histograms, and depth statistics
 (fraction of valid pixels, a depth histogram and a 3×3 grid of median

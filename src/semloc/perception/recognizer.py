@@ -7,7 +7,7 @@ A models directory holds three files written by ``semloc train``
                         with the region and feature settings;
 * ``scenes.slm``        the scene SVM over the scene types, with its feature settings;
 * ``cooccurrence.slm``  the counts n[c, k] of object class c seen in scene k
-                        in the labelled recordings (MODEL.md §7; Cm is made
+                        in the labelled recordings (docs/model.md §7; Cm is made
                         from them with :func:`semloc.core.scene.cooccurrence`).
 
 Vocabulary restriction (``for_world``): the world's object classes must all
@@ -161,7 +161,7 @@ class Recognizer:
 
     @property
     def Cm(self) -> np.ndarray:
-        """Cm[c, k] = P(O_c | ξ_k) over ``classes`` × ``scenes`` (MODEL.md §7)."""
+        """Cm[c, k] = P(O_c | ξ_k) over ``classes`` × ``scenes`` (docs/model.md §7)."""
         return self._Cm
 
     def check_vocabulary(self, objects, scenes) -> None:
@@ -265,7 +265,7 @@ class Recognizer:
         return p / s if s > 0 else np.full(len(p), 1.0 / len(p))
 
     def scene_prior(self, color: np.ndarray, depth: np.ndarray, timings: Optional[dict] = None) -> np.ndarray:
-        """P0(ξ) over ``scenes`` from the frame's global features (MODEL.md §7)."""
+        """P0(ξ) over ``scenes`` from the frame's global features (docs/model.md §7)."""
         color, depth = _check_images(color, depth)
         t0 = time.perf_counter()
         f = frame_features(color, depth, self.scene_features)
@@ -278,7 +278,7 @@ class Recognizer:
         return p
 
     def reclassify(self, p0: np.ndarray, detections) -> np.ndarray:
-        """P(ξ | O) from P0 and the frame's detections (MODEL.md §7, semloc.core.scene.reclassify)."""
+        """P(ξ | O) from P0 and the frame's detections (docs/model.md §7, semloc.core.scene.reclassify)."""
         index = {c: i for i, c in enumerate(self._classes)}
         obs = [(index[d.cls], float(d.p)) for d in detections if d.cls in index]
         return reclassify(p0, self._Cm, obs)

@@ -30,7 +30,7 @@ class PipelineInputError(ValueError):
 
 @dataclass
 class SemanticPose:
-    """Where the robot is, with semantics (MODEL.md §9, §6)."""
+    """Where the robot is, with semantics (docs/model.md §9, §6)."""
 
     node: object  # MAP node id (with semantics)
     supernode: object  # MAP supernode id (with semantics)

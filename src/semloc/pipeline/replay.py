@@ -18,7 +18,7 @@ from semloc.pipeline.segment import PipelineConfig
 @dataclass
 class ReplayResult:
     records: list  # one per observation step (node lists included)
-    figures: dict  # MODEL.md §10 + scene accuracy + pipeline counters
+    figures: dict  # docs/model.md §10 + scene accuracy + pipeline counters
     frames: int
     seconds: float
     labels: list = field(default_factory=list)

@@ -1,6 +1,6 @@
 """From per-frame recognitions to observation steps.
 
-The HMM of MODEL.md advances one node per *observation* (paper §III-A:
+The HMM of docs/model.md advances one node per *observation* (paper §III-A:
 "observations ... are the objects perceived while the robot moves"), not per
 camera frame: at 30 Hz a robot facing a chair for two seconds sees it sixty
 times, and p_stay = 0.2 per step would make no sense per frame. The pipeline
@@ -141,7 +141,7 @@ class ViewSegmenter:
         good = [d for d in fo.dets if d[1] >= self.cfg.min_detection_p]
         if not good:
             return None
-        return good[int(np.argmax([d[1] for d in good]))]  # first on a tie (MODEL.md §4)
+        return good[int(np.argmax([d[1] for d in good]))]  # first on a tie (docs/model.md §4)
 
     def add(self, fo: FrameObs) -> list[Observation]:
         if self.cfg.step_policy == "frame":

@@ -10,7 +10,7 @@
 the PNGs are embedded as base64, so it opens from disk), ``fig6.png``,
 ``fig7.png``, ``fig8.png``, ``fig_truth.png``, ``frames_NN.png`` (one per
 frame given), ``exp_<name>.png`` (one per experiment) and ``summary.json``
-(MODEL.md §10 figures of the run, scene accuracies where the records carry
+(docs/model.md §10 figures of the run, scene accuracies where the records carry
 them, each experiment's figures). It returns the summary dict.
 """
 from __future__ import annotations
@@ -165,7 +165,7 @@ def summarize(records: Sequence[dict], experiments: Iterable = (), title: Option
 
 
 def format_summary(summary: dict) -> str:
-    """The summary as the terminal table (MODEL.md §10, scene accuracy, experiments)."""
+    """The summary as the terminal table (docs/model.md §10, scene accuracy, experiments)."""
     lines = [format_figures(summary)]
     sa = summary.get("scene_accuracy")
     if sa:

@@ -85,7 +85,7 @@ def render_html(summary: dict, images: Sequence[tuple], experiments: Sequence[di
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{esc(title)}</title>"
              f"<style>{CSS}</style></head><body>", f"<h1>{esc(title)}</h1>",
              f"<p class='small'>{summary.get('steps')} steps, {summary.get('steps_with_truth')} with ground truth, "
-             f"{summary.get('lost_steps')} lost. Figures as defined in MODEL.md §10; the paper's are 7.72 pp (nodes) "
+             f"{summary.get('lost_steps')} lost. Figures as defined in docs/model.md §10; the paper's are 7.72 pp (nodes) "
              "and 6.18 pp (supernodes) on its own recording.</p>",
              "<h2>Summary</h2>", summary_table(summary),
              "<h3>Findings</h3><ul class='findings'>" + "".join(_finding_li(f) for f in summary.get("findings", [])) + "</ul>"]

@@ -1,26 +1,26 @@
 """Build a :class:`semloc.pipeline.Pipeline` from a node's rosparams.
 
-The model parameters of MODEL.md are private parameters of the node, named as
+The model parameters of docs/model.md are private parameters of the node, named as
 in :class:`semloc.core.Params` (``~p_stay``, ``~kappa``, ...). A parameter that
-is not set keeps the map file's value, or MODEL.md's default when the map
-has none: rosparam overrides the map, the map overrides MODEL.md.
+is not set keeps the map file's value, or docs/model.md's default when the map
+has none: rosparam overrides the map, the map overrides docs/model.md.
 """
 from __future__ import annotations
 
 from semloc.ros.common import Param, ParamError
 
 _MODEL_HELP = {
-    "p_stay": "MODEL.md §2: probability of staying at a node (0.2)",
-    "kappa": "MODEL.md §3: GUC concentration κ (2.0)",
-    "eps_guc": "MODEL.md §3: GUC floor ε_g (0.05)",
-    "eps_obs": "MODEL.md §4: observation floor ε_o (0.05)",
-    "alpha": "MODEL.md §5: kidnap-recovery mixing α, 0 = off (0.0)",
-    "tau_assign": "MODEL.md §8: supernode probability needed to buffer scenes τ_a (0.5)",
-    "n_assign": "MODEL.md §8: scene vectors needed to assign a label n_a (10)",
-    "feedback": "MODEL.md §9: use P(s^G) as the next prior (false)",
-    "multi_object": 'MODEL.md §4: "single" (most confident detection) or "product" ("single")',
-    "derive_bearing": "MODEL.md §3: derive a missing β_ji from node headings (false)",
-    "tie_tol": "MODEL.md §6, §10: states within this of the maximum are a tie (1e-9)",
+    "p_stay": "docs/model.md §2: probability of staying at a node (0.2)",
+    "kappa": "docs/model.md §3: GUC concentration κ (2.0)",
+    "eps_guc": "docs/model.md §3: GUC floor ε_g (0.05)",
+    "eps_obs": "docs/model.md §4: observation floor ε_o (0.05)",
+    "alpha": "docs/model.md §5: kidnap-recovery mixing α, 0 = off (0.0)",
+    "tau_assign": "docs/model.md §8: supernode probability needed to buffer scenes τ_a (0.5)",
+    "n_assign": "docs/model.md §8: scene vectors needed to assign a label n_a (10)",
+    "feedback": "docs/model.md §9: use P(s^G) as the next prior (false)",
+    "multi_object": 'docs/model.md §4: "single" (most confident detection) or "product" ("single")',
+    "derive_bearing": "docs/model.md §3: derive a missing β_ji from node headings (false)",
+    "tie_tol": "docs/model.md §6, §10: states within this of the maximum are a tie (1e-9)",
 }
 _MODEL_TYPES = {"n_assign": int, "feedback": bool, "derive_bearing": bool, "multi_object": str}
 
@@ -29,12 +29,12 @@ RECOGNITION_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
     Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)"),
 ]
-#: localization_node's: the map, the models it checks the map against, and every MODEL.md parameter.
+#: localization_node's: the map, the models it checks the map against, and every docs/model.md parameter.
 PIPELINE_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
     Param("models", "", str, "if set, check at start that these trained recognizers cover the map's "
                              "vocabulary (what recognition_node will report); localization itself needs no model"),
-    Param("semantic", True, bool, "fuse scene recognition in (MODEL.md §9); false = the plain HMM"),
+    Param("semantic", True, bool, "fuse scene recognition in (docs/model.md §9); false = the plain HMM"),
 ] + [Param(name, None, _MODEL_TYPES.get(name, float), help) for name, help in _MODEL_HELP.items()]
 
 
