@@ -26,6 +26,7 @@ from typing import Any, Hashable, Optional, Sequence
 import numpy as np
 import yaml
 
+from semloc.core.errors import CoreError
 from semloc.core.params import ParamError, Params
 from semloc.util import atomic_write
 
@@ -33,7 +34,7 @@ FORMAT_VERSION = 1
 KINDS = ("object", "door")
 
 
-class MapError(ValueError):
+class MapError(CoreError):
     """A map that breaks docs/model.md §1; the message names the entry (and line)."""
 
 
