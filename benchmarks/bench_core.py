@@ -76,7 +76,7 @@ def main():
         headings = iter(rng.uniform(-3, 3, 100000))
 
         def step():
-            loc.step([Detection(2, 0.8), Detection(1, 0.6)], heading=next(headings), scene=scene)
+            loc.step([Detection(world.objects[2], 0.8), Detection(world.objects[1], 0.6)], heading=next(headings), scene=scene)
 
         t_step = timeit(step, args.repeat)
         dense = None

@@ -60,7 +60,7 @@ def encode(color, depth):
 
 def bench(width, height, frames, recognizer, world, repeats):
     from semloc.core import SemanticLocalizer
-    from semloc.core.filter import Detection
+    from semloc.core import Detection
     from semloc.perception.regions import RegionSettings, propose_regions
 
     enc = [encode(c, d) for c, d in frames]
@@ -83,7 +83,7 @@ def bench(width, height, frames, recognizer, world, repeats):
             t["decode"] += time.perf_counter() - t0
             rec = recognizer.recognize(color, depth, intr, timings=t)
             t0 = time.perf_counter()
-            dets = [Detection(cidx[d.cls], d.p) for d in rec.detections if d.cls in cidx]
+            dets = [Detection(d.cls, d.p) for d in rec.detections if d.cls in cidx]
             loc.step(dets, heading=None, scene=rec.scene)
             t["core"] += time.perf_counter() - t0
             t0 = time.perf_counter()

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from semloc.core import Detection, SemanticLocalizer, parse_map
-from semloc.core.model import (abstract, build_transitions, detection_vector, fuse, guc, map_estimate,
+from semloc.core.detection import class_vector
+from semloc.core.model import (abstract, build_transitions, fuse, guc, map_estimate,
                                most_confident, observation_likelihood, propagate)
 from semloc.core.scene import cooccurrence, reclassify
 
@@ -56,7 +57,7 @@ def test_guc_hand_computed():
 
 # §4 -------------------------------------------------------------------------
 def test_top_class_only_detection_vector_and_likelihood():
-    q = detection_vector(1, 0.7, 3)
+    q = class_vector(Detection("chair", 0.7), ["door", "chair", "table"])
     np.testing.assert_allclose(q, [0.15, 0.7, 0.15])
     lik = observation_likelihood(q, np.array([1, 0, 2]), eps_o=0.05)
     np.testing.assert_allclose(lik, [0.95 * 0.7 + 0.05 / 3, 0.95 * 0.15 + 0.05 / 3, 0.95 * 0.15 + 0.05 / 3])
@@ -70,7 +71,7 @@ def test_most_confident_detection_first_on_tie():
 def test_node_filter_one_step_hand_computed():
     w = tiny_world()
     loc = SemanticLocalizer(w, semantic=False)
-    res = loc.step([Detection(cls=1, p=0.8)])  # a chair, no heading
+    res = loc.step([Detection("chair", 0.8)])  # a chair, no heading
     # Prediction from uniform: a_ji columns: node 0 gets 0.25*(0.2 + 0.4); 1: 0.25*(0.8+0.2+0.4);
     # 2: 0.25*(0.4+0.2+0.8); 3: 0.25*(0.4+0.2)
     pred = 0.25 * np.array([0.6, 1.4, 1.4, 0.6])
@@ -111,7 +112,7 @@ def test_zero_likelihood_resets_to_uniform_and_reports_lost():
     loc = SemanticLocalizer(w, initial_node=0)
     # certainty of a table (probs vector) seen from node 0: only node 3 is a table,
     # but node 3 is two hops away -> the product is 0 everywhere.
-    res = loc.step([Detection(cls=2, p=1.0, probs=np.array([0.0, 0.0, 1.0]))])
+    res = loc.step([Detection("table", 1.0, probs={"table": 1.0})])
     assert res.lost
     np.testing.assert_allclose(res.node, 0.25)
     assert not np.isnan(res.node_g).any()
@@ -171,7 +172,7 @@ def test_propagation_is_zero_where_supernode_has_no_mass():
 
 def test_empty_scene_vector_has_no_effect():
     w = tiny_world()
-    a = SemanticLocalizer(w).step([Detection(1, 0.8)], scene=None)
+    a = SemanticLocalizer(w).step([Detection("chair", 0.8)], scene=None)
     np.testing.assert_allclose(a.node_g, a.node)
     np.testing.assert_allclose(a.supernode_g, a.supernode)
     assert a.fusion == "none"
@@ -179,7 +180,7 @@ def test_empty_scene_vector_has_no_effect():
 
 def test_unlabelled_supernodes_get_uniform_weight():
     w = tiny_world()
-    a = SemanticLocalizer(w).step([Detection(1, 0.8)], scene=np.array([0.9, 0.1]))
+    a = SemanticLocalizer(w).step([Detection("chair", 0.8)], scene=np.array([0.9, 0.1]))
     # no label yet: every w_m = 1/K -> no effect
     np.testing.assert_allclose(a.supernode_g, a.supernode)
 
@@ -212,9 +213,9 @@ def test_label_assigned_after_exactly_n_assign_frames():
     loc = SemanticLocalizer(w, initial_node=0)
     scene = np.array([0.2, 0.8])  # says "garage"
     for k in range(2):
-        res = loc.step([Detection(1, 0.95)], scene=scene)
+        res = loc.step([Detection("chair", 0.95)], scene=scene)
         assert res.assigned is None and loc.labels == [None, None]
-    res = loc.step([Detection(1, 0.95)], scene=scene)
+    res = loc.step([Detection("chair", 0.95)], scene=scene)
     assert res.assigned == (0, 1)
     assert loc.labels == [1, None]
     assert res.labels == [1, None]
@@ -226,8 +227,8 @@ def test_label_assigned_after_exactly_n_assign_frames():
 def test_label_sum_of_logs_first_on_tie():
     w = tiny_world(n_assign=2)
     loc = SemanticLocalizer(w, initial_node=0)
-    loc.step([Detection(1, 0.95)], scene=np.array([0.9, 0.1]))
-    res = loc.step([Detection(1, 0.95)], scene=np.array([0.1, 0.9]))
+    loc.step([Detection("chair", 0.95)], scene=np.array([0.9, 0.1]))
+    res = loc.step([Detection("chair", 0.95)], scene=np.array([0.1, 0.9]))
     assert res.assigned == (0, 0)  # log .9 + log .1 on both: a tie -> the first scene
 
 
@@ -235,11 +236,11 @@ def test_buffer_emptied_when_mass_drops_below_tau():
     w = tiny_world(n_assign=3, tau_assign=0.6)
     loc = SemanticLocalizer(w)
     scene = np.array([0.1, 0.9])
-    r1 = loc.step([Detection(1, 0.95)], scene=scene)  # a chair: room A is likely
+    r1 = loc.step([Detection("chair", 0.95)], scene=scene)  # a chair: room A is likely
     assert r1.supernode[0] >= 0.6 and len(loc._buffer) == 1
-    r2 = loc.step([Detection(0, 0.6)], scene=scene)  # a door, still in A
+    r2 = loc.step([Detection("door", 0.6)], scene=scene)  # a door, still in A
     assert r2.supernode[0] >= 0.6 and len(loc._buffer) == 2
-    r3 = loc.step([Detection(2, 0.9)], scene=scene)  # a table: the mass spreads over both rooms
+    r3 = loc.step([Detection("table", 0.9)], scene=scene)  # a table: the mass spreads over both rooms
     assert r3.supernode.max() < 0.6
     assert loc._buffer == [] and loc.labels == [None, None]
     assert r3.assigned is None
@@ -248,9 +249,9 @@ def test_buffer_emptied_when_mass_drops_below_tau():
 def test_buffer_emptied_by_a_step_without_scene():
     w = tiny_world(n_assign=2)
     loc = SemanticLocalizer(w, initial_node=0)
-    loc.step([Detection(1, 0.95)], scene=np.array([0.1, 0.9]))
-    loc.step([Detection(1, 0.95)], scene=None)
-    res = loc.step([Detection(1, 0.95)], scene=np.array([0.1, 0.9]))
+    loc.step([Detection("chair", 0.95)], scene=np.array([0.1, 0.9]))
+    loc.step([Detection("chair", 0.95)], scene=None)
+    res = loc.step([Detection("chair", 0.95)], scene=np.array([0.1, 0.9]))
     assert res.assigned is None  # only one vector since the interruption
 
 

@@ -58,7 +58,8 @@ def steps(draw, world):
             c = draw(st.integers(0, world.C - 1))
             p = draw(st.floats(0.0, 1.0))
             probs = draw(prob_vectors(world.C)) if draw(st.booleans()) else None
-            dets.append(Detection(c, p, probs))
+            probs = None if probs is None else dict(zip(world.objects, probs))
+            dets.append(Detection(world.objects[c], p, probs))
         heading = draw(st.one_of(st.none(), st.floats(-10, 10)))
         scene = draw(st.one_of(st.none(), prob_vectors(world.K)))
         out.append((dets, heading, scene))

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from semloc.core.scene import reclassify
-from semloc.perception import ObjectDetection, Recognition, Recognizer
+from semloc.core import Detection
+from semloc.perception import Recognition, Recognizer
 from semloc.perception.training import iou
 
 render = pytest.importorskip("semloc.sim.render")
@@ -53,7 +54,7 @@ def test_frame_with_several_objects(rec, renderer):
             total += 1
             hits += any(d.cls == o["class"] and iou(d.bbox, o["bbox"]) >= 0.5 for d in r.detections)
         for d in r.detections:
-            assert isinstance(d, ObjectDetection)
+            assert isinstance(d, Detection)
             assert set(d.probs) == set(rec.classes) and sum(d.probs.values()) == pytest.approx(1.0)
             assert d.p == pytest.approx(d.probs[d.cls]) and d.p == max(d.probs.values())
             x, y, w, h = d.bbox

@@ -15,12 +15,15 @@ docs/model.md                         here
 §10 run figures                  :mod:`semloc.core.metrics`
 ===============================  ===========================================
 """
+from semloc.core.detection import SUM_TOL, Detection, ProbabilityError, check_distribution, check_probability
+from semloc.core.errors import CoreError
 from semloc.core.events import Event, EventError, parse_event
-from semloc.core.filter import Detection, LevelEstimate, SemanticLocalizer, StepResult
+from semloc.core.filter import LevelEstimate, SemanticLocalizer, StepResult
 from semloc.core.maps import MapError, WorldMap, load_map, parse_map, save_map
 from semloc.core.metrics import format_figures, run_figures, step_record
-from semloc.core.params import ParamError, Params
+from semloc.core.params import ParamError, Params, ParamSpec, ParamTable
 
-__all__ = ["Detection", "Event", "EventError", "LevelEstimate", "MapError", "ParamError", "Params",
-           "SemanticLocalizer", "StepResult", "WorldMap", "format_figures", "load_map", "parse_event",
-           "parse_map", "run_figures", "save_map", "step_record"]
+__all__ = ["CoreError", "Detection", "Event", "EventError", "LevelEstimate", "MapError", "ParamError", "ParamSpec",
+           "ParamTable", "Params", "ProbabilityError", "SUM_TOL", "SemanticLocalizer", "StepResult", "WorldMap",
+           "check_distribution", "check_probability", "format_figures", "load_map", "parse_event", "parse_map",
+           "run_figures", "save_map", "step_record"]

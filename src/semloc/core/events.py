@@ -12,18 +12,17 @@ works on parsed dicts; reading files is the caller's business.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
 
-from semloc.core.filter import Detection
+from semloc.core.detection import Detection, ProbabilityError, check_distribution, check_probability
+from semloc.core.errors import CoreError
 from semloc.core.maps import WorldMap
 
-SUM_TOL = 1e-3
 
-
-class EventError(ValueError):
+class EventError(CoreError):
     """A bad event; ``field`` names the offending field (dotted path)."""
 
     def __init__(self, field: str, message: str):
@@ -33,38 +32,35 @@ class EventError(ValueError):
 
 @dataclass
 class Event:
-    t: float
+    """One validated observation step: detections in the map's vocabulary,
+    heading (rad) or None, scene P(ξ | O) over the map's scenes or None."""
+
+    t: Optional[float]
     detections: list[Detection]
     heading: Optional[float]
     scene: Optional[np.ndarray]
     truth: Optional[dict]
     kidnap: bool = False
-    raw_detections: list = field(default_factory=list)
 
 
 def _prob(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise EventError(where, f"a probability must be a number, got {v!r}")
-    v = float(v)
-    if math.isnan(v):
-        raise EventError(where, "probability is NaN")
-    if v < 0.0 or v > 1.0 + SUM_TOL:
-        raise EventError(where, f"probability {v} is outside [0, 1]")
-    return min(v, 1.0)
+    try:
+        return check_probability(v, where)
+    except ProbabilityError as exc:
+        raise EventError(where, str(exc).split(": ", 1)[-1]) from None
 
 
-def _distribution(d: Any, index: dict, where: str, what: str) -> np.ndarray:
+def _distribution(d: Any, names, where: str, what: str) -> np.ndarray:
     if not isinstance(d, dict) or not d:
         raise EventError(where, f"must be a non-empty object {{{what}: probability}}")
-    vec = np.zeros(len(index))
     for name, v in d.items():
-        if name not in index:
-            raise EventError(f"{where}.{name}", f"unknown {what} {name!r}; the map's are {', '.join(index)}")
-        vec[index[name]] = _prob(v, f"{where}.{name}")
-    s = vec.sum()
-    if abs(s - 1.0) > SUM_TOL:
-        raise EventError(where, f"probabilities sum to {s:.6g}, not 1 (tolerance {SUM_TOL})")
-    return vec
+        if name not in names:
+            raise EventError(f"{where}.{name}", f"unknown {what} {name!r}; the map's are {', '.join(names)}")
+        _prob(v, f"{where}.{name}")
+    try:
+        return check_distribution(d, names, where, partial=True)
+    except ProbabilityError as exc:
+        raise EventError(where, str(exc).split(": ", 1)[-1]) from None
 
 
 def parse_event(obj: Any, world: WorldMap) -> Event:
@@ -86,19 +82,22 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
         if not isinstance(d, dict):
             raise EventError(where, "a detection is an object with 'class' and 'p'")
         cls = d.get("class")
-        if cls not in world.object_index:
+        if not isinstance(cls, str) or cls not in world.object_index:
             raise EventError(f"{where}.class", f"unknown class {cls!r}; the map's are {', '.join(world.objects)}")
         if "p" not in d:
             raise EventError(f"{where}.p", "missing")
         p = _prob(d["p"], f"{where}.p")
-        probs = _distribution(d["probs"], world.object_index, f"{where}.probs", "class") if d.get("probs") is not None else None
-        dets.append(Detection(world.object_index[cls], p, probs))
+        probs = None
+        if d.get("probs") is not None:
+            vec = _distribution(d["probs"], world.objects, f"{where}.probs", "class")
+            probs = {c: float(q) for c, q in zip(world.objects, vec) if q > 0}
+        dets.append(Detection(cls, p, probs, source="events"))
 
     heading = obj.get("heading")
     if heading is not None and (isinstance(heading, bool) or not isinstance(heading, (int, float)) or not math.isfinite(heading)):
         raise EventError("heading", f"must be a number (radians), got {heading!r}")
     scene = obj.get("scene")
-    scene_vec = _distribution(scene, world.scene_index, "scene", "scene") if scene is not None else None
+    scene_vec = _distribution(scene, world.scenes, "scene", "scene") if scene is not None else None
 
     truth = obj.get("truth")
     if truth is not None:
@@ -110,6 +109,8 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
                     finder(truth[key])
                 except KeyError as exc:
                     raise EventError(f"truth.{key}", str(exc.args[0])) from None
-    kidnap = bool(obj.get("kidnap", False))
+    kidnap = obj.get("kidnap", False)
+    if not isinstance(kidnap, bool):  # "false" is a string, not false
+        raise EventError("kidnap", f"must be true or false, got {kidnap!r}")
     return Event(float(t) if t is not None else None, dets, float(heading) if heading is not None else None,
-                 scene_vec, truth, kidnap, dets_in)
+                 scene_vec, truth, kidnap)

@@ -1,7 +1,7 @@
 """The hierarchical semantic filter: docs/model.md §5 (Eq. 1), §6 (Eq. 2), §8, §9 (Eqs. 5, 6).
 
     loc = SemanticLocalizer(world)
-    res = loc.step(detections=[Detection(cls=1, p=0.9)], heading=0.3,
+    res = loc.step(detections=[Detection("chair", 0.9)], heading=0.3,
                    scene=np.array([0.7, 0.1, 0.2]))
     res.node, res.node_g, res.supernode, res.supernode_g, res.map_supernode_g
 """
@@ -12,20 +12,11 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from semloc.core.detection import Detection, ProbabilityError, class_vector
 from semloc.core.maps import WorldMap
-from semloc.core.model import (Transitions, abstract, build_transitions, detection_vector, fuse, map_estimate,
-                               most_confident, observation_likelihood, predict, propagate, wrap_angle)
+from semloc.core.model import (Transitions, abstract, build_transitions, fuse, map_estimate, most_confident,
+                               observation_likelihood, predict, propagate, wrap_angle)
 from semloc.core.params import Params
-
-
-@dataclass
-class Detection:
-    """One detection (docs/model.md §4): class index ``cls`` with confidence ``p``,
-    and optionally the full class-probability vector ``probs`` (length C)."""
-
-    cls: int
-    p: float
-    probs: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -157,14 +148,17 @@ class SemanticLocalizer:
         """docs/model.md §4. None for a prediction step (no detection: P(b|s) = 1)."""
         if not detections:
             return None
-        C, eps = self.world.C, self.params.eps_obs
+        eps, objects = self.params.eps_obs, self.world.objects
+        for d in detections:
+            if d.cls not in self.world.object_index:
+                raise ProbabilityError(f"detection of unknown class {d.cls!r}; the map's are {', '.join(objects)}")
         if self.params.multi_object == "product":  # option: independent detections multiply
             lik = np.ones(self.world.N)
             for d in detections:
-                lik *= observation_likelihood(detection_vector(d.cls, d.p, C, d.probs), self.world.node_class, eps)
+                lik *= observation_likelihood(class_vector(d, objects), self.world.node_class, eps)
             return lik
         d = detections[most_confident([d.p for d in detections])]
-        return observation_likelihood(detection_vector(d.cls, d.p, C, d.probs), self.world.node_class, eps)
+        return observation_likelihood(class_vector(d, objects), self.world.node_class, eps)
 
     def predict(self, delta_theta: Optional[float]) -> np.ndarray:
         """Σ_j P'(s_j)·a_ji·GUC_ji for every i (the sum of Eq. 1)."""

@@ -139,16 +139,6 @@ def predict(tr: Transitions, prior: np.ndarray, delta_theta: Optional[float], ka
     return moved
 
 
-def detection_vector(cls: int, p: float, C: int, probs: Optional[np.ndarray] = None) -> np.ndarray:
-    """docs/model.md §4: the class-probability vector q of one detection. With only
-    the top class c and its probability p: q(c) = p, (1 − p)/(C − 1) elsewhere."""
-    if probs is not None:
-        return np.asarray(probs, dtype=float)
-    q = np.full(C, (1.0 - p) / (C - 1) if C > 1 else 0.0)
-    q[cls] = p
-    return q
-
-
 def observation_likelihood(q: np.ndarray, node_class: np.ndarray, eps_o: float = 0.05) -> np.ndarray:
     """docs/model.md §4: P(b | s_i) = (1 − ε_o)·q(obj(i)) + ε_o / C."""
     C = q.shape[0]

@@ -4,7 +4,7 @@
   shipped default models), ``check_vocabulary(objects, scenes)``,
   ``for_world(objects, scenes)``, ``recognize(color, depth, intrinsics) ->
   Recognition``.
-* :class:`ObjectDetection`, :class:`Recognition` — the outputs.
+* :class:`Recognition` — the output; its detections are :class:`semloc.core.Detection`.
 * :class:`ModelError` — not a model file, wrong format version, corrupt
   file, or a vocabulary that does not match the map.
 * :mod:`semloc.perception.training` — training and evaluation from labelled
@@ -14,8 +14,8 @@ Scene reclassification uses :func:`semloc.core.scene.reclassify` and
 :func:`semloc.core.scene.cooccurrence` (docs/model.md §7); see docs/perception.md.
 """
 from semloc.perception.model_io import FORMAT_VERSION, ModelError
-from semloc.perception.recognizer import (BACKGROUND, ObjectDetection, Recognition, Recognizer, default_models_dir,
+from semloc.perception.recognizer import (BACKGROUND, Recognition, Recognizer, default_models_dir,
                                           load_recognizer)
 
-__all__ = ["BACKGROUND", "FORMAT_VERSION", "ModelError", "ObjectDetection", "Recognition", "Recognizer",
+__all__ = ["BACKGROUND", "FORMAT_VERSION", "ModelError", "Recognition", "Recognizer",
            "default_models_dir", "load_recognizer"]

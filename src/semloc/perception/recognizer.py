@@ -27,6 +27,7 @@ from typing import Optional
 
 import numpy as np
 
+from semloc.core.detection import Detection
 from semloc.core.scene import cooccurrence, reclassify
 from semloc.perception.classifier import LinearProbSVM
 from semloc.perception.features import (ObjectFeatureSettings, SceneFeatureSettings, frame_features,
@@ -40,30 +41,15 @@ STAGES = ("regions", "features", "classifiers")
 
 
 def default_models_dir() -> str:
-    """The shipped default models (src/semloc/data/models/)."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")
+    """The shipped default models (package data, src/semloc/data/models/)."""
+    from semloc.data import models_dir
 
-
-@dataclass
-class ObjectDetection:
-    """One detected object (the paper's detection message).
-
-    cls: class name; p: its probability; probs: the probability of every
-    class (given that the region is an object; sums to 1); bbox: (x, y, w, h)
-    pixels; position: (x, y, z) metres in the camera optical frame (x right,
-    y down, z forward) from the region's median depth, None without depth.
-    """
-
-    cls: str
-    p: float
-    probs: Optional[dict] = None
-    bbox: Optional[tuple] = None
-    position: Optional[tuple] = None
+    return models_dir()
 
 
 @dataclass
 class Recognition:
-    """detections; p0 = P0(ξ) and scene = P(ξ | O), both over ``scenes``."""
+    """detections (:class:`semloc.core.Detection`); p0 = P0(ξ) and scene = P(ξ | O), both over ``scenes``."""
 
     detections: list
     p0: np.ndarray
@@ -254,9 +240,9 @@ class Recognizer:
                     z = float(np.median(vals)) * 1e-3
                     u, v = x + (w - 1) / 2.0, y + (h - 1) / 2.0
                     pos = ((u - cx) * z / fx, (v - cy) * z / fy, z)
-            out.append(ObjectDetection(cls=self._classes[k - 1], p=float(obj[k - 1]),
-                                       probs={c: float(q) for c, q in zip(self._classes, obj)},
-                                       bbox=(int(x), int(y), int(w), int(h)), position=pos))
+            out.append(Detection(cls=self._classes[k - 1], p=float(obj[k - 1]),
+                                 probs={c: float(q) for c, q in zip(self._classes, obj)},
+                                 bbox=(int(x), int(y), int(w), int(h)), position=pos, source="svm"))
         return out
 
     def scene_prior_from_features(self, f: np.ndarray) -> np.ndarray:
