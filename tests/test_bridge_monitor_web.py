@@ -12,7 +12,9 @@ pytest.importorskip("zenoh")
 cv2 = pytest.importorskip("cv2")
 
 from semloc.bridge import Bridge, make_config  # noqa: E402
-from semloc.bridge.demo import synthetic_steps  # noqa: E402
+from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
+
+UC3M = default_world()
 from semloc.util import free_port  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -40,7 +42,7 @@ def live(tmp_path):
     stop = threading.Event()
 
     def publish():
-        for res in synthetic_steps(NODES, NODE_SUP, SUP, SUP, seed=5, dt=0.1):
+        for res in synthetic_steps(UC3M, seed=5, dt=0.1):
             if stop.is_set():
                 return
             bridge.publish_result(res)

@@ -4,7 +4,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-from types import SimpleNamespace
 import threading
 import time
 
@@ -14,7 +13,7 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, make_config, wire  # noqa: E402
-from semloc.bridge.demo import synthetic_steps  # noqa: E402
+from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
 from semloc.bridge.session import Keys, open_session  # noqa: E402
 from semloc.util import free_port  # noqa: E402
@@ -25,6 +24,7 @@ NODE_IDS = [str(i) for i in range(20)]
 SUP_IDS = ["laboratory", "garage", "classroom"]
 NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
 WORLD = {"node_ids": NODE_IDS, "supernode_ids": SUP_IDS, "scenes": SUP_IDS, "node_supernode": NODE_SUP}
+UC3M = default_world()  # the same ids as WORLD
 PY = sys.executable
 
 
@@ -90,7 +90,7 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
 
     sub = s.declare_subscriber("semloc/mobe/*", on)
     time.sleep(0.3)
-    steps = synthetic_steps(NODE_IDS, NODE_SUP, SUP_IDS, SUP_IDS, seed=1)
+    steps = synthetic_steps(UC3M, seed=1)
     sent = []
     for _ in range(10):
         res = next(steps)
@@ -99,11 +99,12 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
         time.sleep(0.04)
     assert wait_for(lambda: len(got.get("nodes_g", [])) == 10 and len(got.get("supernodes", [])) == 10)
     for res, nodes, nodes_g, sup, pose in zip(sent, got["nodes"], got["nodes_g"], got["supernodes"], got["pose"]):
+        st = res.step
         assert nodes.stamp == res.t and not nodes.semantic and nodes_g.semantic
-        assert np.max(np.abs(nodes.full() - res.node)) <= Q
-        assert np.max(np.abs(nodes_g.full() - res.node_g)) <= Q
-        assert np.max(np.abs(sup.p - res.supernode)) <= Q and np.max(np.abs(sup.p_g - res.supernode_g)) <= Q
-        assert pose.node == res.pose.node and pose.supernode == res.pose.supernode
+        assert np.max(np.abs(nodes.full() - st.node)) <= Q
+        assert np.max(np.abs(nodes_g.full() - st.node_g)) <= Q
+        assert np.max(np.abs(sup.p - st.supernode)) <= Q and np.max(np.abs(sup.p_g - st.supernode_g)) <= Q
+        assert pose.node == str(res.pose.node_id) and pose.supernode == res.pose.supernode_id
     scene = got["scene"][-1]
     assert scene.names == SUP_IDS and np.max(np.abs(scene.p - sent[-1].scene)) <= Q
     assert [m.seq for m in got["nodes"]] == list(range(1, 11))
@@ -116,8 +117,8 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
     m = mon.fetch_map("mobe")
     assert m["node_ids"] == NODE_IDS and m["profile"]["max_linear"] == 0.5
     full = mon.fetch_posterior("mobe")
-    np.testing.assert_allclose(full.p, sent[-1].node, atol=1e-6)
-    np.testing.assert_allclose(full.p_g, sent[-1].node_g, atol=1e-6)
+    np.testing.assert_allclose(full.p, sent[-1].step.node, atol=1e-6)
+    np.testing.assert_allclose(full.p_g, sent[-1].step.node_g, atol=1e-6)
     mon.close()
     sub.undeclare()
     s.close()
@@ -155,7 +156,7 @@ def _publish_for(b, seconds, steps):
 
 
 def test_killed_monitor_restarts_and_resumes_and_robot_side_keeps_running(robot):
-    steps = synthetic_steps(NODE_IDS, NODE_SUP, SUP_IDS, SUP_IDS, seed=2)
+    steps = synthetic_steps(UC3M, seed=2)
     child = subprocess.Popen([PY, "-c", MONITOR_CHILD, robot.endpoint], stdout=subprocess.PIPE, text=True)
     try:
         pub = threading.Thread(target=_publish_for, args=(robot, 1.5, steps))
@@ -410,10 +411,8 @@ def test_access_control_lets_viewers_watch_but_not_drive(tmp_path):
 
 
 def test_through_the_real_pipeline_on_uc3m():
-    pipeline = pytest.importorskip("semloc.pipeline")
-    if not hasattr(pipeline, "Pipeline"):
-        pytest.skip("semloc.pipeline.Pipeline not written yet")
-    from semloc.core import load_map
+    from semloc import pipeline
+    from semloc.core import Detection, load_map
 
     world = load_map("worlds/uc3m.yaml")
     pipe = pipeline.Pipeline(world, load_models=False)
@@ -425,9 +424,9 @@ def test_through_the_real_pipeline_on_uc3m():
         time.sleep(0.3)
         results = []
         for k in range(60):
-            det = SimpleNamespace(cls=["chair", "table", "monitor"][(k // 3) % 3], p=0.9)
+            det = Detection(["chair", "table", "monitor"][(k // 3) % 3], 0.9)
             res = pipe.localize(detections=[det], scene=None, heading=None, t=0.1 * k)
-            if res.record() is not None and (not results or res.record()["t"] != results[-1].record()["t"]):
+            if res.stepped:
                 results.append(res)
                 b.publish_result(res)
                 time.sleep(0.05)
@@ -436,6 +435,6 @@ def test_through_the_real_pipeline_on_uc3m():
         assert len(results) == 5, "the pipeline made fewer than 5 steps"
         assert wait_for(lambda: len(got) == 5)
         for res, msg in zip(results, got):
-            assert np.max(np.abs(msg.full() - np.asarray(res.record()["node_g"]))) <= Q
+            assert np.max(np.abs(msg.full() - res.step.node_g)) <= Q
         sub.undeclare()
         s.close()

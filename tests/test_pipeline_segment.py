@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from semloc.core import load_map
-from semloc.perception import ObjectDetection
-from semloc.pipeline import Pipeline, PipelineConfig, PipelineInputError
+from semloc.core import Detection
+from semloc.pipeline import Pipeline, PipelineConfig, PipelineInputError, step_record
 
 FPS = 30.0
 
@@ -19,7 +19,7 @@ def feed(pipe, plan, scene=None):
     out, t, seq = [], 0.0, 0
     for cls, n, p in plan:
         for _ in range(n):
-            dets = [ObjectDetection(cls, p, {cls: p, "door": 1 - p} if cls != "door" else None)] if cls else []
+            dets = [Detection(cls, p, {cls: p, "door": 1 - p} if cls != "door" else None)] if cls else []
             r = pipe.localize(dets, scene, heading=0.1, t=t, seq=seq, truth={"node": 0, "scene": "laboratory"})
             if r.stepped:
                 out.append(r)
@@ -34,12 +34,12 @@ def feed(pipe, plan, scene=None):
 def test_one_step_per_view(world):
     pipe = Pipeline(world, load_models=False)
     steps = feed(pipe, [("chair", 40, 0.9), (None, 20, 0), ("table", 30, 0.8), (None, 20, 0), ("monitor", 30, 0.7)])
-    assert [s.observation.cls for s in steps] == [world.object_index[c] for c in ("chair", "table", "monitor")]
+    assert [s.observation.cls for s in steps] == ["chair", "table", "monitor"]
     assert [s.observation.n_frames for s in steps] == [40, 30, 30]
     ob = steps[0].observation
-    assert ob.detections[0][1] == pytest.approx(0.9)
-    assert ob.detections[0][2][world.object_index["chair"]] == pytest.approx(0.9)
-    rec = steps[-1].record()
+    assert ob.detections[0].p == pytest.approx(0.9)
+    assert ob.detections[0].probs["chair"] == pytest.approx(0.9)
+    rec = step_record(world, steps[-1])
     assert rec["step"] == 2 and rec["detections"][0]["class"] == "monitor"
     assert abs(sum(rec["node_g"]) - 1) < 1e-9
 
@@ -77,14 +77,14 @@ def test_scene_vector_is_averaged_and_fused(world):
     assert s.fusion == "applied"
     assert s.supernode_g[0] > s.supernode[0]  # evidence for the laboratory
     assert steps[0].pose.scene_label == "laboratory"
-    assert steps[0].pose.supernode == "laboratory"
+    assert steps[0].pose.supernode_id == "laboratory"
 
 
 @pytest.mark.parametrize("det,needle", [
-    (ObjectDetection("piano", 0.9), "unknown class 'piano'"),
-    (ObjectDetection("chair", float("nan")), "outside [0, 1]"),
-    (ObjectDetection("chair", 1.7), "outside [0, 1]"),
-    (ObjectDetection("", 0.5), "is not a name"),
+    (Detection("piano", 0.9), "unknown class 'piano'"),
+    (Detection("chair", float("nan")), "not finite"),
+    (Detection("chair", 1.7), "outside [0, 1]"),
+    (Detection("", 0.5), "is not a name"),
 ])
 def test_bad_detection_is_rejected_without_changing_state(world, det, needle):
     pipe = Pipeline(world, load_models=False)
@@ -101,11 +101,13 @@ def test_bad_scene_vector_rejected(world):
         pipe.localize([], np.array([0.5, 0.5]), None, t=0.0)
     with pytest.raises(PipelineInputError, match="finite"):
         pipe.localize([], np.array([np.nan, 0.5, 0.5]), None, t=0.0)
+    with pytest.raises(PipelineInputError, match="outside"):
+        pipe.localize([], np.array([-0.5, 0.5, 0.5]), None, t=0.0)
 
 
 def test_truth_from_another_world_is_a_clear_error(world):
     pipe = Pipeline(world, load_models=False)
     with pytest.raises(PipelineInputError, match="does not belong to the map"):
         for k in range(20):
-            pipe.localize([ObjectDetection("chair", 0.9)], None, None, t=k / 30, truth={"supernode": "kitchen"})
+            pipe.localize([Detection("chair", 0.9)], None, None, t=k / 30, truth={"supernode": "kitchen"})
         pipe.flush()

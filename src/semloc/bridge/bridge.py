@@ -316,29 +316,29 @@ class Bridge:
                          self._last_stamp)
 
     def publish_result(self, result) -> dict:
-        """Publish one pipeline step: any object with ``.record()`` (dict with t, node,
-        supernode, node_g, supernode_g, ...) and ``.pose`` (SemanticPose); optional
-        ``.p0``/``.scene`` (scene estimate). Bad fields are recorded as ``last_error``
-        and the other topics still go out. Returns {topic: sent}."""
-        rec = result.record()
-        if rec is None:  # the pipeline has not completed a step yet: nothing to publish
+        """Publish the latest step of a :class:`semloc.pipeline.FrameResult` (nothing before
+        the first step). Returns {topic: sent}; see :meth:`publish_step`."""
+        step, pose = result.step, result.pose
+        if step is None or pose is None:  # the pipeline has not completed a step yet: nothing to publish
             return {}
-        stamp = float(rec.get("t", self._last_stamp))
+        t = pose.t if pose.t is not None else result.t
+        return self.publish_step(t, pose, step.node, step.node_g, step.supernode, step.supernode_g,
+                                 p0=result.p0, scene=result.scene)
+
+    def publish_step(self, t: float, pose, node, node_g, supernode, supernode_g, p0=None, scene=None) -> dict:
+        """Publish one localization step: ``pose`` (a :class:`semloc.pipeline.SemanticPose`),
+        P(s), P(s^G), P(S), P(S^G) in map-file order, and optionally the scene
+        estimate P0(ξ) / P(ξ|O). Bad fields are recorded as ``last_error`` and the
+        other topics still go out. Returns {topic: sent}."""
+        stamp = float(t)
         out = {}
-        pose = getattr(result, "pose", None)
-        jobs = []
-        if pose is not None:
-            jobs.append(("pose", lambda: self.publish_pose(
-                pose.node, pose.supernode, getattr(pose, "scene_label", None), pose.p_node, pose.p_supernode,
-                getattr(pose, "entropy", 0.0), getattr(pose, "tie", False), getattr(pose, "lost", False), stamp)))
-        sup_ids = self._map.get("supernode_ids") or list(range(len(rec["supernode"])))
-        node_ids = self._map.get("node_ids") or list(range(len(rec["node"])))
-        jobs.append(("supernodes", lambda: self.publish_supernodes(sup_ids, rec["supernode"], rec.get("supernode_g"),
-                                                                   stamp)))
-        jobs.append(("nodes", lambda: self.publish_nodes(node_ids, rec["node"], stamp, p_g=rec.get("node_g"))))
-        scene = getattr(result, "scene", None)
+        jobs = [("pose", lambda: self.publish_pose(pose.node_id, pose.supernode_id, pose.scene_label, pose.p_node,
+                                                   pose.p_supernode, pose.entropy, pose.tie, pose.lost, stamp))]
+        sup_ids = self._map.get("supernode_ids") or list(range(len(supernode)))
+        node_ids = self._map.get("node_ids") or list(range(len(node)))
+        jobs.append(("supernodes", lambda: self.publish_supernodes(sup_ids, supernode, supernode_g, stamp)))
+        jobs.append(("nodes", lambda: self.publish_nodes(node_ids, node, stamp, p_g=node_g)))
         if scene is not None:
-            p0 = getattr(result, "p0", None)
             names = self._map.get("scenes") or [str(i) for i in range(len(scene))]
             jobs.append(("scene", lambda: self.publish_scene(names, scene if p0 is None else p0, scene, stamp)))
         for topic, job in jobs:
@@ -349,8 +349,7 @@ class Bridge:
                     self.errors[topic] += 1
                     self.last_error = f"{topic}: {exc}"
                 out[topic] = False
-        if "lost" in rec:
-            self._lost = bool(rec["lost"])
+        self._lost = bool(pose.lost)
         return out
 
     def _learn_ids(self, key: str, ids, n: int):

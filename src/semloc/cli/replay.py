@@ -37,10 +37,7 @@ def run(args) -> int:
     world = load_world(args.map, parse_param_overrides(args.param))
     if not os.path.isfile(args.recording):
         raise CLIError(f"recording {args.recording} does not exist")
-    try:
-        config = PipelineConfig().updated(parse_param_overrides(args.setting))
-    except (ValueError, TypeError) as exc:
-        raise CLIError(f"--setting: {exc}") from None
+    config = PipelineConfig().updated(parse_param_overrides(args.setting, PipelineConfig, "--setting"))
     try:
         result = replay_recording(args.recording, world, models_dir=args.models, semantic=not args.no_semantic,
                                   config=config, rate=args.rate, out=args.out, events_out=args.events_out,

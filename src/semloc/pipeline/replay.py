@@ -12,6 +12,7 @@ from typing import Callable, Optional
 
 from semloc.core import WorldMap, run_figures
 from semloc.pipeline.pipeline import FrameResult, Pipeline
+from semloc.pipeline.records import event_of, step_record
 from semloc.pipeline.segment import PipelineConfig
 
 
@@ -42,23 +43,6 @@ def frame_count(path: str, topic_prefix: str = "/camera/rgb/image_raw") -> Optio
     return None
 
 
-def event_of(record: dict) -> dict:
-    """A ``semloc localize`` event from a replay record (bring the pipeline's
-    detections to another run of the filter)."""
-    ev = {"t": record["t"], "detections": [{k: d[k] for k in ("class", "p", "probs") if k in d}
-                                           for d in record.get("detections", [])]}
-    if record.get("heading") is not None:
-        ev["heading"] = record["heading"]
-    if record.get("scene") is not None:
-        scenes = record.get("_scenes")
-        ev["scene"] = dict(zip(scenes, record["scene"])) if scenes else record["scene"]
-    if record.get("truth"):
-        ev["truth"] = record["truth"]
-    if record.get("kidnap"):
-        ev["kidnap"] = True
-    return ev
-
-
 def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Optional[str] = None,
                      semantic: bool = True, config: PipelineConfig = PipelineConfig(), rate: float = 0.0,
                      out: Optional[str] = None, events_out: Optional[str] = None, max_frames: Optional[int] = None,
@@ -74,18 +58,17 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     records: list = []
     outs = [open(p, "w", encoding="utf-8") if p else None for p in (out, events_out)]
     t0 = time.perf_counter()
-    n = 0
 
     def emit(res: Optional[FrameResult]):
         if res is None or not res.stepped:
             return
-        rec = res.record()
+        rec = step_record(world, res, header=not records)
         records.append(rec)
         if outs[0]:
             outs[0].write(json.dumps(rec, allow_nan=False, separators=(",", ":")) + "\n")
             outs[0].flush()
         if outs[1]:
-            outs[1].write(json.dumps(event_of(dict(rec, _scenes=world.scenes)), separators=(",", ":")) + "\n")
+            outs[1].write(json.dumps(event_of(rec, world.scenes), separators=(",", ":")) + "\n")
             outs[1].flush()
 
     try:
@@ -100,8 +83,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                 if on_frame is not None:
                     on_frame(res, frame)
                 emit(res)
-                n += 1
-                if max_frames and n >= max_frames:
+                if max_frames and pipe.frames >= max_frames:
                     break
             emit(pipe.flush())
     finally:
@@ -111,6 +93,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     secs = time.perf_counter() - t0
     fig = run_figures(records)
     fig["scene_accuracy_frames"] = pipe.scene_accuracy()
+    n = pipe.frames
     fig["frames"] = n
     fig["fps"] = n / secs if secs > 0 else None
     fig["dropped_views"] = pipe.segmenter.dropped_views

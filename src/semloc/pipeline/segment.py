@@ -19,54 +19,44 @@ All numbers are documented defaults (docs/pipeline.md), overridable.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
-from typing import Any, Optional
+from dataclasses import dataclass, replace
+from typing import Optional, Sequence
 
 import numpy as np
 
+from semloc.core.detection import Detection
+from semloc.core.params import ParamTable, param
+
+__all__ = ["FrameObs", "Observation", "PipelineConfig", "ViewSegmenter", "circular_mean"]
+
 
 @dataclass(frozen=True)
-class PipelineConfig:
-    step_policy: str = "view"  # "view" or "frame"
-    min_detection_p: float = 0.5  # detections below this confidence do not open or extend a view
-    view_gap_s: float = 0.3  # a view ends when its class has not been seen for this long
-    min_view_frames: int = 3  # shorter views are spurious: dropped (no step)
-    max_view_s: float = 6.0  # a longer view is cut into several steps (the robot stays: p_stay)
-    secondary_fraction: float = 0.5  # another class seen in this fraction of a view's frames is a secondary detection
+class PipelineConfig(ParamTable):
+    """How frames become observation steps (docs/model.md §11). ROS: ``~pipeline/NAME`` of
+    localization_node; CLI: ``semloc replay --setting NAME=VALUE``."""
 
-    def __post_init__(self):
-        if self.step_policy not in ("view", "frame"):
-            raise ValueError(f"step_policy {self.step_policy!r}: must be 'view' or 'frame'")
-        for name in ("min_detection_p", "secondary_fraction"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name}={v}: must be in [0, 1]")
-        if self.view_gap_s < 0 or self.max_view_s <= 0 or self.min_view_frames < 1:
-            raise ValueError("view_gap_s >= 0, max_view_s > 0 and min_view_frames >= 1 are required")
+    _what = "pipeline setting"
 
-    @classmethod
-    def names(cls) -> list[str]:
-        return [f.name for f in fields(cls)]
-
-    def updated(self, overrides: Optional[dict]) -> "PipelineConfig":
-        from dataclasses import replace
-
-        if not overrides:
-            return self
-        unknown = sorted(set(overrides) - set(self.names()))
-        if unknown:
-            raise ValueError(f"unknown pipeline setting(s) {', '.join(unknown)}; known: {', '.join(self.names())}")
-        return replace(self, **overrides)
+    step_policy: str = param("view", '"view": one step per view of an object; "frame": one step per frame with a '
+                                     "detection or a scene posterior", "§11", choices=("view", "frame"))
+    min_detection_p: float = param(0.5, "detections below this confidence neither open nor extend a view", "§11",
+                                   low=0.0, high=1.0)
+    view_gap_s: float = param(0.3, "a view ends when its class has not been seen for this long (s)", "§11",
+                              low=0.0, high=3600.0)
+    min_view_frames: int = param(3, "a view seen in fewer frames is spurious and dropped", "§11", low=1)
+    max_view_s: float = param(6.0, "a longer view is cut into several steps (s)", "§11", low=1e-3, high=3600.0)
+    secondary_fraction: float = param(0.5, "another class seen in this fraction of a view's frames is a secondary "
+                                           "detection of its step", "§11", low=0.0, high=1.0)
 
 
 @dataclass
 class FrameObs:
-    """What one frame contributes: its detections as class-index vectors over
-    the map's classes, its scene vectors over the map's scenes, heading, truth."""
+    """What one frame contributes: its checked detections (map vocabulary), its
+    scene vectors over the map's scenes, heading, truth."""
 
     t: float
     seq: int
-    dets: list  # [(class index, p, probs vector, source detection)]
+    dets: list  # [Detection], checked against the map
     p0: Optional[np.ndarray]
     scene: Optional[np.ndarray]
     heading: Optional[float]
@@ -82,8 +72,8 @@ class Observation:
     seq_first: int
     seq_last: int
     n_frames: int
-    cls: Optional[int]  # the view's class (None: a frame-policy step without detection)
-    detections: list  # [(class index, p, probs vector, last source detection)], the view's class first
+    cls: Optional[str]  # the view's class (None: a frame-policy step without detection)
+    detections: list  # [Detection]: per class seen, mean p and probs, box/position of its last frame; view's class first
     p0: Optional[np.ndarray]
     scene: Optional[np.ndarray]
     heading: Optional[float]
@@ -125,30 +115,33 @@ def _mean_vec(vs) -> Optional[np.ndarray]:
 
 class ViewSegmenter:
     """Feed frames with :meth:`add`; each call returns the observation steps
-    that the frame completed (usually none, sometimes one)."""
+    that the frame completed (usually none, sometimes one). ``objects``: the
+    map's class names (the order of the mean probability vectors)."""
 
-    def __init__(self, config: PipelineConfig = PipelineConfig()):
+    def __init__(self, config: PipelineConfig = PipelineConfig(), objects: Sequence[str] = ()):
         self.cfg = config
+        self.objects = list(objects)
         self.frames: list[FrameObs] = []
-        self.cls: Optional[int] = None
+        self.cls: Optional[str] = None
         self.last_seen: Optional[float] = None
         self.dropped_views = 0
 
     def reset(self) -> None:
         self.frames, self.cls, self.last_seen = [], None, None
 
-    def top(self, fo: FrameObs):
-        good = [d for d in fo.dets if d[1] >= self.cfg.min_detection_p]
+    def top(self, fo: FrameObs) -> Optional[Detection]:
+        good = [d for d in fo.dets if d.p >= self.cfg.min_detection_p]
         if not good:
             return None
-        return good[int(np.argmax([d[1] for d in good]))]  # first on a tie (docs/model.md §4)
+        return good[int(np.argmax([d.p for d in good]))]  # first on a tie (docs/model.md §4)
 
     def add(self, fo: FrameObs) -> list[Observation]:
         if self.cfg.step_policy == "frame":
             if not fo.dets and fo.scene is None:
                 return []
             self.frames = [fo]
-            self.cls = self.top(fo)[0] if self.top(fo) else None
+            top = self.top(fo)
+            self.cls = top.cls if top is not None else None
             return [self._emit()]
         out: list[Observation] = []
         top = self.top(fo)
@@ -158,10 +151,10 @@ class ViewSegmenter:
             if self.cls is not None:
                 self.frames.append(fo)  # a frame inside a short gap still counts for scene and heading
             return out
-        if self.cls is not None and top[0] != self.cls:
+        if self.cls is not None and top.cls != self.cls:
             out += self._close()
         if self.cls is None:
-            self.cls, self.frames = top[0], []
+            self.cls, self.frames = top.cls, []
         self.frames.append(fo)
         self.last_seen = fo.t
         if fo.t - self.frames[0].t >= self.cfg.max_view_s:
@@ -172,37 +165,47 @@ class ViewSegmenter:
         """End of stream: close the open view."""
         return self._close() if self.cls is not None else []
 
+    def _seen(self, f: FrameObs) -> bool:
+        return any(d.cls == self.cls for d in f.dets)
+
     def _close(self) -> list[Observation]:
         # trailing frames after the last sighting belong to the gap, not the view
-        while self.frames and self.cls is not None and not any(d[0] == self.cls for d in self.frames[-1].dets):
+        while self.frames and self.cls is not None and not self._seen(self.frames[-1]):
             self.frames.pop()
-        seen = sum(1 for f in self.frames if any(d[0] == self.cls for d in f.dets))
+        seen = sum(1 for f in self.frames if self._seen(f))
         obs = [self._emit()] if seen >= self.cfg.min_view_frames else []
         if not obs and self.frames:
             self.dropped_views += 1
         self.frames, self.cls, self.last_seen = [], None, None
         return obs
 
+    def _probs_vector(self, d: Detection) -> Optional[np.ndarray]:
+        if not d.probs:
+            return None
+        return np.array([float(d.probs.get(c, 0.0)) for c in self.objects])
+
     def _emit(self) -> Observation:
         fr = self.frames
-        per_class: dict[int, list] = {}
+        per_class: dict[str, list] = {}
         for f in fr:
-            best: dict[int, tuple] = {}
-            for d in f.dets:
-                if d[0] not in best or d[1] > best[d[0]][1]:
-                    best[d[0]] = d
+            best: dict[str, Detection] = {}
+            for d in f.dets:  # the most confident detection of each class in the frame
+                if d.cls not in best or d.p > best[d.cls].p:
+                    best[d.cls] = d
             for c, d in best.items():
                 per_class.setdefault(c, []).append(d)
+        rank = {c: k for k, c in enumerate(self.objects)}
+        order = ([self.cls] if self.cls is not None else []) + sorted(
+            (c for c in per_class if c != self.cls), key=lambda c: rank.get(c, len(rank)))
         dets = []
-        order = ([self.cls] if self.cls is not None else []) + sorted(c for c in per_class if c != self.cls)
         n = len(fr)
         for c in order:
             ds = per_class.get(c, [])
             if not ds or (c != self.cls and len(ds) < self.cfg.secondary_fraction * n):
                 continue
-            probs = _mean_vec([d[2] for d in ds])
-            p = float(np.mean([d[1] for d in ds]))
-            dets.append((c, p, probs, ds[-1][3]))
+            mean = _mean_vec([self._probs_vector(d) for d in ds])
+            probs = None if mean is None else {o: float(q) for o, q in zip(self.objects, mean) if q > 0}
+            dets.append(replace(ds[-1], p=float(np.mean([d.p for d in ds])), probs=probs))
         return Observation(
             t=fr[-1].t, t_start=fr[0].t, seq_first=fr[0].seq, seq_last=fr[-1].seq, n_frames=n, cls=self.cls,
             detections=dets, p0=_mean_vec([f.p0 for f in fr]), scene=_mean_vec([f.scene for f in fr]),

@@ -147,7 +147,7 @@ def heading_from_odometry(msg) -> float:
 # ---------------------------------------------------------------------- detections
 
 def detections_to_msg(detections: Iterable, stamp, frame_id: str, class_names: Sequence[str] = ()):
-    """semloc.perception.ObjectDetection list -> semloc/DetectionArray.
+    """semloc.core.Detection list -> semloc/DetectionArray.
 
     ``class_probs`` is filled (aligned with ``class_names``) for detections
     that carry a probability vector.
@@ -174,50 +174,40 @@ def detections_to_msg(detections: Iterable, stamp, frame_id: str, class_names: S
     return out
 
 
-def _prob(v: float, what: str) -> float:
-    v = float(v)
-    if not math.isfinite(v) or v < 0.0 or v > 1.0:
-        raise BadMessage(f"{what} = {v!r} is not a probability in [0, 1]")
-    return v
-
-
 def detections_from_msg(msg, vocabulary: Sequence[str], unknown_class: str = "drop"):
-    """semloc/DetectionArray -> list of semloc.perception.ObjectDetection.
+    """semloc/DetectionArray -> list of semloc.core.Detection (checked by ``Detection.checked``).
 
     vocabulary: the map's object classes. A detection whose class is not in
     it makes the whole message bad (``unknown_class="drop"``) or is skipped
     (``"ignore"``, for detectors with a larger vocabulary than the map).
-    Probability vectors keep only the vocabulary's classes.
+    Probability vectors keep only the vocabulary's classes; an all-zero one
+    makes the message bad.
     """
-    from semloc.perception import ObjectDetection
+    from semloc.core.detection import Detection, ProbabilityError
 
-    vocab = set(vocabulary)
+    vocab = list(vocabulary)
     names = list(msg.class_names)
     if len(set(names)) != len(names):
         raise BadMessage(f"class_names has duplicates: {names}")
     out = []
     for n, d in enumerate(msg.detections):
         where = f"detections[{n}]"
-        if d.class_name not in vocab:
-            if unknown_class == "ignore":
-                continue
-            raise BadMessage(f"{where}.class_name {d.class_name!r} is not a class of the map ({', '.join(sorted(vocab))})")
-        p = _prob(d.probability, f"{where}.probability")
         probs = None
         if len(d.class_probs):
             if len(d.class_probs) != len(names):
                 raise BadMessage(f"{where}.class_probs has {len(d.class_probs)} values for {len(names)} class_names")
-            vec = [_prob(v, f"{where}.class_probs[{i}]") for i, v in enumerate(d.class_probs)]
-            probs = {c: v for c, v in zip(names, vec) if c in vocab}
+            probs = dict(zip(names, (float(v) for v in d.class_probs)))
         bbox = None
         if d.bbox.width > 0 and d.bbox.height > 0:
             bbox = (int(d.bbox.x_offset), int(d.bbox.y_offset), int(d.bbox.width), int(d.bbox.height))
-        position = None
-        if d.has_position:
-            position = (float(d.position.x), float(d.position.y), float(d.position.z))
-            if not all(math.isfinite(v) for v in position):
-                raise BadMessage(f"{where}.position {position} is not finite")
-        out.append(ObjectDetection(cls=d.class_name, p=p, probs=probs, bbox=bbox, position=position))
+        position = (float(d.position.x), float(d.position.y), float(d.position.z)) if d.has_position else None
+        try:
+            det = Detection(cls=d.class_name, p=float(d.probability), probs=probs, bbox=bbox, position=position,
+                            source="topic").checked(vocab, where, unknown=unknown_class.replace("drop", "error"))
+        except ProbabilityError as exc:
+            raise BadMessage(str(exc)) from None
+        if det is not None:
+            out.append(det)
     return out
 
 
@@ -246,11 +236,13 @@ def scene_from_msg(msg, scene_names: Sequence[str]) -> Optional[np.ndarray]:
         raise BadMessage(f"scene estimate has {len(vec)} probabilities for {len(names)} scene_names")
     if sorted(names) != sorted(scene_names):
         raise BadMessage(f"scene_names {names} are not the map's scenes {list(scene_names)}")
-    vals = np.array([_prob(v, f"posterior[{i}]") for i, v in enumerate(vec)], dtype=float)
-    if vals.sum() <= 0:
-        raise BadMessage("scene posterior sums to 0")
-    index = {n: i for i, n in enumerate(names)}
-    return np.array([vals[index[n]] for n in scene_names])
+    from semloc.core.detection import ProbabilityError, check_distribution
+
+    try:
+        return check_distribution(dict(zip(names, (float(v) for v in vec))), list(scene_names), "scene posterior",
+                                  require_sum=False)
+    except ProbabilityError as exc:
+        raise BadMessage(str(exc)) from None
 
 
 # ---------------------------------------------------------------- filter outputs
@@ -269,10 +261,22 @@ def pose_msg(pose, stamp, frame_id: str, step: int = -1):
     def s(v):
         return "" if v is None else str(v)
 
-    return SemanticPose(header=_header(stamp, frame_id), node=s(pose.node), supernode=s(pose.supernode),
+    return SemanticPose(header=_header(stamp, frame_id), node=s(pose.node_id), supernode=s(pose.supernode_id),
                         scene_label=s(pose.scene_label), p_node=float(pose.p_node),
                         p_supernode=float(pose.p_supernode), entropy=float(pose.entropy),
                         tie=bool(pose.tie), lost=bool(pose.lost), step=int(step))
+
+
+def pose_from_msg(msg):
+    """semloc/SemanticPose -> semloc.pipeline's SemanticPose (what the Zenoh bridge publishes)."""
+    from semloc.pipeline import SemanticPose
+
+    vals = (msg.p_node, msg.p_supernode, msg.entropy)
+    if not all(math.isfinite(v) for v in vals) or not (0 <= msg.p_node <= 1 and 0 <= msg.p_supernode <= 1):
+        raise BadMessage(f"semantic pose probabilities {vals[:2]} / entropy {vals[2]} are not valid")
+    return SemanticPose(node_id=msg.node, supernode_id=msg.supernode, scene_label=msg.scene_label or None,
+                        p_node=float(msg.p_node), p_supernode=float(msg.p_supernode), entropy=float(msg.entropy),
+                        tie=bool(msg.tie), lost=bool(msg.lost), step_index=int(msg.step))
 
 
 def truth_msg(truth: Mapping, stamp) -> "object":

@@ -34,7 +34,7 @@ import threading
 import time
 
 from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
-from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline, world_with_labels
+from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline
 
 PARAMS = PIPELINE_PARAMS + CONFIG_PARAMS + [
     Param("initial_node", "", str, "start concentrated on this node id (default: uniform, global localization)"),
@@ -177,7 +177,7 @@ class LocalizationNode:
             self.bad.drop("detections", f"the pipeline refused the message: {exc}")
             return
         self.frames += 1
-        if result.record() is None:
+        if result.step is None:
             return  # no filter step yet (the first view of an object is still open)
         self.publish(result, stamp)
         if self.frames % 50 == 0:
@@ -190,15 +190,16 @@ class LocalizationNode:
         from semloc.ros import convert
 
         world = self.pipeline.world
-        rec = result.record()
+        step = result.step
         fid = self.p["frame_id"]
         ids = {"node": world.node_ids, "supernode": world.supernode_ids}
-        for (level, semantic), pub in self.pubs.items():
-            probs = rec[f"{level}_g" if semantic else level]
-            pub.publish(convert.distribution_msg(level, semantic, ids[level], probs, stamp, fid))
+        probs = {("node", False): step.node, ("node", True): step.node_g,
+                 ("supernode", False): step.supernode, ("supernode", True): step.supernode_g}
+        for key, pub in self.pubs.items():
+            pub.publish(convert.distribution_msg(key[0], key[1], ids[key[0]], probs[key], stamp, fid))
         pose = result.pose
         self.pub_pose.publish(convert.pose_msg(pose, stamp, fid, result.step_index))
-        room, node = str(pose.supernode), str(pose.node)
+        room, node = str(pose.supernode_id), str(pose.node_id)
         if room != self.last_room:
             self.pub_room.publish(String(room))
             self.last_room = room
@@ -240,7 +241,7 @@ class LocalizationNode:
         path = req.path or self.p["map_out"] or self.p["map"]
         try:
             with self.lock:
-                world = world_with_labels(self.pipeline)
+                world = self.pipeline.world_with_labels()
                 save_map(world, path)
         except (OSError, ValueError) as exc:
             return SaveMapResponse(success=False, message=f"cannot save the map to {path!r}: {exc}", path=path)

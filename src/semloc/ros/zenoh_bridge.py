@@ -12,8 +12,6 @@ from __future__ import annotations
 import collections
 import sys
 import threading
-from dataclasses import dataclass, field
-from typing import Optional
 
 from semloc.ros.common import Param, ParamError, fatal, read_params
 
@@ -28,22 +26,6 @@ PARAMS = [
 
 _PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
           "supernode": ("supernode_distribution", False), "supernode_g": ("supernode_distribution_semantic", True)}
-
-
-@dataclass
-class StepFromTopics:
-    """What Bridge.publish_result reads, rebuilt from one stamp's ROS messages."""
-
-    t: float
-    pose: object
-    probs: dict
-    p0: Optional[list] = None
-    scene: Optional[list] = None
-    lost: bool = False
-    extra: dict = field(default_factory=dict)
-
-    def record(self) -> dict:
-        return {"t": self.t, **self.probs, "lost": self.lost}
 
 
 class ZenohBridgeNode:
@@ -93,16 +75,23 @@ class ZenohBridgeNode:
             for old in [o for o in self.steps if o < s]:  # never completed: superseded
                 del self.steps[old]
             scene = self.scenes.pop(s, None)
-        pose = parts["pose"]
-        step = StepFromTopics(t=s * 1e-9, pose=pose, lost=bool(pose.lost),
-                              probs={k: list(parts[k].probabilities) for k in _PARTS})
-        if scene is not None and len(scene.posterior):
-            step.p0, step.scene = list(scene.p0) or None, list(scene.posterior)
-        try:
-            self.bridge.publish_result(step)
-        except Exception as exc:  # a Zenoh fault must not take the robot's ROS graph down
-            import rospy
+        import rospy
 
+        from semloc.ros.convert import BadMessage, pose_from_msg
+
+        try:
+            pose = pose_from_msg(parts["pose"])
+        except BadMessage as exc:
+            rospy.logwarn_throttle(5.0, f"zenoh_bridge: dropped a bad semantic_pose: {exc}")
+            return
+        p0 = posterior = None
+        if scene is not None and len(scene.posterior):
+            p0, posterior = list(scene.p0) or None, list(scene.posterior)
+        probs = {k: list(parts[k].probabilities) for k in _PARTS}
+        try:
+            self.bridge.publish_step(s * 1e-9, pose, probs["node"], probs["node_g"], probs["supernode"],
+                                     probs["supernode_g"], p0=p0, scene=posterior)
+        except Exception as exc:  # a Zenoh fault must not take the robot's ROS graph down
             rospy.logwarn_throttle(5.0, f"zenoh_bridge: publish failed: {exc}")
 
 
