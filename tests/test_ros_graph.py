@@ -302,6 +302,20 @@ def test_localization_services(ros, localization, tmp_path):
         pub.unregister()
 
 
+def test_unknown_parameter_stops_the_node_at_start(ros, tmp_path):
+    """A mistyped parameter (the old ~step_policy) is an error naming the valid one, not silently ignored."""
+    params = tmp_path / "params.yaml"
+    params.write_text("step_policy: frame\n")
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", "robot:=tbad", f"map:={UC3M}",
+                    f"params:={params}")
+    try:
+        _wait(lambda: "did you mean ~pipeline/step_policy" in launch.output(), 60, "the node's start-up error")
+        assert "unknown parameter ~step_policy" in launch.output()
+        _wait(lambda: "/tbad/localization_node" not in _nodes(ros), 20, "localization_node to exit")
+    finally:
+        launch.stop()
+
+
 # ------------------------------------------------------------ replay.launch
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):

@@ -163,7 +163,7 @@ def _det_array(dets, names=()):
 
 
 def test_detections_roundtrip_through_messages():
-    from semloc.perception import ObjectDetection
+    from semloc.core import Detection as ObjectDetection
     from semloc.ros import convert
 
     vocab = ["door", "chair", "table"]
@@ -183,7 +183,7 @@ def test_detections_roundtrip_through_messages():
     ([{"class_name": "chair", "probability": 1.5}], (), "probability"),
     ([{"class_name": "unicorn", "probability": 0.9}], (), "unicorn"),
     ([{"class_name": "chair", "probability": 0.9, "class_probs": [0.9]}], (), "class_probs"),
-    ([{"class_name": "chair", "probability": 0.9, "class_probs": [0.1, math.inf]}], ("door", "chair"), r"class_probs\[1\]"),
+    ([{"class_name": "chair", "probability": 0.9, "class_probs": [0.1, math.inf]}], ("door", "chair"), r"probs\[chair\].*not finite"),
     ([{"class_name": "chair", "probability": 0.9}], ("door", "door"), "duplicates"),
 ])
 def test_bad_detections_are_named(dets, names, needle):
@@ -316,25 +316,56 @@ def test_every_model_parameter_is_a_node_parameter():
     assert set(Params.names()) <= names and {"map", "models"} <= names
 
 
-def test_docs_list_every_parameter_with_its_default():
+def test_docs_parameter_tables_are_generated_from_the_code():
+    """docs/ros.md's tables are the code's (python -m semloc.ros.paramdoc rewrites them)."""
+    from semloc.ros import paramdoc
+
+    assert paramdoc.main(["--check", "--root", ROOT]) == 0, "run: python -m semloc.ros.paramdoc"
     text = open(os.path.join(ROOT, "docs", "ros.md")).read()
-    for node, params in _node_params().items():
-        section = text.split(f"### {node}", 1)
-        assert len(section) == 2, f"docs/ros.md has no '### {node}' section"
-        body = section[1].split("\n### ", 1)[0]
-        for p in params:
-            assert f"`~{p.name}`" in body, f"docs/ros.md, {node}: parameter ~{p.name} is not documented"
+    for node in paramdoc.NODES:
+        assert f"<!-- params:{node} -->" in text
+
+
+def test_node_parameters_are_derived_from_the_tables():
+    """Names, types and ranges of the model and pipeline parameters come from the one table."""
+    from semloc.core import Params
+    from semloc.pipeline import PipelineConfig
+    from semloc.ros.localization_node import PARAMS
+
+    by_name = {p.name: p for p in PARAMS}
+    for row in Params.spec():
+        p = by_name[row.name]
+        assert p.type is row.type and p.table is Params and p.default is None and row.help in p.help
+    for row in PipelineConfig.spec():
+        p = by_name["pipeline/" + row.name]
+        assert p.type is row.type and p.table is PipelineConfig
 
 
 def test_read_params_rejects_wrong_types():
-    from semloc.ros.common import Param, ParamError, _coerce
+    from semloc.core import Params
+    from semloc.ros.common import Param, ParamError, coerce, table_params
 
-    assert _coerce(Param("rate", 1.0, float, ""), 2) == 2.0
-    assert _coerce(Param("loop", False, bool, ""), "true") is True
-    with pytest.raises(ParamError, match="~n_assign"):
-        _coerce(Param("n_assign", None, int, ""), True)
+    assert coerce(Param("rate", 1.0, float, ""), 2) == 2.0
+    rows = {p.name: p for p in table_params(Params)}
+    assert coerce(rows["kappa"], 3) == 3.0
+    for name, bad in (("n_assign", True), ("n_assign", 2.5), ("feedback", "false"), ("kappa", float("inf")),
+                      ("p_stay", 1.5), ("multi_object", "sum")):
+        with pytest.raises(ParamError, match=f"~{name}"):
+            coerce(rows[name], bad)
     with pytest.raises(ParamError, match="~loop"):
-        _coerce(Param("loop", False, bool, ""), 3)
+        coerce(Param("loop", False, bool, ""), 3)
+    with pytest.raises(ParamError, match="~loop"):
+        coerce(Param("loop", False, bool, ""), "true")  # booleans are strict
+
+
+def test_unknown_parameter_names_the_closest_valid_one():
+    from semloc.ros.common import unknown_params
+    from semloc.ros.localization_node import PARAMS
+
+    errs = unknown_params(PARAMS, ["map", "step_policy", "kapa", "stats/frames", "pipeline/min_view_frames"])
+    assert len(errs) == 2
+    assert "~step_policy" in errs[0] and "did you mean ~pipeline/step_policy" in errs[0]
+    assert "did you mean ~kappa" in errs[1]
 
 
 # ------------------------------------------------------------ edge deployment

@@ -24,7 +24,10 @@ COMMANDS = {
 }
 
 
-class CLIError(Exception):
+from semloc.errors import SemlocError
+
+
+class CLIError(SemlocError):
     """An error the user can fix: printed without a traceback, exit code 2."""
 
 
@@ -54,7 +57,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except CLIError as exc:
+    except SemlocError as exc:  # CLIError and every layer's error: one line, no traceback
         print(f"semloc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

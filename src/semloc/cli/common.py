@@ -9,16 +9,21 @@ from typing import Optional
 from semloc.cli import CLIError
 
 
-def parse_param_overrides(items) -> dict:
-    """``--param kappa=3 --param feedback=true`` → {"kappa": 3.0, "feedback": True}."""
-    import yaml
+def parse_param_overrides(items, table=None, flag: str = "--param") -> dict:
+    """``--param kappa=3 --param feedback=true`` → {"kappa": 3.0, "feedback": True}, each value
+    parsed and checked by its parameter table (default :class:`semloc.core.Params`)."""
+    from semloc.core.params import ParamError, Params
 
+    table = table or Params
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise CLIError(f"--param {item!r}: expected NAME=VALUE, e.g. --param kappa=2.5")
+            raise CLIError(f"{flag} {item!r}: expected NAME=VALUE, e.g. {flag} {table.names()[0]}=...")
         k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
+        try:
+            out[k.strip()] = table.parse_text(k.strip(), v.strip())
+        except ParamError as exc:
+            raise CLIError(f"{flag} {item!r}: {exc}") from None
     return out
 
 

@@ -1,51 +1,128 @@
 """What every semloc node shares: parameters, the bad-message counter, logging.
 
 Each node module declares its private parameters as a list of :class:`Param`
-(name, default, type, help); :func:`read_params` reads them from rosparam
-(``~name``), checks their types and fails with a message naming the
-parameter. docs/ros.md lists the same tables (a test checks they agree).
+(name, default, type, help). The model's and the pipeline's parameters are
+not restated here: :func:`table_params` derives their rows from the one
+parameter table of :mod:`semloc.core.params` (``Params``) and
+:class:`semloc.pipeline.PipelineConfig`, so names, types, defaults, ranges
+and help cannot drift between the filter and the node. :func:`read_params`
+reads them from rosparam (``~name``), checks each value (strictly: the
+table's own check) and refuses any parameter under the node's private
+namespace that is not in its list, naming the closest valid name.
+docs/ros.md's tables are generated from the same lists
+(``scripts/param_tables.py``; a test checks they agree).
 """
 from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
+
+from semloc.core.params import ParamError, closest_name
+
+__all__ = ["BadMessages", "Param", "ParamError", "fatal", "read_params", "table_params"]
+
+#: private sub-namespaces that nodes write themselves (not parameters a user sets)
+RESERVED = ("stats/", "bad_messages")
 
 
 @dataclass(frozen=True)
 class Param:
+    """One private parameter of a node. ``table``: the ParamTable whose row this is
+    (its value is checked by the table; default None = the map's value, else
+    the table's default); ``field``: the row's name in that table."""
+
     name: str
     default: Any
     type: type
     help: str
+    table: Optional[type] = None
+    field: Optional[str] = None
+    dynamic: bool = False
+
+    def doc_default(self) -> str:
+        if self.table is not None:
+            d = self.table.row(self.field).default
+            return f"(map, else `{_fmt(d)}`)" if self.table.__name__ == "Params" else f"`{_fmt(d)}`"
+        return f"`{_fmt(self.default)}`"
+
+    def doc_type(self) -> str:
+        return self.type.__name__
 
 
-class ParamError(ValueError):
-    pass
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
 
 
-def _coerce(p: Param, value):
+def table_params(table, prefix: str = "", inherit: bool = True) -> list[Param]:
+    """The rows of a :class:`semloc.core.ParamTable` as node parameters ``~<prefix><name>``.
+
+    ``inherit``: an unset parameter is None (the map's value, then the table's
+    default); otherwise it takes the table's default."""
+    out = []
+    for row in table.spec():
+        rng = row.describe_range()
+        where = f"docs/model.md {row.section}: " if row.section else ""
+        sym = f" {row.symbol}" if row.symbol and row.symbol != row.name else ""
+        out.append(Param(prefix + row.name, None if inherit else row.default, row.type,
+                         f"{where}{row.help}{sym} ({rng})", table=table, field=row.name, dynamic=row.dynamic))
+    return out
+
+
+def coerce(p: Param, value):
+    """A rosparam value for ``p``, strictly checked; ParamError names ``~name``."""
     if value is None:
         return None
+    if p.table is not None:
+        try:
+            return p.table.coerce(p.field, value)
+        except ParamError as exc:
+            raise ParamError(f"parameter ~{p.name}: {str(exc).split(': ', 1)[-1]}") from None
     if p.type is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
-    if p.type is str and not isinstance(value, str):
-        return str(value)
-    if p.type is bool and isinstance(value, str) and value.lower() in ("true", "false"):
-        return value.lower() == "true"
-    if p.type is int and isinstance(value, bool) or not isinstance(value, p.type):
+    if p.type is str and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return str(value)  # e.g. ~initial_node:=3
+    if (p.type is int and isinstance(value, bool)) or not isinstance(value, p.type):
         raise ParamError(f"parameter ~{p.name}={value!r} must be of type {p.type.__name__}")
+    if p.type is float:
+        import math
+
+        if not math.isfinite(value):
+            raise ParamError(f"parameter ~{p.name}={value!r} must be a finite number")
     return value
 
 
-def read_params(spec: Sequence[Param]) -> dict:
-    """{name: value} for every parameter, from ``~name`` or its default."""
+def unknown_params(spec: Sequence[Param], private_names: Sequence[str]) -> list[str]:
+    """Errors for the names under a node's private namespace that are not in ``spec``."""
+    known = [p.name for p in spec]
+    out = []
+    for n in private_names:
+        if n in known or any(n == r or n.startswith(r) for r in RESERVED):
+            continue
+        hint = closest_name(n, known)
+        out.append(f"unknown parameter ~{n}" + (f" (did you mean ~{hint}?)" if hint else "")
+                   + "; see docs/ros.md for this node's parameters")
+    return out
+
+
+def read_params(spec: Sequence[Param], strict: bool = True) -> dict:
+    """{name: value} for every parameter, from ``~name`` or its default.
+
+    ``strict``: a parameter under the node's private namespace that is not in
+    ``spec`` is a ParamError naming the closest valid name."""
     import rospy
 
-    out = {}
-    for p in spec:
-        out[p.name] = _coerce(p, rospy.get_param("~" + p.name, p.default))
-    return out
+    if strict:
+        ns = rospy.get_name().rstrip("/") + "/"
+        private = sorted(n[len(ns):] for n in rospy.get_param_names() if n.startswith(ns))
+        errors = unknown_params(spec, private)
+        if errors:
+            raise ParamError(errors[0] + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
+    return {p.name: coerce(p, rospy.get_param("~" + p.name, p.default)) for p in spec}
 
 
 class BadMessages:
