@@ -32,7 +32,7 @@ args.update(
     ],
     extras_require={"test": ["pytest>=7", "hypothesis>=6"]},
     include_package_data=True,
-    package_data={"semloc": ["data/*", "data/models/*"]},
+    package_data={"semloc": ["data/*", "data/models/*", "data/worlds/*", "data/robot/*"]},
     entry_points={"console_scripts": ["semloc = semloc.cli:main"]},
 )
 setup(**args)

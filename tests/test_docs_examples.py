@@ -29,3 +29,11 @@ def test_localize_event_example_is_valid(uc3m_path):
     (b,) = blocks("localize.md", "json")
     ev = parse_event(json.loads(b), world)
     assert ev.detections[0].p == 0.9 and ev.scene is not None
+
+
+def test_api_core_example_runs(capsys):
+    """docs/api.md's first example (the core on its own) runs as written."""
+    code = blocks("api.md", "python")[0]
+    exec(compile(code, "docs/api.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "(20,) (3,)" in out and "node" in out and "P(S^G) =" in out

@@ -13,7 +13,9 @@ from pathlib import Path
 from typing import Optional
 
 PROFILE_ENV = "SEMLOC_ROBOT_PROFILE"
-_REPO_PROFILE = Path(__file__).resolve().parents[3] / "firmware_config" / "robot" / "mobe.yaml"
+from semloc.data import profile_path as _shipped_profile
+
+_REPO_PROFILE = Path(_shipped_profile())
 
 
 @dataclass(frozen=True)
@@ -33,7 +35,7 @@ class Profile:
 
 
 def default_profile_path() -> Optional[Path]:
-    """$SEMLOC_ROBOT_PROFILE, else the repository's firmware_config/robot/mobe.yaml if present."""
+    """$SEMLOC_ROBOT_PROFILE, else the shipped MOB-E profile (package data, linked from firmware_config/robot/mobe.yaml)."""
     env = os.environ.get(PROFILE_ENV)
     if env:
         return Path(env)

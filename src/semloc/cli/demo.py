@@ -17,17 +17,12 @@ import time
 from semloc.cli import CLIError
 from semloc.cli.common import load_world, progress
 
-HERE = os.path.dirname(os.path.realpath(__file__))
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(HERE)))
-
-
 def default_world() -> str:
-    """worlds/uc3m.yaml: in the working directory if there, else in the source tree."""
-    for base in (os.getcwd(), REPO):
-        path = os.path.join(base, "worlds", "uc3m.yaml")
-        if os.path.isfile(path):
-            return os.path.relpath(path) if base == os.getcwd() else path
-    raise CLIError("worlds/uc3m.yaml not found: give --world MAP.yaml")
+    """worlds/uc3m.yaml of the working directory if there, else the bundled one (package data)."""
+    from semloc.data import world_path
+
+    local = os.path.join("worlds", "uc3m.yaml")
+    return local if os.path.isfile(local) else world_path("uc3m")
 
 
 def add_arguments(p):

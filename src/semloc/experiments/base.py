@@ -14,15 +14,7 @@ from semloc.core.events import Event, parse_event
 from semloc.core.metrics import convergence
 from semloc.sim.events import SynthConfig, synth_events
 
-WORLDS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))),
-                      "worlds")
-
-
-def world_path(name: str) -> str:
-    """worlds/<name>.yaml of the repository (or ``name`` itself if it is a path)."""
-    if os.path.exists(name):
-        return name
-    return os.path.join(WORLDS, f"{name}.yaml")
+from semloc.data import world_path  # noqa: F401  (a bundled world by name, or a path)
 
 
 _WORLD_CACHE: dict = {}
