@@ -233,4 +233,4 @@ class Params(ParamTable):
                               choices=("single", "product"))
     derive_bearing: bool = param(False, "derive a missing β_ji from node headings h_i − h_j", "§3",
                                  dynamic=False)
-    tie_tol: float = param(1e-9, "states within this of the maximum are a tie", "§6", "", 0.0, 1.0)
+    tie_tol: float = param(1e-9, "states within this of the maximum are a tie", "§6", "", 0.0)
