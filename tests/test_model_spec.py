@@ -231,7 +231,7 @@ def test_parameter_tables_match_the_code_defaults(spec):
             found.add(name)
             assert str(n) in glance[name][1], f"{name} is specified in §{n} but listed under §{glance[name][1]}"
             assert _value(row[2]) == defaults[name], f"§{n} {name}: docs/model.md says {row[2]}"
-            assert f"`~pipeline/{name}`" in row[-1]  # localization_node reads ~pipeline/NAME (docs/ros.md) and "`--param`" in row[-1] and "map" in row[-1], f"§{n} {name}: where set"
+            assert f"`~{name}`" in row[-1] and "`--param`" in row[-1] and "map" in row[-1], f"§{n} {name}: where set"
     assert found == set(defaults), f"no section table for {set(defaults) - found}"
 
 
