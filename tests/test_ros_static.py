@@ -142,7 +142,9 @@ def test_camera_info_and_odometry():
     k = CameraIntrinsics.xtion(640, 480)
     info = convert.camera_info_msg(k, _stamp(), "cam")
     assert convert.intrinsics_from_msg(_roundtrip(info)) == pytest.approx(k)
-    info.K = [0.0] * 9
+    info.K = [0.0] * 9  # ROS's "uncalibrated": the nominal intrinsics, not a bad message
+    assert convert.intrinsics_from_msg(info) == CameraIntrinsics.xtion(640, 480)
+    info.K = [math.nan] + [0.0] * 8
     with pytest.raises(convert.BadMessage, match="K="):
         convert.intrinsics_from_msg(info)
     for yaw in (-3.0, -0.5, 0.0, 1.2, 3.1):

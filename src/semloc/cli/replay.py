@@ -1,6 +1,7 @@
-"""``semloc replay``: the full pipeline on an MCAP recording.
+"""``semloc replay``: the full pipeline on a recording (MCAP or ROS 1 bag).
 
     semloc replay rec.mcap --map worlds/uc3m.yaml --out run.jsonl
+    semloc replay run.bag --map worlds/uc3m.yaml      # a rosbag record of the robot
 
 Prints the docs/model.md §10 figures against the recording's ground truth.
 """
@@ -14,7 +15,8 @@ from semloc.cli.common import add_map_arguments, load_world, parse_param_overrid
 
 
 def add_arguments(p):
-    p.add_argument("recording", metavar="REC.mcap", help="an MCAP recording (ROS 1 profile), e.g. from `semloc simulate`")
+    p.add_argument("recording", metavar="REC", help="an MCAP recording (ROS 1 profile, e.g. from `semloc simulate`) "
+                                                    "or a ROS 1 bag (rosbag record); the format is read from the file")
     add_map_arguments(p)
     p.add_argument("--models", metavar="DIR", help="trained models (default: the shipped models)")
     p.add_argument("--out", metavar="RUN.jsonl", help="one record per observation step (semloc localize's format + perception fields)")

@@ -3,8 +3,9 @@
     semloc train --recordings a.mcap b.mcap ... --out models/
     semloc train --evaluate held_out.mcap --models models/ [--map worlds/uc3m.yaml]
 
-Recordings are MCAP files written by ``semloc simulate`` (or any recording
-with ``/semloc/ground_truth``), read through the MCAP replay driver. See
+Recordings are MCAP files written by ``semloc simulate`` or ROS 1 bags (any
+recording with ``/semloc/ground_truth``; the format is read from the file),
+read through the replay drivers (semloc.drivers.recording_driver). See
 docs/perception.md.
 """
 from __future__ import annotations
@@ -23,14 +24,14 @@ DEFAULT_SCENES = ["laboratory", "garage", "classroom", "office", "kitchen", "cor
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--recordings", nargs="+", metavar="REC.mcap",
-                   help="labelled recordings to train on (MCAP with /semloc/ground_truth)")
+    p.add_argument("--recordings", nargs="+", metavar="REC",
+                   help="labelled recordings to train on (MCAP or ROS 1 bag with /semloc/ground_truth)")
     p.add_argument("--out", metavar="DIR", default="models",
                    help="directory to write objects.slm, scenes.slm and cooccurrence.slm into (default: models)")
     p.add_argument("--map", action="append", metavar="MAP.yaml",
                    help="take the vocabulary (object classes, scenes) from this map; repeatable (union). Default: "
                         "the union of the bundled worlds. With --evaluate: report in this map's vocabulary")
-    p.add_argument("--evaluate", nargs="+", metavar="REC.mcap",
+    p.add_argument("--evaluate", nargs="+", metavar="REC",
                    help="do not train: evaluate the models of --models on these recordings (object precision and "
                         "recall per class, confusion matrices, scene accuracy of P0 and P(xi|O))")
     p.add_argument("--models", metavar="DIR", default=None,
@@ -68,13 +69,12 @@ def _vocabulary(maps):
 
 def _frames(path: str, max_frames: int = 0):
     """(color, depth, intrinsics, truth) of every frame of a recording."""
-    from semloc.drivers import DriverError
-    from semloc.drivers.mcap_replay import MCAPReplayDriver
+    from semloc.drivers import DriverError, recording_driver
 
     if not os.path.isfile(path):
         raise CLIError(f"recording {path}: no such file")
     try:
-        with MCAPReplayDriver(path, rate=0) as drv:
+        with recording_driver(path, rate=0) as drv:
             for n, fr in enumerate(drv):
                 if max_frames and n >= max_frames:
                     return
@@ -84,20 +84,10 @@ def _frames(path: str, max_frames: int = 0):
 
 
 def _count_frames(path: str) -> int | None:
-    """Number of colour messages from the MCAP summary (for the progress bar), None when unknown."""
-    try:
-        from mcap.reader import make_reader
+    """Number of colour messages from the recording's index (for the progress bar), None when unknown."""
+    from semloc.pipeline.replay import frame_count
 
-        with open(path, "rb") as f:
-            s = make_reader(f).get_summary()
-        if s is None or s.statistics is None:
-            return None
-        for cid, ch in s.channels.items():
-            if ch.topic.startswith("/camera/rgb/image_raw"):
-                return int(s.statistics.channel_message_counts.get(cid, 0)) or None
-    except Exception:
-        return None
-    return None
+    return frame_count(path)
 
 
 def _bar(path: str, max_frames: int):

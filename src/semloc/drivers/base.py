@@ -12,8 +12,10 @@ from typing import Iterator, Optional
 
 import numpy as np
 
+from semloc.errors import SemlocError
 
-class DriverError(RuntimeError):
+
+class DriverError(SemlocError, RuntimeError):
     """A driver failure with a message that names the device, file or mode."""
 
 
@@ -97,7 +99,8 @@ class Frame:
     color: H×W×3 uint8, RGB.  depth: H×W uint16, millimetres, 0 = no reading.
     stamp_ns: capture time in nanoseconds.  seq: sequence number of the source.
     odom_heading: robot heading (rad, odometry frame) at the frame, when the
-    source has odometry.  truth: ground truth (``{"node", "supernode",
+    source has odometry; odom_xy: the odometry position (x, y) in metres
+    (odometry frame) of the same message.  truth: ground truth (``{"node", "supernode",
     "scene"}``) when the source is a labelled recording.  extras: anything
     else a source carries (e.g. ``cmd_vel``).
     """
@@ -110,6 +113,7 @@ class Frame:
     odom_heading: Optional[float] = None
     truth: Optional[dict] = None
     extras: dict = field(default_factory=dict)
+    odom_xy: Optional[tuple] = None
 
     @property
     def t(self) -> float:

@@ -13,7 +13,9 @@ The recording format (shared with :mod:`semloc.sim`, which writes it):
 * optional: ``/odom`` (nav_msgs/Odometry), ``/cmd_vel`` (geometry_msgs/Twist),
   ``/semloc/ground_truth`` (std_msgs/String, JSON with ``stamp_ns``).
 
-Colour and depth with the identical header stamp form one frame.  Records are
+Colour and depth with the identical header stamp form one frame (frame
+assembly, pacing and the damaged-file rule are shared with the rosbag driver
+in :mod:`semloc.drivers.recording`).  Records are
 read in file order by a small framing loop of our own (not
 ``mcap.reader.make_reader``), so that a truncated or corrupt file yields every
 intact frame and then a :class:`DriverError` naming the file and the byte
@@ -23,61 +25,29 @@ ends the stream.
 """
 from __future__ import annotations
 
-import bisect
 import io
-import json
 import logging
 import os
 import struct
-import time
-from collections import deque
-from dataclasses import dataclass, field
-from typing import Iterator, Optional, Sequence
+from typing import Iterator, Optional
 
-from semloc.drivers.base import CameraIntrinsics, Driver, DriverError, DriverTimeout, Frame, VideoMode
-from semloc.drivers import ros_images
+from semloc.drivers.base import DriverError
+from semloc.drivers.recording import (DEFAULT_TOPICS, MAX_LOOKAHEAD, REQUIRED_ROLES,  # noqa: F401 (re-exported)
+                                      Problem, RecordingDriver, RecordMessage, Synchronizer, resolve_topics)
+
+# the names this module had before the shared parts moved to semloc.drivers.recording
+_Problem, _Msg, _Synchronizer, _resolve_topics, _MAX_LOOKAHEAD = (Problem, RecordMessage, Synchronizer,
+                                                                  resolve_topics, MAX_LOOKAHEAD)
 
 log = logging.getLogger("semloc.drivers")
-
-#: role -> candidate topics (first present wins).  ``None`` disables a role.
-DEFAULT_TOPICS: dict[str, tuple[str, ...]] = {
-    "color": ("/camera/rgb/image_raw", "/camera/rgb/image_raw/compressed"),
-    "depth": (
-        "/camera/depth/image_raw",
-        "/camera/depth/image_raw/compressedDepth",
-        "/camera/depth/image_raw/compressed",
-    ),
-    "camera_info": ("/camera/rgb/camera_info",),
-    "odom": ("/odom",),
-    "cmd_vel": ("/cmd_vel",),
-    "truth": ("/semloc/ground_truth",),
-}
-REQUIRED_ROLES = ("color", "depth", "camera_info")
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 _OP_DATA_END = 0x0F
 _KNOWN_OPCODES = set(range(0x01, 0x10))
-#: Complete frames held back waiting for their ground truth / camera_info / odom.
-_MAX_LOOKAHEAD = 8
 
 
 # --------------------------------------------------------------------------- file framing
-@dataclass
-class _Problem:
-    offset: int
-    text: str
-    fatal: bool
-
-
-@dataclass
-class _Msg:
-    topic: str
-    offset: int  # byte offset of the record (chunk) holding the message
-    log_time: int
-    decoded: object
-
-
 _DECODERS: dict[tuple, object] = {}
 
 
@@ -226,218 +196,33 @@ class _RecordScanner:
                 pos += 9 + length
 
 
-# --------------------------------------------------------------------------- synchronisation
-@dataclass
-class _Pending:
-    stamp: int
-    color: Optional[_Msg] = None
-    depth: Optional[_Msg] = None
-
-    @property
-    def complete(self) -> bool:
-        return self.color is not None and self.depth is not None
-
-
-@dataclass
-class _Ready:
-    stamp: int
-    color: _Msg
-    depth: _Msg
-    info: object
-    odom_heading: Optional[float]
-    truth: Optional[dict]
-    cmd_vel: Optional[tuple]
-
-
-class _Synchronizer:
-    """Pairs colour and depth by identical header stamp; attaches the side channels.
-
-    A complete frame is released once a stamped message later than it has been
-    read (so its ground truth, camera_info and odometry, which may follow it
-    in the file, are in), when more than ``_MAX_LOOKAHEAD`` are waiting, or at
-    the end of the file.
-    """
-
-    def __init__(self, roles: dict[str, Optional[str]]):
-        self.roles = {topic: role for role, topic in roles.items() if topic}
-        self.pending: dict[int, _Pending] = {}
-        self.info_by_stamp: dict[int, object] = {}
-        self.latest_info = None
-        self.odom_stamps: list[int] = []  # appended in file order
-        self.odom_yaws: list[float] = []
-        self.odom_sorted = True
-        self.cmd_vel: deque = deque(maxlen=4096)  # (log_time, (vx, wz))
-        self.truth: dict[int, dict] = {}
-        self.watermark = -1
-        self.unmatched = 0
-        self.truth_errors = 0
-
-    def add(self, m: _Msg) -> None:
-        role = self.roles.get(m.topic)
-        msg = m.decoded
-        if role in ("color", "depth"):
-            st = ros_images.stamp_ns(msg.header)
-            p = self.pending.get(st)
-            if p is None:
-                p = self.pending[st] = _Pending(st)
-            setattr(p, role, m)
-        elif role == "camera_info":
-            st = ros_images.stamp_ns(msg.header)
-            self.info_by_stamp[st] = msg
-            self.latest_info = msg
-        elif role == "odom":
-            st = ros_images.stamp_ns(msg.header)
-            if self.odom_stamps and st < self.odom_stamps[-1]:
-                self.odom_sorted = False
-            self.odom_stamps.append(st)
-            self.odom_yaws.append(ros_images.yaw_of_quaternion(msg.pose.pose.orientation))
-            if len(self.odom_stamps) > 8192:
-                del self.odom_stamps[:4096], self.odom_yaws[:4096]
-        elif role == "cmd_vel":
-            self.cmd_vel.append((m.log_time, (float(msg.linear.x), float(msg.angular.z))))
-            return
-        elif role == "truth":
-            try:
-                d = json.loads(msg.data)
-                st = int(d["stamp_ns"])
-            except (ValueError, KeyError, TypeError):
-                self.truth_errors += 1
-                return
-            self.truth[st] = d
-        else:
-            return
-        self.watermark = max(self.watermark, st)
-
-    def _release(self, p: _Pending) -> _Ready:
-        st = p.stamp
-        info = self.info_by_stamp.pop(st, None)
-        if info is None:
-            info = self.latest_info
-        heading = None
-        if self.odom_stamps:
-            if self.odom_sorted:
-                i = bisect.bisect_right(self.odom_stamps, st) - 1
-                heading = self.odom_yaws[i] if i >= 0 else None
-            else:  # out-of-order odometry: the latest stamp at or before the frame
-                best = max(((s, y) for s, y in zip(self.odom_stamps, self.odom_yaws) if s <= st), default=None)
-                heading = best[1] if best else None
-        cmd = None
-        for t, v in reversed(self.cmd_vel):
-            if t <= p.color.log_time:
-                cmd = v
-                break
-        truth = self.truth.pop(st, None)
-        # forget side-channel entries older than this frame
-        for d in (self.info_by_stamp, self.truth):
-            if len(d) > 64:
-                for k in [k for k in d if k < st]:
-                    del d[k]
-        return _Ready(st, p.color, p.depth, info, heading, truth, cmd)
-
-    def ready(self, flush: bool = False) -> list[_Ready]:
-        out = []
-        if not self.pending:
-            return out
-        stamps = sorted(self.pending)
-        complete = [s for s in stamps if self.pending[s].complete]
-        n_hold = len(complete)
-        for s in stamps:
-            p = self.pending[s]
-            if p.complete:
-                if flush or s < self.watermark or n_hold > _MAX_LOOKAHEAD:
-                    out.append(self._release(self.pending.pop(s)))
-                    n_hold -= 1
-            elif flush or s < self.watermark - 2_000_000_000:
-                # colour without depth (or vice versa) for two seconds: it will not come
-                self.pending.pop(s)
-                self.unmatched += 1
-        return out
-
-
-def _resolve_topics(overrides: Optional[dict]) -> dict[str, tuple[str, ...]]:
-    topics = dict(DEFAULT_TOPICS)
-    for role, val in (overrides or {}).items():
-        if role not in DEFAULT_TOPICS:
-            raise DriverError(f"unknown topic role {role!r}; known roles: {', '.join(DEFAULT_TOPICS)}")
-        if val is None:
-            if role in REQUIRED_ROLES:
-                raise DriverError(f"topic role {role!r} is required and cannot be disabled")
-            topics[role] = ()
-        elif isinstance(val, str):
-            topics[role] = (val,)
-        else:
-            topics[role] = tuple(val)
-    return topics
-
-
 # --------------------------------------------------------------------------- the driver
-class MCAPReplayDriver(Driver):
-    """Replays colour, depth and camera_info (plus odom, cmd_vel, ground truth) of a recording.
+class MCAPReplayDriver(RecordingDriver):
+    """Replays an MCAP recording (ROS 1 profile); see :class:`semloc.drivers.recording.RecordingDriver`
+    for ``rate``, ``loop``, ``start_offset`` and ``topics``."""
 
-    ``rate``: 1.0 = recorded speed, 2.0 = twice as fast, 0 or None = as fast
-    as possible.  ``loop``: start again at the end (stamps keep increasing;
-    ``extras["recorded_stamp_ns"]`` holds the recorded one).  ``start_offset``:
-    seconds after the first frame's stamp to begin at (on every pass).
-    ``topics``: overrides of :data:`DEFAULT_TOPICS` (role -> topic or list of
-    candidate topics; ``None`` disables an optional role).
-    """
+    kind = "MCAP recording"
+    suffix = ".mcap"
 
-    finite = True
+    def _scan(self, topics: set[str]) -> Iterator[object]:
+        return _RecordScanner(self.path, topics=topics).scan()
 
-    def __init__(
-        self,
-        path: str | os.PathLike | None = None,
-        rate: Optional[float] = 1.0,
-        loop: bool = False,
-        start_offset: float = 0.0,
-        topics: Optional[dict] = None,
-    ):
-        self.path = os.fspath(path) if path is not None else None
-        if rate is not None and (not isinstance(rate, (int, float)) or rate < 0):
-            raise DriverError(f"replay rate must be >= 0 (0 or None = as fast as possible), got {rate!r}")
-        if start_offset is None or start_offset < 0:
-            raise DriverError(f"start_offset must be >= 0 seconds, got {start_offset!r}")
-        self.rate = float(rate) if rate else 0.0
-        self.loop = bool(loop)
-        self.start_offset = float(start_offset)
-        self._topic_candidates = _resolve_topics(topics)
-        self.topics: dict[str, Optional[str]] = {}
-        self._is_open = False
-        self._started = False
-        self._mode: Optional[VideoMode] = None
-        self._intrinsics: Optional[CameraIntrinsics] = None
-        self._gen: Optional[Iterator] = None
-        self._held: Optional[Frame] = None
-        self.frames_read = 0
-        self.problems: list[_Problem] = []
+    def frame_count(self) -> Optional[int]:
+        try:
+            from mcap.reader import make_reader
 
-    # ---- open / modes
-    def open(self, device_id: str | None = None) -> None:
-        if self._is_open and (device_id is None or os.fspath(device_id) == self.path):
-            return  # already open (``with`` opened it)
-        if device_id is not None:
-            self.path = os.fspath(device_id)
-        if not self.path:
-            raise DriverError("MCAPReplayDriver needs the path of a recording (.mcap)")
-        if not os.path.isfile(self.path):
-            raise DriverError(f"recording {self.path} does not exist (or is not a file)")
-        present = self._topics_in_file()
-        chosen: dict[str, Optional[str]] = {}
-        missing = []
-        for role, cands in self._topic_candidates.items():
-            hit = next((t for t in cands if t in present), None)
-            chosen[role] = hit
-            if hit is None and role in REQUIRED_ROLES:
-                missing.append(f"{role} ({' or '.join(cands)})")
-        if missing:
-            raise DriverError(
-                f"recording {self.path} lacks required topic(s): {'; '.join(missing)}. "
-                f"Topics in the file: {', '.join(sorted(present)) or 'none'}"
-            )
-        self.topics = chosen
-        self._probe_first_frame()
-        self._is_open = True
-        log.info("opened recording %s: %s, topics %s", self.path, self._mode, chosen)
+            with open(self.path, "rb") as fh:
+                summary = make_reader(fh).get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            counts = summary.statistics.channel_message_counts
+            color = self.topics.get("color") if self.topics else None
+            for cid, ch in summary.channels.items():
+                if (ch.topic == color) if color else ch.topic.startswith("/camera/rgb/image_raw"):
+                    return int(counts.get(cid, 0)) or None
+        except Exception:  # a damaged summary: the progress bar just has no total
+            return None
+        return None
 
     def _topics_in_file(self) -> set[str]:
         """Topics from the summary when there is one, else by scanning until the required roles are found."""
@@ -460,217 +245,3 @@ class MCAPReplayDriver(Driver):
             if all(w & present for w in want):
                 break
         return {ch.topic for ch in scanner.channels.values()}
-
-    def _probe_first_frame(self) -> None:
-        """Decode the first frame to learn its mode and fail early on an unsupported encoding."""
-        first = None
-        second_stamp = None
-        problem = None
-        for item in self._frames_once(probe=True):
-            if isinstance(item, _Problem):
-                problem = item
-                if item.fatal:
-                    break
-                continue
-            if first is None:
-                first = item
-            else:
-                second_stamp = item.stamp_ns
-                break
-        if first is None:
-            if problem is not None:
-                raise DriverError(f"recording {self.path} {problem.text}; no intact frame before it")
-            raise DriverError(
-                f"recording {self.path} has no frame: no colour on {self.topics['color']} and depth on "
-                f"{self.topics['depth']} with the same header stamp"
-            )
-        h, w = first.color.shape[:2]
-        fps = 30
-        if second_stamp is not None and second_stamp > first.stamp_ns:
-            fps = max(1, int(round(1e9 / (second_stamp - first.stamp_ns))))
-        self._mode = VideoMode(w, h, fps, "rgb8")
-        self._period_ns = int(round(1e9 / fps))
-
-    def video_modes(self) -> list[VideoMode]:
-        self._require_open()
-        return [self._mode]
-
-    def start(self, mode: VideoMode | str | None = None) -> None:
-        self._require_open()
-        if mode is not None:
-            want = VideoMode.parse(mode)
-            if (want.width, want.height) != (self._mode.width, self._mode.height):
-                raise DriverError(
-                    f"recording {self.path} is {self._mode}; cannot replay it in mode {want} "
-                    f"(supported: {self._mode})"
-                )
-        self._gen = self._frames_paced()
-        self._held = None
-        self._started = True
-
-    def _require_open(self):
-        if not self._is_open:
-            raise DriverError(f"MCAPReplayDriver({self.path!r}) is not open; call open() first")
-
-    # ---- reading
-    def read(self, timeout: float | None = None) -> Optional[Frame]:
-        """The next frame (at its due time when ``rate`` > 0), or None at the end.
-
-        Raises :class:`DriverError` after the last intact frame of a
-        truncated/corrupt file, :class:`DriverTimeout` when the next frame is
-        due later than ``timeout`` seconds (it is kept for the next call).
-        """
-        self._require_open()
-        if not self._started:
-            self.start()
-        if self._held is not None:
-            frame, due = self._held
-        else:
-            nxt = next(self._gen, None)
-            if nxt is None:
-                return None
-            frame, due = nxt
-        if not self._wait_until(due, timeout):
-            self._held = (frame, due)
-            raise DriverTimeout(f"recording {self.path}: next frame is due later than the {timeout} s timeout")
-        self._held = None
-        return frame
-
-    @staticmethod
-    def _wait_until(due: Optional[float], timeout: Optional[float]) -> bool:
-        if due is None:
-            return True
-        delay = due - time.monotonic()
-        if delay <= 0:
-            return True
-        if timeout is not None and delay > timeout:
-            time.sleep(max(0.0, timeout))
-            return False
-        time.sleep(delay)
-        return True
-
-    def _frames_paced(self) -> Iterator[tuple[Frame, Optional[float]]]:
-        wall0 = None
-        stamp0 = None
-        seq = 0
-        loop_index = 0
-        stamp_shift = 0
-        errors: list[_Problem] = []
-        while True:
-            first_stamp = last_stamp = None
-            for item in self._frames_once():
-                if isinstance(item, _Problem):
-                    if loop_index == 0:
-                        errors.append(item)
-                        self.problems.append(item)
-                        log.warning("recording %s %s", self.path, item.text)
-                    continue
-                frame = item
-                rec_stamp = frame.stamp_ns
-                first_stamp = rec_stamp if first_stamp is None else first_stamp
-                last_stamp = rec_stamp
-                frame.stamp_ns = rec_stamp + stamp_shift
-                frame.seq = seq
-                if self.loop:
-                    frame.extras["loop"] = loop_index
-                    frame.extras["recorded_stamp_ns"] = rec_stamp
-                seq += 1
-                due = None
-                if self.rate > 0:
-                    if wall0 is None:
-                        wall0, stamp0 = time.monotonic(), frame.stamp_ns
-                    due = wall0 + (frame.stamp_ns - stamp0) * 1e-9 / self.rate
-                self.frames_read += 1
-                yield frame, due
-            if errors:
-                first = errors[0]
-                more = f" ({len(errors) - 1} further problem(s) after it)" if len(errors) > 1 else ""
-                raise DriverError(
-                    f"recording {self.path} {first.text}{more}; {self.frames_read} intact frame(s) were read"
-                )
-            if not self.loop or first_stamp is None:
-                return
-            stamp_shift += (last_stamp - first_stamp) + self._period_ns
-            loop_index += 1
-
-    def _frames_once(self, probe: bool = False) -> Iterator[object]:
-        """One pass over the file: Frames (seq/due unset) and _Problems, in order."""
-        roles = self.topics
-        wanted = {t for t in roles.values() if t}
-        scanner = _RecordScanner(self.path, topics=wanted)
-        sync = _Synchronizer(roles)
-        begin = None  # first stamp to emit (first frame + start_offset)
-        offset_ns = int(round(self.start_offset * 1e9))
-
-        def emit(ready: list[_Ready]):
-            nonlocal begin
-            for r in ready:
-                if begin is None:
-                    begin = r.stamp + offset_ns
-                if r.stamp < begin:
-                    continue
-                yield self._make_frame(r)
-
-        try:
-            for item in scanner.scan():
-                if isinstance(item, _Problem):
-                    if item.fatal:
-                        yield from emit(sync.ready(flush=True))
-                    yield item
-                    if item.fatal:
-                        return
-                    continue
-                sync.add(item)
-                yield from emit(sync.ready())
-            yield from emit(sync.ready(flush=True))
-        finally:
-            if sync.unmatched and not probe:
-                log.warning("recording %s: %d colour/depth message(s) had no partner with the same stamp",
-                            self.path, sync.unmatched)
-            if sync.truth_errors and not probe:
-                log.warning("recording %s: %d ground-truth message(s) were not JSON with stamp_ns",
-                            self.path, sync.truth_errors)
-
-    def _make_frame(self, r: _Ready) -> Frame:
-        try:
-            color = ros_images.decode_color(r.color.decoded)
-        except ros_images.ImageDecodeError as exc:
-            raise DriverError(
-                f"recording {self.path}: colour message on {r.color.topic} (record at byte offset "
-                f"{r.color.offset}) cannot be decoded: {exc}"
-            ) from None
-        try:
-            depth = ros_images.decode_depth(r.depth.decoded)
-        except ros_images.ImageDecodeError as exc:
-            raise DriverError(
-                f"recording {self.path}: depth message on {r.depth.topic} (record at byte offset "
-                f"{r.depth.offset}) cannot be decoded: {exc}"
-            ) from None
-        if depth.shape != color.shape[:2]:
-            raise DriverError(
-                f"recording {self.path}: depth {depth.shape[1]}x{depth.shape[0]} and colour "
-                f"{color.shape[1]}x{color.shape[0]} differ at stamp {r.stamp} (record at byte offset "
-                f"{r.depth.offset}); depth must be registered to colour"
-            )
-        h, w = depth.shape
-        if r.info is not None:
-            intr = ros_images.intrinsics_from_camera_info(r.info, w, h)
-        else:
-            intr = CameraIntrinsics.xtion(w, h)
-        extras = {}
-        if r.cmd_vel is not None:
-            extras["cmd_vel"] = r.cmd_vel
-        frame = Frame(color=color, depth=depth, stamp_ns=r.stamp, seq=0, intrinsics=intr,
-                      odom_heading=r.odom_heading, truth=r.truth, extras=extras)
-        return frame
-
-    def close(self) -> None:
-        if self._gen is not None:
-            self._gen.close()
-        self._gen = None
-        self._held = None
-        self._started = False
-        self._is_open = False
-
-    def __repr__(self) -> str:
-        return f"MCAPReplayDriver({self.path!r}, rate={self.rate}, loop={self.loop}, start_offset={self.start_offset})"

@@ -10,6 +10,7 @@ Built-in schemes::
     mcap:///abs/rec.mcap  recording (mcap://rel/rec.mcap for a relative path)
     rec.mcap              a bare path ending in .mcap
     mcap:///rec.mcap?rate=0&loop=1&start_offset=2.5
+    bag:///abs/rec.bag    ROS 1 bag (bag://rel/rec.bag; a bare path ending in .bag)
 
 A new source registers itself, without touching any consumer::
 
@@ -163,6 +164,14 @@ def _mcap_factory(target: str, **kw) -> Driver:
     return MCAPReplayDriver(target, **kw)
 
 
+def _bag_factory(target: str, **kw) -> Driver:
+    from semloc.drivers.bag_replay import BagReplayDriver
+
+    if not target:
+        raise DriverError("bag:// needs a path, e.g. bag:///data/run1.bag")
+    return BagReplayDriver(target, **kw)
+
+
 def _openni2_factory(target: str, **kw) -> Driver:
     from semloc.drivers.openni2 import OpenNI2Driver
 
@@ -170,4 +179,6 @@ def _openni2_factory(target: str, **kw) -> Driver:
 
 
 register_driver("mcap", _mcap_factory, suffixes=(".mcap",), description="MCAP recording (ROS 1 profile) replay")
+register_driver("bag", _bag_factory, suffixes=(".bag", ".bag.active"),
+                description="ROS 1 bag (rosbag record) replay")
 register_driver("openni2", _openni2_factory, description="OpenNI2 device (Asus Xtion, PrimeSense, DummyDevice)")

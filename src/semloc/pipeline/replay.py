@@ -1,6 +1,6 @@
 """Run the pipeline over a recording: what ``semloc replay`` and the demo do.
 
-    result = replay_recording("rec.mcap", world, out="run.jsonl")
+    result = replay_recording("rec.mcap", world, out="run.jsonl")   # or "rec.bag"
     print(format_figures(result.figures))
 """
 from __future__ import annotations
@@ -25,22 +25,19 @@ class ReplayResult:
     labels: list = field(default_factory=list)
 
 
-def frame_count(path: str, topic_prefix: str = "/camera/rgb/image_raw") -> Optional[int]:
-    """Number of colour frames in an MCAP recording, from its summary (None if unknown)."""
-    try:
-        from mcap.reader import make_reader
+def frame_count(path: str) -> Optional[int]:
+    """Number of colour frames in a recording (MCAP or bag) from its index, None if unknown."""
+    from semloc.drivers import DriverError, recording_driver
 
-        with open(path, "rb") as fh:
-            summary = make_reader(fh).get_summary()
-        if summary is None or summary.statistics is None:
-            return None
-        counts = summary.statistics.channel_message_counts
-        for cid, ch in summary.channels.items():
-            if ch.topic.startswith(topic_prefix):
-                return int(counts.get(cid, 0))
-    except Exception:  # a damaged summary: the progress bar just has no total
+    try:
+        drv = recording_driver(path, rate=0)
+        drv.open()
+    except DriverError:
         return None
-    return None
+    try:
+        return drv.frame_count()
+    finally:
+        drv.close()
 
 
 def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Optional[str] = None,
@@ -48,11 +45,11 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                      out: Optional[str] = None, events_out: Optional[str] = None, max_frames: Optional[int] = None,
                      on_frame: Optional[Callable[[FrameResult, object], None]] = None,
                      progress: Optional[Callable] = None) -> ReplayResult:
-    """Replay ``path`` through :class:`Pipeline`; write one record per step to
+    """Replay ``path`` (an MCAP recording or a ROS 1 bag) through :class:`Pipeline`; write one record per step to
     ``out`` and the detections as a localize event log to ``events_out``.
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
     few frames for its figures); ``progress`` wraps the frame iterator."""
-    from semloc.drivers.mcap_replay import MCAPReplayDriver
+    from semloc.drivers import recording_driver
 
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir)
     records: list = []
@@ -72,12 +69,11 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
             outs[1].flush()
 
     try:
-        with MCAPReplayDriver(path, rate=rate) as drv:
-            drv.open()
+        with recording_driver(path, rate=rate) as drv:
             drv.start()
             frames = iter(drv)
             if progress is not None:
-                frames = progress(frames, total=frame_count(path))
+                frames = progress(frames, total=drv.frame_count())
             for frame in frames:
                 res = pipe.process(frame)
                 if on_frame is not None:

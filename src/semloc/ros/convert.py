@@ -1,9 +1,14 @@
 """Conversions between semloc's Python objects and ROS messages.
 
-No cv_bridge: a sensor_msgs/Image is a reshape of its data buffer. Every
-``*_from_msg`` function checks what it reads and raises :class:`BadMessage`
-with a message naming the offending field, so a node can log the message,
-count it and drop it instead of dying or feeding NaN to the filter.
+Decoding of sensor messages (images raw and compressed, camera_info,
+odometry, stamps) is not here: it is :mod:`semloc.drivers.ros_images`, the
+one converter the replay drivers use too, so a node and a driver turn the
+same message into the same arrays.  This module builds the outgoing
+messages (which needs the rospy message classes) and decodes semloc's own
+messages (detections, scene estimates, poses). Every ``*_from_msg``
+function checks what it reads and raises :class:`BadMessage` with a message
+naming the offending field, so a node can log the message, count it and
+drop it instead of dying or feeding NaN to the filter.
 """
 from __future__ import annotations
 
@@ -13,10 +18,8 @@ from typing import Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
-
-class BadMessage(ValueError):
-    """An incoming message whose content cannot be used; the text names the field."""
-
+from semloc.drivers import ros_images
+from semloc.drivers.ros_images import BadMessage, stamp_to_ns  # noqa: F401  (the one BadMessage)
 
 # --------------------------------------------------------------------------- time
 
@@ -24,10 +27,6 @@ def stamp_from_ns(stamp_ns: int):
     import rospy
 
     return rospy.Time(int(stamp_ns) // 1_000_000_000, int(stamp_ns) % 1_000_000_000)
-
-
-def stamp_to_ns(stamp) -> int:
-    return int(stamp.secs) * 1_000_000_000 + int(stamp.nsecs)
 
 
 def _header(stamp, frame_id: str):
@@ -38,65 +37,24 @@ def _header(stamp, frame_id: str):
 
 # -------------------------------------------------------------------------- images
 
-_COLOR_ENCODINGS = {"rgb8": (3, False), "bgr8": (3, True)}
-
-
 def image_to_msg(array: np.ndarray, stamp, frame_id: str, encoding: Optional[str] = None):
-    """An H×W×3 uint8 RGB image (rgb8) or an H×W uint16 depth image in mm (16UC1)."""
+    """An H×W×3 uint8 RGB image (rgb8) or an H×W uint16 depth image in mm (16UC1) as sensor_msgs/Image."""
     from sensor_msgs.msg import Image
 
-    a = np.ascontiguousarray(array)
-    if encoding is None:
-        if a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8:
-            encoding = "rgb8"
-        elif a.ndim == 2 and a.dtype == np.uint16:
-            encoding = "16UC1"
-        else:
-            raise ValueError(f"image_to_msg: no ROS encoding for an array of shape {a.shape} and dtype {a.dtype}")
-    h, w = a.shape[:2]
-    msg = Image(header=_header(stamp, frame_id), height=h, width=w, encoding=encoding,
-                is_bigendian=0, step=a.strides[0])
-    msg.data = a.tobytes()
-    return msg
+    fields = ros_images.image_fields(array, encoding)
+    return Image(header=_header(stamp, frame_id), **fields)
 
 
-def _buffer(msg, dtype, channels: int) -> np.ndarray:
-    itemsize = np.dtype(dtype).itemsize
-    if msg.height == 0 or msg.width == 0:
-        raise BadMessage(f"image is empty ({msg.width}x{msg.height})")
-    row = msg.width * channels * itemsize
-    if msg.step < row:
-        raise BadMessage(f"image step {msg.step} is shorter than a row of {msg.width} {msg.encoding} pixels ({row} bytes)")
-    data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
-    if len(data) < msg.step * msg.height:
-        raise BadMessage(f"image data has {len(data)} bytes, {msg.height} rows of step {msg.step} need {msg.step * msg.height}")
-    flat = np.frombuffer(data, dtype=np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
-    a = flat[:, :row].copy().view(dtype)
-    if itemsize > 1:
-        big = bool(msg.is_bigendian)
-        if big != (np.little_endian is False):
-            a = a.byteswap()
-    return a.reshape(msg.height, msg.width, channels) if channels > 1 else a.reshape(msg.height, msg.width)
+#: decoding, delegated to the one converter (kept under the names the nodes used)
+color_from_msg = ros_images.decode_color
+depth_from_msg = ros_images.decode_depth
+heading_from_odometry = ros_images.heading_from_odometry
+odometry_pose = ros_images.odometry_pose
 
 
-def color_from_msg(msg) -> np.ndarray:
-    """H×W×3 uint8 RGB from an rgb8 or bgr8 image."""
-    if msg.encoding not in _COLOR_ENCODINGS:
-        raise BadMessage(f"colour image encoding {msg.encoding!r} is not one of {', '.join(_COLOR_ENCODINGS)}")
-    _, swap = _COLOR_ENCODINGS[msg.encoding]
-    a = _buffer(msg, np.uint8, 3)
-    return np.ascontiguousarray(a[:, :, ::-1]) if swap else a
-
-
-def depth_from_msg(msg) -> np.ndarray:
-    """H×W uint16 depth in millimetres (0 = no reading) from 16UC1 (mm) or 32FC1 (m)."""
-    if msg.encoding in ("16UC1", "mono16"):
-        return _buffer(msg, np.uint16, 1)
-    if msg.encoding == "32FC1":
-        m = _buffer(msg, np.float32, 1)
-        mm = np.where(np.isfinite(m) & (m > 0), np.round(m * 1000.0), 0.0)
-        return np.clip(mm, 0, 65535).astype(np.uint16)
-    raise BadMessage(f"depth image encoding {msg.encoding!r} is not 16UC1 (mm) or 32FC1 (m)")
+def intrinsics_from_msg(msg, width: Optional[int] = None, height: Optional[int] = None):
+    """sensor_msgs/CameraInfo -> CameraIntrinsics (see ros_images.intrinsics_from_camera_info)."""
+    return ros_images.intrinsics_from_camera_info(msg, width, height)
 
 
 def camera_info_msg(intrinsics, stamp, frame_id: str):
@@ -112,36 +70,19 @@ def camera_info_msg(intrinsics, stamp, frame_id: str):
     return msg
 
 
-def intrinsics_from_msg(msg):
-    from semloc.drivers.base import CameraIntrinsics
-
-    K = list(msg.K)
-    if len(K) != 9 or not all(math.isfinite(v) for v in K) or K[0] <= 0 or K[4] <= 0:
-        raise BadMessage(f"camera_info K={K} is not a valid pinhole matrix")
-    if msg.width <= 0 or msg.height <= 0:
-        raise BadMessage(f"camera_info size {msg.width}x{msg.height} is empty")
-    return CameraIntrinsics(int(msg.width), int(msg.height), float(K[0]), float(K[4]), float(K[2]), float(K[5]))
-
-
 # ------------------------------------------------------------------------ odometry
 
-def odometry_msg(heading: float, stamp, frame_id: str = "odom", child_frame_id: str = "base_link"):
-    """nav_msgs/Odometry carrying only the heading (yaw about z, radians)."""
+def odometry_msg(heading: float, stamp, frame_id: str = "odom", child_frame_id: str = "base_link",
+                 xy: Optional[Sequence[float]] = None):
+    """nav_msgs/Odometry with the heading (yaw about z, radians) and, when known, the position (x, y) in m."""
     from nav_msgs.msg import Odometry
 
     msg = Odometry(header=_header(stamp, frame_id), child_frame_id=child_frame_id)
     msg.pose.pose.orientation.z = math.sin(heading / 2.0)
     msg.pose.pose.orientation.w = math.cos(heading / 2.0)
+    if xy is not None:
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(xy[0]), float(xy[1])
     return msg
-
-
-def heading_from_odometry(msg) -> float:
-    """Yaw (radians) of an Odometry's orientation quaternion."""
-    q = msg.pose.pose.orientation
-    vals = (q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in vals) or sum(v * v for v in vals) < 1e-12:
-        raise BadMessage(f"odometry orientation {vals} is not a valid quaternion")
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 # ---------------------------------------------------------------------- detections
