@@ -11,6 +11,7 @@
   <arg name="device_id" default="#1" doc="OpenNI2 device: #1 (first), a URI or a serial number"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
+  <arg name="camera_respawn_delay" default="5" doc="seconds between two starts of the camera node while no camera is there"/>
   <arg name="bridge" default="false" doc="start the Zenoh bridge (semloc.bridge)"/>
   <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5"
        doc="Zenoh configuration of the bridge (default: listen on tcp/0.0.0.0:7447; robot-secure.json5 for TLS and users)"/>
@@ -25,6 +26,7 @@
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
       <arg name="respawn" value="true"/>
+      <arg name="respawn_delay" value="$(arg camera_respawn_delay)"/>
     </include>
 
     <node if="$(arg bridge)" pkg="semloc" type="zenoh_bridge" name="zenoh_bridge" output="screen" respawn="true">

@@ -13,9 +13,13 @@
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
   <arg name="respawn" default="false" doc="restart a node that dies"/>
+  <arg name="respawn_delay" default="5" doc="seconds between two restarts of the camera node (respawn)"/>
 
   <group ns="camera">
-    <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)">
+    <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)"
+          respawn_delay="$(arg respawn_delay)">
+      <!-- a new launch starts counting camera start attempts afresh (a respawned node sees its count) -->
+      <param name="stats/start_attempts" value="0"/>
       <param name="driver" value="$(arg driver)"/>
       <param name="device_id" type="str" value="$(arg device_id)"/>
       <param name="recording" type="str" value="$(arg recording)"/>

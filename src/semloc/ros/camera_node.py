@@ -8,9 +8,17 @@ openni2_camera users know:
     camera/depth/image_raw   sensor_msgs/Image   16UC1, millimetres, registered to rgb
     camera/depth/camera_info sensor_msgs/CameraInfo
 
-and, from a recording that has them, ``odom`` (nav_msgs/Odometry; the heading
-only) and ``ground_truth`` (std_msgs/String, JSON with the image stamp). The
-launch files remap ``odom`` and ``ground_truth`` to the robot's namespace.
+and, from a recording that has them, ``odom`` (nav_msgs/Odometry: the
+recorded heading and position) and ``ground_truth`` (std_msgs/String, JSON
+with the image stamp). The launch files remap ``odom`` and ``ground_truth``
+to the robot's namespace.
+
+Without a camera (no OpenNI2 device, or it was unplugged) the node logs one
+error line saying so and exits with code 3; robot.launch restarts it every
+``respawn_delay`` seconds. A restarted node knows it is a retry (it counts
+its attempts in the parameter ``~stats/start_attempts``, which outlives the
+process on the master) and logs the same failure at debug level only; when
+the camera is back it logs once that it found it.
 """
 from __future__ import annotations
 
@@ -31,7 +39,7 @@ PARAMS = [
     Param("rgb_frame_id", "camera_rgb_optical_frame", str, "frame_id of the colour images and camera_info"),
     Param("depth_frame_id", "camera_rgb_optical_frame", str, "frame_id of the depth images (registered to rgb)"),
     Param("restamp", True, bool, "stamp messages with the publishing time (false: keep the source's stamps)"),
-    Param("publish_odom", True, bool, "publish the recording's odometry heading on odom"),
+    Param("publish_odom", True, bool, "publish the recording's odometry (heading and position) on odom"),
     Param("odom_frame_id", "odom", str, "frame_id of odom"),
     Param("base_frame_id", "base_link", str, "child_frame_id of odom"),
     Param("publish_truth", True, bool, "publish a labelled recording's ground truth on ground_truth"),
@@ -81,6 +89,7 @@ class CameraNode:
         self.pub_depth_info = rospy.Publisher("depth/camera_info", CameraInfo, queue_size=2)
         self.pub_odom = rospy.Publisher("odom", Odometry, queue_size=10) if p["publish_odom"] else None
         self.pub_truth = rospy.Publisher("ground_truth", String, queue_size=10) if p["publish_truth"] else None
+        self.exit_code = 0
 
     def publish(self, frame) -> None:
         import rospy
@@ -97,7 +106,8 @@ class CameraNode:
             return
         # Odometry and truth first: a consumer of the image finds them already there.
         if self.pub_odom is not None and frame.odom_heading is not None:
-            self.pub_odom.publish(convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"]))
+            self.pub_odom.publish(convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"],
+                                                       xy=getattr(frame, "odom_xy", None)))
         if self.pub_truth is not None and frame.truth:
             self.pub_truth.publish(convert.truth_msg(frame.truth, stamp))
         self.pub_rgb_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["rgb_frame_id"]))
@@ -123,8 +133,10 @@ class CameraNode:
                 continue  # no frame due within 0.5 s: check for shutdown and wait again
             except DriverError as exc:
                 if self.p["driver"] == "openni2":
-                    rospy.logerr(f"camera_node: {exc}")
-                    rospy.signal_shutdown(str(exc))  # robot.launch respawns the node
+                    rospy.logerr(f"camera_node: the camera stopped: {exc}; exiting (robot.launch restarts the node)")
+                    _set_attempts(1)  # the restarted node is a retry: it logs at debug level
+                    self.exit_code = NO_CAMERA
+                    rospy.signal_shutdown(str(exc))
                     break
                 rospy.logerr(f"camera_node: {exc}; no more frames")
                 frame = None
@@ -138,7 +150,30 @@ class CameraNode:
                 ended = True
                 continue
             self.publish(frame)
+        return self.exit_code
+
+
+#: exit code of a camera_node that found no camera (2: a configuration error)
+NO_CAMERA = 3
+
+
+def _attempts() -> int:
+    import rospy
+
+    try:
+        n = rospy.get_param("~stats/start_attempts", 0)
+    except Exception:
         return 0
+    return n if isinstance(n, int) and not isinstance(n, bool) and n >= 0 else 0
+
+
+def _set_attempts(n: int) -> None:
+    import rospy
+
+    try:
+        rospy.set_param("~stats/start_attempts", int(n))
+    except Exception:  # the master is gone: nothing to remember
+        pass
 
 
 def main(argv=None) -> int:
@@ -157,11 +192,26 @@ def main(argv=None) -> int:
         spec, kw = driver_spec(p)
     except ParamError as exc:
         return fatal(f"camera_node: {exc}")
+    attempts = _attempts()
     try:
         driver = open_driver(spec, **kw)  # made and opened
         driver.start(_video_mode(driver, p))
-    except (DriverError, ParamError, OSError, ValueError) as exc:
+    except ParamError as exc:
         return fatal(f"camera_node: cannot start {spec}: {exc}")
+    except (DriverError, OSError, ValueError) as exc:
+        if p["driver"] != "openni2":
+            return fatal(f"camera_node: cannot start {spec}: {exc}")
+        # No camera: say so once; a restarted node (robot.launch respawns it) is a retry and says it at debug.
+        _set_attempts(attempts + 1)
+        if attempts == 0:
+            rospy.logerr(f"camera_node: no camera: cannot start {spec}: {exc}. robot.launch retries every "
+                         f"respawn_delay seconds; the retries are logged at debug level")
+        else:
+            rospy.logdebug(f"camera_node: still no camera (attempt {attempts + 1}): {exc}")
+        return NO_CAMERA
+    if attempts:
+        rospy.loginfo(f"camera_node: found the camera {spec} after {attempts + 1} attempts")
+        _set_attempts(0)
     rospy.on_shutdown(driver.close)
     rospy.loginfo(f"camera_node: streaming {spec} on {rospy.resolve_name('rgb/image_raw')}")
     try:

@@ -20,7 +20,7 @@ from typing import Any, Optional, Sequence
 
 from semloc.core.params import ParamError, closest_name
 
-__all__ = ["BadMessages", "Param", "ParamError", "fatal", "read_params", "table_params"]
+__all__ = ["BadMessages", "DROP_REASONS", "Param", "ParamError", "fatal", "read_params", "table_params"]
 
 #: private sub-namespaces that nodes write themselves (not parameters a user sets)
 RESERVED = ("stats/", "bad_messages")
@@ -125,41 +125,154 @@ def read_params(spec: Sequence[Param], strict: bool = True) -> dict:
     return {p.name: coerce(p, rospy.get_param("~" + p.name, p.default)) for p in spec}
 
 
-class BadMessages:
-    """Counts dropped messages; logs each (throttled) and publishes the count.
+#: why an input message was dropped (the keys of :meth:`BadMessages.counts`)
+DROP_REASONS = {
+    "bad_content": "the message's content is unusable (NaN, unknown class, wrong size or encoding, ...)",
+    "queue_overflow": "lost before the node saw it: a gap in header.seq of its publisher (subscriber queue "
+                      "overflow, publisher queue, network)",
+    "queue_full": "the node's own input queue was full: the oldest waiting message made room for the newest",
+    "superseded": "a newer image pair arrived while this one waited for the recognizer (newest wins)",
+    "unpaired": "no partner arrived (an image without the depth of its stamp, a scene estimate without "
+                "its detections)",
+}
 
-    The count is published latched on ``~bad_messages`` (std_msgs/UInt32) and
-    mirrored in the parameter ``~stats/bad_messages``. The first ``log_first``
-    drops are each logged; after that, one line every 5 s.
+
+class BadMessages:
+    """Counts every input message a node drops, by topic and reason; logs and publishes the counts.
+
+    ``drop(topic, why, reason="bad_content", n=1)`` counts ``n`` dropped
+    messages (reasons: :data:`DROP_REASONS`); ``watch(topic, msg)`` is called
+    for every message a subscriber callback receives and counts the messages
+    that never arrived, from gaps in ``header.seq`` per publisher (rospy and
+    roscpp number every message a publisher sends; a subscriber whose queue
+    overflows, a publisher's full queue or a lost connection leave gaps).
+    ``counts() -> {reason: n}``, ``by_topic() -> {topic: {reason: n}}`` and
+    ``total`` are for diagnostics (thread-safe snapshots).
+
+    Published from a background thread (wall clock, so it runs under
+    ``use_sim_time`` too) at most every ``period`` seconds when something
+    changed: ``~bad_messages`` (std_msgs/UInt32, latched, the total of every
+    reason), the parameters ``~stats/bad_messages`` (the total) and
+    ``~stats/dropped/<reason>``. The first ``log_first`` drops of a
+    bad message are each logged (the field that is wrong); after that one
+    line every 5 s, so a flood of bad input cannot flood rosout or slow the
+    node with master calls. Drops under load (every other reason) are logged
+    at debug level each, and at most one warning line per reason every 10 s.
     """
 
-    def __init__(self, log_first: int = 20):
-        import rospy
-        from std_msgs.msg import UInt32
-
+    def __init__(self, log_first: int = 20, period: float = 0.5, publish: bool = True):
         self._lock = threading.Lock()
-        self.count = 0
+        self._counts: dict = {}  # (topic, reason) -> n
+        self._seq: dict = {}  # (topic, publisher) -> last header.seq
+        self.total = 0
         self.log_first = log_first
-        self._pub = rospy.Publisher("~bad_messages", UInt32, queue_size=1, latch=True)
-        self._pub.publish(UInt32(0))
+        self.period = period
+        self._logged: dict = {}
+        self._published = -1
+        self._pub = None
+        self._stop = threading.Event()
+        if publish:
+            import rospy
+            from std_msgs.msg import UInt32
 
-    def drop(self, topic: str, why) -> None:
+            self._pub = rospy.Publisher("~bad_messages", UInt32, queue_size=1, latch=True)
+            self._pub.publish(UInt32(0))
+            self._published = 0
+            threading.Thread(target=self._publisher, name="bad_messages", daemon=True).start()
+
+    # ---- counting
+    @property
+    def count(self) -> int:
+        return self.total
+
+    def drop(self, topic: str, why, reason: str = "bad_content", n: int = 1) -> None:
+        if reason not in DROP_REASONS:
+            raise ValueError(f"unknown drop reason {reason!r}; one of {', '.join(DROP_REASONS)}")
+        if n <= 0:
+            return
+        with self._lock:
+            key = (topic, reason)
+            self._counts[key] = self._counts.get(key, 0) + n
+            self.total += n
+            total = self.total
+            logged = self._logged.get(reason, 0)
+            self._logged[reason] = logged + 1
+        text = f"dropped {n if n > 1 else 'a'} message{'s' if n > 1 else ''} on {topic} ({reason}, {total} so far): {why}"
+        try:
+            import rospy
+
+            if reason != "bad_content":  # load: frames dropped by design; one line per 10 s says how many
+                rospy.logwarn_throttle_identical(10.0, f"dropping input under load ({reason}: "
+                                                       f"{DROP_REASONS[reason].split(':')[0]}); see ~stats/dropped/")
+                rospy.logdebug(text)
+            elif logged < self.log_first:
+                rospy.logwarn(text)
+            else:  # a flood of bad input must not flood rosout too
+                rospy.logwarn_throttle(5.0, text)
+        except Exception:  # no ROS logging (tests of the counter alone)
+            pass
+
+    def watch(self, topic: str, msg) -> None:
+        """Count the messages of ``msg``'s publisher that never arrived (a gap in header.seq)."""
+        header = getattr(msg, "header", None)
+        seq = getattr(header, "seq", None)
+        if not isinstance(seq, int):
+            return
+        conn = getattr(msg, "_connection_header", None) or {}
+        key = (topic, conn.get("callerid", ""))
+        with self._lock:
+            last = self._seq.get(key)
+            self._seq[key] = seq
+        # seq == last: a publisher that does not number its messages; seq < last: it restarted
+        if last is not None and seq > last + 1:
+            self.drop(topic, f"{seq - last - 1} message(s) from {key[1] or 'a publisher'} never arrived "
+                             f"(header.seq {last} -> {seq})", reason="queue_overflow", n=seq - last - 1)
+
+    def counts(self) -> dict:
+        """{reason: n} over every topic (every reason of DROP_REASONS, 0 when none)."""
+        out = dict.fromkeys(DROP_REASONS, 0)
+        with self._lock:
+            for (_, reason), n in self._counts.items():
+                out[reason] += n
+        return out
+
+    def by_topic(self) -> dict:
+        """{topic: {reason: n}} of the reasons that occurred."""
+        out: dict = {}
+        with self._lock:
+            for (topic, reason), n in self._counts.items():
+                out.setdefault(topic, {})[reason] = n
+        return out
+
+    # ---- publishing
+    def publish_now(self) -> None:
+        """Publish the counts if they changed (the background thread calls this every ``period``)."""
         import rospy
         from std_msgs.msg import UInt32
 
-        with self._lock:
-            self.count += 1
-            n = self.count
-        text = f"dropped a bad message on {topic} (#{n} so far): {why}"
-        if n <= self.log_first:
-            rospy.logwarn(text)
-        else:  # a flood of bad input must not flood rosout too
-            rospy.logwarn_throttle(5.0, text)
-        self._pub.publish(UInt32(n))
+        total = self.total
+        if total == self._published or self._pub is None:
+            return
+        self._published = total
+        self._pub.publish(UInt32(total))
         try:
-            rospy.set_param("~stats/bad_messages", n)
+            rospy.set_param("~stats/bad_messages", total)
+            for reason, n in self.counts().items():
+                rospy.set_param(f"~stats/dropped/{reason}", n)
         except Exception:  # the master may already be gone at shutdown
             pass
+
+    def _publisher(self) -> None:
+        import rospy
+
+        while not self._stop.wait(self.period) and not rospy.is_shutdown():
+            try:
+                self.publish_now()
+            except Exception:  # shutting down
+                return
+
+    def close(self) -> None:
+        self._stop.set()
 
 
 def fatal(msg: str) -> int:

@@ -24,11 +24,20 @@ the map with the scene labels learned so far).
 A detections message waits at most ``~sync_timeout`` seconds for the scene
 estimate of its stamp when some node publishes ``scene``; without a scene
 publisher (bring your own detector) every step runs without scene evidence.
+
+Under load the inputs stay bounded and newest wins: the callbacks only put
+messages into one input queue of ``~queue_size`` entries, and when it is full
+the oldest waiting message is dropped to make room, so the latency of a good
+message after a flood is at most a queue's worth of steps. Every dropped
+message is counted in ``~bad_messages`` by reason (``~stats/dropped/<reason>``):
+``queue_overflow`` (gaps in header.seq: lost before the node saw it),
+``queue_full``, ``unpaired`` (a scene estimate whose detections never came),
+``bad_content``; ``~stats/received`` and ``~stats/processed`` count the
+detections messages that arrived and that the filter handled.
 """
 from __future__ import annotations
 
 import collections
-import queue
 import sys
 import threading
 import time
@@ -44,6 +53,8 @@ PARAMS = PIPELINE_PARAMS + CONFIG_PARAMS + [
     Param("odom_max_age", 1.0, float, "odometry older than this (s) before a detection gives no heading"),
     Param("unknown_class", "drop", str, '"drop": a detection of a class not in the map makes the message bad; '
                                          '"ignore": skip that detection'),
+    Param("queue_size", 20, int, "input messages (detections, scene) waiting for the filter at most; when full "
+                                 "the oldest is dropped (newest wins) and counted"),
 ]
 
 _TOPICS = {("node", False): "node_distribution", ("node", True): "node_distribution_semantic",
@@ -65,22 +76,29 @@ class LocalizationNode:
         self.p = p
         self.pipeline = pipeline
         self.lock = threading.RLock()  # the pipeline: worker steps vs service calls
+        if p["queue_size"] < 1:
+            raise ParamError(f'parameter ~queue_size={p["queue_size"]} must be >= 1')
         self.bad = BadMessages()
-        self.events: queue.Queue = queue.Queue(maxsize=1000)
+        self.events: collections.deque = collections.deque()  # (kind, msg, arrival), at most ~queue_size
+        self.events_cv = threading.Condition()
         self.scenes = collections.OrderedDict()  # stamp_ns -> SceneEstimate (worker only)
         self.pending = collections.OrderedDict()  # stamp_ns -> (DetectionArray, arrival time)
-        self.odom = collections.deque(maxlen=200)  # (stamp_ns, heading)
+        self.odom = collections.deque(maxlen=200)  # (stamp_ns, OdomPose)
         self.odom_lock = threading.Lock()
         self.frames = 0
+        self.received = 0  # detections messages that reached the callback
+        self.processed = 0  # detections messages the worker handled (stepped or found bad)
         self.last_room = self.last_node = None
         self.pubs = {k: rospy.Publisher(t, Distribution, queue_size=10) for k, t in _TOPICS.items()}
         self.pub_pose = rospy.Publisher("semantic_pose", SemanticPose, queue_size=10)
         self.pub_room = rospy.Publisher("current_room", String, queue_size=1, latch=True)
         self.pub_node = rospy.Publisher("current_node", String, queue_size=1, latch=True)
-        self.sub_scene = rospy.Subscriber("scene", SceneEstimate, lambda m: self._put("scene", m), queue_size=50)
-        self.sub_det = rospy.Subscriber("detections", DetectionArray, lambda m: self._put("detections", m),
-                                        queue_size=50)
+        q = p["queue_size"]
+        self.sub_scene = rospy.Subscriber("scene", SceneEstimate, self._put, callback_args="scene", queue_size=q)
+        self.sub_det = rospy.Subscriber("detections", DetectionArray, self._put, callback_args="detections",
+                                        queue_size=q)
         self.sub_odom = rospy.Subscriber("odom", Odometry, self.on_odom, queue_size=50)
+        self.topics = {"scene": self.sub_scene.name, "detections": self.sub_det.name, "odom": self.sub_odom.name}
         self.srvs = [
             rospy.Service("global_localization", Trigger, self.srv_reset),
             rospy.Service("set_initial_node", SetInitialNode, self.srv_initial),
@@ -88,35 +106,77 @@ class LocalizationNode:
         ]
         self.worker = threading.Thread(target=self.work, name="localization", daemon=True)
         self.worker.start()
+        self.stats = threading.Thread(target=self._stats, name="localization-stats", daemon=True)
+        self.stats.start()
 
     # ---------------------------------------------------------------- inputs
-    def _put(self, kind, msg):
-        try:
-            self.events.put_nowait((kind, msg, time.monotonic()))
-        except queue.Full:
-            self.bad.drop(kind, "input queue full (the filter is behind)")
+    def _put(self, msg, kind):
+        """Subscriber callback: count, enqueue (newest wins), never block."""
+        topic = self.topics[kind]
+        self.bad.watch(topic, msg)
+        dropped = None
+        with self.events_cv:
+            if kind == "detections":
+                self.received += 1
+            if len(self.events) >= self.p["queue_size"]:
+                dropped = self.events.popleft()
+            self.events.append((kind, msg, time.monotonic()))
+            self.events_cv.notify()
+        if dropped is not None:
+            self.bad.drop(self.topics[dropped[0]], f"the filter is {self.p['queue_size']} messages behind; the "
+                          f"oldest waiting message made room for the newest", "queue_full")
+
+    def _next_event(self, timeout: float):
+        with self.events_cv:
+            if not self.events:
+                self.events_cv.wait(timeout)
+            return self.events.popleft() if self.events else (None, None, None)
 
     def on_odom(self, msg):
         from semloc.ros import convert
 
+        self.bad.watch(self.topics["odom"], msg)
         try:
-            heading = convert.heading_from_odometry(msg)
+            pose = convert.odometry_pose(msg)
+            stamp = convert.stamp_to_ns(msg.header.stamp)
         except convert.BadMessage as exc:
-            self.bad.drop("odom", exc)
+            self.bad.drop(self.topics["odom"], exc)
             return
         with self.odom_lock:
-            self.odom.append((convert.stamp_to_ns(msg.header.stamp), heading))
+            self.odom.append((stamp, pose))
 
-    def heading_at(self, stamp_ns: int):
-        """The newest odometry heading at or before stamp_ns (1 ms slack), if recent enough."""
+    def odom_at(self, stamp_ns: int):
+        """The newest odometry pose (x, y, heading) at or before stamp_ns (1 ms slack), if recent enough."""
         with self.odom_lock:
             best = None
-            for s, h in self.odom:
+            for s, pose in self.odom:
                 if s <= stamp_ns + 1_000_000:
-                    best = (s, h)
+                    best = (s, pose)
         if best is None or stamp_ns - best[0] > self.p["odom_max_age"] * 1e9:
             return None
         return best[1]
+
+    def heading_at(self, stamp_ns: int):
+        """The newest odometry heading at or before stamp_ns (1 ms slack), if recent enough."""
+        pose = self.odom_at(stamp_ns)
+        return None if pose is None else pose.heading
+
+    def _stats(self):
+        """~stats/... parameters once a second (wall clock; master calls stay off the worker's path)."""
+        import rospy
+
+        last = None
+        while not rospy.is_shutdown():
+            time.sleep(1.0)
+            now = (self.frames, self.received, self.processed, self.pipeline.steps)
+            if now == last:
+                continue
+            last = now
+            try:
+                for name, v in zip(("frames", "received", "processed", "steps"), now):
+                    rospy.set_param(f"~stats/{name}", v)
+            except Exception:  # shutting down
+                return
 
     # ---------------------------------------------------------------- worker
     def work(self):
@@ -125,15 +185,13 @@ class LocalizationNode:
         from semloc.ros.convert import stamp_to_ns
 
         while not rospy.is_shutdown():
-            try:
-                kind, msg, arrived = self.events.get(timeout=0.05)
-            except queue.Empty:
-                kind = None
+            kind, msg, arrived = self._next_event(0.05)
             if kind == "scene":
                 s = stamp_to_ns(msg.header.stamp)
                 self.scenes[s] = msg
                 while len(self.scenes) > 50:
-                    self.scenes.popitem(last=False)
+                    st, _ = self.scenes.popitem(last=False)
+                    self.bad.drop(self.topics["scene"], f"no detections message of stamp {st} came", "unpaired")
                 if s in self.pending:  # release everything up to this stamp, in order
                     for ps in [ps for ps in self.pending if ps <= s]:
                         det, _ = self.pending.pop(ps)
@@ -144,6 +202,9 @@ class LocalizationNode:
                     self.step(msg, self.scenes.pop(s))
                 elif self.sub_scene.get_num_connections() > 0 and self.p["sync_timeout"] > 0:
                     self.pending[s] = (msg, arrived)
+                    while len(self.pending) > self.p["queue_size"]:  # bounded: the oldest goes on without scene
+                        _, (det, _) = self.pending.popitem(last=False)
+                        self.step(det, None)
                 else:
                     self.step(msg, None)
             now = time.monotonic()
@@ -152,37 +213,33 @@ class LocalizationNode:
                 self.step(det, None)
 
     def step(self, det_msg, scene_msg):
-        import rospy
-
         from semloc.ros import convert
 
         world = self.pipeline.world
+        self.processed += 1
         try:
             detections = convert.detections_from_msg(det_msg, world.objects, self.p["unknown_class"])
         except convert.BadMessage as exc:
-            self.bad.drop("detections", exc)
+            self.bad.drop(self.topics["detections"], exc)
             return
         scene = None
         if scene_msg is not None:
             try:
                 scene = convert.scene_from_msg(scene_msg, world.scenes)
             except convert.BadMessage as exc:
-                self.bad.drop("scene", exc)  # the step still runs, without scene evidence
+                self.bad.drop(self.topics["scene"], exc)  # the step still runs, without scene evidence
         stamp = det_msg.header.stamp
         t_ns = convert.stamp_to_ns(stamp)
         try:
             with self.lock:
                 result = self.pipeline.localize(detections, scene, self.heading_at(t_ns), t_ns * 1e-9)
         except (ValueError, KeyError, ArithmeticError) as exc:  # PipelineInputError is a ValueError
-            self.bad.drop("detections", f"the pipeline refused the message: {exc}")
+            self.bad.drop(self.topics["detections"], f"the pipeline refused the message: {exc}")
             return
         self.frames += 1
         if result.step is None:
             return  # no filter step yet (the first view of an object is still open)
         self.publish(result, stamp)
-        if self.frames % 50 == 0:
-            rospy.set_param("~stats/frames", self.frames)
-            rospy.set_param("~stats/steps", self.pipeline.steps)
 
     def publish(self, result, stamp):
         from std_msgs.msg import String

@@ -1,144 +1,75 @@
 """recognition_node: images to detections and scene estimates.
 
 Subscribes ``camera/rgb/image_raw``, ``camera/depth/image_raw`` (paired by
-stamp) and ``camera/rgb/camera_info``; for each pair calls
-``semloc.pipeline.Pipeline.recognize`` and publishes
+stamp; raw or image_transport's ``compressed``/``compressedDepth``, see
+:mod:`semloc.ros.image_inputs`) and ``camera/rgb/camera_info``; for each
+pair calls ``semloc.pipeline.Pipeline.recognize`` and publishes
 
     scene        semloc/SceneEstimate   P0(ξ) and P(ξ | O), the map's scene order
     detections   semloc/DetectionArray  the image's objects, header = the image's
 
 both stamped with the image's stamp. When recognition is slower than the
 camera, the newest pair wins and older ones are dropped (counted in
-``~stats/dropped_frames``), so latency does not grow.
+``~bad_messages`` by reason and in ``~stats/dropped_frames``), so latency
+does not grow.
 """
 from __future__ import annotations
 
-import collections
 import sys
 import threading
 
-from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
+from semloc.ros import image_inputs
+from semloc.ros.common import BadMessages, ParamError, fatal, read_params
 from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 
-PARAMS = RECOGNITION_PARAMS + [
-    Param("use_depth", True, bool, "pair each colour image with the depth image of the same stamp"),
-    Param("pair_window", 10, int, "unpaired images kept while waiting for their partner"),
-]
+PARAMS = RECOGNITION_PARAMS + image_inputs.PARAMS
 
 
 class RecognitionNode:
     def __init__(self, p: dict, pipeline):
         import rospy
-        from sensor_msgs.msg import CameraInfo, Image
 
         from semloc.msg import DetectionArray, SceneEstimate
 
         self.p = p
         self.pipeline = pipeline
         self.bad = BadMessages()
-        self.intrinsics = None
-        self.lock = threading.Condition()
-        self.rgb = collections.OrderedDict()  # stamp_ns -> Image
-        self.depth = collections.OrderedDict()
-        self.pending = None  # newest (rgb, depth) pair waiting for the worker
-        self.dropped = 0
         self.frames = 0
         self.pub_det = rospy.Publisher("detections", DetectionArray, queue_size=10)
         self.pub_scene = rospy.Publisher("scene", SceneEstimate, queue_size=10)
-        big = 1 << 24
-        self.subs = [
-            rospy.Subscriber("camera/rgb/camera_info", CameraInfo, self.on_info, queue_size=1),
-            rospy.Subscriber("camera/rgb/image_raw", Image, self.on_rgb, queue_size=2, buff_size=big),
-        ]
-        if p["use_depth"]:
-            self.subs.append(rospy.Subscriber("camera/depth/image_raw", Image, self.on_depth, queue_size=2, buff_size=big))
+        self.inputs = image_inputs.ImagePairs(p, self.bad)
         self.worker = threading.Thread(target=self.work, name="recognition", daemon=True)
         self.worker.start()
 
-    # ---- callbacks: only pairing, no work
-    def on_info(self, msg):
-        from semloc.ros import convert
-
-        try:
-            self.intrinsics = convert.intrinsics_from_msg(msg)
-        except convert.BadMessage as exc:
-            self.bad.drop("camera/rgb/camera_info", exc)
-
-    def _offer(self, mine, other, stamp, msg, is_rgb):
-        with self.lock:
-            if stamp in other:
-                partner = other.pop(stamp)
-                pair = (msg, partner) if is_rgb else (partner, msg)
-                # everything older than this pair can never be paired now
-                for buf in (self.rgb, self.depth):
-                    for s in [s for s in buf if s < stamp]:
-                        del buf[s]
-                self._submit(pair)
-            else:
-                mine[stamp] = msg
-                while len(mine) > self.p["pair_window"]:
-                    mine.popitem(last=False)
-
-    def _submit(self, pair):
-        if self.pending is not None:
-            self.dropped += 1
-        self.pending = pair
-        self.lock.notify()
-
-    def on_rgb(self, msg):
-        from semloc.ros.convert import stamp_to_ns
-
-        if not self.p["use_depth"]:
-            with self.lock:
-                self._submit((msg, None))
-            return
-        self._offer(self.rgb, self.depth, stamp_to_ns(msg.header.stamp), msg, True)
-
-    def on_depth(self, msg):
-        from semloc.ros.convert import stamp_to_ns
-
-        self._offer(self.depth, self.rgb, stamp_to_ns(msg.header.stamp), msg, False)
+    @property
+    def dropped(self) -> int:
+        """Image pairs replaced by a newer one before the recognizer took them."""
+        return self.inputs.superseded
 
     # ---- the worker: convert, recognize, publish
     def work(self):
         import rospy
 
         while not rospy.is_shutdown():
-            with self.lock:
-                while self.pending is None and not rospy.is_shutdown():
-                    self.lock.wait(0.2)
-                pair, self.pending = self.pending, None
-            if pair is not None:
-                self.process(*pair)
+            got = self.inputs.take(0.2)
+            if got is not None:
+                self.process(*got)
 
-    def process(self, rgb, depth):
-        import numpy as np
+    def process(self, rgb, depth, info=None):
         import rospy
 
-        from semloc.drivers.base import CameraIntrinsics, Frame
         from semloc.ros import convert
 
+        topic = self.inputs.locked.get("color", "camera/rgb/image_raw")
         try:
-            color = convert.color_from_msg(rgb)
-            if depth is not None:
-                d = convert.depth_from_msg(depth)
-                if d.shape != color.shape[:2]:
-                    raise convert.BadMessage(f"depth image {d.shape[1]}x{d.shape[0]} does not match colour image "
-                                             f"{color.shape[1]}x{color.shape[0]} (is depth registered?)")
-            else:
-                d = np.zeros(color.shape[:2], np.uint16)
+            frame = image_inputs.frame_from_msgs(rgb, depth, info)
         except convert.BadMessage as exc:
-            self.bad.drop("camera/rgb/image_raw", exc)
+            self.bad.drop(topic, exc, n=1 if depth is None else 2)
             return
-        k = self.intrinsics
-        if k is None or (k.width, k.height) != (color.shape[1], color.shape[0]):
-            k = CameraIntrinsics.xtion(color.shape[1], color.shape[0])
-        frame = Frame(color=color, depth=d, stamp_ns=convert.stamp_to_ns(rgb.header.stamp), seq=rgb.header.seq,
-                      intrinsics=k)
         try:
             rec = self.pipeline.recognize(frame)
         except (ValueError, ArithmeticError) as exc:
-            self.bad.drop("camera/rgb/image_raw", f"recognition failed: {exc}")
+            self.bad.drop(topic, f"recognition failed: {exc}", n=1 if depth is None else 2)
             return
         world = self.pipeline.world
         stamp, fid = rgb.header.stamp, rgb.header.frame_id
