@@ -166,3 +166,23 @@ def write_recording(
                 w.write_message(TRUTH, String(data=json.dumps(truth)), log_time=st)
         w.finish()
     return path
+
+
+def write_bag(path, chunk_threshold: int = 768 * 1024, compression: str = "none", namespace: str = "",
+              **kw) -> str:
+    """The recording of :func:`write_recording` (same keyword arguments) as a ROS 1 bag written
+    with Debian's rosbag (topics optionally under ``namespace``, e.g. "/mobe")."""
+    import tempfile
+
+    import rosbag
+    from mcap_ros1.reader import read_ros1_messages
+
+    path = os.fspath(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        src = write_recording(os.path.join(tmp, "src.mcap"), **kw)
+        with open(src, "rb") as f, rosbag.Bag(path, "w", compression=compression,
+                                               chunk_threshold=chunk_threshold) as bag:
+            for m in read_ros1_messages(f):
+                t = genpy.Time(m.log_time_ns // 10**9, m.log_time_ns % 10**9)
+                bag.write(namespace + m.channel.topic, m.ros_msg, t)
+    return path
