@@ -15,13 +15,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
+from ros_harness import Collector, Launch, _describe, _node_procs, _nodes, _wait, ros  # noqa: F401 (ros: the fixture)
 from semloc.util import free_port, stop_process_group  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -30,122 +29,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
 
 pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
-
-
-def _procs_with(uri: str) -> list[int]:
-    """Processes (other than this one) whose environment names our master."""
-    key = f"ROS_MASTER_URI={uri}".encode()
-    out = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            with open(f"/proc/{pid}/environ", "rb") as f:
-                if key in f.read().split(b"\0"):
-                    with open(f"/proc/{pid}/stat") as st:
-                        if st.read().split(") ", 1)[1].startswith("Z"):
-                            continue  # a zombie already exited
-                    out.append(int(pid))
-        except OSError:
-            pass
-    return out
-
-
-def _wait(cond, timeout: float, what: str, step: float = 0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-class Launch:
-    """A roslaunch process of ours (its own session), stopped with SIGINT like a user's Ctrl-C."""
-
-    def __init__(self, env, log_dir, *args):
-        self.log = open(os.path.join(log_dir, f"roslaunch-{args[1] if len(args) > 1 else 'x'}-{time.time():.0f}.log"), "w")
-        self.proc = subprocess.Popen(["roslaunch", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def output(self) -> str:
-        self.log.flush()
-        with open(self.log.name) as f:
-            return f.read()
-
-    def stop(self):
-        stop_process_group(self.proc)
-        self.log.close()
-
-
-@pytest.fixture(scope="module")
-def ros(tmp_path_factory):
-    """roscore on a free loopback port; this process is a rospy node on it."""
-    import rosgraph
-    import rospy
-
-    tmp = tmp_path_factory.mktemp("ros")
-    port = free_port()
-    uri = f"http://127.0.0.1:{port}"
-    env = dict(os.environ, ROS_MASTER_URI=uri, ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp / "log"),
-               ROS_HOME=str(tmp / "home"), PYTHONUNBUFFERED="1")
-    env.pop("ROS_HOSTNAME", None)
-    core_log = open(tmp / "roscore.log", "w")
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=core_log, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, start_new_session=True)
-    master = rosgraph.Master("/semloc_test", master_uri=uri)
-
-    def up():
-        try:
-            master.getPid()
-            return True
-        except Exception:
-            return False
-
-    saved = {k: os.environ.get(k) for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME")}
-    try:
-        _wait(up, 30, "roscore")
-        os.environ.update(ROS_MASTER_URI=uri, ROS_IP="127.0.0.1")
-        os.environ.pop("ROS_HOSTNAME", None)
-        rospy.init_node("semloc_test", anonymous=True, disable_signals=True)
-        yield {"env": env, "uri": uri, "tmp": tmp, "master": master}
-    finally:
-        rospy.signal_shutdown("tests done")
-        stop_process_group(core)
-        core_log.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        left = _wait(lambda: not _procs_with(uri) or None, 20, "every ROS process to exit") if _procs_with(uri) else True
-        assert left and not _procs_with(uri)
-
-
-class Collector:
-    def __init__(self, topic, cls):
-        import rospy
-
-        self.msgs = []
-        self.lock = threading.Lock()
-        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=1000)
-
-    def _cb(self, m):
-        import rospy
-
-        with self.lock:
-            self.msgs.append((rospy.get_time(), m))
-
-    def snapshot(self):
-        with self.lock:
-            return list(self.msgs)
-
-    def close(self):
-        self.sub.unregister()
 
 
 # ------------------------------------------------------ localization_node
@@ -160,38 +43,6 @@ def localization(ros):
         launch.stop()
         left = _node_procs(ros["uri"])
         assert not left, f"processes of localization.launch survived: {_describe(left)}"
-
-
-def _nodes(ros):
-    try:
-        import rosnode
-
-        return set(rosnode.get_node_names())
-    except Exception:
-        return set()
-
-
-def _node_procs(uri):
-    """Our processes on the master other than roscore's own (rosmaster, rosout)."""
-    out = []
-    for pid in _procs_with(uri):
-        try:
-            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
-        except OSError:
-            continue
-        if not any(k in cmd for k in (b"rosmaster", b"rosout", b"roscore")):
-            out.append(pid)
-    return out
-
-
-def _describe(pids):
-    out = []
-    for pid in pids:
-        try:
-            out.append(f"{pid}: " + open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()[:200])
-        except OSError:
-            out.append(f"{pid}: (gone)")
-    return "; ".join(out)
 
 
 def _stamp(i):
@@ -233,15 +84,17 @@ def test_localization_node_survives_malformed_detections(ros, localization):
                 time.sleep(0.01)
         _wait(lambda: poses.snapshot(), 20, "a semantic pose from good detections")
         n_before = len(poses.snapshot())
-        # The bad ones: NaN probability, unknown class, a class vector with no class_names.
+        # The bad ones: NaN probability, unknown class, a class vector with no class_names,
+        # all-zero class probabilities (not a distribution).
         for m in (_detections(i, "chair", p=math.nan), _detections(i + 1, "unicorn"),
-                  _detections(i + 2, "chair", probs=[0.9])):
+                  _detections(i + 2, "chair", probs=[0.9]),
+                  _detections(i + 3, "chair", probs=[0.0, 0.0, 0.0], names=["door", "chair", "table"])):
             pub.publish(m)
             time.sleep(0.05)
-        i += 3
+        i += 4
         pub.publish(_detections(i, None))  # empty detections array: a valid "nothing seen" message
         i += 1
-        _wait(lambda: bad.snapshot() and bad.snapshot()[-1][1].data >= 3, 20, "the bad-message counter to reach 3")
+        _wait(lambda: bad.snapshot() and bad.snapshot()[-1][1].data >= 4, 20, "the bad-message counter to reach 4")
         for cls in ["whiteboard", "chair", "table", "monitor"]:
             for _ in range(8):
                 pub.publish(_detections(i, cls))
@@ -250,7 +103,10 @@ def test_localization_node_survives_malformed_detections(ros, localization):
         _wait(lambda: len(poses.snapshot()) > n_before + 10, 20, "semantic poses after the bad messages")
         assert localization.alive(), localization.output()
         assert "/tloc/localization_node" in _nodes(ros)
-        assert bad.snapshot()[-1][1].data == 3  # exactly the three bad ones; the empty array is fine
+        assert bad.snapshot()[-1][1].data == 4  # exactly the four bad ones; the empty array is fine
+        import rospy
+
+        assert rospy.get_param("/tloc/localization_node/stats/dropped/bad_content") == 4
         out = localization.output()
         assert "probability" in out and "unicorn" in out  # logged through rosout, naming the field
         for _, d in dists.snapshot():

@@ -25,6 +25,8 @@ def add_arguments(p):
     p.add_argument("--rate", type=float, default=0.0, help="replay speed: 0 = as fast as possible (default), 1 = recorded speed")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE",
                    help="pipeline setting (docs/pipeline.md), e.g. --setting step_policy=frame")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="SECONDS",
+                   help="skip this many seconds after the recording's first frame (default 0)")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
@@ -43,7 +45,7 @@ def run(args) -> int:
     try:
         result = replay_recording(args.recording, world, models_dir=args.models, semantic=not args.no_semantic,
                                   config=config, rate=args.rate, out=args.out, events_out=args.events_out,
-                                  max_frames=args.max_frames,
+                                  max_frames=args.max_frames, start_offset=args.start_offset,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
     except (ModelError, DriverError, PipelineInputError) as exc:
         raise CLIError(str(exc)) from None

@@ -6,9 +6,8 @@ with the identical header stamp form one frame, camera_info, ``/odom``
 (heading and position), ``/cmd_vel`` and ground truth attach to it, images
 raw or compressed (``.../compressed``, ``.../compressedDepth``), decoded by
 :mod:`semloc.drivers.ros_images`.  Topics recorded under a robot namespace
-(``rosbag record`` of the running graph: ``/mobe/camera/rgb/image_raw`` ...)
-are found too: when a default topic is not in the bag, a topic ending in it
-is taken (one namespace; two candidates are an error naming both).
+(``rosbag record`` of the running graph: ``/mobe/camera/rgb/image_raw``,
+``/mobe/odom``, ``/mobe/ground_truth`` ...) are found too.
 
 Reading uses Debian's rosbag (python3-rosbag): its record-header parser, its
 connection records and the message classes it generates from the bag's own
@@ -40,7 +39,7 @@ import struct
 from typing import Iterator, Optional
 
 from semloc.drivers.base import DriverError
-from semloc.drivers.recording import DEFAULT_TOPICS, Problem, RecordingDriver, RecordMessage
+from semloc.drivers.recording import Problem, RecordingDriver, RecordMessage
 
 log = logging.getLogger("semloc.drivers")
 
@@ -311,24 +310,6 @@ class _BagScanner:
         yield from out
 
 
-def _resolve_namespaced(candidates: dict[str, tuple[str, ...]], present: set[str], path: str) -> dict:
-    """Default topics also match under one namespace (``/mobe/camera/rgb/image_raw``)."""
-    out = {}
-    for role, cands in candidates.items():
-        if cands != DEFAULT_TOPICS.get(role) or any(t in present for t in cands):
-            out[role] = cands
-            continue
-        found = []
-        for t in cands:
-            hits = sorted(p for p in present if p.endswith(t) and p.count("/") == t.count("/") + 1)
-            if len(hits) > 1:
-                raise DriverError(f"recording {path}: {role} topic {t} is in several namespaces "
-                                  f"({', '.join(hits)}); choose one with topics={{{role!r}: ...}}")
-            found += hits
-        out[role] = tuple(found) + cands
-    return out
-
-
 class BagReplayDriver(RecordingDriver):
     """Replays a ROS 1 bag; see :class:`semloc.drivers.recording.RecordingDriver` for
     ``rate``, ``loop``, ``start_offset`` and ``topics``."""
@@ -359,9 +340,7 @@ class BagReplayDriver(RecordingDriver):
                 if all(any(p == t or p.endswith(t) for p in present for t in w) for w in want):
                     break
         self._index = scanner
-        present = {c.topic for c in scanner.connections.values()}
-        self._topic_candidates = _resolve_namespaced(self._topic_candidates, present, self.path)
-        return present
+        return {c.topic for c in scanner.connections.values()}
 
     def _scan(self, topics: set[str]) -> Iterator[object]:
         return _BagScanner(self.path, topics=topics).scan()

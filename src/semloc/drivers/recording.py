@@ -47,11 +47,13 @@ DEFAULT_TOPICS: dict[str, tuple[str, ...]] = {
     "camera_info": ("/camera/rgb/camera_info",),
     "odom": ("/odom",),
     "cmd_vel": ("/cmd_vel",),
-    "truth": ("/semloc/ground_truth",),
+    "truth": ("/semloc/ground_truth", "/ground_truth"),
 }
 REQUIRED_ROLES = ("color", "depth", "camera_info")
 #: Complete frames held back waiting for their ground truth / camera_info / odom.
-MAX_LOOKAHEAD = 8
+MAX_LOOKAHEAD = 16
+#: ... and for at most this much of the recording's time (ns) after their stamp.
+SIDE_LAG_NS = 1_000_000_000
 
 
 @dataclass
@@ -99,11 +101,16 @@ class _Ready:
 class Synchronizer:
     """Pairs colour and depth by identical header stamp; attaches the side channels.
 
-    A complete frame is released once a stamped message later than it has been
-    read (so its ground truth, camera_info and odometry, which may follow it
-    in the file, are in), when more than ``MAX_LOOKAHEAD`` are waiting, or at
-    the end of the file.  Odometry: the latest message at or before the frame's
-    stamp (heading and position).
+    A complete frame is released as soon as its side channels are in: the
+    ground truth and camera_info of its stamp, and an odometry message at or
+    after its stamp (so the latest one at or before it is known) — for each
+    role the file has.  In a recording of a live graph (``rosbag record``)
+    these topics arrive on separate connections and may follow the images
+    by a few frames.  A frame whose side channels do not come is released
+    once messages ``SIDE_LAG_NS`` later have been read, when more than
+    ``MAX_LOOKAHEAD`` frames are waiting, or at the end of the file.
+    Odometry: the latest message at or before the frame's stamp (heading and
+    position).
     """
 
     def __init__(self, roles: dict[str, Optional[str]]):
@@ -114,6 +121,7 @@ class Synchronizer:
         self.odom_stamps: list[int] = []  # appended in file order
         self.odom_poses: list[ros_images.OdomPose] = []
         self.odom_sorted = True
+        self._odom_max = -1
         self.cmd_vel: deque = deque(maxlen=4096)  # (log_time, (vx, wz))
         self.truth: dict[int, dict] = {}
         self.watermark = -1
@@ -161,11 +169,23 @@ class Synchronizer:
                     return
                 if self.odom_stamps and st < self.odom_stamps[-1]:
                     self.odom_sorted = False
+                self._odom_max = max(self._odom_max, st)
                 self.odom_stamps.append(st)
                 self.odom_poses.append(pose)
                 if len(self.odom_stamps) > 8192:
                     del self.odom_stamps[:4096], self.odom_poses[:4096]
         self.watermark = max(self.watermark, st)
+
+    def _sides_in(self, st: int) -> bool:
+        """Every side channel of the frame at ``st`` that the file has is known."""
+        roles = set(self.roles.values())
+        if "truth" in roles and st not in self.truth:
+            return False
+        if "camera_info" in roles and st not in self.info_by_stamp:
+            return False
+        if "odom" in roles and self._odom_max < st:
+            return False
+        return True
 
     def _odom_at(self, st: int) -> Optional[ros_images.OdomPose]:
         if not self.odom_stamps:
@@ -204,9 +224,11 @@ class Synchronizer:
         for s in stamps:
             p = self.pending[s]
             if p.complete:
-                if flush or s < self.watermark or n_hold > MAX_LOOKAHEAD:
+                if flush or n_hold > MAX_LOOKAHEAD or s < self.watermark - SIDE_LAG_NS or self._sides_in(s):
                     out.append(self._release(self.pending.pop(s)))
                     n_hold -= 1
+                else:
+                    break  # frames leave in stamp order
             elif flush or s < self.watermark - 2_000_000_000:
                 # colour without depth (or vice versa) for two seconds: it will not come
                 self.pending.pop(s)
@@ -229,6 +251,26 @@ def resolve_topics(overrides: Optional[dict]) -> dict[str, tuple[str, ...]]:
         else:
             topics[role] = tuple(val)
     return topics
+
+
+def resolve_namespaced(candidates: dict[str, tuple[str, ...]], present: set[str], path: str) -> dict:
+    """Default topics also match under one namespace (``/mobe/camera/rgb/image_raw`` for a recording of the
+    running graph): when no default topic of a role is in the file, a topic that is one namespace level
+    above one of them is taken; two such namespaces are an error naming both."""
+    out = {}
+    for role, cands in candidates.items():
+        if cands != DEFAULT_TOPICS.get(role) or any(t in present for t in cands):
+            out[role] = cands
+            continue
+        found = []
+        for t in cands:
+            hits = sorted(p for p in present if p.endswith(t) and p.count("/") == t.count("/") + 1)
+            if len(hits) > 1:
+                raise DriverError(f"recording {path}: {role} topic {t} is in several namespaces "
+                                  f"({', '.join(hits)}); choose one with topics={{{role!r}: ...}}")
+            found += hits
+        out[role] = tuple(found) + cands
+    return out
 
 
 # --------------------------------------------------------------------------- the driver
@@ -301,6 +343,7 @@ class RecordingDriver(Driver):
         if not os.path.isfile(self.path):
             raise DriverError(f"recording {self.path} does not exist (or is not a file)")
         present = self._topics_in_file()
+        self._topic_candidates = resolve_namespaced(self._topic_candidates, present, self.path)
         chosen: dict[str, Optional[str]] = {}
         missing = []
         for role, cands in self._topic_candidates.items():

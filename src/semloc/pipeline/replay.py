@@ -44,11 +44,12 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                      semantic: bool = True, config: PipelineConfig = PipelineConfig(), rate: float = 0.0,
                      out: Optional[str] = None, events_out: Optional[str] = None, max_frames: Optional[int] = None,
                      on_frame: Optional[Callable[[FrameResult, object], None]] = None,
-                     progress: Optional[Callable] = None) -> ReplayResult:
+                     progress: Optional[Callable] = None, start_offset: float = 0.0) -> ReplayResult:
     """Replay ``path`` (an MCAP recording or a ROS 1 bag) through :class:`Pipeline`; write one record per step to
     ``out`` and the detections as a localize event log to ``events_out``.
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
-    few frames for its figures); ``progress`` wraps the frame iterator."""
+    few frames for its figures); ``progress`` wraps the frame iterator;
+    ``start_offset``: seconds of the recording to skip."""
     from semloc.drivers import recording_driver
 
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir)
@@ -69,7 +70,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
             outs[1].flush()
 
     try:
-        with recording_driver(path, rate=rate) as drv:
+        with recording_driver(path, rate=rate, start_offset=start_offset) as drv:
             drv.start()
             frames = iter(drv)
             if progress is not None:
