@@ -10,7 +10,7 @@ SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 APT_PKGS  := ros-core-dev catkin ros-message-generation ros-std-msgs ros-std-srvs \
              ros-sensor-msgs ros-geometry-msgs ros-nav-msgs \
              python3-rospy python3-roslaunch python3-rostopic python3-rosmsg python3-rosservice \
-             python3-rosnode python3-rosgraph python3-std-msgs python3-std-srvs \
+             python3-rosnode python3-rosgraph python3-std-msgs python3-std-srvs python3-rosbag python3-roslz4 \
              python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-catkin-pkg \
              python3-venv python3-dev build-essential cmake \
              libopenni2-0 libopenni2-dev chromium

@@ -23,6 +23,7 @@
 
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>
+  <exec_depend>rosbag</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-numpy</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-scipy</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-yaml</exec_depend>

@@ -227,8 +227,9 @@ def test_launch_files_present():
 def test_check_roslaunch(path, monkeypatch):
     import roslaunch.rlutil
 
-    # replay.launch's recording:= has no default (roslaunch itself asks for it)
-    monkeypatch.setattr(sys, "argv", ["check", "recording:=/tmp/any.mcap"])
+    # replay.launch's recording:= and bag.launch's bag:= have no default (roslaunch itself asks for them)
+    required = {"replay.launch": "recording:=/tmp/any.mcap", "bag.launch": "bag:=/tmp/any.bag"}
+    monkeypatch.setattr(sys, "argv", ["check", required.get(os.path.basename(path), "recording:=/tmp/any.mcap")])
     assert roslaunch.rlutil.check_roslaunch(path) is None
 
 
@@ -255,6 +256,35 @@ def test_replay_launch_graph_and_arguments():
     assert p["/r1/localization_node/map"].value.endswith("worlds/uc3m.yaml")
     cam = next(n for n in cfg.nodes if n.type == "camera_node")
     assert ["odom", "/r1/odom"] in cam.remap_args
+
+
+def test_bag_launch_plays_the_inputs_with_the_clock(monkeypatch, tmp_path):
+    path = os.path.join(ROOT, "launch", "bag.launch")
+    monkeypatch.setenv("PWD", str(tmp_path))
+    cfg = _launch_config(path, "bag:=run.bag", "robot:=r2", "rate:=0.5", "loop:=true", "image_transport:=compressed")
+    assert {(n.namespace, n.type) for n in cfg.nodes} == {("/", "play"), ("/r2/", "recognition_node"),
+                                                          ("/r2/", "localization_node")}  # no camera_node
+    assert cfg.params["/use_sim_time"].value is True
+    play = next(n for n in cfg.nodes if n.type == "play")
+    args = play.args.split()
+    assert args[:1] == ["--clock"] and "-l" in args and args[args.index("-r") + 1] == "0.5"
+    assert str(tmp_path / "run.bag") in args  # a relative bag is taken from the caller's directory
+    topics = args[args.index("--topics") + 1:]
+    assert "/r2/camera/rgb/image_raw/compressed" in topics and "/r2/camera/depth/image_raw/compressedDepth" in topics
+    assert "/r2/odom" in topics and "/r2/semantic_pose" not in topics  # only the inputs are played
+    rec = next(n for n in cfg.nodes if n.type == "recognition_node")
+    assert cfg.params["/r2/recognition_node/image_transport"].value == "compressed"
+    assert ["camera/rgb/image_raw", "/r2/camera/rgb/image_raw"] in rec.remap_args
+    cfg = _launch_config(path, "bag:=/abs/rec.bag", "camera:=/camera", "odom:=/odom")
+    play = next(n for n in cfg.nodes if n.type == "play")
+    assert "/abs/rec.bag" in play.args.split() and "/camera/rgb/image_raw" in play.args.split()
+
+
+def test_robot_launch_waits_between_camera_restarts():
+    cfg = _launch_config(os.path.join(ROOT, "launch", "robot.launch"), "camera_respawn_delay:=7")
+    cam = next(n for n in cfg.nodes if n.type == "camera_node")
+    assert cam.respawn and cam.respawn_delay == 7.0
+    assert cfg.params["/mobe/camera/camera_node/stats/start_attempts"].value == 0  # a new launch counts afresh
 
 
 def test_robot_launch_arguments_and_bridge():
