@@ -6,6 +6,7 @@
   <arg name="recording" doc="the MCAP recording to replay (required)"/>
   <arg name="rate" default="1.0" doc="replay speed: 1 = real time, 2 = twice as fast, 0 = as fast as possible"/>
   <arg name="loop" default="false" doc="start the recording again when it ends"/>
+  <arg name="skip_late" default="false" doc="replay like a live camera: drop the frames the graph is too slow for"/>
   <arg name="robot" default="mobe" doc="namespace of every node and topic"/>
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
@@ -19,6 +20,7 @@
       <arg name="recording" value="$(arg recording)"/>
       <arg name="rate" value="$(arg rate)"/>
       <arg name="loop" value="$(arg loop)"/>
+      <arg name="skip_late" value="$(arg skip_late)"/>
       <arg name="map" value="$(arg map)"/>
       <arg name="models" value="$(arg models)"/>
       <arg name="semantic" value="$(arg semantic)"/>

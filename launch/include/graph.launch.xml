@@ -8,6 +8,7 @@
   <arg name="recording" default="" doc="MCAP file (driver mcap)"/>
   <arg name="rate" default="1.0" doc="replay speed (driver mcap)"/>
   <arg name="loop" default="false" doc="replay in a loop (driver mcap)"/>
+  <arg name="skip_late" default="false" doc="replay like a live camera: drop frames the graph is too slow for (driver mcap)"/>
   <arg name="map" doc="map file"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
@@ -25,6 +26,7 @@
       <param name="recording" type="str" value="$(arg recording)"/>
       <param name="rate" value="$(arg rate)"/>
       <param name="loop" value="$(arg loop)"/>
+      <param name="skip_late" value="$(arg skip_late)"/>
       <remap from="odom" to="/$(arg robot)/odom"/>
       <remap from="ground_truth" to="/$(arg robot)/ground_truth"/>
     </node>

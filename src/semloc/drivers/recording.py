@@ -282,7 +282,11 @@ class RecordingDriver(Driver):
     ``extras["recorded_stamp_ns"]`` holds the recorded one).  ``start_offset``:
     seconds after the first frame's stamp to begin at (on every pass).
     ``topics``: overrides of :data:`DEFAULT_TOPICS` (role -> topic or list of
-    candidate topics; ``None`` disables an optional role).
+    candidate topics; ``None`` disables an optional role).  ``skip_late``: at
+    ``rate`` > 0, a frame already more than one frame period late when it is
+    due (the consumer is slower than the recording) is skipped without being
+    decoded, as a live camera drops frames nobody takes; counted in
+    ``frames_skipped`` (and ``seq`` leaves a gap).
     """
 
     finite = True
@@ -297,8 +301,11 @@ class RecordingDriver(Driver):
         loop: bool = False,
         start_offset: float = 0.0,
         topics: Optional[dict] = None,
+        skip_late: bool = False,
     ):
         self.path = os.fspath(path) if path is not None else None
+        self.skip_late = bool(skip_late)
+        self.frames_skipped = 0
         if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate >= 0
                                  or rate == float("inf")):
             raise DriverError(f"replay rate must be >= 0 and finite (0 or None = as fast as possible), got {rate!r}")
@@ -458,28 +465,34 @@ class RecordingDriver(Driver):
         errors: list[Problem] = []
         while True:
             first_stamp = last_stamp = None
-            for item in self._frames_once():
+            for item in self._frames_once(decode=False):
                 if isinstance(item, Problem):
                     if loop_index == 0:
                         errors.append(item)
                         self.problems.append(item)
                         log.warning("recording %s %s", self.path, item.text)
                     continue
-                frame = item
-                rec_stamp = frame.stamp_ns
+                rec_stamp = item.stamp
                 first_stamp = rec_stamp if first_stamp is None else first_stamp
                 last_stamp = rec_stamp
-                frame.stamp_ns = rec_stamp + stamp_shift
+                stamp = rec_stamp + stamp_shift
+                due = None
+                if self.rate > 0:
+                    if wall0 is None:
+                        wall0, stamp0 = time.monotonic(), stamp
+                    due = wall0 + (stamp - stamp0) * 1e-9 / self.rate
+                    if self.skip_late and time.monotonic() - due > self._period_ns * 1e-9 / self.rate:
+                        # more than a frame period late: a live camera would have dropped it (not decoded)
+                        self.frames_skipped += 1
+                        seq += 1
+                        continue
+                frame = self._make_frame(item)
+                frame.stamp_ns = stamp
                 frame.seq = seq
                 if self.loop:
                     frame.extras["loop"] = loop_index
                     frame.extras["recorded_stamp_ns"] = rec_stamp
                 seq += 1
-                due = None
-                if self.rate > 0:
-                    if wall0 is None:
-                        wall0, stamp0 = time.monotonic(), frame.stamp_ns
-                    due = wall0 + (frame.stamp_ns - stamp0) * 1e-9 / self.rate
                 self.frames_read += 1
                 yield frame, due
             if errors:
@@ -493,8 +506,8 @@ class RecordingDriver(Driver):
             stamp_shift += (last_stamp - first_stamp) + self._period_ns
             loop_index += 1
 
-    def _frames_once(self, probe: bool = False) -> Iterator[object]:
-        """One pass over the file: Frames (seq/due unset) and Problems, in order."""
+    def _frames_once(self, probe: bool = False, decode: bool = True) -> Iterator[object]:
+        """One pass over the file: Frames (seq/due unset; undecoded frames if not ``decode``) and Problems."""
         roles = self.topics
         wanted = {t for t in roles.values() if t}
         sync = Synchronizer(roles)
@@ -508,7 +521,7 @@ class RecordingDriver(Driver):
                     begin = r.stamp + offset_ns
                 if r.stamp < begin:
                     continue
-                yield self._make_frame(r)
+                yield self._make_frame(r) if decode else r
 
         try:
             for item in self._scan(wanted):

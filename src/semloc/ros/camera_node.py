@@ -1,4 +1,4 @@
-"""camera_node: a semloc driver (OpenNI2 or MCAP replay) to openni2_camera's topics.
+"""camera_node: a semloc driver (OpenNI2, or the replay of an MCAP recording or a ROS 1 bag) to openni2_camera's topics.
 
 Run it in a ``camera`` namespace (the launch files do) and it publishes what
 openni2_camera users know:
@@ -27,15 +27,18 @@ import sys
 from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
 
 PARAMS = [
-    Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion) or "mcap" (replay a recording)'),
+    Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion), "mcap" or "bag" (replay a recording: '
+                                    'an MCAP file or a ROS 1 bag, told apart by its content)'),
     Param("device_id", "#1", str, 'OpenNI2 device: "#1" (first device), a URI or a serial number'),
     Param("width", 640, int, "OpenNI2 video mode width"),
     Param("height", 480, int, "OpenNI2 video mode height"),
     Param("fps", 30, int, "OpenNI2 video mode frame rate"),
-    Param("recording", "", str, "MCAP file to replay (driver mcap)"),
+    Param("recording", "", str, "the recording to replay (driver mcap or bag)"),
     Param("rate", 1.0, float, "replay speed (1 = real time, 0 = as fast as possible)"),
     Param("loop", False, bool, "replay the recording again from the start when it ends"),
     Param("start_offset", 0.0, float, "seconds of the recording to skip"),
+    Param("skip_late", False, bool, "replay like a live camera: a frame already a period late (the node is behind) "
+                                    "is dropped, not published late (~stats/skipped_frames)"),
     Param("rgb_frame_id", "camera_rgb_optical_frame", str, "frame_id of the colour images and camera_info"),
     Param("depth_frame_id", "camera_rgb_optical_frame", str, "frame_id of the depth images (registered to rgb)"),
     Param("restamp", True, bool, "stamp messages with the publishing time (false: keep the source's stamps)"),
@@ -51,11 +54,16 @@ def driver_spec(p: dict) -> tuple[str, dict]:
     """(open_driver spec, keyword arguments) from the node's parameters."""
     if p["driver"] == "openni2":
         return f"openni2://{p['device_id']}", {}
-    if p["driver"] == "mcap":
+    if p["driver"] in ("mcap", "bag"):
         if not p["recording"]:
-            raise ParamError("parameter ~recording is required with ~driver mcap (the MCAP file to replay)")
-        return f"mcap://{p['recording']}", {"rate": p["rate"], "loop": p["loop"], "start_offset": p["start_offset"]}
-    raise ParamError(f'parameter ~driver={p["driver"]!r} must be "openni2" or "mcap"')
+            raise ParamError(f"parameter ~recording is required with ~driver {p['driver']} (the recording to replay)")
+        from semloc.drivers.recording import recording_format
+
+        # the file's content decides (an MCAP file or a ROS 1 bag), whichever of the two ~driver names
+        scheme = recording_format(p["recording"]) or p["driver"]
+        return f"{scheme}://{p['recording']}", {"rate": p["rate"], "loop": p["loop"],
+                                                "start_offset": p["start_offset"], "skip_late": p["skip_late"]}
+    raise ParamError(f'parameter ~driver={p["driver"]!r} must be "openni2", "mcap" or "bag"')
 
 
 def _video_mode(driver, p):
@@ -115,6 +123,12 @@ class CameraNode:
         self.pub_depth.publish(depth)
         self.pub_rgb.publish(rgb)
         self.frames += 1
+        if self.frames % 30 == 0:
+            try:
+                rospy.set_param("~stats/frames", self.frames)
+                rospy.set_param("~stats/skipped_frames", int(getattr(self.driver, "frames_skipped", 0)))
+            except Exception:  # the master is gone at shutdown
+                pass
 
     def spin(self) -> int:
         import rospy
