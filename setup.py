@@ -30,9 +30,9 @@ args.update(
         "matplotlib>=3.5",
         "tqdm>=4.60",
     ],
-    extras_require={"test": ["pytest>=7", "hypothesis>=6"]},
+    extras_require={"test": ["pytest>=7", "hypothesis>=6", "onnx>=1.12"]},
     include_package_data=True,
-    package_data={"semloc": ["data/*", "data/models/*", "data/worlds/*", "data/robot/*"]},
+    package_data={"semloc": ["data/*", "data/models/*", "data/worlds/*", "data/robot/*", "data/detectors/*"]},
     entry_points={"console_scripts": ["semloc = semloc.cli:main"]},
 )
 setup(**args)

@@ -9,6 +9,9 @@
   <arg name="robot" default="mobe" doc="namespace of every node and topic"/>
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
+  <arg name="detector" default="svm" doc="detector backend: svm, onnx (with model, class_map) or topic (docs/perception.md)"/>
+  <arg name="model" default="" doc="the ONNX model file (detector onnx)"/>
+  <arg name="class_map" default="" doc="class map YAML or a shipped one by name (detector onnx; default coco)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
 
@@ -21,6 +24,9 @@
       <arg name="loop" value="$(arg loop)"/>
       <arg name="map" value="$(arg map)"/>
       <arg name="models" value="$(arg models)"/>
+      <arg name="detector" value="$(arg detector)"/>
+      <arg name="model" value="$(arg model)"/>
+      <arg name="class_map" value="$(arg class_map)"/>
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
     </include>

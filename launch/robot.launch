@@ -8,6 +8,9 @@
   <arg name="robot" default="mobe" doc="the robot's name, used as the namespace of every node and topic"/>
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
+  <arg name="detector" default="svm" doc="detector backend: svm, onnx (with model, class_map) or topic (docs/perception.md)"/>
+  <arg name="model" default="" doc="the ONNX model file (detector onnx)"/>
+  <arg name="class_map" default="" doc="class map YAML or a shipped one by name (detector onnx; default coco)"/>
   <arg name="device_id" default="#1" doc="OpenNI2 device: #1 (first), a URI or a serial number"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
@@ -22,6 +25,9 @@
       <arg name="device_id" value="$(arg device_id)"/>
       <arg name="map" value="$(arg map)"/>
       <arg name="models" value="$(arg models)"/>
+      <arg name="detector" value="$(arg detector)"/>
+      <arg name="model" value="$(arg model)"/>
+      <arg name="class_map" value="$(arg class_map)"/>
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
       <arg name="respawn" value="true"/>

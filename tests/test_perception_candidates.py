@@ -120,7 +120,7 @@ def test_non_maximum_suppression_keeps_the_most_probable_of_overlapping_candidat
                         rec.object_features)
     out = rec.decide(X, boxes)
     assert len(out) == 1
-    none = object.__new__(Recognizer)
-    none.__dict__.update(rec.__dict__)
-    none.nms_iou = none.nms_inside = none.nms_inside_any = 1.0  # no suppression: every candidate is reported
+    none = object.__new__(type(rec.detector))  # the svm detector without suppression: every candidate is reported
+    none.__dict__.update(rec.detector.__dict__)
+    none.nms_iou = none.nms_inside = none.nms_inside_any = 1.0
     assert len(none.decide(X, boxes)) >= 2  # the two identical candidates at least

@@ -10,6 +10,9 @@
   <arg name="loop" default="false" doc="replay in a loop (driver mcap)"/>
   <arg name="map" doc="map file"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
+  <arg name="detector" default="svm" doc="detector backend: svm, onnx or topic (docs/perception.md)"/>
+  <arg name="model" default="" doc="the ONNX model (detector onnx)"/>
+  <arg name="class_map" default="" doc="class map YAML or a shipped one by name (detector onnx: default coco)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
   <arg name="respawn" default="false" doc="restart a node that dies"/>
@@ -29,6 +32,9 @@
   <node pkg="semloc" type="recognition_node" name="recognition_node" output="screen" respawn="$(arg respawn)">
     <param name="map" type="str" value="$(arg map)"/>
     <param name="models" type="str" value="$(arg models)"/>
+    <param name="detector" type="str" value="$(arg detector)"/>
+    <param name="model" type="str" value="$(arg model)"/>
+    <param name="class_map" type="str" value="$(arg class_map)"/>
   </node>
 
   <node pkg="semloc" type="localization_node" name="localization_node" output="screen" respawn="$(arg respawn)">

@@ -27,13 +27,19 @@ import tempfile
 
 import numpy as np
 
+from semloc.errors import SemlocError
+
 MAGIC = b"\x89SEMLOCM\r\n\x1a\n"
 FORMAT_VERSION = 1
 KINDS = ("objects", "scenes", "cooccurrence")
 _MAX_HEADER = 16 << 20
 
 
-class ModelError(ValueError):
+class PerceptionError(SemlocError, ValueError):
+    """The perception layer's error type (see :mod:`semloc.errors`): model files, vocabularies, detector backends."""
+
+
+class ModelError(PerceptionError):
     """Not a model file, a wrong format version, a corrupt file, or a vocabulary mismatch."""
 
 

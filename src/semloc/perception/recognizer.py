@@ -1,22 +1,33 @@
-"""The recognizer: RGB-D frame → object detections, P0(ξ) and P(ξ | O).
+"""The recognizer: RGB-D frame → object detections (any detector backend), P0(ξ) and P(ξ | O).
 
-A models directory holds three files written by ``semloc train``
+A recognizer is a detector (:mod:`semloc.perception.detectors`: ``svm``,
+``onnx``, ``topic``, ``events``) composed with the scene model. A models
+directory holds three files written by ``semloc train``
 (:mod:`semloc.perception.model_io` format):
 
 * ``objects.slm``       the object SVM over [background] + object classes,
-                        with the region and feature settings;
+                        with the region and feature settings (the ``svm`` detector;
+                        not read for the other backends);
 * ``scenes.slm``        the scene SVM over the scene types, with its feature settings;
 * ``cooccurrence.slm``  the counts n[c, k] of object class c seen in scene k
                         in the labelled recordings (docs/model.md §7; Cm is made
                         from them with :func:`semloc.core.scene.cooccurrence`).
 
-Vocabulary restriction (``for_world``): the world's object classes must all
-be classes of the model and the world's scenes must equal or be a subset of
-the model's scenes.  The restricted recognizer reports everything in the
-world's order: the object probabilities keep [background] + the world's
-classes and are renormalized; P0 keeps the world's scenes and is
-renormalized; Cm is rebuilt from the counts of the world's classes and
-scenes (Laplace smoothing, columns normalized over the world's classes).
+P0 always comes from the scene SVM on the frame's global features, and
+P(ξ | O) from P0 and whatever detections the backend gives (Eqs. 3–4,
+:func:`semloc.core.scene.reclassify`), so the scene model runs with any detector.
+
+Vocabulary restriction (``for_world``): the world's scenes must equal or be a
+subset of the model's scenes; with the ``svm`` detector the world's object
+classes must all be classes of the object model, with another detector its
+class map must name only the world's classes. The restricted recognizer
+reports everything in the world's order: the object probabilities keep
+[background] + the world's classes and are renormalized; P0 keeps the world's
+scenes and is renormalized; Cm is rebuilt from the counts of the world's
+classes and scenes (Laplace smoothing, columns normalized over the world's
+classes). A world class the co-occurrence counts do not have (possible with
+another detector than ``svm``) gets zero counts: its detections then say
+almost nothing about the scene (``describe()["cooccurrence_missing"]`` lists them).
 """
 from __future__ import annotations
 
@@ -27,17 +38,22 @@ from typing import Optional
 
 import numpy as np
 
-from semloc.core.detection import Detection
 from semloc.core.scene import cooccurrence, reclassify
 from semloc.perception.classifier import LinearProbSVM
-from semloc.perception.features import (ObjectFeatureSettings, SceneFeatureSettings, frame_features,
-                                        region_features)
+from semloc.perception.detectors.base import check_images, intrinsics_tuple
+from semloc.perception.detectors.svm import BACKGROUND, SvmDetector
+from semloc.perception.features import SceneFeatureSettings, frame_features
 from semloc.perception.model_io import ModelError, read_model
-from semloc.perception.regions import RegionSettings, propose_regions
 
-BACKGROUND = "background"
 FILES = {"objects": "objects.slm", "scenes": "scenes.slm", "cooccurrence": "cooccurrence.slm"}
 STAGES = ("regions", "features", "classifiers")
+# the object SVM's attributes, reached through the recognizer when its detector is the SVM (semloc train uses them)
+_SVM_ATTRS = frozenset({"objects_header", "object_svm", "region_settings", "object_features", "min_probability",
+                        "nms_iou", "nms_inside", "nms_inside_any", "decide"})
+
+# kept under their old names for the modules that import them from here
+_intrinsics = intrinsics_tuple
+_check_images = check_images
 
 
 def default_models_dir() -> str:
@@ -45,6 +61,15 @@ def default_models_dir() -> str:
     from semloc.data import models_dir
 
     return models_dir()
+
+
+def models_directory(models_dir: Optional[str] = None) -> str:
+    """``models_dir`` (None = the shipped defaults); ModelError when it is not a directory."""
+    d = default_models_dir() if models_dir is None else str(models_dir)
+    if not os.path.isdir(d):
+        raise ModelError(f"models directory {d} does not exist (train one with `semloc train "
+                         f"--recordings ... --out {d}`)")
+    return d
 
 
 @dataclass
@@ -58,87 +83,83 @@ class Recognition:
     timings: dict = field(default_factory=dict, repr=False)
 
 
-def _intrinsics(intrinsics, width: int, height: int) -> tuple[float, float, float, float]:
-    if intrinsics is None:
-        f = 570.3 * width / 640.0  # nominal Asus Xtion, 58° horizontal field of view
-        return f, f, (width - 1) / 2.0, (height - 1) / 2.0
-    if isinstance(intrinsics, (tuple, list)) and len(intrinsics) == 4:
-        fx, fy, cx, cy = (float(v) for v in intrinsics)
-    else:
-        try:
-            fx, fy, cx, cy = (float(getattr(intrinsics, a)) for a in ("fx", "fy", "cx", "cy"))
-        except AttributeError:
-            raise ValueError(f"intrinsics {intrinsics!r}: expected an object with fx, fy, cx, cy "
-                             f"or a tuple (fx, fy, cx, cy)") from None
-    iw = getattr(intrinsics, "width", None)
-    if iw and iw != width:  # intrinsics of another resolution: scale them
-        s = width / float(iw)
-        fx, fy, cx, cy = fx * s, fy * s, (cx + 0.5) * s - 0.5, (cy + 0.5) * s - 0.5
-    if not (fx > 0 and fy > 0):
-        raise ValueError(f"intrinsics fx={fx}, fy={fy}: focal lengths must be positive")
-    return fx, fy, cx, cy
-
-
 class Recognizer:
-    """Object and scene recognition on RGB-D frames (``Recognizer.load()`` for the shipped models)."""
+    """A detector + the scene model on RGB-D frames (``Recognizer.load()`` for the shipped models).
+
+    ``Recognizer(objects_header, object_svm, scenes_header, scene_svm, counts, ...)`` makes the ``svm``
+    composition (what ``semloc train`` writes); :meth:`with_detector` and ``load(detector=...)`` any other."""
 
     def __init__(self, objects_header: dict, object_svm: LinearProbSVM, scenes_header: dict,
                  scene_svm: LinearProbSVM, counts: np.ndarray, cooc_header: Optional[dict] = None,
                  path: Optional[str] = None):
-        self.objects_header, self.scenes_header = objects_header, scenes_header
+        det = SvmDetector(objects_header, object_svm, path)
+        self._setup(det, scenes_header, scene_svm, counts, det.model_classes, cooc_header, path)
+
+    @classmethod
+    def with_detector(cls, detector, scenes_header: dict, scene_svm: LinearProbSVM, counts: np.ndarray,
+                      count_classes, cooc_header: Optional[dict] = None, path: Optional[str] = None) -> "Recognizer":
+        """Any detector composed with a scene model; ``counts`` are over ``count_classes`` × the scene model's scenes."""
+        new = object.__new__(cls)
+        new._setup(detector, scenes_header, scene_svm, counts, list(count_classes), cooc_header, path)
+        return new
+
+    def _setup(self, detector, scenes_header, scene_svm, counts, count_classes, cooc_header, path):
+        self.detector = detector
+        self.scenes_header = scenes_header
         self.cooc_header = cooc_header or {}
-        self.object_svm, self.scene_svm = object_svm, scene_svm
+        self.scene_svm = scene_svm
         self.path = path
-        self.region_settings = RegionSettings.from_json(objects_header.get("regions", {}))
-        self.object_features = ObjectFeatureSettings.from_json(objects_header.get("features", {}))
         self.scene_features = SceneFeatureSettings.from_json(scenes_header.get("features", {}))
-        self.min_probability = float(objects_header.get("min_probability", 0.5))
-        nms = objects_header.get("nms", {})
-        self.nms_iou = float(nms.get("iou", 1.0))  # models without the setting: no suppression
-        self.nms_inside = float(nms.get("inside", 1.0))
-        self.nms_inside_any = float(nms.get("inside_any", 1.0))
-        svm_classes = list(object_svm.classes)
-        if not svm_classes or svm_classes[0] != BACKGROUND:
-            raise ModelError(f"object model {path}: first class must be {BACKGROUND!r}, got {svm_classes[:1]}")
-        self.model_classes = svm_classes[1:]
+        self.model_classes = list(count_classes)  # the co-occurrence counts' classes (the SVM's, for svm)
         self.model_scenes = list(scene_svm.classes)
         self.counts_all = np.asarray(counts, float)
         if self.counts_all.shape != (len(self.model_classes), len(self.model_scenes)):
             raise ModelError(f"co-occurrence counts in {path} are {self.counts_all.shape}, expected "
                              f"{(len(self.model_classes), len(self.model_scenes))} (object classes × scenes)")
-        self._restrict(self.model_classes, self.model_scenes)
+        self._restrict(self.model_classes if isinstance(detector, SvmDetector) else detector.classes,
+                       self.model_scenes)
+
+    def __getattr__(self, name):
+        if name in _SVM_ATTRS:
+            det = self.__dict__.get("detector")
+            if isinstance(det, SvmDetector):
+                return getattr(det, name)
+            raise AttributeError(f"{name}: this recognizer's detector is {getattr(det, 'name', None)!r}, "
+                                 f"not the object SVM")
+        raise AttributeError(name)
 
     # ------------------------------------------------------------ loading
     @classmethod
-    def load(cls, models_dir: Optional[str] = None) -> "Recognizer":
-        """Load the three model files of ``models_dir`` (None = the shipped defaults)."""
-        d = default_models_dir() if models_dir is None else str(models_dir)
-        if not os.path.isdir(d):
-            raise ModelError(f"models directory {d} does not exist (train one with `semloc train "
-                             f"--recordings ... --out {d}`)")
-        oh, oa = read_model(os.path.join(d, FILES["objects"]), "objects")
+    def load(cls, models_dir: Optional[str] = None, detector=None) -> "Recognizer":
+        """The scene model of ``models_dir`` (None = the shipped defaults) with ``detector``: None or "svm" =
+        the object SVM of the same directory, else a :class:`semloc.perception.detectors.Detector`."""
+        d = models_directory(models_dir)
+        svm = detector is None or detector == "svm"
+        if svm:
+            detector = SvmDetector.load(d)
         sh, sa = read_model(os.path.join(d, FILES["scenes"]), "scenes")
         ch, ca = read_model(os.path.join(d, FILES["cooccurrence"]), "cooccurrence")
         try:
-            osvm = LinearProbSVM.from_arrays(oh["classes"], oa)
             ssvm = LinearProbSVM.from_arrays(sh["classes"], sa)
         except (KeyError, ValueError) as exc:
             raise ModelError(f"models in {d} are corrupt: {exc}") from None
-        if ch.get("classes") != oh["classes"][1:] or ch.get("scenes") != sh["classes"]:
+        count_classes = ch.get("classes")
+        if (svm and count_classes != detector.model_classes) or ch.get("scenes") != sh["classes"] \
+                or not isinstance(count_classes, list):
             raise ModelError(f"models in {d} do not belong together: co-occurrence vocabulary "
-                             f"{ch.get('classes')} × {ch.get('scenes')} differs from the object model's "
-                             f"{oh['classes'][1:]} and the scene model's {sh['classes']}")
+                             f"{count_classes} × {ch.get('scenes')} differs from the "
+                             + (f"object model's {detector.model_classes} and the " if svm else "")
+                             + f"scene model's {sh['classes']}")
         if "counts" not in ca:
             raise ModelError(f"model file {os.path.join(d, FILES['cooccurrence'])} is corrupt: no counts")
-        fdim = ObjectFeatureSettings.from_json(oh.get("features", {})).dim
-        if osvm.dim != fdim:
-            raise ModelError(f"object model in {d} expects {osvm.dim} features but its settings give {fdim}")
-        return cls(oh, osvm, sh, ssvm, ca["counts"], ch, path=d)
+        if svm:
+            return cls(detector.objects_header, detector.object_svm, sh, ssvm, ca["counts"], ch, path=d)
+        return cls.with_detector(detector, sh, ssvm, ca["counts"], count_classes, ch, path=d)
 
     # --------------------------------------------------------- vocabulary
     @property
     def classes(self) -> list:
-        """The object classes reported (model's, or the world's after for_world)."""
+        """The object classes Cm is over (model's, or the world's after for_world)."""
         return list(self._classes)
 
     @property
@@ -151,13 +172,13 @@ class Recognizer:
         return self._Cm
 
     def check_vocabulary(self, objects, scenes) -> None:
-        """ModelError naming what differs unless the model covers the world's vocabulary."""
+        """ModelError naming what differs unless the models cover the world's vocabulary."""
         objects, scenes = list(objects), list(scenes)
         problems = []
-        missing = [c for c in objects if c not in self.model_classes]
+        missing = self.detector.missing(objects) if isinstance(self.detector, SvmDetector) else []
         if missing:
             problems.append(f"object class(es) {missing} of the map are not classes of the model "
-                            f"({', '.join(self.model_classes)})")
+                            f"({', '.join(self.detector.model_classes)})")
         extra = [s for s in scenes if s not in self.model_scenes]
         if extra:
             problems.append(f"scene(s) {extra} of the map are not scenes of the model "
@@ -169,81 +190,32 @@ class Recognizer:
             raise ModelError(f"models{where} do not match the map: " + "; ".join(problems)
                              + ". Retrain with `semloc train` on recordings of this world.")
 
-    def for_world(self, objects, scenes) -> "Recognizer":
+    def for_world(self, objects, scenes, world: str = "the map") -> "Recognizer":
         """A recognizer reporting in the world's vocabulary and order (see module doc)."""
         self.check_vocabulary(objects, scenes)
         new = object.__new__(Recognizer)
         new.__dict__.update(self.__dict__)
+        det = self.detector
+        new.detector = det.for_world(list(objects)) if isinstance(det, SvmDetector) \
+            else det.for_world(list(objects), world)
         new._restrict(list(objects), list(scenes))
         return new
 
     def _restrict(self, objects: list, scenes: list) -> None:
         self._classes, self._scenes = objects, scenes
-        ci = [self.model_classes.index(c) for c in objects]
+        counts = np.zeros((len(objects), len(scenes)))
         ki = [self.model_scenes.index(s) for s in scenes]
-        self._obj_cols = np.array([0] + [1 + i for i in ci])  # background + classes, in the svm's columns
-        self._scene_cols = np.array(ki)
-        self._Cm = cooccurrence(self.counts_all[np.ix_(ci, ki)])
+        for r, c in enumerate(objects):
+            if c in self.model_classes:
+                counts[r] = self.counts_all[self.model_classes.index(c), ki]
+        self._scene_cols = np.array(ki, int)
+        self._Cm = cooccurrence(counts)
 
     # --------------------------------------------------------- recognition
     def detect(self, color: np.ndarray, depth: np.ndarray, intrinsics=None, timings: Optional[dict] = None
                ) -> list:
-        """The objects in a frame (only regions whose best class is not background with p ≥ min_probability)."""
-        color, depth = _check_images(color, depth)
-        H, W = depth.shape
-        fx, fy, cx, cy = _intrinsics(intrinsics, W, H)
-        t0 = time.perf_counter()
-        boxes, masks = propose_regions(depth, fx, fy, cx, cy, self.region_settings, color)
-        t1 = time.perf_counter()
-        X = region_features(color, depth, boxes, masks, fx, fy, cx, cy, self.object_features)
-        t2 = time.perf_counter()
-        out = self.decide(X, boxes, masks, depth, (fx, fy, cx, cy))
-        t3 = time.perf_counter()
-        if timings is not None:
-            timings["regions"] = timings.get("regions", 0.0) + (t1 - t0)
-            timings["features"] = timings.get("features", 0.0) + (t2 - t1)
-            timings["classifiers"] = timings.get("classifiers", 0.0) + (t3 - t2)
-        return out
-
-    def decide(self, X: np.ndarray, boxes, masks=None, depth=None, intrinsics=None) -> list:
-        """Detections from candidate-region features: regions whose best object class beats background
-        and has p ≥ min_probability, then non-maximum suppression (most probable first: a region is
-        dropped when its IoU with a kept one exceeds ``nms_iou``, or it lies ``nms_inside`` inside a
-        kept one of its class, or ``nms_inside_any`` inside any kept one); position from the median
-        depth of the region's mask."""
-        out = []
-        if not len(boxes):
-            return out
-        P = self.object_svm.predict_proba(X)[:, self._obj_cols]
-        P /= P.sum(1, keepdims=True)
-        best = np.argmax(P[:, 1:], 1) + 1
-        pb = P[np.arange(len(P)), best]
-        ok = np.flatnonzero((pb >= P[:, 0]) & (pb >= self.min_probability))
-        kept = []
-        for r in ok[np.argsort(-pb[ok], kind="stable")]:
-            b, k = boxes[r], best[r]
-            if any(_iou(b, boxes[q]) > self.nms_iou
-                   or _inside(b, boxes[q]) > (self.nms_inside if best[q] == k else self.nms_inside_any)
-                   for q in kept):
-                continue
-            kept.append(r)
-        for r in kept:
-            (x, y, w, h), pr, k = boxes[r], P[r], best[r]
-            obj = pr[1:] / pr[1:].sum()
-            pos = None
-            if depth is not None:
-                fx, fy, cx, cy = intrinsics
-                d = depth[y:y + h, x:x + w]
-                mask = masks[r] if masks is not None else None
-                vals = d[(mask > 0) & (d > 0)] if mask is not None and mask.shape == d.shape else d[d > 0]
-                if vals.size:
-                    z = float(np.median(vals)) * 1e-3
-                    u, v = x + (w - 1) / 2.0, y + (h - 1) / 2.0
-                    pos = ((u - cx) * z / fx, (v - cy) * z / fy, z)
-            out.append(Detection(cls=self._classes[k - 1], p=float(obj[k - 1]),
-                                 probs={c: float(q) for c, q in zip(self._classes, obj)},
-                                 bbox=(int(x), int(y), int(w), int(h)), position=pos, source="svm"))
-        return out
+        """The objects in a frame, by the detector backend."""
+        return self.detector.detect(color, depth, intrinsics, timings)
 
     def scene_prior_from_features(self, f: np.ndarray) -> np.ndarray:
         p = self.scene_svm.predict_proba(f)[0][self._scene_cols]
@@ -252,7 +224,7 @@ class Recognizer:
 
     def scene_prior(self, color: np.ndarray, depth: np.ndarray, timings: Optional[dict] = None) -> np.ndarray:
         """P0(ξ) over ``scenes`` from the frame's global features (docs/model.md §7)."""
-        color, depth = _check_images(color, depth)
+        color, depth = check_images(color, depth)
         t0 = time.perf_counter()
         f = frame_features(color, depth, self.scene_features)
         t1 = time.perf_counter()
@@ -270,19 +242,24 @@ class Recognizer:
         return reclassify(p0, self._Cm, obs)
 
     def recognize(self, color: np.ndarray, depth: Optional[np.ndarray], intrinsics=None,
-                  timings: Optional[dict] = None) -> Recognition:
+                  timings: Optional[dict] = None, detections=None) -> Recognition:
         """Detections, P0(ξ) and P(ξ | O) of one RGB-D frame.
 
         color: H×W×3 uint8 RGB; depth: H×W uint16 millimetres registered to
-        colour (0 = hole; None = no depth: no detections); intrinsics: an
-        object with fx, fy, cx, cy (e.g. CameraIntrinsics), a tuple, or None
-        for the nominal Xtion.  ``timings``, when given, accumulates seconds
-        per stage (regions, features, classifiers).
+        colour (0 = hole; None = no depth: no positions, and no detections for
+        the svm backend); intrinsics: an object with fx, fy, cx, cy (e.g.
+        CameraIntrinsics), a tuple, or None for the nominal Xtion.
+        ``detections``: detections made elsewhere (the topic and events
+        backends): mapped by the detector (:meth:`Detector.adopt`) instead of
+        detecting. ``timings``, when given, accumulates seconds per stage.
         """
         if depth is None:
             depth = np.zeros(np.asarray(color).shape[:2], np.uint16)
         t = {} if timings is None else timings
-        dets = self.detect(color, depth, intrinsics, t)
+        if detections is None:
+            dets = self.detector.detect(color, depth, intrinsics, t)
+        else:
+            dets = self.detector.adopt(detections, check_images(color, depth)[1], intrinsics)
         p0 = self.scene_prior(color, depth, t)
         t0 = time.perf_counter()
         post = self.reclassify(p0, dets)
@@ -290,47 +267,25 @@ class Recognizer:
         return Recognition(detections=dets, p0=p0, scene=post, scenes=self.scenes, timings=t)
 
     def describe(self) -> dict:
-        return {"path": self.path, "classes": self.classes, "scenes": self.scenes,
-                "model_classes": self.model_classes, "model_scenes": self.model_scenes,
-                "trained_on": self.objects_header.get("trained_on"),
-                "figures": self.objects_header.get("figures")}
+        det = self.detector
+        out = {"path": self.path, "classes": self.classes, "scenes": self.scenes,
+               "model_classes": self.model_classes, "model_scenes": self.model_scenes,
+               "detector": det.describe(),
+               "cooccurrence_missing": [c for c in self._classes if c not in self.model_classes]}
+        if isinstance(det, SvmDetector):
+            out.update(trained_on=det.objects_header.get("trained_on"), figures=det.objects_header.get("figures"))
+        return out
 
 
-def _inter(a, b) -> float:
-    ix = max(0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
-    iy = max(0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
-    return float(ix * iy)
-
-
-def _iou(a, b) -> float:
-    i = _inter(a, b)
-    u = a[2] * a[3] + b[2] * b[3] - i
-    return i / u if u > 0 else 0.0
-
-
-def _inside(a, b) -> float:
-    """The fraction of box a inside box b."""
-    return _inter(a, b) / (a[2] * a[3]) if a[2] * a[3] > 0 else 0.0
-
-
-def _check_images(color, depth):
-    color = np.asarray(color)
-    depth = np.asarray(depth)
-    if color.ndim != 3 or color.shape[2] != 3 or color.dtype != np.uint8:
-        raise ValueError(f"colour image must be H×W×3 uint8 RGB, got shape {color.shape} {color.dtype}")
-    if depth.shape != color.shape[:2]:
-        raise ValueError(f"depth {depth.shape} and colour {color.shape[:2]} differ; depth must be registered")
-    if depth.dtype != np.uint16:
-        if np.issubdtype(depth.dtype, np.floating):  # metres (e.g. 32FC1): to mm, NaN → hole
-            depth = np.nan_to_num(depth * 1000.0, nan=0.0, posinf=0.0, neginf=0.0).clip(0, 65535).astype(np.uint16)
-        else:
-            depth = depth.clip(0, 65535).astype(np.uint16)
-    return color, depth
-
-
-def load_recognizer(models_dir: Optional[str] = None, world=None) -> Recognizer:
-    """``Recognizer.load(models_dir)``, restricted to ``world`` (a WorldMap) when given."""
-    r = Recognizer.load(models_dir)
+def load_recognizer(models_dir: Optional[str] = None, world=None, detector=None) -> Recognizer:
+    """``Recognizer.load(models_dir, detector)``, restricted to ``world`` (a WorldMap) when given."""
+    r = Recognizer.load(models_dir, detector)
     if world is not None:
-        r = r.for_world(world.objects, world.scenes)
+        r = r.for_world(world.objects, world.scenes, world_name(world))
     return r
+
+
+def world_name(world) -> str:
+    """How errors name a map: its file, else its name."""
+    where = getattr(world, "path", None) or getattr(world, "name", None)
+    return f"the map {where}" if where else "the map"

@@ -82,7 +82,11 @@ class Pipeline:
 
     def __init__(self, world: WorldMap, recognizer=None, params: Optional[Params] = None, semantic: bool = True,
                  config: PipelineConfig = PipelineConfig(), initial_node=None, models_dir: Optional[str] = None,
-                 load_models: bool = True):
+                 load_models: bool = True, detector=None):
+        """``detector``: the detector backend the recognizer is made from (a
+        :class:`semloc.perception.detectors.Detector`, e.g. from ``make_detector``,
+        or None / "svm" for the object SVM of ``models_dir``); the scene model of
+        ``models_dir`` runs with any of them. ``recognizer``: a ready one instead."""
         self.world = world
         self.params = params or world.params
         self.semantic = semantic
@@ -90,9 +94,11 @@ class Pipeline:
         if recognizer is None and load_models:
             from semloc.perception.recognizer import load_recognizer
 
-            recognizer = load_recognizer(models_dir, world)
+            recognizer = load_recognizer(models_dir, world, detector=detector)
         elif recognizer is not None:
-            recognizer = recognizer.for_world(world.objects, world.scenes)
+            from semloc.perception.recognizer import world_name
+
+            recognizer = recognizer.for_world(world.objects, world.scenes, world_name(world))
         self.recognizer = recognizer
         self.localizer = SemanticLocalizer(world, self.params, semantic=semantic, initial_node=initial_node)
         self.segmenter = ViewSegmenter(config, world.objects)
@@ -111,15 +117,30 @@ class Pipeline:
         """The map with the scene labels learned so far (for ``save_map``)."""
         return self.localizer.world_with_labels()
 
-    def recognize(self, frame):
-        """Perception only: the frame's Recognition (world vocabulary and order)."""
+    @property
+    def detector(self):
+        """The recognizer's detector backend (None without a recognizer)."""
+        return None if self.recognizer is None else self.recognizer.detector
+
+    def recognize(self, frame, detections=None):
+        """Perception only: the frame's Recognition (world vocabulary and order).
+
+        ``detections``: made elsewhere (detector ``topic``: the caller brings them);
+        the ``events`` detector looks up the frame's own in its file."""
         if self.recognizer is None:
             raise PipelineError("this pipeline was made without a recognizer (load_models=False)")
-        return self.recognizer.recognize(frame.color, frame.depth, frame.intrinsics)
+        det = self.recognizer.detector
+        if detections is None and det.external:
+            if not hasattr(det, "detections_for"):
+                raise PipelineError(f"detector {det.name!r} takes detections from elsewhere: pass them to "
+                                    f"recognize(frame, detections) (ROS: recognition_node ~detector:=topic)")
+            detections = det.detections_for(getattr(frame, "stamp_ns", None), getattr(frame, "seq", None),
+                                             getattr(frame, "t", None))
+        return self.recognizer.recognize(frame.color, frame.depth, frame.intrinsics, detections=detections)
 
-    def process(self, frame) -> FrameResult:
+    def process(self, frame, detections=None) -> FrameResult:
         """Recognize and localize one :class:`semloc.drivers.Frame`."""
-        rec = self.recognize(frame)
+        rec = self.recognize(frame, detections)
         return self.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, truth=frame.truth,
                              seq=frame.seq, p0=rec.p0)
 

@@ -13,10 +13,11 @@ from semloc.core import WorldMap
 from semloc.core.metrics import step_record as core_record
 from semloc.pipeline.pipeline import FrameResult, PipelineInputError
 
-__all__ = ["event_of", "step_record"]
+__all__ = ["detection_json", "event_of", "frame_detections_record", "step_record"]
 
 
-def _detection_json(d) -> dict:
+def detection_json(d) -> dict:
+    """One Detection as JSON: class, p, probs (non-zero), bbox, position."""
     out = {"class": d.cls, "p": round(float(d.p), 6)}
     if d.probs:
         out["probs"] = {c: round(float(v), 6) for c, v in d.probs.items() if v > 0}
@@ -35,7 +36,7 @@ def step_record(world: WorldMap, res: FrameResult, header: bool = False) -> Opti
     if s is None or obs is None:
         return None
     extra = {"step": res.step_index, "frames": [obs.seq_first, obs.seq_last], "n_frames": obs.n_frames,
-             "t_start": obs.t_start, "detections": [_detection_json(d) for d in obs.detections],
+             "t_start": obs.t_start, "detections": [detection_json(d) for d in obs.detections],
              "heading": obs.heading}
     if obs.p0 is not None:
         extra["p0"] = obs.p0.tolist()
@@ -67,3 +68,10 @@ def event_of(record: dict, scenes=None) -> dict:
     if record.get("kidnap"):
         ev["kidnap"] = True
     return ev
+
+
+def frame_detections_record(frame, detections) -> dict:
+    """One frame's detections as a line of the per-frame detections file (``semloc replay --detections-out``,
+    read back by the ``events`` detector): t, stamp_ns, seq and the detections."""
+    return {"t": round(float(frame.t), 9), "stamp_ns": int(frame.stamp_ns), "seq": int(frame.seq),
+            "detections": [detection_json(d) for d in detections]}

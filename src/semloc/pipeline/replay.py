@@ -12,7 +12,7 @@ from typing import Callable, Optional
 
 from semloc.core import WorldMap, run_figures
 from semloc.pipeline.pipeline import FrameResult, Pipeline
-from semloc.pipeline.records import event_of, step_record
+from semloc.pipeline.records import event_of, frame_detections_record, step_record
 from semloc.pipeline.segment import PipelineConfig
 
 
@@ -47,16 +47,20 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                      semantic: bool = True, config: PipelineConfig = PipelineConfig(), rate: float = 0.0,
                      out: Optional[str] = None, events_out: Optional[str] = None, max_frames: Optional[int] = None,
                      on_frame: Optional[Callable[[FrameResult, object], None]] = None,
-                     progress: Optional[Callable] = None) -> ReplayResult:
+                     progress: Optional[Callable] = None, detector=None,
+                     detections_out: Optional[str] = None) -> ReplayResult:
     """Replay ``path`` through :class:`Pipeline`; write one record per step to
-    ``out`` and the detections as a localize event log to ``events_out``.
+    ``out``, the detections as a localize event log to ``events_out`` and every
+    frame's detections to ``detections_out`` (the ``events`` detector's input).
+    ``detector``: the detector backend (see :class:`Pipeline`).
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
     few frames for its figures); ``progress`` wraps the frame iterator."""
     from semloc.drivers.mcap_replay import MCAPReplayDriver
 
-    pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir)
+    pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir,
+                    detector=detector)
     records: list = []
-    outs = [open(p, "w", encoding="utf-8") if p else None for p in (out, events_out)]
+    outs = [open(p, "w", encoding="utf-8") if p else None for p in (out, events_out, detections_out)]
     t0 = time.perf_counter()
 
     def emit(res: Optional[FrameResult]):
@@ -80,6 +84,9 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                 frames = progress(frames, total=frame_count(path))
             for frame in frames:
                 res = pipe.process(frame)
+                if outs[2]:
+                    outs[2].write(json.dumps(frame_detections_record(frame, res.detections),
+                                             separators=(",", ":")) + "\n")
                 if on_frame is not None:
                     on_frame(res, frame)
                 emit(res)
@@ -97,4 +104,5 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     fig["frames"] = n
     fig["fps"] = n / secs if secs > 0 else None
     fig["dropped_views"] = pipe.segmenter.dropped_views
+    fig["detector"] = pipe.detector.name if pipe.detector is not None else None
     return ReplayResult(records, fig, n, secs, pipe.localizer.label_names())

@@ -1,6 +1,7 @@
 """The parameter tables of docs/ros.md and docs/model.md, generated from the code.
 
-    python -m semloc.ros.paramdoc            # rewrite the tables in docs/ros.md, docs/model.md, docs/pipeline.md
+    python -m semloc.ros.paramdoc            # rewrite the tables in docs/ros.md, docs/model.md, docs/pipeline.md,
+                                             # docs/perception.md
     python -m semloc.ros.paramdoc --check    # exit 1 if a table differs from the code (the tests run this)
 
 Each table stands in its document between ``<!-- params:NAME -->`` and
@@ -47,11 +48,13 @@ def model_table(table) -> str:
 
 def tables() -> dict:
     from semloc.core.params import Params
+    from semloc.perception.detectors import DetectorConfig
     from semloc.pipeline.segment import PipelineConfig
 
     out = {n: node_table(p) for n, p in node_params().items()}
     out["Params"] = model_table(Params)
     out["PipelineConfig"] = model_table(PipelineConfig)
+    out["DetectorConfig"] = model_table(DetectorConfig)
     return out
 
 
@@ -73,7 +76,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     gen = tables()
     bad = []
-    for doc in ("docs/ros.md", "docs/model.md", "docs/pipeline.md"):
+    for doc in ("docs/ros.md", "docs/model.md", "docs/pipeline.md", "docs/perception.md"):
         path = os.path.join(args.root, doc)
         if not os.path.isfile(path):
             continue

@@ -8,14 +8,17 @@ has none: rosparam overrides the map, the map overrides docs/model.md.
 from __future__ import annotations
 
 from semloc.core.params import Params
+from semloc.perception.detectors.base import DetectorConfig
 from semloc.pipeline.segment import PipelineConfig
 from semloc.ros.common import Param, ParamError, table_params
 
-#: recognition_node's: the map (its vocabulary and order) and the models.
+#: recognition_node's: the map (its vocabulary and order), the models and the detector backend
+#: (``~detector``, ``~model``, ``~class_map``, ... from semloc.perception.detectors.DetectorConfig).
 RECOGNITION_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
-    Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)"),
-]
+    Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc); with "
+                             "another ~detector than svm only its scene model is used"),
+] + [q for q in table_params(DetectorConfig, inherit=False) if q.name != "events"]  # events: a file, semloc replay
 #: localization_node's: the map, the models it checks the map against, and every model parameter (``~NAME``).
 PIPELINE_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
@@ -53,11 +56,16 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
     params = world.params.updated(model_overrides(p))
     if need_recognizer:
         from semloc.perception import ModelError
+        from semloc.perception.detectors import ClassMapError
 
+        detector = detector_of(p)
         try:
-            return Pipeline(world, params=params, semantic=p.get("semantic", True), models_dir=p["models"] or None)
+            return Pipeline(world, params=params, semantic=p.get("semantic", True), models_dir=p["models"] or None,
+                            detector=detector)
         except FileNotFoundError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
+        except ClassMapError as exc:
+            raise ParamError(f"parameter ~class_map={p.get('class_map', '')!r}: {exc}") from None
         except ModelError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
     if p.get("models"):
@@ -69,3 +77,20 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
 
     return Pipeline(world, params=params, semantic=p["semantic"], config=config_of(p), load_models=False)
+
+
+def detector_of(p: dict):
+    """The detector backend of the node's ``~detector``, ``~model``, ``~class_map``, ... (None: the svm of ~models)."""
+    from semloc.perception import PerceptionError
+    from semloc.perception.detectors import detector_from_config
+
+    cfg = DetectorConfig().updated({k: p[k] for k in DetectorConfig.names() if p.get(k) is not None})
+    if cfg.detector == "events":
+        raise ParamError("parameter ~detector='events': that backend reads a file of detections (semloc replay "
+                         "--detector events); on ROS use ~detector:=topic")
+    if cfg.detector == "svm" and not cfg.changed():
+        return None
+    try:
+        return detector_from_config(cfg, p.get("models") or None)
+    except PerceptionError as exc:
+        raise ParamError(f"parameter ~detector={cfg.detector!r}: {exc}") from None

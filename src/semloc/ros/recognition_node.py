@@ -10,6 +10,17 @@ stamp) and ``camera/rgb/camera_info``; for each pair calls
 both stamped with the image's stamp. When recognition is slower than the
 camera, the newest pair wins and older ones are dropped (counted in
 ``~stats/dropped_frames``), so latency does not grow.
+
+``~detector`` chooses the detector backend (``svm``, ``onnx`` with ``~model``,
+``~class_map``, ``~conf_threshold``, ``~nms_threshold``; docs/perception.md).
+``~detector: topic`` does not detect: it takes each image's detections from
+``~detections_in`` (semloc/DetectionArray, stamped like the image), runs the
+scene model on the image and publishes ``scene`` reclassified with them. When
+``~detections_in`` is another topic than ``detections``, the detections are
+also republished on ``detections`` in the map's classes (through
+``~class_map``, positions from the depth image where they have a box but no
+position); when it is ``detections`` itself (the default) localization_node
+already has them and only ``scene`` is added.
 """
 from __future__ import annotations
 
@@ -23,6 +34,9 @@ from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 PARAMS = RECOGNITION_PARAMS + [
     Param("use_depth", True, bool, "pair each colour image with the depth image of the same stamp"),
     Param("pair_window", 10, int, "unpaired images kept while waiting for their partner"),
+    Param("detections_in", "detections", str, "~detector topic: the DetectionArray topic of the external detector "
+                                              "(one message per image, the image's stamp); another topic than "
+                                              "detections is republished on detections in the map's classes"),
 ]
 
 
@@ -43,7 +57,12 @@ class RecognitionNode:
         self.pending = None  # newest (rgb, depth) pair waiting for the worker
         self.dropped = 0
         self.frames = 0
-        self.pub_det = rospy.Publisher("detections", DetectionArray, queue_size=10)
+        self.external = pipeline.detector is not None and pipeline.detector.external
+        self.images = collections.OrderedDict()  # topic: stamp_ns -> (rgb, depth) waiting for its detections
+        self.dets_in = collections.OrderedDict()  # topic: stamp_ns -> DetectionArray waiting for its images
+        same = rospy.resolve_name(p["detections_in"]) == rospy.resolve_name("detections")
+        self.republish = not self.external or not same
+        self.pub_det = rospy.Publisher("detections", DetectionArray, queue_size=10) if self.republish else None
         self.pub_scene = rospy.Publisher("scene", SceneEstimate, queue_size=10)
         big = 1 << 24
         self.subs = [
@@ -52,6 +71,8 @@ class RecognitionNode:
         ]
         if p["use_depth"]:
             self.subs.append(rospy.Subscriber("camera/depth/image_raw", Image, self.on_depth, queue_size=2, buff_size=big))
+        if self.external:
+            self.subs.append(rospy.Subscriber(p["detections_in"], DetectionArray, self.on_detections, queue_size=10))
         self.worker = threading.Thread(target=self.work, name="recognition", daemon=True)
         self.worker.start()
 
@@ -80,10 +101,36 @@ class RecognitionNode:
                     mine.popitem(last=False)
 
     def _submit(self, pair):
+        if self.external:  # wait for the detections of this image (or take them if they came first)
+            from semloc.ros.convert import stamp_to_ns
+
+            s = stamp_to_ns(pair[0].header.stamp)
+            if s in self.dets_in:
+                self._submit_work(pair + (self.dets_in.pop(s),))
+            else:
+                self.images[s] = pair
+                while len(self.images) > self.p["pair_window"]:
+                    self.images.popitem(last=False)
+            return
+        self._submit_work(pair)
+
+    def _submit_work(self, work):
         if self.pending is not None:
             self.dropped += 1
-        self.pending = pair
+        self.pending = work
         self.lock.notify()
+
+    def on_detections(self, msg):
+        from semloc.ros.convert import stamp_to_ns
+
+        s = stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            if s in self.images:
+                self._submit_work(self.images.pop(s) + (msg,))
+            else:
+                self.dets_in[s] = msg
+                while len(self.dets_in) > self.p["pair_window"]:
+                    self.dets_in.popitem(last=False)
 
     def on_rgb(self, msg):
         from semloc.ros.convert import stamp_to_ns
@@ -111,7 +158,7 @@ class RecognitionNode:
             if pair is not None:
                 self.process(*pair)
 
-    def process(self, rgb, depth):
+    def process(self, rgb, depth, det_msg=None):
         import numpy as np
         import rospy
 
@@ -135,15 +182,24 @@ class RecognitionNode:
             k = CameraIntrinsics.xtion(color.shape[1], color.shape[0])
         frame = Frame(color=color, depth=d, stamp_ns=convert.stamp_to_ns(rgb.header.stamp), seq=rgb.header.seq,
                       intrinsics=k)
+        incoming = None
+        if det_msg is not None:
+            try:  # numbers checked here; labels are the external detector's (mapped by the recognizer)
+                labels = list(dict.fromkeys(list(det_msg.class_names) + [m.class_name for m in det_msg.detections]))
+                incoming = convert.detections_from_msg(det_msg, labels)
+            except convert.BadMessage as exc:
+                self.bad.drop(self.p["detections_in"], exc)
+                return
         try:
-            rec = self.pipeline.recognize(frame)
+            rec = self.pipeline.recognize(frame, incoming)
         except (ValueError, ArithmeticError) as exc:
             self.bad.drop("camera/rgb/image_raw", f"recognition failed: {exc}")
             return
         world = self.pipeline.world
         stamp, fid = rgb.header.stamp, rgb.header.frame_id
         self.pub_scene.publish(convert.scene_to_msg(world.scenes, rec.p0, rec.scene, stamp, fid))
-        self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
+        if self.pub_det is not None:
+            self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
         self.frames += 1
         if self.frames % 30 == 0:
             rospy.set_param("~stats/frames", self.frames)
@@ -160,8 +216,14 @@ def main(argv=None) -> int:
     except (ParamError, ValueError, OSError) as exc:
         return fatal(f"recognition_node: {exc}")
     node = RecognitionNode(p, pipeline)
-    rospy.loginfo(f"recognition_node: {len(pipeline.world.objects)} object classes, "
-                  f"{len(pipeline.world.scenes)} scenes; waiting for {rospy.resolve_name('camera/rgb/image_raw')}")
+    det = pipeline.detector
+    info = det.describe()
+    ignored = (info.get("class_map") or {}).get("ignored")
+    if ignored:
+        rospy.loginfo(f"recognition_node: class map entries for classes the map lacks, ignored: {', '.join(ignored)}")
+    src = f"; detections from {rospy.resolve_name(p['detections_in'])}" if node.external else ""
+    rospy.loginfo(f"recognition_node: detector {det.name}, {len(pipeline.world.objects)} object classes, "
+                  f"{len(pipeline.world.scenes)} scenes; waiting for {rospy.resolve_name('camera/rgb/image_raw')}{src}")
     rospy.spin()
     node.worker.join(timeout=2.0)
     return 0

@@ -1,0 +1,1 @@
+../../src/semloc/data/detectors/coco.yaml
