@@ -13,7 +13,16 @@ the full width), to show what the decimated depth buys, and the region stage
 with one candidate per depth component (no floor extension, column splits or
 merges), to show what the extra candidates cost.
 
-    .venv/bin/python benchmarks/bench_perception.py [--frames 60] [--models DIR]
+Then the ``onnx`` detector backend beside the ``svm`` one, end to end on the
+same frames (decode, letterbox + network, output decoding + NMS, the scene
+model, the core): a YOLO v8-layout network of 80 labels at 320×320 and at
+640×640 input, built on the spot (semloc.perception.detectors.synthetic, needs
+the onnx package). It is a **stand-in, not a trained YOLO**: random 3×3
+convolutions at strides 2–16 of about 0.28 / 1.1 GMAC (320 / 640), against
+~4.4 GMAC for YOLOv8n at 640; its figures scale the network stage, not what a
+trained model detects.
+
+    .venv/bin/python benchmarks/bench_perception.py [--frames 60] [--models DIR] [--no-onnx]
 """
 from __future__ import annotations
 
@@ -58,7 +67,7 @@ def encode(color, depth):
     return jpg, png
 
 
-def bench(width, height, frames, recognizer, world, repeats):
+def bench(width, height, frames, recognizer, world, repeats, candidates=True):
     from semloc.core import SemanticLocalizer
     from semloc.core import Detection
     from semloc.perception.regions import RegionSettings, propose_regions
@@ -69,9 +78,10 @@ def bench(width, height, frames, recognizer, world, repeats):
     t = dict(decode=0.0, regions=0.0, features=0.0, classifiers=0.0, core=0.0)
     naive = single = 0.0
     ncand = nsingle = 0
-    full = RegionSettings(**{**recognizer.region_settings.to_json(), "work_width": width})
-    one = RegionSettings(**{**recognizer.region_settings.to_json(), "to_floor": 0.0, "col_split": 0.0,
-                            "col_split_m": 0.0, "merge_gap_m": 0.0})
+    if candidates:
+        full = RegionSettings(**{**recognizer.region_settings.to_json(), "work_width": width})
+        one = RegionSettings(**{**recognizer.region_settings.to_json(), "to_floor": 0.0, "col_split": 0.0,
+                                "col_split_m": 0.0, "merge_gap_m": 0.0})
     n = 0
     fx = 570.3 * width / 640.0
     intr = (fx, fx, (width - 1) / 2.0, (height - 1) / 2.0)
@@ -86,6 +96,9 @@ def bench(width, height, frames, recognizer, world, repeats):
             dets = [Detection(d.cls, d.p) for d in rec.detections if d.cls in cidx]
             loc.step(dets, heading=None, scene=rec.scene)
             t["core"] += time.perf_counter() - t0
+            n += 1
+            if not candidates:
+                continue
             t0 = time.perf_counter()
             propose_regions(depth, *intr, full)
             naive += time.perf_counter() - t0
@@ -93,7 +106,6 @@ def bench(width, height, frames, recognizer, world, repeats):
             nsingle += len(propose_regions(depth, *intr, one, color)[0])
             single += time.perf_counter() - t0
             ncand += len(propose_regions(depth, *intr, recognizer.region_settings, color)[0])
-            n += 1
     return {k: v / n for k, v in t.items()}, (naive / n, single / n, ncand / n, nsingle / n)
 
 
@@ -102,6 +114,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=60, help="distinct rendered frames per resolution (default 60)")
     ap.add_argument("--repeats", type=int, default=3, help="passes over the frames (default 3)")
     ap.add_argument("--models", default=None, help="models directory (default: the shipped models)")
+    ap.add_argument("--no-onnx", action="store_true", help="skip the onnx backend")
     a = ap.parse_args(argv)
     from semloc.core import load_map
     from semloc.perception import Recognizer
@@ -110,8 +123,9 @@ def main(argv=None) -> int:
     rec = Recognizer.load(a.models).for_world(world.objects, world.scenes)
     print(f"perception pipeline, one core (OpenCV threads 1), {a.frames} rendered uc3m frames x {a.repeats}")
     rows = []
+    rendered = {}
     for name, (w, h) in (("QVGA", (320, 240)), ("VGA", (640, 480))):
-        frames = rendered_frames(w, h, a.frames)
+        frames = rendered[name] = rendered_frames(w, h, a.frames)
         per, naive = bench(w, h, frames, rec, world, a.repeats)
         rows.append((name, per, naive))
     stages = ["decode", "regions", "features", "classifiers", "core"]
@@ -129,7 +143,43 @@ def main(argv=None) -> int:
               f"({naive[0] / max(per['regions'], 1e-9):.1f}x faster); {naive[2]:.1f} candidates a frame "
               f"vs {naive[3]:.1f} with one per component ({naive[1] * 1e3:.2f} ms, candidates cost "
               f"{per['regions'] / max(naive[1], 1e-9):.2f}x in the region stage)")
+    if not a.no_onnx:
+        bench_onnx(rendered, rows, world, a)
     return 0
+
+
+def bench_onnx(rendered: dict, svm_rows: list, world, a) -> None:
+    """The onnx backend (stand-in networks at 320 and 640 input) beside the svm, same frames, same run."""
+    import tempfile
+
+    try:
+        from semloc.perception.detectors.synthetic import conv_model
+    except ImportError:
+        print("\nonnx backend: skipped (pip install onnx to build the stand-in networks)")
+        return
+    from semloc.perception import Recognizer
+    from semloc.perception.detectors import ClassMap, make_detector
+
+    names = ClassMap.load("coco").names
+    print("\nonnx backend (YOLO v8-layout STAND-IN network with random weights, not a trained YOLO; "
+          "0.28 GMAC at 320, 1.1 GMAC at 640), end to end, one core:")
+    print(f"{'mode':<6}{'detector':<14}{'network':>12}{'postprocess':>13}{'total':>11}{'FPS':>8}{'vs svm':>9}")
+    svm_total = {name: sum(per.values()) for name, per, _ in svm_rows}
+    for name, _, _ in svm_rows:
+        print(f"{name:<6}{'svm':<14}{'':>12}{'':>13}{svm_total[name] * 1e3:>8.2f} ms{1 / svm_total[name]:>8.1f}"
+              f"{1.0:>8.2f}x")
+    with tempfile.TemporaryDirectory() as tmp:
+        for size in (320, 640):
+            path = conv_model(os.path.join(tmp, f"standin{size}.onnx"), size, labels=80, names=names)
+            det = make_detector("onnx", model=path)
+            rec = Recognizer.load(a.models, detector=det).for_world(world.objects, world.scenes)
+            for name, frames in rendered.items():
+                h, w = frames[0][1].shape
+                per, _ = bench(w, h, frames, rec, world, a.repeats, candidates=False)
+                tot = sum(per.values())
+                print(f"{name:<6}{f'onnx {size}x{size}':<14}{per.get('network', 0) * 1e3:>9.2f} ms"
+                      f"{per.get('postprocess', 0) * 1e3:>10.2f} ms{tot * 1e3:>8.2f} ms{1 / tot:>8.1f}"
+                      f"{svm_total[name] / tot:>8.2f}x")
 
 
 if __name__ == "__main__":

@@ -282,3 +282,20 @@ def test_events_file_errors_name_the_line(tmp_path):
     p.write_text('{"detections": []}\n')
     with pytest.raises(PerceptionError, match="line 1: no frame key"):
         EventsDetector(str(p))
+
+
+def test_docs_bring_your_own_detector_examples_run(tmp_path, capsys, monkeypatch):
+    """docs/perception.md's detector example runs as written and its class map example loads."""
+    import re
+
+    text = open(os.path.join(ROOT, "docs", "perception.md"), encoding="utf-8").read()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S) if "make_detector" in b]
+    monkeypatch.chdir(ROOT)
+    exec(compile(code.replace("/tmp/standin.onnx", str(tmp_path / "standin.onnx")), "docs/perception.md", "exec"), {})
+    assert "(" in capsys.readouterr().out
+    (cm_text,) = [b for b in re.findall(r"```yaml\n(.*?)```", text, flags=re.S) if "semloc_class_map" in b]
+    p = tmp_path / "cm.yaml"
+    p.write_text(cm_text)
+    cm = ClassMap.load(str(p))
+    assert cm.mapping["dining table"] == "table" and cm.names == ["person", "bicycle", "car"]
+    assert set(cm.for_world(load_map(UC3M).objects).mapping) == {"chair", "dining table", "tv", "bicycle"}

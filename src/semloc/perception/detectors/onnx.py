@@ -406,7 +406,7 @@ class OnnxDetector(Detector):
         t2 = time.perf_counter()
         if timings is not None:
             timings["network"] = timings.get("network", 0.0) + (t1 - t0)
-            timings["decode"] = timings.get("decode", 0.0) + (t2 - t1)
+            timings["postprocess"] = timings.get("postprocess", 0.0) + (t2 - t1)
         return dets
 
     def describe(self) -> dict:
