@@ -68,17 +68,22 @@ def write_model(path: str, kind: str, header: dict, arrays: dict) -> None:
         raise
 
 
-def read_model(path: str, kind: str) -> tuple[dict, dict]:
-    """(header, arrays) of a model file of ``kind``; ModelError on anything wrong."""
+def read_bytes(path: str, what: str = "model file") -> bytes:
+    """The bytes of a model file; ModelError "<what> <path> does not exist / is a directory / <reason>"."""
     try:
         with open(path, "rb") as f:
-            data = f.read()
+            return f.read()
     except FileNotFoundError:
-        raise ModelError(f"model file {path} does not exist") from None
+        raise ModelError(f"{what} {path} does not exist") from None
     except IsADirectoryError:
-        raise ModelError(f"model file {path} is a directory") from None
+        raise ModelError(f"{what} {path} is a directory") from None
     except OSError as exc:
-        raise ModelError(f"model file {path}: {exc.strerror}") from None
+        raise ModelError(f"{what} {path}: {exc.strerror}") from None
+
+
+def read_model(path: str, kind: str) -> tuple[dict, dict]:
+    """(header, arrays) of a model file of ``kind``; ModelError on anything wrong."""
+    data = read_bytes(path)
     if not data.startswith(MAGIC):
         raise ModelError(f"{path} is not a semloc model file (no model header; expected a file written by "
                          f"`semloc train`)")

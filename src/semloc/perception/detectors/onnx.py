@@ -30,7 +30,7 @@ import numpy as np
 from semloc.core.detection import Detection
 from semloc.perception.detectors.base import Detector, check_images, intrinsics_tuple, position_from_depth
 from semloc.perception.detectors.classmap import ClassMap
-from semloc.perception.model_io import ModelError
+from semloc.perception.model_io import ModelError, read_bytes
 
 __all__ = ["OnnxDetector", "OnnxInfo", "inspect_onnx", "letterbox", "parse_input_size"]
 
@@ -116,15 +116,7 @@ def _shape(buf, span) -> Optional[list]:
 
 def inspect_onnx(path: str) -> OnnxInfo:
     """Read the input and the metadata of an ONNX file; ModelError when it is not one."""
-    try:
-        with open(path, "rb") as fh:
-            data = memoryview(fh.read())
-    except FileNotFoundError:
-        raise ModelError(f"ONNX model {path} does not exist") from None
-    except IsADirectoryError:
-        raise ModelError(f"ONNX model {path} is a directory") from None
-    except OSError as exc:
-        raise ModelError(f"ONNX model {path}: {exc.strerror}") from None
+    data = memoryview(read_bytes(path, "ONNX model"))
     try:
         graph, meta, opsets, ir = None, {}, {}, None
         for fn, wt, v in _fields(data, 0, len(data)):
