@@ -28,6 +28,7 @@ args.update(
         "eclipse-zenoh>=1.0",
         "openni>=2.3",
         "matplotlib>=3.5",
+        "numba>=0.60",
         "tqdm>=4.60",
     ],
     extras_require={"test": ["pytest>=7", "hypothesis>=6"]},

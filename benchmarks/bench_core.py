@@ -1,11 +1,19 @@
 #!/usr/bin/env python3
 """Time of one filter step with semantics (docs/model.md §3–9) on generated maps of
-20, 10^3, 10^4, 10^5 and 10^6 nodes, beside a dense numpy forward step
-(``prior @ A * likelihood``) measured in the same run where A fits in memory.
+20, 10^3, 10^4, 10^5 and 10^6 nodes, against baselines measured in the same run:
 
-    .venv/bin/python benchmarks/bench_core.py [--sizes 20,1000,100000,1000000] [--repeat 20]
+* **floor** — the bare floor of a step on the same map: one CSR product with the
+  stay term, the likelihood and the normalization (no GUC, no semantics), in numpy;
+  the ratio "step / floor" is the figure docs/model.md and issue #11 ask for (≤ 2×);
+* **numpy** — the same full step in the numpy formulation (``fast=False``), whose
+  results the fused loops reproduce within 1e-12;
+* **dense** — ``prior @ A * likelihood`` with a dense A, where A fits in memory.
 
-One core: thread pools are pinned to 1 before numpy loads.
+    .venv/bin/python benchmarks/bench_core.py [--sizes 20,1000,100000,1000000] [--repeat 30]
+
+One core: thread pools are pinned to 1 before numpy loads. The three steps are
+run interleaved, round after round, and the minimum of each is reported (the
+least disturbed run on a shared machine); the medians are printed too.
 """
 import os
 
@@ -63,43 +71,70 @@ def timeit(fn, repeat):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="20,1000,10000,100000,1000000")
-    ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--repeat", type=int, default=30)
     args = ap.parse_args()
+    from semloc.core import kernels
+
+    print(f"fused loops: {'numba ' + __import__('numba').__version__ if kernels.AVAILABLE else 'not available (numpy only)'}")
     rows = []
     for N in [int(s) for s in args.sizes.split(",")]:
         t0 = time.perf_counter()
         world = generated_world(N)
-        loc = SemanticLocalizer(world)
+        fast = SemanticLocalizer(world)
+        ref = SemanticLocalizer(world, fast=False)
         build = time.perf_counter() - t0
         rng = np.random.default_rng(1)
         scene = np.array([0.6, 0.1, 0.2, 0.1])
-        headings = iter(rng.uniform(-3, 3, 100000))
+        headings = iter(rng.uniform(-3, 3, 1_000_000))
+        dets = [Detection(world.objects[2], 0.8), Detection(world.objects[1], 0.6)]
+        tr, table = fast.tr, fast.likelihood_table(dets)
+        state = {"p": np.full(N, 1.0 / N)}
 
-        def step():
-            loc.step([Detection(world.objects[2], 0.8), Detection(world.objects[1], 0.6)], heading=next(headings), scene=scene)
+        def floor():  # one CSR product + stay term, the likelihood, the normalization; kept as the next prior
+            p = state["p"]
+            m = tr.AT @ p
+            m += tr.stay * p
+            m *= table[world.node_class]
+            m /= m.sum()
+            state["p"] = m
 
-        t_step = timeit(step, args.repeat)
-        dense = None
+        runs = {"step": lambda: fast.step(dets, heading=next(headings), scene=scene),
+                "numpy": lambda: ref.step(dets, heading=next(headings), scene=scene), "floor": floor}
         if N <= DENSE_MAX:
-            A = loc.tr.dense()
+            A = tr.dense()
             prior = np.full(N, 1.0 / N)
-            lik = rng.random(N)
+            lik = table[world.node_class]
 
             def dense_step():
                 p = prior @ A * lik
                 return p / p.sum()
 
-            dense = timeit(dense_step, args.repeat)
-        rows.append((N, loc.tr.nnz, build, t_step, dense))
-        print(f"  N={N:>9,d}: built in {build:.2f} s", flush=True)
+            runs["dense"] = dense_step
+        times = {k: [] for k in runs}
+        for f in runs.values():
+            f()  # warm-up (and the JIT's first call)
+        for _ in range(args.repeat):
+            for k, f in runs.items():
+                t1 = time.perf_counter()
+                f()
+                times[k].append(time.perf_counter() - t1)
+        best = {k: float(np.min(v)) for k, v in times.items()}
+        med = {k: float(np.median(v)) for k, v in times.items()}
+        rows.append((N, tr.nnz, build, best, med))
+        print(f"  N={N:>9,d}: built in {build:.2f} s; step {best['step'] * 1e3:.3f} ms, floor "
+              f"{best['floor'] * 1e3:.3f} ms ({best['step'] / best['floor']:.2f}x)", flush=True)
 
     print()
-    print("| nodes | stored a_ji (N+2E) | semloc step, with semantics | dense `prior @ A * lik` | dense / semloc | semloc ns per (N+E) |")
-    print("|---:|---:|---:|---:|---:|---:|")
-    for N, nnz, build, t, d in rows:
-        dense = f"{d * 1e3:.3f} ms" if d is not None else "does not fit (N² floats)"
-        ratio = f"{d / t:.1f}×" if d is not None else "—"
-        print(f"| {N:,d} | {nnz:,d} | {t * 1e3:.3f} ms | {dense} | {ratio} | {t * 1e9 / nnz:.1f} |")
+    print("| nodes | stored a_ji (N+2E) | step, with semantics | floor (CSR + stay + likelihood + norm.) "
+          "| **step / floor** | numpy formulation | dense `prior @ A * lik` | step ns per (N+E) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for N, nnz, build, b, m in rows:
+        dense = f"{b['dense'] * 1e3:.3f} ms" if "dense" in b else "does not fit (N² floats)"
+        print(f"| {N:,d} | {nnz:,d} | {b['step'] * 1e3:.3f} ms | {b['floor'] * 1e3:.3f} ms | "
+              f"**{b['step'] / b['floor']:.2f}×** | {b['numpy'] * 1e3:.3f} ms | {dense} | {b['step'] * 1e9 / nnz:.1f} |")
+    print()
+    print("medians (ms): " + "; ".join(f"N={N:,d}: step {m['step'] * 1e3:.2f}, floor {m['floor'] * 1e3:.2f}, "
+                                      f"numpy {m['numpy'] * 1e3:.2f}" for N, _, _, _, m in rows))
 
 
 if __name__ == "__main__":

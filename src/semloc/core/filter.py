@@ -7,14 +7,17 @@
 """
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from semloc.core import kernels
 from semloc.core.detection import Detection, ProbabilityError, class_vector
 from semloc.core.maps import WorldMap
-from semloc.core.model import (Transitions, abstract, build_transitions, fuse, map_estimate, most_confident,
+from semloc.core.model import (Transitions, abstract, build_transitions, fuse, guc, map_estimate, most_confident,
                                observation_likelihood, predict, propagate, wrap_angle)
 from semloc.core.params import Params
 
@@ -103,17 +106,29 @@ class SemanticLocalizer:
     """HMM node filter + abstraction + scene assignment + semantic fusion.
 
     ``semantic=False`` runs the HMM and abstraction only (P^G = P).
+    ``fast``: use the fused loops of :mod:`semloc.core.kernels` (default: when
+    numba is available); False runs the numpy formulation. Both give the
+    same results within 1e-12.
     """
 
     def __init__(self, world: WorldMap, params: Optional[Params] = None, semantic: bool = True,
-                 initial_node=None, transitions: Optional[Transitions] = None):
+                 initial_node=None, transitions: Optional[Transitions] = None, fast: Optional[bool] = None):
         self.world = world
         self.params = params or world.params
         self.semantic = semantic
         self.tr = transitions or world_transitions(world, self.params.p_stay, self.params.derive_bearing)
-        self._w = np.empty_like(self.tr.a)
+        self.fast = kernels.AVAILABLE if fast is None else (bool(fast) and kernels.AVAILABLE)
+        self._w = None if self.fast else np.empty_like(self.tr.a)
         self._levels = world.levels
         self._sizes = [len(lv.ids) for lv in self._levels]
+        self._ones_C = np.ones(world.C)
+        self._g = None  # per-entry GUC buffer of the fused loops
+        self._pool: list = []  # node-length arrays of earlier steps that nobody else holds any more
+        small = np.int32 if max(world.N, world.C, max(self._sizes)) < 2 ** 31 else np.int64
+        self._node_class = world.node_class.astype(small)
+        self._of_node = self._levels[1].of_node.astype(small)
+        self._counts1 = np.bincount(self._levels[1].of_node, minlength=self._sizes[1]).astype(float)
+        self._ones_M = np.ones(self._sizes[1])
         self.reset(initial_node)
 
     # ---------------------------------------------------------------- state
@@ -144,21 +159,28 @@ class SemanticLocalizer:
         return self.world.with_labels(self.label_names())
 
     # ----------------------------------------------------------------- step
-    def likelihood(self, detections: Sequence[Detection]) -> Optional[np.ndarray]:
-        """docs/model.md §4. None for a prediction step (no detection: P(b|s) = 1)."""
+    def likelihood_table(self, detections: Sequence[Detection]) -> Optional[np.ndarray]:
+        """docs/model.md §4 per object class: P(b | s_i) = table[obj(i)], shape (C,).
+        None for a prediction step (no detection: P(b|s) = 1)."""
         if not detections:
             return None
         eps, objects = self.params.eps_obs, self.world.objects
         for d in detections:
             if d.cls not in self.world.object_index:
                 raise ProbabilityError(f"detection of unknown class {d.cls!r}; the map's are {', '.join(objects)}")
+        C = self.world.C
         if self.params.multi_object == "product":  # option: independent detections multiply
-            lik = np.ones(self.world.N)
+            table = np.ones(C)
             for d in detections:
-                lik *= observation_likelihood(class_vector(d, objects), self.world.node_class, eps)
-            return lik
+                table *= (1.0 - eps) * class_vector(d, objects) + eps / C
+            return table
         d = detections[most_confident([d.p for d in detections])]
-        return observation_likelihood(class_vector(d, objects), self.world.node_class, eps)
+        return (1.0 - eps) * class_vector(d, objects) + eps / C
+
+    def likelihood(self, detections: Sequence[Detection]) -> Optional[np.ndarray]:
+        """docs/model.md §4: P(b | s_i) for every node, shape (N,); None for a prediction step."""
+        table = self.likelihood_table(detections)
+        return None if table is None else table[self.world.node_class]
 
     def predict(self, delta_theta: Optional[float]) -> np.ndarray:
         """Σ_j P'(s_j)·a_ji·GUC_ji for every i (the sum of Eq. 1)."""
@@ -181,41 +203,59 @@ class SemanticLocalizer:
             delta = float(wrap_angle(heading - self.prev_heading))
         self.prev_heading = heading
 
-        # §5, Eq. 1
-        post = self.predict(delta)
-        lik = self.likelihood(detections)
-        if lik is not None:
-            post = post * lik
-        z = post.sum()
-        lost = bool(not np.isfinite(z) or z <= 0.0)
-        if lost:
-            post = np.full(N, 1.0 / N)
+        # §5, Eq. 1, and §6, Eq. 2 to level 1. The fused loops leave the node vector unnormalized
+        # (``raw``, divided by ``z`` in the last pass below); the numpy formulation normalizes here.
+        table = self.likelihood_table(detections)
+        raw = z = None
+        if self.fast:
+            raw, z, P1, lost = self._eq1_fused(delta, table)
+            post = None if raw is not None else np.full(N, 1.0 / N)
         else:
-            post = post / z
-            if prm.alpha > 0.0:
-                post = (1.0 - prm.alpha) * post + prm.alpha / N
+            post = self.predict(delta)
+            if table is not None:
+                post = post * table[self.world.node_class]
+            z = post.sum()
+            lost = bool(not np.isfinite(z) or z <= 0.0)
+            if lost:
+                post = np.full(N, 1.0 / N)
+            else:
+                post = post / z
+                if prm.alpha > 0.0:
+                    post = (1.0 - prm.alpha) * post + prm.alpha / N
+            P1 = abstract(post, self._levels[1].of_node, self._sizes[1])
+        if lost:
+            P1 = abstract(post, self._levels[1].of_node, self._sizes[1])
+        P_up = self._abstract_up(P1, 1)  # levels 1, 2, ...
 
-        # §6, Eq. 2: level 1 from the nodes, each level above from the one below
-        P = self._abstract_all(post)
-        P_G = P
-
-        # §8 scene assignment, then §9 fusion and propagation
+        # §8 scene assignment, then §9 fusion (Eq. 5) at level 1
         assigned = None
         fusion = "none"
-        post_g = post
+        P_SG = None
+        if self.semantic and not lost and scene is not None:
+            scene = np.asarray(scene, dtype=float)
+            assigned = self._assign(P1, scene)
+            lab = self._labels
+            w = np.where(lab >= 0, scene[np.maximum(lab, 0)], 1.0 / self.world.K)
+            P_SG, ok = fuse(P1, w)
+            fusion = "applied" if ok else "degenerate"
+            if not ok:
+                P_SG = None
+        else:
+            self._clear_buffers()
+
+        # Eq. 6 to the nodes (and, for the fused loops, the normalization and both node MAPs in one pass)
+        node_map = node_map_g = None
+        if raw is not None:
+            post, post_g, node_map, node_map_g = self._finish_fused(raw, z, P1, P_SG)
+        elif P_SG is not None:
+            post_g = propagate(post, self._levels[1].of_node, P1, P_SG)
+        else:
+            post_g = post
+        P = [post] + P_up
+        P_G = P if P_SG is None else [post_g] + self._abstract_up(P_SG, 1)
+
+        # evidence at levels >= 2, fused at its level and propagated to the nodes
         if self.semantic and not lost:
-            if scene is not None:
-                scene = np.asarray(scene, dtype=float)
-                assigned = self._assign(P[1], scene)
-                lab = self._labels
-                w = np.where(lab >= 0, scene[np.maximum(lab, 0)], 1.0 / self.world.K)
-                P_SG, ok = fuse(P[1], w)
-                fusion = "applied" if ok else "degenerate"
-                if ok:
-                    post_g = propagate(post, self._levels[1].of_node, P[1], P_SG)
-                    P_G = [post_g] + self._abstract_up(P_SG, 1)
-            else:
-                self._clear_buffers()
             for lvl in sorted(level_evidence or {}, reverse=True):
                 lv = self._levels[lvl]
                 P_l = P_G[lvl]
@@ -223,19 +263,87 @@ class SemanticLocalizer:
                 if ok:
                     post_g = propagate(post_g, lv.of_node, P_l, P_lG)
                     P_G = self._abstract_all(post_g)
+                    node_map_g = None
                     fusion = "applied"
-        else:
-            self._clear_buffers()
         if lost:
             fusion = "lost"
 
         self.prior = post_g if (prm.feedback and self.semantic) else post
         levels = []
-        for lv, p, pg in zip(self._levels, P, P_G):
-            m, tie = map_estimate(p, prm.tie_tol)
-            mg, tie_g = map_estimate(pg, prm.tie_tol)
+        for n, (lv, p, pg) in enumerate(zip(self._levels, P, P_G)):
+            m, tie = node_map if (n == 0 and node_map is not None) else map_estimate(p, prm.tie_tol)
+            if pg is p:
+                mg, tie_g = m, tie
+            elif n == 0 and node_map_g is not None:
+                mg, tie_g = node_map_g
+            else:
+                mg, tie_g = map_estimate(pg, prm.tie_tol)
             levels.append(LevelEstimate(lv.name, lv.ids, p, pg, m, mg, tie, tie_g))
         return StepResult(levels, self._labels.copy(), lost, fusion, assigned, delta)
+
+    # ------------------------------------------------------- fused loops
+    def _eq1_fused(self, delta: Optional[float], table: Optional[np.ndarray]):
+        """Eq. 1 before normalization and Eq. 2 to level 1, normalized and mixed (kidnap α), in three
+        passes over the entries (:mod:`semloc.core.kernels`). Returns (raw (N,) or None when the
+        step is lost, z, P(S) (M,), lost)."""
+        prm, tr, N = self.params, self.tr, self.world.N
+        use_guc = delta is not None
+        g = self._g
+        if use_guc:
+            kcos, ksin = tr.kernel_factors(prm.kappa)
+            if g is None:
+                g = self._g = np.empty_like(tr.a)
+            kernels.guc_arg_pass(kcos, ksin, math.cos(delta), math.sin(delta), float(prm.kappa), g)
+            np.exp(g, out=g)  # numpy's exp is vectorized; NaN (no β) stays NaN
+        g_stay = float(guc(delta, 0.0, prm.kappa, prm.eps_guc)) if use_guc else 1.0  # β_jj = 0
+        use_lik = table is not None
+        out = self._node_array()
+        P_raw = np.zeros(self._sizes[1])
+        kernels.eq1_pass(tr.AT.indptr, tr.AT.indices, tr.a, g if use_guc else tr.a, use_guc, float(prm.eps_guc),
+                         tr.stay, g_stay, self.prior, table if use_lik else self._ones_C, self._node_class,
+                         use_lik, self._of_node, P_raw, out)
+        z = float(P_raw.sum())
+        if not np.isfinite(z) or z <= 0.0:
+            return None, z, None, True
+        P1 = P_raw / z
+        if prm.alpha > 0.0:
+            P1 = (1.0 - prm.alpha) * P1 + prm.alpha * self._counts1 / N
+        return out, z, P1, False
+
+    def _finish_fused(self, raw: np.ndarray, z: float, P_S: np.ndarray, P_SG: Optional[np.ndarray]):
+        """P(s) = raw / z (then kidnap mixing) in place, P(s^G) by Eq. 6 when ``P_SG`` is given, and
+        the MAP node and tie flag of each, in one pass. Returns (P(s), P(s^G), (k, tie), (k_g, tie_g))."""
+        tol = self.params.tie_tol
+
+        def estimate(p, k, best, second):  # docs/model.md §6: the first state within tol of the maximum
+            if second >= best - tol:  # a tie: find the first tied state (one more pass, only on ties)
+                return int(np.flatnonzero(p >= best - tol)[0]), True
+            return int(k), False
+
+        if P_SG is None:
+            k, best, second, _, _, _ = kernels.finish_pass(raw, z, float(self.params.alpha), self._of_node,
+                                                          self._ones_M, False, raw)
+            return raw, raw, estimate(raw, k, best, second), None
+        ratio = np.divide(P_SG, P_S, out=np.zeros_like(P_SG), where=P_S > 0)
+        out_g = self._node_array()
+        k, best, second, kg, bestg, secondg = kernels.finish_pass(raw, z, float(self.params.alpha), self._of_node,
+                                                                 ratio, True, out_g)
+        return raw, out_g, estimate(raw, k, best, second), estimate(out_g, kg, bestg, secondg)
+
+    def _node_array(self) -> np.ndarray:
+        """A node-length array for this step's output: one of an earlier step's that no caller
+        holds any more (reference count), else a new one. Reusing memory that is already mapped
+        saves the page faults of a fresh 8 MB array per step at 10^6 nodes; an array a caller
+        still holds (a StepResult it kept) is never reused."""
+        for k, arr in enumerate(self._pool):
+            if sys.getrefcount(arr) <= 3:  # the pool's list, the loop variable, getrefcount's argument
+                del self._pool[k]
+                self._pool.append(arr)
+                return arr
+        arr = np.empty(self.world.N)
+        self._pool.append(arr)
+        del self._pool[:-6]
+        return arr
 
     def _abstract_up(self, p_level: np.ndarray, level: int) -> list[np.ndarray]:
         """Eq. 2 applied upward from ``level``: [P at level, level + 1, ...]."""

@@ -53,6 +53,17 @@ class Transitions:
         self._tmp = np.empty_like(self.a)
         self.kappa, self.eps_g = kappa, eps_g
 
+    def kernel_factors(self, kappa: float) -> tuple[np.ndarray, np.ndarray]:
+        """(κ·cos β, κ·sin β) per entry for :func:`semloc.core.kernels.eq1_pass`; κ·cos β is NaN
+        where an edge has no β (GUC = 1). Cached per κ."""
+        if getattr(self, "_kf_kappa", None) != kappa:
+            has = ~np.isnan(self.beta)
+            b0 = np.where(has, self.beta, 0.0)
+            self._kcos_nan = np.where(has, kappa * np.cos(b0), np.nan)
+            self._ksin_k = np.where(has, kappa * np.sin(b0), 0.0)
+            self._kf_kappa = kappa
+        return self._kcos_nan, self._ksin_k
+
     @property
     def N(self) -> int:
         return self.AT.shape[0]
@@ -86,9 +97,10 @@ def build_transitions(N: int, src: np.ndarray, dst: np.ndarray, beta: Optional[n
     order = np.lexsort((src, dst))
     rows, cols, betas = dst[order], src[order], beta[order]
     vals = move[cols]
+    idx = np.int32 if max(N, len(src)) < 2 ** 31 - 1 else np.int64  # 32-bit indices halve their memory traffic
     indptr = np.zeros(N + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=N), out=indptr[1:])
-    AT = sp.csr_matrix((vals.copy(), cols, indptr), shape=(N, N))
+    AT = sp.csr_matrix((vals.copy(), cols.astype(idx), indptr.astype(idx)), shape=(N, N))
     return Transitions(stay, AT, vals, betas)
 
 
@@ -156,11 +168,13 @@ def abstract(p: np.ndarray, of_node: np.ndarray, size: int) -> np.ndarray:
 
 
 def map_estimate(p: np.ndarray, tol: float = 1e-9) -> tuple[int, bool]:
-    """MAP index (first of the maxima) and whether it is a tie: two or more
-    states within ``tol`` of the maximum (docs/model.md §6, §10)."""
+    """MAP index and whether it is a tie (docs/model.md §6, §10): the tied states are those
+    within ``tol`` of the maximum; the MAP is the first of them in map order, and a tie
+    means there are two or more. (Taking the first *tied* state, not the first exact
+    maximum, makes the MAP independent of rounding in the last bits.)"""
     k = int(np.argmax(p))
-    tie = int(np.count_nonzero(p >= p[k] - tol)) >= 2
-    return k, tie
+    tied = np.flatnonzero(p >= p[k] - tol)
+    return int(tied[0]), len(tied) >= 2
 
 
 def fuse(P_S: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -1,0 +1,112 @@
+"""Fused loops for one filter step at the memory floor (docs/model.md §5, §6, §9).
+
+The numpy formulation of Eq. 1 (:func:`semloc.core.model.predict` and the
+steps after it) makes about a dozen passes over the 2E transition entries
+and the N nodes; at 10^6 nodes these passes, not the arithmetic, are what a
+step costs. The three loops here compute the same quantities in three
+passes over the entries (the GUC's exponent; numpy's vectorized exp; the
+sparse product with the stay term and the likelihood) and two over the nodes (normalization, kidnap
+mixing, abstraction to level 1 and the node MAP; propagation and its MAP) —
+with :mod:`numba` when it is installed. Without numba, or with
+``SEMLOC_NO_JIT=1``, :data:`AVAILABLE` is False and the filter uses the
+numpy formulation; both give the same results within 1e-12
+(``tests/test_core_kernels.py`` checks it on random maps).
+
+Shapes: N nodes, M supernodes, C classes, nnz = 2E stored moves (CSR of Aᵀ:
+row i lists the predecessors j of i).
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["AVAILABLE", "eq1_pass", "finish_pass", "guc_arg_pass"]
+
+AVAILABLE = False
+if os.environ.get("SEMLOC_NO_JIT", "") not in ("1", "true", "yes"):
+    try:
+        from numba import njit
+
+        AVAILABLE = True
+    except ImportError:  # pragma: no cover - numba is a dependency; the numpy path stands in
+        AVAILABLE = False
+
+if AVAILABLE:
+
+    @njit(cache=True, nogil=True)
+    def guc_arg_pass(kcos, ksin, c, s, kappa, x):  # pragma: no cover - compiled
+        """x[e] = κ·cos β·cos Δθ + κ·sin β·sin Δθ − κ = κ·(cos(Δθ − β) − 1) per entry (NaN where no β):
+        the exponent of the GUC (docs/model.md §3); numpy's vectorized exp follows in place."""
+        for e in range(x.shape[0]):
+            x[e] = kcos[e] * c + ksin[e] * s - kappa
+
+    @njit(cache=True, nogil=True)
+    def eq1_pass(indptr, indices, a, g, use_guc, eps_g, stay, g_stay, prior, lik_table, node_class, use_lik,
+                 of_node, P_raw, out):  # pragma: no cover - compiled
+        """out[i] = (Σ_j P'_j·a_ji·GUC_ji + GUC_ii·a_ii·P'_i)·P(b|s_i): Eq. 1 before normalization.
+
+        indptr (N+1,), indices (nnz,): CSR of Aᵀ; a (nnz,): a_ji; g (nnz,): exp(κ·(cos(Δθ − β_ji) − 1))
+        (NaN where the edge has no β: GUC = 1), read only when ``use_guc``; stay (N,): a_ii;
+        g_stay: GUC_ii; prior (N,); lik_table (C,): P(b | class), read when ``use_lik``;
+        node_class (N,); of_node (N,): level-1 index of each node, P_raw (M,) zeroed: Eq. 2 of ``out``
+        accumulates in it (its sum is the normalizer of Eq. 1); out (N,).
+        """
+        n = prior.shape[0]
+        one_m_eps = 1.0 - eps_g
+        for i in range(n):
+            acc = 0.0
+            if use_guc:
+                for e in range(indptr[i], indptr[i + 1]):
+                    ge = g[e]
+                    if ge == ge:
+                        acc += prior[indices[e]] * a[e] * (eps_g + one_m_eps * ge)
+                    else:
+                        acc += prior[indices[e]] * a[e]
+            else:
+                for e in range(indptr[i], indptr[i + 1]):
+                    acc += prior[indices[e]] * a[e]
+            acc += g_stay * stay[i] * prior[i]
+            if use_lik:
+                acc *= lik_table[node_class[i]]
+            out[i] = acc
+            P_raw[of_node[i]] += acc
+
+    @njit(cache=True, nogil=True)
+    def finish_pass(raw, z, alpha, of_node, ratio, use_ratio, out_g):  # pragma: no cover - compiled
+        """raw ← raw / z, then (1 − α)·raw + α/N when α > 0 (Eq. 1 normalized, kidnap mixing), in place;
+        with ``use_ratio`` also out_g[i] = raw[i]·ratio[of_node[i]] (Eq. 6). Returns the first index of
+        the maximum, the maximum and the largest value at any other index, of raw and of out_g (a tie
+        when that value ≥ maximum − tol, docs/model.md §6)."""
+        n = raw.shape[0]
+        inv_n = 1.0 / n
+        k = 0
+        best = -np.inf
+        second = -np.inf
+        kg = 0
+        bestg = -np.inf
+        secondg = -np.inf
+        for i in range(n):
+            v = raw[i] / z
+            if alpha > 0.0:
+                v = (1.0 - alpha) * v + alpha * inv_n
+            raw[i] = v
+            if v > best:
+                second = best
+                best = v
+                k = i
+            elif v > second:
+                second = v
+            if use_ratio:
+                u = v * ratio[of_node[i]]
+                out_g[i] = u
+                if u > bestg:
+                    secondg = bestg
+                    bestg = u
+                    kg = i
+                elif u > secondg:
+                    secondg = u
+        return k, best, second, kg, bestg, secondg
+
+else:  # pragma: no cover - exercised with SEMLOC_NO_JIT=1
+    eq1_pass = finish_pass = guc_arg_pass = None
