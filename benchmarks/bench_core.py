@@ -75,12 +75,13 @@ def main():
     args = ap.parse_args()
     from semloc.core import kernels
 
-    print(f"fused loops: {'numba ' + __import__('numba').__version__ if kernels.AVAILABLE else 'not available (numpy only)'}")
+    print(f"fused loops: {'numba ' + __import__('numba').__version__ if kernels.available() else 'not available (numpy only)'}"
+          f" (used by default from {kernels.MIN_NODES:,d} nodes; measured here at every size)")
     rows = []
     for N in [int(s) for s in args.sizes.split(",")]:
         t0 = time.perf_counter()
         world = generated_world(N)
-        fast = SemanticLocalizer(world)
+        fast = SemanticLocalizer(world, fast=True)
         ref = SemanticLocalizer(world, fast=False)
         build = time.perf_counter() - t0
         rng = np.random.default_rng(1)

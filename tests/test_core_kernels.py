@@ -15,7 +15,7 @@ from semloc.core import Detection, SemanticLocalizer, kernels, load_map
 
 from test_core_properties import steps, worlds
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not installed (SEMLOC_NO_JIT or no numba)")
+pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba not installed (SEMLOC_NO_JIT or no numba)")
 
 TOL = 1e-12
 

@@ -106,9 +106,9 @@ class SemanticLocalizer:
     """HMM node filter + abstraction + scene assignment + semantic fusion.
 
     ``semantic=False`` runs the HMM and abstraction only (P^G = P).
-    ``fast``: use the fused loops of :mod:`semloc.core.kernels` (default: when
-    numba is available); False runs the numpy formulation. Both give the
-    same results within 1e-12.
+    ``fast``: use the fused loops of :mod:`semloc.core.kernels` (default: for maps
+    of at least ``kernels.MIN_NODES`` nodes, when numba is available); False
+    runs the numpy formulation. Both give the same results within 1e-12.
     """
 
     def __init__(self, world: WorldMap, params: Optional[Params] = None, semantic: bool = True,
@@ -117,7 +117,8 @@ class SemanticLocalizer:
         self.params = params or world.params
         self.semantic = semantic
         self.tr = transitions or world_transitions(world, self.params.p_stay, self.params.derive_bearing)
-        self.fast = kernels.AVAILABLE if fast is None else (bool(fast) and kernels.AVAILABLE)
+        want = world.N >= kernels.MIN_NODES if fast is None else bool(fast)
+        self.fast = want and kernels.available()
         self._w = None if self.fast else np.empty_like(self.tr.a)
         self._levels = world.levels
         self._sizes = [len(lv.ids) for lv in self._levels]

@@ -7,10 +7,11 @@ step costs. The three loops here compute the same quantities in three
 passes over the entries (the GUC's exponent; numpy's vectorized exp; the
 sparse product with the stay term and the likelihood) and two over the nodes (normalization, kidnap
 mixing, abstraction to level 1 and the node MAP; propagation and its MAP) —
-with :mod:`numba` when it is installed. Without numba, or with
-``SEMLOC_NO_JIT=1``, :data:`AVAILABLE` is False and the filter uses the
-numpy formulation; both give the same results within 1e-12
-(``tests/test_core_kernels.py`` checks it on random maps).
+with :mod:`numba`, imported only when a map of at least :data:`MIN_NODES`
+nodes is filtered. Without numba, or with ``SEMLOC_NO_JIT=1``,
+:func:`available` is False and the filter uses the numpy formulation; both
+give the same results within 1e-12 (``tests/test_core_kernels.py`` checks it
+on random maps).
 
 Shapes: N nodes, M supernodes, C classes, nnz = 2E stored moves (CSR of Aᵀ:
 row i lists the predecessors j of i).
@@ -21,18 +22,50 @@ import os
 
 import numpy as np
 
-__all__ = ["AVAILABLE", "eq1_pass", "finish_pass", "guc_arg_pass"]
+__all__ = ["MIN_NODES", "available", "eq1_pass", "finish_pass", "guc_arg_pass", "load"]
 
-AVAILABLE = False
-if os.environ.get("SEMLOC_NO_JIT", "") not in ("1", "true", "yes"):
-    try:
-        from numba import njit
+#: below this many nodes a step costs microseconds either way and the numpy formulation is
+#: used by default, so that small maps never pay for importing numba (about half a second)
+MIN_NODES = 20_000
 
-        AVAILABLE = True
-    except ImportError:  # pragma: no cover - numba is a dependency; the numpy path stands in
-        AVAILABLE = False
+_loaded = None
 
-if AVAILABLE:
+
+def available() -> bool:
+    """Whether the fused loops can be used (numba importable and ``SEMLOC_NO_JIT`` unset)."""
+    return load() is not None
+
+
+def load():
+    """Import numba and define the loops (once); None when they cannot be used."""
+    global _loaded
+    if _loaded is None:
+        if os.environ.get("SEMLOC_NO_JIT", "") in ("1", "true", "yes"):
+            _loaded = False
+        else:
+            try:
+                _loaded = _define()
+            except ImportError:  # pragma: no cover - numba is a dependency; the numpy path stands in
+                _loaded = False
+    return _loaded or None
+
+
+def eq1_pass(*args):
+    return load().eq1_pass(*args)
+
+
+def guc_arg_pass(*args):
+    return load().guc_arg_pass(*args)
+
+
+def finish_pass(*args):
+    return load().finish_pass(*args)
+
+
+def _define():
+    from types import SimpleNamespace
+
+    from numba import njit
 
     @njit(cache=True, nogil=True)
     def guc_arg_pass(kcos, ksin, c, s, kappa, x):  # pragma: no cover - compiled
@@ -108,5 +141,4 @@ if AVAILABLE:
                     secondg = u
         return k, best, second, kg, bestg, secondg
 
-else:  # pragma: no cover - exercised with SEMLOC_NO_JIT=1
-    eq1_pass = finish_pass = guc_arg_pass = None
+    return SimpleNamespace(eq1_pass=eq1_pass, guc_arg_pass=guc_arg_pass, finish_pass=finish_pass)
