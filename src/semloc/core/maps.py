@@ -2,7 +2,7 @@
 
 A map file is YAML (format documented in docs/map-format.md)::
 
-    semloc_map: 1
+    semloc_map: 1                # 2 when positions or extents are used
     objects: [door, chair, table]
     scenes: [laboratory, garage, classroom]
     supernodes:
@@ -15,6 +15,12 @@ A map file is YAML (format documented in docs/map-format.md)::
 
 Every rule of docs/model.md §1 is checked at load; a violation raises
 :class:`MapError` naming the entry and its line in the file.
+
+Format 2 adds an optional layout: ``position: [x, y]`` on nodes (metres, in
+the top-level ``frame``, default ``map``; all nodes or none) and ``extent:
+[xmin, ymin, xmax, ymax]`` on supernodes (room rectangles; all or none; only
+with positions). Files without them are written as format 1, so older
+readers still load them; both versions are read.
 """
 from __future__ import annotations
 
@@ -29,8 +35,12 @@ import yaml
 from semloc.core.params import ParamError, Params
 from semloc.util import atomic_write
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # the newest format written (only when a map uses its fields)
+READ_VERSIONS = (1, 2)
+V2_FIELDS = "frame, nodes[].position, supernodes[].extent"
 KINDS = ("object", "door")
+DEFAULT_FRAME = "map"
+EXTENT_MARGIN = 1.0  # m: a node may lie this far outside its supernode's extent (doors sit in walls)
 
 
 class MapError(ValueError):
@@ -45,6 +55,7 @@ class Node:
     kind: str = "object"
     heading: Optional[float] = None
     line: Optional[int] = None
+    position: Optional[tuple[float, float]] = None  # (x, y) metres in the map's frame
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,7 @@ class Supernode:
     scene: Optional[str] = None  # preset label; None = learned on first visit (§8)
     parent: Optional[Hashable] = None
     line: Optional[int] = None
+    extent: Optional[tuple[float, float, float, float]] = None  # room rectangle (xmin, ymin, xmax, ymax), metres
 
 
 @dataclass(frozen=True)
@@ -97,6 +109,7 @@ class WorldMap:
     level_names: list[str] = field(default_factory=list)
     path: Optional[str] = None
     name: Optional[str] = None
+    frame: str = DEFAULT_FRAME  # the frame of node positions and supernode extents
 
     def __post_init__(self):
         self.node_ids = [n.id for n in self.nodes]
@@ -133,6 +146,27 @@ class WorldMap:
 
     def find_supernode(self, sid) -> int:
         return _lookup(self.supernode_index, sid, "supernode")
+
+    @property
+    def has_positions(self) -> bool:
+        return bool(self.nodes) and self.nodes[0].position is not None
+
+    def positions(self) -> Optional[np.ndarray]:
+        """Node positions as an (N, 2) float array in :attr:`frame` (row i = node i), or None for a map
+        without a layout."""
+        if not self.has_positions:
+            return None
+        return np.array([n.position for n in self.nodes], dtype=np.float64)
+
+    def extents(self) -> Optional[np.ndarray]:
+        """Supernode extents as an (M, 4) array (xmin, ymin, xmax, ymax), or None when the map has none."""
+        if not self.supernodes or self.supernodes[0].extent is None:
+            return None
+        return np.array([s.extent for s in self.supernodes], dtype=np.float64)
+
+    def uses_layout(self) -> bool:
+        """Whether the map uses format-2 fields (positions, extents or a frame other than ``map``)."""
+        return self.has_positions or self.extents() is not None or self.frame != DEFAULT_FRAME
 
     def preset_labels(self) -> list[Optional[int]]:
         """Scene index of each supernode's preset label, None where unlabelled."""
@@ -225,9 +259,35 @@ def _is_id(v) -> bool:
 def _number(v, where: str, name: str) -> Optional[float]:
     if v is None:
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+    if not _finite(v):
         raise MapError(f"{where}: {name} must be a finite number (radians), got {v!r}")
     return float(v)
+
+
+def _finite(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(float(v))
+
+
+def _coords(v, n: int, where: str, what: str, form: str) -> tuple:
+    """A list of ``n`` finite numbers (metres) as a tuple of floats, or MapError naming the entry."""
+    if not isinstance(v, (list, tuple)) or len(v) != n or not all(_finite(x) for x in v):
+        raise MapError(f"{where}: {what} must be {form} ({n} finite numbers, metres), got {v!r}")
+    return tuple(float(x) for x in v)
+
+
+def _frame_id(v, source: str) -> str:
+    if not isinstance(v, str) or not v or v != v.strip() or any(c.isspace() for c in v) or v.startswith("/"):
+        raise MapError(f"{source}: 'frame' must be a tf frame name (non-empty, no spaces, no leading '/'), got {v!r}")
+    return v
+
+
+def _all_or_none(entries: list, have: list, what: str, key: str, source: str):
+    """Every entry has ``key`` or none has: the error names the first entry without it."""
+    if any(have) and not all(have):
+        first = next(e for e, h in zip(entries, have) if h)
+        lone = next(e for e, h in zip(entries, have) if not h)
+        raise MapError(f"{_where(lone, f'{source}: {what} {lone.id!r}')}: has no {key} while {what} {first.id!r}"
+                       f"{f' (line {first.line})' if first.line else ''} has one; give every {what} a {key} or none")
 
 
 def _check_keys(entry: dict, allowed: set, where: str):
@@ -253,9 +313,22 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
     """Build and validate a :class:`WorldMap` from a parsed YAML document."""
     if not isinstance(doc, dict):
         raise MapError(f"{source}: a map file is a YAML mapping with semloc_map, objects, scenes, supernodes, nodes, edges")
-    _check_keys(doc, {"semloc_map", "name", "objects", "scenes", "supernodes", "groups", "nodes", "edges", "params", "levels"}, source)
-    if doc.get("semloc_map") != FORMAT_VERSION:
-        raise MapError(f"{source}: 'semloc_map: {FORMAT_VERSION}' (the format version) is required, got {doc.get('semloc_map')!r}")
+    _check_keys(doc, {"semloc_map", "name", "objects", "scenes", "supernodes", "groups", "nodes", "edges", "params",
+                      "levels", "frame"}, source)
+    version = doc.get("semloc_map")
+    if isinstance(version, bool) or version not in READ_VERSIONS:
+        raise MapError(f"{source}: 'semloc_map: 1' or 'semloc_map: 2' (the format version) is required, got {version!r}"
+                       f"{' (a newer semloc wrote it?)' if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION else ''}")
+
+    def v2(where: str, field: str):
+        if version < 2:
+            raise MapError(f"{where}: '{field}' is a format-2 field; the file says 'semloc_map: {version}' "
+                           f"(write 'semloc_map: 2' to use {V2_FIELDS})")
+
+    frame = DEFAULT_FRAME
+    if "frame" in doc:
+        v2(source, "frame")
+        frame = _frame_id(doc["frame"], source)
     objects = _vocabulary(doc, "objects", source)
     scenes = _vocabulary(doc, "scenes", source)
 
@@ -275,7 +348,7 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
     seen: dict = {}
     for k, e in enumerate(entries("supernodes")):
         where = _where(e, f"{source}: supernodes[{k}]")
-        _check_keys(e, {"id", "scene", "parent", "name"}, where)
+        _check_keys(e, {"id", "scene", "parent", "name", "extent"}, where)
         sid = e.get("id")
         if not _is_id(sid):
             raise MapError(f"{where}: 'id' must be an integer or a non-empty string, got {sid!r}")
@@ -288,7 +361,14 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
         parent = e.get("parent")
         if parent is not None and not _is_id(parent):
             raise MapError(f"{where}: parent {parent!r} of supernode {sid!r} is not an id")
-        supernodes.append(Supernode(sid, scene, parent, getattr(e, "line", None)))
+        extent = None
+        if "extent" in e:
+            v2(where, "extent")
+            extent = _coords(e["extent"], 4, where, f"extent of supernode {sid!r}", "[xmin, ymin, xmax, ymax]")
+            if not (extent[0] < extent[2] and extent[1] < extent[3]):
+                raise MapError(f"{where}: extent of supernode {sid!r} must have xmin < xmax and ymin < ymax, "
+                               f"got {list(e['extent'])!r}")
+        supernodes.append(Supernode(sid, scene, parent, getattr(e, "line", None), extent))
 
     # Groups (levels >= 2): explicit entries, plus every parent named.
     groups: list[Group] = []
@@ -310,7 +390,7 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
     nseen: dict = {}
     for k, e in enumerate(entries("nodes")):
         where = _where(e, f"{source}: nodes[{k}]")
-        _check_keys(e, {"id", "supernode", "object", "kind", "heading", "name"}, where)
+        _check_keys(e, {"id", "supernode", "object", "kind", "heading", "name", "position"}, where)
         nid = e.get("id")
         if not _is_id(nid):
             raise MapError(f"{where}: 'id' must be an integer or a non-empty string, got {nid!r}")
@@ -327,12 +407,34 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
         if obj not in objects:
             raise MapError(f"{where}: object class {obj!r} of node {nid!r} is not in the object vocabulary {objects}")
         heading = _number(e.get("heading"), where, "heading")
-        nodes.append(Node(nid, sup, obj, kind, heading, getattr(e, "line", None)))
+        position = None
+        if "position" in e:
+            v2(where, "position")
+            position = _coords(e["position"], 2, where, f"position of node {nid!r}", "[x, y]")
+        nodes.append(Node(nid, sup, obj, kind, heading, getattr(e, "line", None), position))
 
     used = {n.supernode for n in nodes}
     for s in supernodes:
         if s.id not in used:
             raise MapError(f"{_where(s, f'{source}: supernode {s.id!r}')}: empty supernode (no node belongs to it)")
+
+    # Layout: positions on all nodes or none; extents on all supernodes or none, and only with positions.
+    _all_or_none(nodes, [n.position is not None for n in nodes], "node", "position", source)
+    _all_or_none(supernodes, [s.extent is not None for s in supernodes], "supernode", "extent", source)
+    if supernodes[0].extent is not None:
+        if nodes[0].position is None:
+            s0 = supernodes[0]
+            raise MapError(f"{_where(s0, f'{source}: supernode {s0.id!r}')}: extents need node positions "
+                           "(give every node a position: [x, y])")
+        ext = {s.id: s.extent for s in supernodes}
+        for n in nodes:
+            x0, y0, x1, y1 = ext[n.supernode]
+            x, y = n.position
+            out = math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))
+            if out > EXTENT_MARGIN:
+                raise MapError(f"{_where(n, f'{source}: node {n.id!r}')}: position [{x:g}, {y:g}] lies {out:.2f} m "
+                               f"outside the extent of its supernode {n.supernode!r} [{x0:g}, {y0:g}, {x1:g}, {y1:g}] "
+                               f"(at most {EXTENT_MARGIN:g} m: a door sits in a wall)")
 
     # Edges.
     edges: list[Edge] = []
@@ -377,7 +479,7 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
         raise MapError(f"{source}: 'levels' must be a list of level names (node, room, floor, ...)")
 
     return WorldMap(objects, scenes, supernodes, nodes, edges, groups, params, list(level_names),
-                    path=None, name=doc.get("name"))
+                    path=None, name=doc.get("name"), frame=frame)
 
 
 def _check_chains(supernodes: list[Supernode], groups: list[Group], source: str):
@@ -438,19 +540,25 @@ def load_map(path: str | os.PathLike) -> WorldMap:
 
 def map_to_doc(world: WorldMap) -> dict:
     """The canonical YAML document of a map (what :func:`save_map` writes)."""
-    doc: dict = {"semloc_map": FORMAT_VERSION}
+    layout = world.uses_layout()
+    doc: dict = {"semloc_map": FORMAT_VERSION if layout else 1}  # format 1 when no format-2 field is used
     if world.name:
         doc["name"] = world.name
     if world.level_names:
         doc["levels"] = list(world.level_names)
+    if layout:
+        doc["frame"] = world.frame
     doc["objects"] = list(world.objects)
     doc["scenes"] = list(world.scenes)
-    doc["supernodes"] = [{k: v for k, v in (("id", s.id), ("scene", s.scene), ("parent", s.parent)) if v is not None}
+    doc["supernodes"] = [{k: v for k, v in (("id", s.id), ("scene", s.scene), ("parent", s.parent),
+                                            ("extent", None if s.extent is None else list(s.extent))) if v is not None}
                          for s in world.supernodes]
     if world.groups:
         doc["groups"] = [{k: v for k, v in (("id", g.id), ("parent", g.parent)) if v is not None} for g in world.groups]
     doc["nodes"] = [{k: v for k, v in (("id", n.id), ("supernode", n.supernode), ("object", n.object), ("kind", n.kind),
-                                        ("heading", n.heading)) if v is not None} for n in world.nodes]
+                                        ("heading", n.heading),
+                                        ("position", None if n.position is None else list(n.position)))
+                     if v is not None} for n in world.nodes]
     doc["edges"] = [{k: v for k, v in (("from", e.a), ("to", e.b), ("bearing", e.bearing), ("bearing_back", e.bearing_back))
                      if v is not None} for e in world.edges]
     defaults = Params().as_dict()
@@ -464,13 +572,23 @@ class _FlowDumper(yaml.SafeDumper):
     pass
 
 
+def _flat(v) -> bool:
+    return not isinstance(v, (dict, list)) or (isinstance(v, list) and all(not isinstance(x, (dict, list)) for x in v))
+
+
 def _represent_dict(dumper, data):
-    # Entries (flat mappings) on one line each, as in the hand-written maps.
-    flow = all(not isinstance(v, (dict, list)) for v in data.values())
+    # Entries (flat mappings, lists of numbers allowed) on one line each, as in the hand-written maps.
+    flow = all(_flat(v) for v in data.values())
     return dumper.represent_mapping("tag:yaml.org,2002:map", data.items(), flow_style=flow)
 
 
+def _represent_list(dumper, data):
+    # Lists of scalars (vocabularies, positions, extents) on one line.
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=_flat(data))
+
+
 _FlowDumper.add_representer(dict, _represent_dict)
+_FlowDumper.add_representer(list, _represent_list)
 _FlowDumper.add_representer(_LineDict, _represent_dict)
 
 
