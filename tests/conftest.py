@@ -2,6 +2,7 @@ import os
 import sys
 
 import pytest
+from ros_harness import ros  # noqa: F401  (the session's roscore, for every real-roscore test module)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WORLDS = os.path.join(ROOT, "worlds")

@@ -65,9 +65,10 @@ class Launch:
         self.log.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def ros(tmp_path_factory):
-    """roscore on a free loopback port; this process is a rospy node on it."""
+    """roscore on a free loopback port; this process is a rospy node on it. One per test session
+    (tests/conftest.py offers it to every module): rospy initializes once per process."""
     import rosgraph
     import rospy
 

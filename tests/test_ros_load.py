@@ -20,7 +20,7 @@ import sys
 import time
 
 import pytest
-from ros_harness import Collector, Launch, _describe, _node_procs, _wait, ros  # noqa: F401 (ros: the fixture)
+from ros_harness import Collector, Launch, _describe, _node_procs, _wait  # the `ros` fixture: tests/conftest.py
 from semloc.util import stop_process_group
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -89,9 +89,14 @@ def frame_from_msgs(color_msg, depth_msg=None, info_msg=None, seq: Optional[int]
 
 
 class ImagePairs:
-    """Subscriptions, pairing and the newest-wins slot; ``take(timeout)`` gives the worker a pair."""
+    """Subscriptions, pairing and the newest-wins slot; ``take(timeout)`` gives the worker a pair.
 
-    def __init__(self, p: dict, bad: BadMessages):
+    ``join=(topic, message class)``: each pair also waits for the message of
+    its stamp on that topic (an external detector's DetectionArray), and
+    ``take`` hands out the three together; unmatched ones beyond
+    ``~pair_window`` are counted ``unpaired``."""
+
+    def __init__(self, p: dict, bad: BadMessages, join: Optional[tuple] = None):
         import rospy
         from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
@@ -122,6 +127,11 @@ class ImagePairs:
                                        queue_size=p["image_queue"], buff_size=big)
                 self.subs[topic] = (stream, sub)
         self.info_sub = rospy.Subscriber("camera/rgb/camera_info", CameraInfo, self._on_info, queue_size=1)
+        self.join_sub = None
+        self.waiting = collections.OrderedDict()  # stamp -> pair waiting for its joined message
+        self.joined = collections.OrderedDict()  # stamp -> joined message waiting for its images
+        if join is not None:
+            self.join_sub = rospy.Subscriber(join[0], join[1], self._on_join, queue_size=10)
 
     def topics(self, stream: str) -> list[str]:
         return [t for t, (s, _) in self.subs.items() if s == stream]
@@ -164,7 +174,7 @@ class ImagePairs:
             if not self._lock_transport(stream, topic):
                 return
             if not self.p["use_depth"]:
-                self._submit((msg, None), stamp, topic)
+                self._paired((msg, None), stamp, topic)
                 return
             if stamp <= self.taken_stamp:
                 self.bad.drop(topic, f"image of stamp {stamp} arrived after a newer pair was taken", "unpaired")
@@ -180,7 +190,7 @@ class ImagePairs:
                         t, _ = buf.pop(s)
                         self.bad.drop(t, f"no {'depth' if s_name == 'color' else 'colour'} image of stamp {s}",
                                       "unpaired")
-                self._submit(pair, stamp, topic)
+                self._paired(pair, stamp, topic)
             else:
                 if stamp in mine:  # the same stamp twice on one stream: keep the newest
                     self.bad.drop(topic, f"a second image of stamp {stamp}", "unpaired")
@@ -190,26 +200,59 @@ class ImagePairs:
                     self.bad.drop(t, f"no partner of stamp {s} within ~pair_window={self.p['pair_window']} images",
                                   "unpaired")
 
-    def _submit(self, pair, stamp: int, topic: str):
+    def _paired(self, pair, stamp: int, topic: str):
+        """A complete image pair: to the worker, or to wait for its joined message."""
+        if self.join_sub is None:
+            self._submit(pair + (None,), stamp, topic)
+            return
+        if stamp in self.joined:
+            self._submit(pair + (self.joined.pop(stamp),), stamp, topic)
+            return
+        self.waiting[stamp] = pair
+        while len(self.waiting) > self.p["pair_window"]:
+            s, old = self.waiting.popitem(last=False)
+            self.bad.drop(topic, f"no {self.join_sub.name} message of stamp {s} within ~pair_window", "unpaired",
+                          n=1 if old[1] is None else 2)
+
+    def _on_join(self, msg):
+        topic = self.join_sub.name
+        self.bad.watch(topic, msg)
+        try:
+            stamp = ros_images.stamp_ns(msg.header)
+        except (ros_images.BadMessage, AttributeError) as exc:
+            self.bad.drop(topic, exc)
+            return
+        with self.lock:
+            if stamp in self.waiting:
+                self._submit(self.waiting.pop(stamp) + (msg,), stamp, topic)
+                return
+            self.joined[stamp] = msg
+            while len(self.joined) > self.p["pair_window"]:
+                s, _ = self.joined.popitem(last=False)
+                self.bad.drop(topic, f"no image pair of stamp {s} within ~pair_window", "unpaired")
+
+    def _submit(self, work, stamp: int, topic: str):
         if self.pending is not None:
+            old = self.pending[0]
             self.superseded += 1
             self.bad.drop(topic, "the recognizer was busy and a newer image pair arrived", "superseded",
-                          n=1 if pair[1] is None else 2)
-        self.pending = (pair, stamp)
+                          n=sum(m is not None for m in old))
+        self.pending = (work, stamp)
         self.lock.notify()
 
     def take(self, timeout: float = 0.2):
-        """The newest pair (colour msg, depth msg or None, camera_info or None), or None after ``timeout``."""
+        """The newest (colour msg, depth msg or None, camera_info or None, joined msg or None), or None
+        after ``timeout``."""
         with self.lock:
             if self.pending is None:
                 self.lock.wait(timeout)
             if self.pending is None:
                 return None
-            (color, depth), stamp = self.pending
+            (color, depth, extra), stamp = self.pending
             self.pending = None
             self.taken_stamp = max(self.taken_stamp, stamp)
             self.pairs += 1
-            return color, depth, self.info
+            return color, depth, self.info, extra
 
     def wake(self):
         with self.lock:

@@ -12,6 +12,17 @@ both stamped with the image's stamp. When recognition is slower than the
 camera, the newest pair wins and older ones are dropped (counted in
 ``~bad_messages`` by reason and in ``~stats/dropped_frames``), so latency
 does not grow.
+
+``~detector`` chooses the detector backend (``svm``, ``onnx`` with ``~model``,
+``~class_map``, ``~conf_threshold``, ``~nms_threshold``; docs/perception.md).
+``~detector: topic`` does not detect: it takes each image's detections from
+``~detections_in`` (semloc/DetectionArray, stamped like the image), runs the
+scene model on the image and publishes ``scene`` reclassified with them. When
+``~detections_in`` is another topic than ``detections``, the detections are
+also republished on ``detections`` in the map's classes (through
+``~class_map``, positions from the depth image where they have a box but no
+position); when it is ``detections`` itself (the default) localization_node
+already has them and only ``scene`` is added.
 """
 from __future__ import annotations
 
@@ -19,10 +30,14 @@ import sys
 import threading
 
 from semloc.ros import image_inputs
-from semloc.ros.common import BadMessages, ParamError, fatal, read_params
+from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
 from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 
-PARAMS = RECOGNITION_PARAMS + image_inputs.PARAMS
+PARAMS = RECOGNITION_PARAMS + image_inputs.PARAMS + [
+    Param("detections_in", "detections", str, "~detector topic: the DetectionArray topic of the external detector "
+                                              "(one message per image, the image's stamp); another topic than "
+                                              "detections is republished on detections in the map's classes"),
+]
 
 
 class RecognitionNode:
@@ -35,9 +50,14 @@ class RecognitionNode:
         self.pipeline = pipeline
         self.bad = BadMessages()
         self.frames = 0
-        self.pub_det = rospy.Publisher("detections", DetectionArray, queue_size=10)
+        self.external = pipeline.detector is not None and pipeline.detector.external
+        same = rospy.resolve_name(p["detections_in"]) == rospy.resolve_name("detections")
+        self.republish = not self.external or not same
+        self.pub_det = rospy.Publisher("detections", DetectionArray, queue_size=10) if self.republish else None
         self.pub_scene = rospy.Publisher("scene", SceneEstimate, queue_size=10)
-        self.inputs = image_inputs.ImagePairs(p, self.bad)
+        # images (raw or compressed), paired by stamp; with an external detector, joined with its detections
+        self.inputs = image_inputs.ImagePairs(p, self.bad,
+                                              join=(p["detections_in"], DetectionArray) if self.external else None)
         self.worker = threading.Thread(target=self.work, name="recognition", daemon=True)
         self.worker.start()
 
@@ -55,26 +75,36 @@ class RecognitionNode:
             if got is not None:
                 self.process(*got)
 
-    def process(self, rgb, depth, info=None):
+    def process(self, rgb, depth, info=None, det_msg=None):
         import rospy
 
         from semloc.ros import convert
 
         topic = self.inputs.locked.get("color", "camera/rgb/image_raw")
+        n_images = 1 if depth is None else 2
         try:
             frame = image_inputs.frame_from_msgs(rgb, depth, info)
         except convert.BadMessage as exc:
-            self.bad.drop(topic, exc, n=1 if depth is None else 2)
+            self.bad.drop(topic, exc, n=n_images)
             return
+        incoming = None
+        if det_msg is not None:
+            try:  # numbers checked here; labels are the external detector's (mapped by the recognizer)
+                labels = list(dict.fromkeys(list(det_msg.class_names) + [m.class_name for m in det_msg.detections]))
+                incoming = convert.detections_from_msg(det_msg, labels)
+            except convert.BadMessage as exc:
+                self.bad.drop(self.p["detections_in"], exc)
+                return
         try:
-            rec = self.pipeline.recognize(frame)
+            rec = self.pipeline.recognize(frame, incoming)
         except (ValueError, ArithmeticError) as exc:
-            self.bad.drop(topic, f"recognition failed: {exc}", n=1 if depth is None else 2)
+            self.bad.drop(topic, f"recognition failed: {exc}", n=n_images)
             return
         world = self.pipeline.world
         stamp, fid = rgb.header.stamp, rgb.header.frame_id
         self.pub_scene.publish(convert.scene_to_msg(world.scenes, rec.p0, rec.scene, stamp, fid))
-        self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
+        if self.pub_det is not None:
+            self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
         self.frames += 1
         if self.frames % 30 == 0:
             rospy.set_param("~stats/frames", self.frames)
@@ -91,8 +121,14 @@ def main(argv=None) -> int:
     except (ParamError, ValueError, OSError) as exc:
         return fatal(f"recognition_node: {exc}")
     node = RecognitionNode(p, pipeline)
-    rospy.loginfo(f"recognition_node: {len(pipeline.world.objects)} object classes, "
-                  f"{len(pipeline.world.scenes)} scenes; waiting for {rospy.resolve_name('camera/rgb/image_raw')}")
+    det = pipeline.detector
+    info = det.describe()
+    ignored = (info.get("class_map") or {}).get("ignored")
+    if ignored:
+        rospy.loginfo(f"recognition_node: class map entries for classes the map lacks, ignored: {', '.join(ignored)}")
+    src = f"; detections from {rospy.resolve_name(p['detections_in'])}" if node.external else ""
+    rospy.loginfo(f"recognition_node: detector {det.name}, {len(pipeline.world.objects)} object classes, "
+                  f"{len(pipeline.world.scenes)} scenes; waiting for {rospy.resolve_name('camera/rgb/image_raw')}{src}")
     rospy.spin()
     node.worker.join(timeout=2.0)
     return 0
