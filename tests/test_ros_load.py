@@ -259,7 +259,12 @@ def test_bag_launch_plays_the_recorded_bag_with_the_same_poses(ros, recorded_bag
     try:
         _wait(lambda: "rosbag_play-1] process has finished" in launch.output() or not launch.alive(), 180,
               "the end of rosbag play", 0.5)
-        time.sleep(2.0)
+        n, since = -1, time.monotonic()
+        while time.monotonic() - since < 3.0:  # the last frames through recognition and localization
+            if len(poses.snapshot()) != n:
+                n, since = len(poses.snapshot()), time.monotonic()
+            time.sleep(0.2)
+        dropped = {k: v for k, v in (_param("/trec/recognition_node/stats/dropped") or {}).items() if v}
         assert launch.alive(), launch.output()[-3000:]
         got = [p for _, p in poses.snapshot()]
         assert truth.snapshot(), "the bag's ground truth was played"
@@ -268,11 +273,12 @@ def test_bag_launch_plays_the_recorded_bag_with_the_same_poses(ros, recorded_bag
         steps = {p.step: p for p in got}
         # every step but the last: semloc replay closes the view still open at the end (flush); a live
         # graph cannot know that the stream has ended
-        assert set(steps) <= set(offline) and set(offline) - set(steps) <= {max(offline)}, sorted(steps)
+        assert set(steps) <= set(offline) and set(offline) - set(steps) <= {max(offline)}, (sorted(steps), dropped)
         mismatch = [k for k, p in steps.items()
                     if (p.node, p.supernode) != (str(offline[k]["map_node_g"]), str(offline[k]["map_supernode_g"]))
                     and not _near_tie(offline[k])]
-        print(f"bag.launch: {len(got)} poses, {len(steps)} steps, {len(mismatch)} differ from semloc replay")
+        print(f"bag.launch: {len(got)} poses, {len(steps)} steps, {len(mismatch)} differ from semloc replay; "
+              f"recognition dropped {dropped}")
         assert not mismatch, [(k, steps[k].node, offline[k]["map_node_g"]) for k in mismatch]
         assert all(0 <= p.p_node <= 1 and math.isfinite(p.entropy) for p in got)
     finally:
