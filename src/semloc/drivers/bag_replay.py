@@ -254,7 +254,7 @@ class _BagScanner:
                     header = _fields(raw_header)
                     op = _u8(header, "op")
                 except _Corrupt as exc:
-                    yield Problem(pos, f"is corrupt at byte offset {pos}: {exc}", False)
+                    yield Problem(pos, f"is corrupt at byte offset {pos}: {exc}", False, "record")
                     f.seek(dl, os.SEEK_CUR)
                     pos += 8 + hl + dl
                     continue
@@ -270,7 +270,8 @@ class _BagScanner:
                             self.path, pos, self.path)
 
     def _cut(self, pos: int, size: int, what: str) -> Problem:
-        return Problem(pos, f"is truncated at byte offset {pos} (file size {size}): it ends inside {what}", True)
+        return Problem(pos, f"is truncated at byte offset {pos} (file size {size}): it ends inside {what}", True,
+                       "truncated")
 
     def _handle(self, op: int, header: dict, data: bytes, pos: int) -> Iterator[object]:
         try:
@@ -305,7 +306,7 @@ class _BagScanner:
         except _Corrupt as exc:
             what = "chunk" if op == _OP_CHUNK else f"record (op 0x{op:02x})"
             yield Problem(pos, f"is corrupt at byte offset {pos}: {what} of {len(data)} bytes unreadable ({exc})",
-                          False)
+                          False, "chunk" if op == _OP_CHUNK else "record")
             return
         yield from out
 
@@ -335,7 +336,7 @@ class BagReplayDriver(RecordingDriver):
         if not scanner.indexed:
             for item in scanner.scan():
                 present = {c.topic for c in scanner.connections.values()}
-                if isinstance(item, Problem) and item.fatal and not present:
+                if isinstance(item, Problem) and item.stop and not present:
                     raise DriverError(f"recording {self.path} {item.text}")
                 if all(any(p == t or p.endswith(t) for p in present for t in w) for w in want):
                     break

@@ -65,8 +65,8 @@ def _decoder_for(message_encoding: str, schema):
 class _RecordScanner:
     """Walks an MCAP file record by record and yields decoded messages of chosen topics.
 
-    Problems (truncation, corruption) are yielded as :class:`_Problem`; after a
-    fatal one the scan ends.
+    Problems (truncation, corruption) are yielded as :class:`_Problem`; after one
+    with ``stop`` the scan ends.
     """
 
     def __init__(self, path: str, topics: Optional[set[str]] = None):
@@ -240,7 +240,7 @@ class MCAPReplayDriver(RecordingDriver):
         want = [set(c) for r, c in self._topic_candidates.items() if r in REQUIRED_ROLES]
         for item in scanner.scan():
             present = {ch.topic for ch in scanner.channels.values()}
-            if isinstance(item, _Problem) and item.fatal and not present:
+            if isinstance(item, _Problem) and item.stop and not present:
                 raise DriverError(f"recording {self.path} {item.text}")
             if all(w & present for w in want):
                 break

@@ -8,7 +8,7 @@ they read its messages.  A subclass of :class:`RecordingDriver` implements
 * ``_topics_in_file() -> set[str]``: the topics the file holds;
 * ``_scan(topics) -> Iterator[RecordMessage | Problem]``: the messages of
   those topics in file order, decoded into duck-typed ROS messages, and the
-  problems met on the way (a fatal one ends the scan);
+  problems met on the way (one with ``stop`` ends the scan);
 * optionally ``frame_count() -> int | None`` (for progress bars).
 
 Everything else is here: choosing the topic of each role (:data:`DEFAULT_TOPICS`),
@@ -58,11 +58,13 @@ SIDE_LAG_NS = 1_000_000_000
 
 @dataclass
 class Problem:
-    """Damage met while reading a file: byte offset, text (continues "recording X ..."), fatal = the scan ends."""
+    """Damage met while reading a file: byte offset, text (continues "recording X ..."); ``stop``: the scan
+    ends there (nothing after it can be read); ``kind``: "truncated", "chunk", "record", "message"."""
 
     offset: int
     text: str
-    fatal: bool
+    stop: bool
+    kind: str = "record"
 
 
 @dataclass
@@ -333,7 +335,7 @@ class RecordingDriver(Driver):
 
     @abc.abstractmethod
     def _scan(self, topics: set[str]) -> Iterator[object]:
-        """RecordMessage of ``topics`` and Problem items in file order (a fatal Problem ends it)."""
+        """RecordMessage of ``topics`` and Problem items in file order (a Problem with ``stop`` ends it)."""
 
     def frame_count(self) -> Optional[int]:
         """Colour messages in the file when its index says so cheaply (progress bars), else None."""
@@ -376,7 +378,7 @@ class RecordingDriver(Driver):
         for item in self._frames_once(probe=True):
             if isinstance(item, Problem):
                 problem = item
-                if item.fatal:
+                if item.stop:
                     break
                 continue
             if first is None:
@@ -526,10 +528,10 @@ class RecordingDriver(Driver):
         try:
             for item in self._scan(wanted):
                 if isinstance(item, Problem):
-                    if item.fatal:
+                    if item.stop:
                         yield from emit(sync.ready(flush=True))
                     yield item
-                    if item.fatal:
+                    if item.stop:
                         return
                     continue
                 sync.add(item)
