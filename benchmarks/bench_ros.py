@@ -169,6 +169,21 @@ class Limit:
                 except ProcessLookupError:
                     return
 
+    def throttling(self) -> dict:
+        """cpu.stat of the cgroup: periods, throttled periods (the quota was binding), throttled seconds."""
+        if not self.cgroup:
+            return {}
+        try:
+            st = dict(line.split() for line in open(os.path.join(self.cgroup, "cpu.stat")) if line.strip())
+        except OSError:
+            return {}
+        out = {"periods": int(st.get("nr_periods", 0)), "throttled": int(st.get("nr_throttled", 0))}
+        if "throttled_time" in st:  # v1: ns
+            out["throttled_s"] = int(st["throttled_time"]) * 1e-9
+        elif "throttled_usec" in st:  # v2
+            out["throttled_s"] = int(st["throttled_usec"]) * 1e-6
+        return out
+
     def close(self):
         self._stop.set()
         if self._thread:
@@ -191,12 +206,13 @@ def ros_run(path, rate, duration, env, tmp, uri, models=None, limit: Limit = Non
     from semloc.msg import SemanticPose
 
     lock = threading.Lock()
-    lat, pose_stamps, cam_stamps = [], set(), []
+    lat, arrival, pose_stamps, cam_stamps = [], [], set(), []
 
     def on_pose(m):
         now = rospy.Time.now()
         with lock:
             lat.append((now - m.header.stamp).to_sec())
+            arrival.append(time.monotonic())
             pose_stamps.add(m.header.stamp.to_nsec())
 
     def on_cam(m):
@@ -230,14 +246,17 @@ def ros_run(path, rate, duration, env, tmp, uri, models=None, limit: Limit = Non
             if cpu0 is None and n_poses:  # the graph is up and running: start the CPU clock
                 pids = node_pids(uri)
                 if all(n in pids for n in NODES):
-                    cpu0 = (time.monotonic(), {n: cpu_seconds(pids[n]) for n in NODES})
+                    pids["roslaunch"] = launch.pid
+                    cpu0 = (time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()})
+                    throttle0 = limit.throttling() if limit is not None else {}
             with open(log.name) as f:
                 if "end of recording" in f.read():
                     break
             if launch.poll() is not None:
                 raise RuntimeError(f"roslaunch exited; see {log.name}")
         if cpu0 is not None:
-            cpu1 = (time.monotonic(), {n: cpu_seconds(pids[n]) for n in NODES})
+            cpu1 = (time.monotonic(), {n: cpu_seconds(pids[n]) for n in cpu0[1]})
+            throttle1 = limit.throttling() if limit is not None else {}
         time.sleep(1.5)
         stats = {}
         for n, ns in (("camera_node", "/mobe/camera/"), ("recognition_node", "/mobe/"), ("localization_node", "/mobe/")):
@@ -250,12 +269,14 @@ def ros_run(path, rate, duration, env, tmp, uri, models=None, limit: Limit = Non
             s.unregister()
         stop_process_group(launch)
         log.close()
-    share = {n: (cpu1[1][n] - cpu0[1][n]) / (cpu1[0] - cpu0[0]) for n in NODES} if cpu0 and cpu1 else {}
+    share = {n: (cpu1[1][n] - cpu0[1][n]) / (cpu1[0] - cpu0[0]) for n in cpu1[1]} if cpu0 and cpu1 else {}
+    throttle = {k: throttle1[k] - throttle0.get(k, 0) for k in throttle1} if cpu0 and cpu1 and limit else {}
     with lock:
         cams = np.array(sorted(cam_stamps))
         span = cams[-1] - cams[0] if len(cams) > 1 else float("nan")
-        return {"latency": np.array(lat), "camera_hz": (len(cams) - 1) / span, "poses_hz": len(pose_stamps) / span,
-                "frames": len(cams), "poses": len(pose_stamps), "cpu": share, "stats": stats}
+        return {"latency": np.array(lat), "arrival": np.array(arrival), "camera_hz": (len(cams) - 1) / span,
+                "poses_hz": len(pose_stamps) / span, "frames": len(cams), "poses": len(pose_stamps), "cpu": share,
+                "stats": stats, "throttle": throttle}
 
 
 def _drops(stats: dict) -> str:
@@ -279,12 +300,21 @@ def report(name, r, off_fps, w=46):
           f"{r['poses_hz'] / r['camera_hz']:.2f} of the camera, {r['poses_hz'] / off_fps:.2f} of offline)")
     print(f"  {'latency image stamp -> pose p50 / p90 / p99':<{w}} {q[0]:>8.1f} / {q[1]:.1f} / {q[2]:.1f} ms"
           f"   (max {lat_ms.max() if len(lat_ms) else float('nan'):.1f} ms)")
+    if len(lat_ms) >= 20:  # queueing would show as a latency growing over the run
+        half = len(lat_ms) // 2
+        order = np.argsort(r["arrival"])
+        a, b = np.median(lat_ms[order[:half]]), np.median(lat_ms[order[half:]])
+        print(f"  {'latency p50, first half / second half of the run':<{w}} {a:>8.1f} / {b:.1f} ms")
     total = 0.0
-    for n in NODES:
+    for n in NODES + ("roslaunch",):
         v = r["cpu"].get(n, float("nan"))
         total += v
         print(f"  {'CPU ' + n + ' (share of one core)':<{w}} {100 * v:>8.1f} %")
-    print(f"  {'CPU the three nodes':<{w}} {100 * total:>8.1f} %")
+    print(f"  {'CPU the graph (the above)':<{w}} {100 * total:>8.1f} %")
+    t = r.get("throttle") or {}
+    if t.get("periods"):
+        print(f"  {'quota periods throttled (the quota was binding)':<{w}} {t['throttled']:>8d} of {t['periods']}"
+              f"   ({t.get('throttled_s', float('nan')):.1f} s held back)")
     print(f"  {'dropped (by reason)':<{w}} {_drops(r['stats'])}")
 
 
