@@ -12,16 +12,16 @@ pytest.importorskip("zenoh")
 cv2 = pytest.importorskip("cv2")
 
 from semloc.bridge import Bridge, make_config  # noqa: E402
-from semloc.bridge.demo import synthetic_steps  # noqa: E402
+from semloc.bridge.demo import core_results  # noqa: E402
+from semloc.core import load_map  # noqa: E402
 from semloc.util import free_port  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(not shutil.which(CHROMIUM), reason="chromium is not installed")]
 
-SUP = ["laboratory", "garage", "classroom"]
-NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
-NODES = [f"n{i}" for i in range(20)]
+UC3M = load_map("worlds/uc3m.yaml")
+SUP = list(UC3M.supernode_ids)
 
 
 def chromium(tmp_path, url, *extra):
@@ -35,12 +35,11 @@ def chromium(tmp_path, url, *extra):
 @pytest.fixture
 def live(tmp_path):
     port = free_port()
-    bridge = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]),
-                    world={"node_ids": NODES, "supernode_ids": SUP, "scenes": SUP, "node_supernode": NODE_SUP})
+    bridge = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]), world=UC3M)
     stop = threading.Event()
 
     def publish():
-        for res in synthetic_steps(NODES, NODE_SUP, SUP, SUP, seed=5, dt=0.1):
+        for res in core_results(UC3M, seed=5):
             if stop.is_set():
                 return
             bridge.publish_result(res)

@@ -1,4 +1,5 @@
-"""Bridge, monitor and teleop over real Zenoh sessions on loopback."""
+"""Bridge, monitor and teleop over real Zenoh sessions on loopback (open configuration; the shipped
+secure configuration is tested in test_bridge_secure.py)."""
 import os
 import signal
 import subprocess
@@ -13,60 +14,27 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
+from bridge_helpers import Outputs, near, wait_for  # noqa: E402
 from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, make_config, wire  # noqa: E402
-from semloc.bridge.demo import synthetic_steps  # noqa: E402
+from semloc.bridge.demo import core_results  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
 from semloc.bridge.session import Keys, open_session  # noqa: E402
+from semloc.core import load_map  # noqa: E402
 from semloc.util import free_port  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
 Q = 1.0 / wire.QMAX
-NODE_IDS = [str(i) for i in range(20)]
-SUP_IDS = ["laboratory", "garage", "classroom"]
-NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
-WORLD = {"node_ids": NODE_IDS, "supernode_ids": SUP_IDS, "scenes": SUP_IDS, "node_supernode": NODE_SUP}
+UC3M = load_map("worlds/uc3m.yaml")
+NODE_IDS = [str(x) for x in UC3M.node_ids]
 PY = sys.executable
-
-
-def near(a, b, tol=1e-6):
-    """float32 on the wire: 0.3 arrives as 0.30000001."""
-    return all(abs(x - y) <= tol for x, y in zip(a, b))
-
-
-def wait_for(pred, timeout=5.0, step=0.02):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
-class Outputs:
-    """Records on_cmd_vel calls with their time."""
-
-    def __init__(self):
-        self.calls = []
-        self.lock = threading.Lock()
-
-    def __call__(self, v, w):
-        with self.lock:
-            self.calls.append((time.monotonic(), v, w))
-
-    def last(self):
-        with self.lock:
-            return self.calls[-1] if self.calls else None
-
-    def first_zero_after(self, t):
-        with self.lock:
-            return next((c[0] for c in self.calls if c[0] > t and c[1] == 0 and c[2] == 0), None)
+HOSTILE_KEYS = ["semloc/mobe/*", "semloc/**", "**", "semloc/mobe/cmd_$*", "semloc/*/cmd_vel", "semloc/mobe/**"]
 
 
 @pytest.fixture
 def robot():
     port = free_port()
     out = Outputs()
-    b = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]), world=WORLD, on_cmd_vel=out,
+    b = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]), world=UC3M, on_cmd_vel=out,
                profile=Profile(), status_hz=5.0)
     b.outputs = out
     b.endpoint = f"tcp/127.0.0.1:{port}"
@@ -82,15 +50,17 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
     s = laptop(robot.endpoint)
     got = {}
     prios = {}
+    sources = set()
 
     def on(sample):
         topic = str(sample.key_expr).rsplit("/", 1)[-1]
         got.setdefault(topic, []).append(wire.decode(sample.payload.to_bytes()))
         prios[topic] = (sample.priority, sample.congestion_control)
+        sources.add(str(sample.source_info.source_id.zid))
 
     sub = s.declare_subscriber("semloc/mobe/*", on)
     time.sleep(0.3)
-    steps = synthetic_steps(NODE_IDS, NODE_SUP, SUP_IDS, SUP_IDS, seed=1)
+    steps = core_results(UC3M, seed=1)
     sent = []
     for _ in range(10):
         res = next(steps)
@@ -99,33 +69,55 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
         time.sleep(0.04)
     assert wait_for(lambda: len(got.get("nodes_g", [])) == 10 and len(got.get("supernodes", [])) == 10)
     for res, nodes, nodes_g, sup, pose in zip(sent, got["nodes"], got["nodes_g"], got["supernodes"], got["pose"]):
+        step = res.step  # the real filter's numbers
         assert nodes.stamp == res.t and not nodes.semantic and nodes_g.semantic
-        assert np.max(np.abs(nodes.full() - res.node)) <= Q
-        assert np.max(np.abs(nodes_g.full() - res.node_g)) <= Q
-        assert np.max(np.abs(sup.p - res.supernode)) <= Q and np.max(np.abs(sup.p_g - res.supernode_g)) <= Q
-        assert pose.node == res.pose.node and pose.supernode == res.pose.supernode
+        assert np.max(np.abs(nodes.full() - step.node)) <= Q
+        assert np.max(np.abs(nodes_g.full() - step.node_g)) <= Q
+        assert np.max(np.abs(sup.p - step.supernode)) <= Q and np.max(np.abs(sup.p_g - step.supernode_g)) <= Q
+        assert pose.node == str(res.pose.node) and pose.supernode == res.pose.supernode
     scene = got["scene"][-1]
-    assert scene.names == SUP_IDS and np.max(np.abs(scene.p - sent[-1].scene)) <= Q
+    assert scene.names == list(UC3M.scenes) and np.max(np.abs(scene.p - sent[-1].scene)) <= Q
     assert [m.seq for m in got["nodes"]] == list(range(1, 11))
+    # every sample names the robot's session in its source info (what monitors check)
+    assert sources == {robot.zid}
     # QoS: pose above the posteriors, stale samples dropped rather than queued
     assert prios["pose"] == (zenoh.Priority.INTERACTIVE_HIGH, zenoh.CongestionControl.DROP)
     assert prios["nodes"] == (zenoh.Priority.DATA, zenoh.CongestionControl.DROP)
     assert got["status"][-1].data["robot"] == "mobe"
-    # queryables: the map and the full current node posterior
+    # queryables: the map (with the robot's session id) and the full current node posterior
     mon = MonitorClient(s)
     m = mon.fetch_map("mobe")
-    assert m["node_ids"] == NODE_IDS and m["profile"]["max_linear"] == 0.5
+    assert m["node_ids"] == [int(x) for x in NODE_IDS] or m["node_ids"] == NODE_IDS
+    assert m["profile"]["max_linear"] == 0.5 and m["zid"] == robot.zid and m["wire_version"] == 2
+    assert mon.robots["mobe"].zid == robot.zid
     full = mon.fetch_posterior("mobe")
-    np.testing.assert_allclose(full.p, sent[-1].node, atol=1e-6)
-    np.testing.assert_allclose(full.p_g, sent[-1].node_g, atol=1e-6)
+    np.testing.assert_allclose(full.p, sent[-1].step.node, atol=1e-6)
+    np.testing.assert_allclose(full.p_g, sent[-1].step.node_g, atol=1e-6)
     mon.close()
     sub.undeclare()
     s.close()
 
 
+def test_a_bad_status_field_is_refused_and_the_watchdog_keeps_the_deadman(robot):
+    for bad in (object(), float("nan")):
+        with pytest.raises(ValueError, match="status field 'weird': not JSON"):
+            robot.publish_status(weird=bad)
+    assert "weird" not in robot.status()
+    s = laptop(robot.endpoint)
+    try:
+        t = TeleopClient(s, "mobe", name="alice")
+        t.claim()
+        t.send(0.05, 0.0)
+        assert wait_for(lambda: robot.lease.active)
+        assert wait_for(lambda: robot.stop_events and robot.stop_events[-1][1] == "deadman", timeout=2)
+        t.close()
+    finally:
+        s.close()
+
+
 def test_rate_limit_drops_excess_and_counts(robot):
     robot._buckets["nodes"].rate = 20.0
-    sent = sum(robot.publish_nodes(NODE_IDS, np.full(20, 0.05), stamp=i) for i in range(50))
+    sent = sum(robot.publish_nodes(UC3M.node_ids, np.full(20, 0.05), stamp=i) for i in range(50))
     assert sent < 10 and robot.rate_limited["nodes"] == 50 - sent
 
 
@@ -155,7 +147,7 @@ def _publish_for(b, seconds, steps):
 
 
 def test_killed_monitor_restarts_and_resumes_and_robot_side_keeps_running(robot):
-    steps = synthetic_steps(NODE_IDS, NODE_SUP, SUP_IDS, SUP_IDS, seed=2)
+    steps = core_results(UC3M, seed=2)
     child = subprocess.Popen([PY, "-c", MONITOR_CHILD, robot.endpoint], stdout=subprocess.PIPE, text=True)
     try:
         pub = threading.Thread(target=_publish_for, args=(robot, 1.5, steps))
@@ -180,7 +172,7 @@ def test_killed_monitor_restarts_and_resumes_and_robot_side_keeps_running(robot)
         assert wait_for(lambda: mon.snapshot()["robots"] and mon.snapshot()["robots"][0]["nodes"] is not None)
         pub.join()
         r = mon.snapshot()["robots"][0]
-        assert r["alive"] and r["map_loaded"] and r["nodes"]["ids"] == NODE_IDS and r["history"]
+        assert r["alive"] and r["map_loaded"] and [str(i) for i in r["nodes"]["ids"]] == NODE_IDS and r["history"]
     finally:
         mon.close()
         s.close()
@@ -203,22 +195,83 @@ def test_malformed_and_oversized_payloads_are_dropped_and_counted(robot):
     s = laptop(robot.endpoint)
     try:
         time.sleep(0.3)
-        good = wire.encode_cmd_vel(1, 0.0, 5, 0.1, 0.0)
+        good = wire.encode_cmd_vel(1, 0.0, b"k" * 16, 0.1, 0.0)
         for payload in (b"junk", good[:-1], good + b"\0" * 4, bytes([9]) + good[1:], bytes(wire.MAX_PAYLOAD + 10),
                         wire.encode_pose(1, 0, "a", "b", None, 0.1, 0.1, 0.0)):
             s.put(Keys("mobe").cmd_vel, payload)
         assert wait_for(lambda: robot.decoder.total_rejected == 6)
         assert robot.decoder.rejected == {"short": 2, "long": 1, "version": 1, "oversize": 1, "type": 1}
         assert robot.outputs.last() is None  # nothing reached cmd_vel
-        # and the monitor side: a bad posterior is counted, not shown
+        # and the monitor side: a bad posterior from the robot's own session is counted, not shown
         mon = MonitorClient(s)
-        assert wait_for(lambda: "mobe" in mon.robots)
-        s.put("semloc/mobe/nodes", wire.encode_nodes(1, 0.0, [0.5, 0.5])[:-2] + b"\xff\xff")
+        assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].zid == robot.zid)
+        pub = robot._pubs["nodes"]
+        pub.put(wire.encode_nodes(1, 0.0, [0.5, 0.5])[:-2] + b"\xff\xff", source_info=zenoh.SourceInfo(pub.id, 1))
         assert wait_for(lambda: mon.robots["mobe"].decoder.rejected.get("sum") == 1)
         assert mon.snapshot()["robots"][0]["nodes"] is None
         mon.close()
     finally:
         s.close()
+
+
+def test_monitor_shows_only_what_the_robots_own_session_published(robot):
+    """Another session (no access control here) publishes a well-formed pose on the robot's key,
+    with no source info and with its own: ignored and counted. With the robot's source id copied
+    from a received sample it gets through: the limit of the check (docs/bridge.md)."""
+    s, intruder = laptop(robot.endpoint), laptop(robot.endpoint)
+    mon = MonitorClient(s)
+    try:
+        assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].zid == robot.zid)
+        robot.publish_pose("3", "garage", None, 0.5, 0.6, 1.0, stamp=1.0)
+        assert wait_for(lambda: (mon.snapshot()["robots"][0]["pose"] or {}).get("node") == "3")
+        fake = wire.encode_pose(1, 2.0, "FAKE", "classroom", None, 0.99, 0.99, 0.0)
+        pub = intruder.declare_publisher(Keys("mobe").pose)
+        time.sleep(0.2)
+        for _ in range(5):
+            intruder.put(Keys("mobe").pose, fake)
+            pub.put(fake, source_info=zenoh.SourceInfo(pub.id, 1))
+        assert wait_for(lambda: mon.robots["mobe"].ignored["foreign"] == 10)
+        snap = mon.snapshot()["robots"][0]
+        assert snap["pose"]["node"] == "3" and snap["ignored"]["foreign"] == 10
+        assert intruder.zid() and str(intruder.zid()) in snap["last_foreign"]
+        robot.publish_pose("4", "garage", None, 0.5, 0.6, 1.0, stamp=3.0)  # the robot still gets through
+        assert wait_for(lambda: mon.snapshot()["robots"][0]["pose"]["node"] == "4")
+        # the limit: a session allowed to publish can copy the robot's source id from a sample it got
+        # (only access control on the path stops that: test_bridge_secure.py). If this ever fails,
+        # Zenoh checks source info itself and docs/bridge.md should say so.
+        seen = []
+        spy = intruder.declare_subscriber(Keys("mobe").pose, lambda smp: seen.append(smp.source_info))
+        assert wait_for(lambda: robot.publish_pose("5", "garage", None, 0.5, 0.6, 1.0, stamp=4.0) and seen)
+        pub.put(wire.encode_pose(9, 5.0, "FORGED", "classroom", None, 0.9, 0.9, 0.0),
+                source_info=zenoh.SourceInfo(seen[-1].source_id, 99))
+        assert wait_for(lambda: mon.snapshot()["robots"][0]["pose"]["node"] == "FORGED")
+        spy.undeclare()
+        pub.undeclare()
+    finally:
+        mon.close()
+        s.close()
+        intruder.close()
+
+
+def test_a_second_session_answering_as_the_robot_makes_the_monitor_trust_neither(robot):
+    s, impostor = laptop(robot.endpoint), laptop(robot.endpoint)
+    q = impostor.declare_queryable(Keys("mobe").map, lambda query: query.reply(
+        Keys("mobe").map, wire.encode_map(0, 0.0, {"robot": "mobe", "zid": str(impostor.zid()), "node_ids": []})))
+    mon = MonitorClient(s)
+    try:
+        time.sleep(0.3)
+        assert mon.fetch_map("mobe") is None
+        r = mon.robots["mobe"]
+        assert r.zid is None and "2 sessions answer as robot 'mobe'" in r.map_error
+        robot.publish_pose("3", "garage", None, 0.5, 0.6, 1.0, stamp=1.0)
+        time.sleep(0.3)
+        assert mon.snapshot()["robots"][0]["pose"] is None and r.ignored["unverified"] >= 1
+        q.undeclare()  # the impostor goes: the robot is trusted again
+        assert wait_for(lambda: mon.fetch_map("mobe") is not None and r.zid == robot.zid)
+    finally:
+        mon.close()
+        s.close()
+        impostor.close()
 
 
 # ---------------------------------------------------------------- teleop
@@ -250,7 +303,7 @@ def test_deadman_stops_within_half_a_second_of_the_last_command(robot):
         t.set_target(0.3, 0.5)
         assert wait_for(lambda: near(robot.last_output, (0.3, 0.5)), timeout=3)
         t.pause()  # commands stop, link stays up
-        last_cmd = robot._last_cmd_t
+        last_cmd = robot.lease.last_cmd_t
         assert wait_for(lambda: robot.last_output == (0.0, 0.0), timeout=2)
         stop_t, reason = robot.stop_events[-1]
         assert reason == "deadman"
@@ -284,9 +337,10 @@ def test_deadman_stops_on_link_cut(robot, cut):
         os.kill(child.pid, cut)
         t_cut = time.monotonic()
         assert wait_for(lambda: robot.outputs.first_zero_after(t_cut) is not None, timeout=2)
-        assert robot.outputs.first_zero_after(t_cut) - robot._last_cmd_t <= 0.6
+        assert robot.outputs.first_zero_after(t_cut) - robot.lease.last_cmd_t <= 0.6
         assert robot.outputs.first_zero_after(t_cut) - t_cut <= 0.6
-        assert robot.stop_events[-1][1] in ("deadman", "link_drop")
+        # frozen: the link stays up, the deadman stops it; killed: its liveliness token goes at once
+        assert robot.stop_events[-1][1] == ("deadman" if cut == signal.SIGSTOP else "link_drop")
     finally:
         os.kill(child.pid, signal.SIGKILL)
         child.wait(5)
@@ -295,17 +349,18 @@ def test_deadman_stops_on_link_cut(robot, cut):
 def test_second_driver_is_refused_until_the_first_lets_go_or_times_out(robot):
     s1, s2 = laptop(robot.endpoint), laptop(robot.endpoint)
     try:
-        a = TeleopClient(s1, "mobe", rate_hz=20)
-        b = TeleopClient(s2, "mobe", rate_hz=20)
+        a = TeleopClient(s1, "mobe", rate_hz=20, name="alice")
+        b = TeleopClient(s2, "mobe", rate_hz=20, name="bob")
         a.start()
         a.set_target(0.1, 0.0)
-        with pytest.raises(TeleopRefused, match="driven by"):
+        public = a.public_name
+        assert public.startswith("alice#") and robot.holder == public
+        with pytest.raises(TeleopRefused, match=f"driven by {public}"):
             b.claim()
-        for _ in range(5):  # its commands are ignored too
-            b.send(-0.4, 0.0)
-            time.sleep(0.02)
-        assert wait_for(lambda: robot.cmd["refused"] >= 6)
-        assert all(c[1] >= 0 for c in robot.outputs.calls)
+        assert b.holder == public and b.secret is None
+        assert wait_for(lambda: near(robot.last_output, (0.1, 0.0)), timeout=3)
+        st = robot.status()["teleop"]
+        assert st["driver"] == public and a.secret.hex() not in repr(robot.status())
         a.close()  # lets go: zero at once, lease free
         assert wait_for(lambda: robot.holder is None)
         assert robot.last_output == (0.0, 0.0)
@@ -314,7 +369,7 @@ def test_second_driver_is_refused_until_the_first_lets_go_or_times_out(robot):
         assert wait_for(lambda: robot.last_output[0] < 0)
         b.pause()  # b goes silent: after the lease timeout a third driver may take over
         time.sleep(robot.lease_timeout + 0.1)
-        c = TeleopClient(s1, "mobe", rate_hz=20)
+        c = TeleopClient(s1, "mobe", rate_hz=20, name="carol")
         assert c.claim()
         c.close()
         b.close()
@@ -323,13 +378,92 @@ def test_second_driver_is_refused_until_the_first_lets_go_or_times_out(robot):
         s2.close()
 
 
+def test_commands_and_claims_count_only_on_their_exact_keys(robot):
+    """Even with the holder's secret, a command or claim on a key expression that merely intersects
+    semloc/mobe/cmd_vel or semloc/mobe/teleop/claim is rejected by the bridge and counted."""
+    s = laptop(robot.endpoint)
+    try:
+        t = TeleopClient(s, "mobe", name="alice")
+        t.claim()
+        n = robot.outputs.moves()
+        for key in HOSTILE_KEYS:
+            for _ in range(3):
+                s.put(key, wire.encode_cmd_vel(t._next_seq(), 0.0, t.secret, 0.3, 0.0))
+        assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS))
+        for key in ("semloc/mobe/teleop/*", "semloc/**", "semloc/mobe/teleop/cl$*"):
+            replies = list(s.get(key, payload=wire.encode_claim(t._next_seq(), 0.0, "mallory", None, release=True),
+                                 timeout=1.0))
+            errs = [r.err.payload.to_bytes().decode() for r in replies if r.err is not None]
+            assert any("claims are accepted on semloc/mobe/teleop/claim only" in e for e in errs), errs
+        assert robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS) + 3
+        assert robot.outputs.moves() == n and robot.holder == t.public_name  # nothing moved, lease kept
+        t.send(0.05, 0.0)  # the exact key still works
+        assert wait_for(lambda: robot.outputs.moves() == n + 1)
+        t.close()
+    finally:
+        s.close()
+
+
+def test_a_driver_that_knows_the_holders_public_name_cannot_move_or_release(robot):
+    s1, s2 = laptop(robot.endpoint), laptop(robot.endpoint)
+    try:
+        a = TeleopClient(s1, "mobe", rate_hz=20, name="alice")
+        a.start()
+        a.set_target(0.1, 0.0)
+        assert wait_for(lambda: near(robot.last_output, (0.1, 0.0)), timeout=3)
+        public = MonitorClient(s2)
+        assert wait_for(lambda: ((public.snapshot()["robots"] or [{}])[0].get("status") or {}).get("teleop", {})
+                        .get("driver") == a.public_name)
+        name = public.snapshot()["robots"][0]["status"]["teleop"]["driver"]
+        public.close()
+        keys = Keys("mobe")
+        # everything a second driver could build from the public name
+        guesses = [name.encode()[:16].ljust(16, b"\0"), name.split("#")[1].encode().ljust(16, b"\0"),
+                   bytes.fromhex(name.split("#")[1]).ljust(16, b"\0"), bytes(16)]
+        for seq, g in enumerate(guesses, 1000):
+            s2.put(keys.cmd_vel, wire.encode_cmd_vel(seq, 0.0, g, -0.5, 0.0))
+            s2.put(keys.cmd_vel, wire.encode_cmd_vel(seq + 100, 0.0, g, 0.0, 0.0, release=True))
+            for rep in s2.get(keys.claim, payload=wire.encode_claim(seq + 200, 0.0, "alice", g, release=True),
+                              timeout=1.0):
+                assert not wire.decode(rep.ok.payload.to_bytes()).granted
+        # and a replay of the holder's own commands, sniffed (here: rebuilt) from the wire
+        replay = wire.encode_cmd_vel(1, 0.0, a.secret, -0.5, 0.0)  # seq 1 was the claim: too old
+        s2.put(keys.cmd_vel, replay)
+        assert wait_for(lambda: robot.cmd["bad_proof"] == 3 * len(guesses) and robot.cmd["replayed"] == 1)
+        time.sleep(0.2)
+        assert robot.holder == a.public_name and all(c[1] >= 0 for c in robot.outputs.calls)
+        assert near(robot.last_output, (0.1, 0.0))  # the legitimate driver still drives
+        a.close()
+    finally:
+        s1.close()
+        s2.close()
+
+
+def test_a_version_1_teleop_is_told_to_upgrade(robot):
+    s = laptop(robot.endpoint)
+    try:
+        import struct
+
+        v1_claim = struct.pack("<BBHId", 1, wire.CLAIM, 0, 1, 0.0) + struct.pack("<Q", 0xE613)
+        replies = list(s.get(Keys("mobe").claim, payload=v1_claim, timeout=1.0))
+        body = replies[0].ok.payload.to_bytes()
+        # a v1 CLAIM_REPLY a v1 client decodes: not granted, holder 0, the reason
+        assert body[0] == 1 and body[1] == wire.CLAIM_REPLY and body[25:].decode() == wire.V1_REFUSAL
+        v1_cmd = struct.pack("<BBHId", 1, wire.CMD_VEL, 0, 2, 0.0) + struct.pack("<Qff", 0xE613, 0.2, 0.0)
+        s.put(Keys("mobe").cmd_vel, v1_cmd)
+        assert wait_for(lambda: robot.decoder.rejected["version"] == 2)
+        assert robot.decoder.last_error == "version: " + wire.V1_REFUSAL and robot.outputs.last() is None
+    finally:
+        s.close()
+
+
 def test_only_authenticated_peers_reach_the_robot(tmp_path):
     users = tmp_path / "users.txt"
     users.write_text("operator:s3cret\n")
     port = free_port()
     out = Outputs()
     cfg = make_config(listen=[f"tcp/127.0.0.1:{port}"], user="mobe", password="x", dictionary_file=users)
-    with Bridge("mobe", config=cfg, world=WORLD, on_cmd_vel=out) as b:
+    with Bridge("mobe", config=cfg, world=UC3M, on_cmd_vel=out) as b:
         assert b.authenticated
         ep = f"tcp/127.0.0.1:{port}"
         with pytest.raises(ValueError, match="cannot open"):
@@ -350,6 +484,7 @@ def test_only_authenticated_peers_reach_the_robot(tmp_path):
         s = laptop(f"tcp/127.0.0.1:{port}")
         with pytest.raises(TeleopRefused, match="authentication"):
             TeleopClient(s, "mobe").claim()
+        assert b.decoder.rejected["auth"] == 1
         s.close()
 
 
@@ -370,43 +505,9 @@ def test_teleop_cli_drives_from_piped_keys(robot):
     bad = subprocess.run([PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "nosuch",
                           "--wait", "0.5"], capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert bad.returncode == 2 and "no liveliness token from robot 'nosuch'" in bad.stderr
-
-
-def test_access_control_lets_viewers_watch_but_not_drive(tmp_path):
-    import json
-
-    users = tmp_path / "users.txt"
-    users.write_text("operator:op\nviewer:vw\n")
-    port = free_port()
-    cfg = make_config(listen=[f"tcp/127.0.0.1:{port}"], user="mobe", password="x", dictionary_file=users)
-    acl = {"enabled": True, "default_permission": "allow",
-           "rules": [{"id": "no-driving", "permission": "deny", "flows": ["ingress"], "messages": ["put", "query"],
-                      "key_exprs": ["semloc/*/cmd_vel", "semloc/*/teleop/claim"]}],
-           "subjects": [{"id": "viewers", "usernames": ["viewer"]}],
-           "policies": [{"rules": ["no-driving"], "subjects": ["viewers"]}]}
-    cfg.insert_json5("access_control", json.dumps(acl))
-    out = Outputs()
-    with Bridge("mobe", config=cfg, world=WORLD, on_cmd_vel=out) as b:
-        ep = f"tcp/127.0.0.1:{port}"
-        viewer = laptop(ep, user="viewer", password="vw")
-        mon = MonitorClient(viewer)
-        assert wait_for(lambda: mon.fetch_map("mobe") is not None)  # may watch
-        t = TeleopClient(viewer, "mobe")
-        with pytest.raises(TeleopRefused):
-            t.claim(timeout=1.0)
-        for _ in range(5):
-            t.send(0.1, 0.0)
-        time.sleep(0.3)
-        assert out.last() is None and b.holder is None  # may not drive
-        mon.close()
-        viewer.close()
-        op = laptop(ep, user="operator", password="op")
-        t = TeleopClient(op, "mobe")
-        assert t.claim()
-        t.send(0.05, 0.0)
-        assert wait_for(lambda: out.last() is not None)
-        t.close()
-        op.close()
+    bad = subprocess.run([PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--name", "a b"],
+                         capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    assert bad.returncode == 2 and "--name: driver name 'a b'" in bad.stderr
 
 
 def test_through_the_real_pipeline_on_uc3m():

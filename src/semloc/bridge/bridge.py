@@ -3,7 +3,13 @@
 It publishes what the pipeline computed (it computes nothing itself), serves
 the map and the full node posterior on request, holds the ``alive``
 liveliness token, and turns teleop commands into ``on_cmd_vel(linear_x,
-angular_z)`` calls with clamping, a deadman and a single-driver lease.
+angular_z)`` calls through :class:`~semloc.bridge.lease.TeleopLease` (the
+lease, clamping, deadman and zero-hold; this module only wires it to Zenoh
+and a watchdog thread). Commands and claims are taken only on exactly
+``semloc/<robot>/cmd_vel`` and ``semloc/<robot>/teleop/claim``: a sample or
+query whose key expression merely intersects them (``semloc/**``, ...) is
+rejected and counted (``rejected["key"]``). Every sample carries Zenoh
+source info naming this session, which monitors check (docs/bridge.md).
 See docs/bridge.md for the keys, the QoS and the byte-level wire format.
 """
 from __future__ import annotations
@@ -17,7 +23,8 @@ from typing import Callable, Dict, Optional, Sequence
 import numpy as np
 
 from . import wire
-from .motion import Profile, VelocityLimiter, load_profile
+from .lease import TeleopLease
+from .motion import Profile, load_profile
 from .session import Keys, auth_configured, make_config, open_session
 
 log = logging.getLogger("semloc.bridge")
@@ -117,7 +124,7 @@ class Bridge:
     deadman_timeout: seconds without a command before zero velocity
         (default: the profile's, 0.5 s).
     lease_timeout: seconds without a command after which a driver loses the
-        lease and another teleop may take over (default 2 x deadman).
+        lease and another teleop may claim it (default 2 x deadman).
     hold_hz: after a stop, zero velocity is re-sent at this rate until the
         next command ("keeps it there"); 0 sends it once.
     status_hz: status is also published on its own at this rate.
@@ -132,13 +139,11 @@ class Bridge:
                  clock: Callable[[], float] = time.monotonic):
         import zenoh
 
+        self._zenoh = zenoh
         self.keys = Keys(robot)
         self.robot = robot
         self.clock = clock
         self.profile = profile if isinstance(profile, Profile) else load_profile(profile)
-        self.deadman_timeout = float(deadman_timeout if deadman_timeout is not None else self.profile.deadman_timeout)
-        self.lease_timeout = float(lease_timeout if lease_timeout is not None else 2 * self.deadman_timeout)
-        self.hold_hz = float(hold_hz)
         self.status_hz = float(status_hz)
         self.top_k = int(top_k)
         self.on_cmd_vel = on_cmd_vel
@@ -161,16 +166,15 @@ class Bridge:
             self._auth = bool(require_auth)
         self.require_auth = self._auth if require_auth is None else bool(require_auth)
         self.authenticated = self._auth
+        self.zid = str(self.session.zid())  # what monitors trust: docs/bridge.md "Monitors trust only the robot"
 
         # counters (read through .counters)
         self._lock = threading.RLock()  # publish-side state
-        self._cmd_lock = threading.RLock()  # teleop state and on_cmd_vel calls
         self.sent = collections.Counter()
         self.bytes_sent = collections.Counter()
         self.rate_limited = collections.Counter()
         self.errors = collections.Counter()
-        self.cmd = collections.Counter()  # accepted, refused, released, deadman, link_drop, zero_hold, ...
-        self.decoder = wire.Decoder()
+        self.decoder = wire.Decoder()  # inbound payloads; rejected[reason] also counts keys ("key") and auth
         self._seq = collections.Counter()
         self._times = {t: collections.deque(maxlen=256) for t in self.rates}
         self.last_error: Optional[str] = None
@@ -179,17 +183,7 @@ class Bridge:
         self._last_stamp = 0.0
         self._full = None  # (stamp, p, p_g) of the newest node posterior
         self._t0 = clock()
-
-        # teleop state
-        self._limiter = VelocityLimiter(self.profile)
-        self.holder: Optional[int] = None
-        self._holder_t = 0.0
-        self._last_cmd_t: Optional[float] = None
-        self._active = False  # a command is in force (deadman armed)
-        self._tripped = False  # stopped by deadman/release/link drop: hold zero
-        self._last_zero = 0.0
-        self.last_output = (0.0, 0.0)
-        self.stop_events: list = []  # (monotonic time, reason) of every stop, newest last
+        self.lease = TeleopLease(self.profile, self._emit, clock, deadman_timeout, lease_timeout, hold_hz)
 
         s = self.session
         self._pubs = {t: s.declare_publisher(getattr(self.keys, t), **qos(t)) for t in self.rates}
@@ -201,10 +195,17 @@ class Bridge:
             s.declare_subscriber(self.keys.cmd_vel, self._on_cmd_sample),
             s.liveliness().declare_subscriber(self.keys.drivers, self._on_driver_liveliness, history=True),
         ]
-        self._zenoh = zenoh
         self._stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name=f"bridge-{robot}-watchdog", daemon=True)
         self._watchdog.start()
+
+    # teleop state, read-only views (the state machine is self.lease)
+    deadman_timeout = property(lambda self: self.lease.deadman_timeout)
+    lease_timeout = property(lambda self: self.lease.lease_timeout)
+    last_output = property(lambda self: self.lease.last_output)
+    stop_events = property(lambda self: self.lease.stop_events)
+    cmd = property(lambda self: self.lease.counts)
+    holder = property(lambda self: self.lease.holder_name, doc="public name of the lease holder, or None")
 
     # ------------------------------------------------------------ lifecycle
     def close(self):
@@ -213,19 +214,14 @@ class Bridge:
             return
         self._stop.set()
         self._watchdog.join(timeout=1.0)
-        with self._cmd_lock:
-            if self._active:
-                self._halt("close")
+        self.lease.halt("close")
         for ent in [*self._entities, *self._pubs.values(), self._token]:
             try:
                 ent.undeclare()
-            except Exception:
-                pass
+            except self._zenoh.ZError as exc:  # already undeclared, or the session is gone
+                log.debug("undeclare on close: %s", exc)
         if self._own_session:
-            try:
-                self.session.close()
-            except Exception:
-                pass
+            self.session.close()
 
     def __enter__(self):
         return self
@@ -244,9 +240,10 @@ class Bridge:
             seq = self._seq[topic] + 1
             payload = build(seq)  # may raise ValueError on bad input: nothing sent, seq unchanged
             self._seq[topic] = seq
+        pub = self._pubs[topic]
         try:
-            self._pubs[topic].put(payload)
-        except Exception as exc:  # a closed session or a full queue never stops the robot side
+            pub.put(payload, source_info=self._zenoh.SourceInfo(pub.id, seq))
+        except self._zenoh.ZError as exc:  # a closed session or a full queue never stops the robot side
             with self._lock:
                 self.errors[topic] += 1
                 self.last_error = f"{topic}: {exc}"
@@ -299,7 +296,13 @@ class Bridge:
     def publish_status(self, rates: Optional[dict] = None, lost: Optional[bool] = None,
                        last_error: Optional[str] = None, **extra) -> bool:
         """Robot status: pipeline ``rates`` (Hz by name), ``lost``, ``last_error``, any extra
-        JSON-able fields; the bridge adds its own publish rates, counters and teleop state."""
+        JSON-able fields; the bridge adds its own publish rates, counters and teleop state.
+        A field that is not JSON-able raises ValueError and is not kept."""
+        for key, value in extra.items():
+            try:
+                wire.encode_status(0, 0.0, {key: value})
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"status field {key!r}: not JSON ({exc})") from None
         with self._lock:
             if rates is not None:
                 self._user_status["rates"] = {str(k): float(v) for k, v in dict(rates).items()}
@@ -383,30 +386,23 @@ class Bridge:
                 "auth": self.authenticated,
             }
             st.update({k: v for k, v in self._user_status.items() if k not in ("rates", "last_error")})
-        with self._cmd_lock:
-            st["teleop"] = {
-                "driver": None if self.holder is None else f"{self.holder:016x}",
-                "active": self._active,
-                "stopped": self._tripped,
-                "cmd_vel": list(self.last_output),
-                "counts": dict(self.cmd),
-            }
+        st["teleop"] = self.lease.status()
         return st
 
     @property
     def counters(self) -> dict:
         """Everything counted so far, for tests and the status message."""
-        with self._lock, self._cmd_lock:
+        with self._lock:
             return {"sent": dict(self.sent), "bytes": dict(self.bytes_sent), "rate_limited": dict(self.rate_limited),
                     "errors": dict(self.errors), "rejected": dict(self.decoder.rejected), "cmd": dict(self.cmd)}
 
     # ------------------------------------------------------------ queries
     def _on_map_query(self, query):
         try:
-            data = dict(self._map, robot=self.robot, wire_version=wire.VERSION, top_k=self.top_k,
+            data = dict(self._map, robot=self.robot, zid=self.zid, wire_version=wire.VERSION, top_k=self.top_k,
                         profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout)
             query.reply(self.keys.map, wire.encode_map(0, self._last_stamp, data))
-        except Exception as exc:
+        except (self._zenoh.ZError, ValueError) as exc:  # a querier gone, or a map that is not JSON
             self._note_error("map query", exc)
 
     def _on_posterior_query(self, query):
@@ -418,34 +414,37 @@ class Bridge:
                 return
             stamp, p, pg = full
             query.reply(self.keys.posterior, wire.encode_nodes_full(self._seq["nodes"], stamp, p, pg))
-        except Exception as exc:
+        except (self._zenoh.ZError, ValueError) as exc:
             self._note_error("posterior query", exc)
 
     def _on_claim_query(self, query):
         try:
-            payload = query.payload
-            msg = self.decoder(payload.to_bytes() if payload is not None else b"", expect=wire.CLAIM)
-            if msg is None:
-                query.reply_err(f"malformed claim: {self.decoder.last_error}".encode())
-                return
-            if not self._cmd_allowed():
-                query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, 0, False, "authentication required"))
-                return
-            now = self.clock()
-            with self._cmd_lock:
-                if msg.release:
-                    if self.holder == msg.driver:
-                        self._release(now, "release")
-                    granted, reason = True, "released"
-                else:
-                    granted = self._grant(msg.driver, now)
-                    reason = "granted" if granted else f"robot is driven by {self.holder:016x}"
-                    if not granted:
-                        self.cmd["refused"] += 1
-                holder = self.holder or 0
-            query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, holder, granted, reason))
-        except Exception as exc:
+            self._answer_claim(query)
+        except self._zenoh.ZError as exc:  # the querier went before the reply
             self._note_error("claim query", exc)
+
+    def _answer_claim(self, query):
+        key = str(query.key_expr)
+        if key != self.keys.claim:
+            self.decoder.reject("key", f"claim on {key!r}")
+            query.reply_err(f"claims are accepted on {self.keys.claim} only, not on {key}".encode())
+            return
+        payload = query.payload
+        payload = payload.to_bytes() if payload is not None else b""
+        msg = self.decoder(payload, expect=wire.CLAIM)
+        if msg is None:
+            if wire.is_version_1(payload):  # an old teleop: answer in its own format why it is refused
+                log.warning("robot %s: a wire version 1 teleop tried to claim: %s", self.robot, wire.V1_REFUSAL)
+                query.reply(self.keys.claim, wire.encode_v1_claim_refusal())
+            else:
+                query.reply_err(f"malformed claim: {self.decoder.last_error}".encode())
+            return
+        if not self._cmd_allowed():
+            self.decoder.reject("auth", "claim without authentication")
+            query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, False, None, None, "authentication required"))
+            return
+        out = self.lease.claim(msg)
+        query.reply(self.keys.claim, wire.encode_claim_reply(0, 0.0, out.granted, out.secret, out.holder, out.reason))
 
     def _note_error(self, what, exc):
         with self._lock:
@@ -462,95 +461,40 @@ class Bridge:
         session without it refuses every command (fail closed)."""
         return self.authenticated or not self.require_auth
 
-    def _grant(self, driver: int, now: float) -> bool:
-        if self.holder is not None and now - self._holder_t > self.lease_timeout:
-            self.cmd["lease_expired"] += 1
-            self.holder = None
-        if self.holder is None:
-            self.holder = driver
-        if self.holder == driver:
-            self._holder_t = now
-            return True
-        return False
-
     def _emit(self, v: float, w: float):
-        self.last_output = (v, w)
         cb = self.on_cmd_vel
         if cb is not None:
             try:
                 cb(v, w)
-            except Exception as exc:
+            except Exception as exc:  # the robot's own callback: whatever it raises is logged and counted
                 self._note_error("on_cmd_vel", exc)
 
-    def _halt(self, reason: str):
-        now = self.clock()
-        self._limiter.stop(now)
-        self._active = False
-        self._tripped = True
-        self._last_zero = now
-        self.cmd[reason] += 1
-        self.stop_events.append((now, reason))
-        del self.stop_events[:-100]
-        self._emit(0.0, 0.0)
-
-    def _release(self, now: float, reason: str):
-        self.holder = None
-        self._halt(reason)
-
     def _on_cmd_sample(self, sample):
-        payload = sample.payload.to_bytes()
-        msg = self.decoder(payload, expect=wire.CMD_VEL)
+        key = str(sample.key_expr)
+        if key != self.keys.cmd_vel:
+            self.decoder.reject("key", f"cmd_vel on {key!r}")
+            return
+        msg = self.decoder(sample.payload.to_bytes(), expect=wire.CMD_VEL)
         if msg is None:
             return
         if not self._cmd_allowed():
-            with self._cmd_lock:
-                self.cmd["unauthenticated"] += 1
+            self.decoder.reject("auth", "cmd_vel without authentication")
             return
-        now = self.clock()
-        with self._cmd_lock:
-            if not self._grant(msg.driver, now):
-                self.cmd["refused"] += 1
-                return
-            if msg.release:
-                self._release(now, "release")
-                return
-            self.cmd["accepted"] += 1
-            self._last_cmd_t = now
-            self._active = True
-            self._tripped = False
-            v, w = self._limiter(msg.linear_x, msg.angular_z, now)
-            if (v, w) != (msg.linear_x, msg.angular_z):
-                self.cmd["clamped"] += 1
-            self._emit(v, w)
+        self.lease.command(msg)
 
     def _on_driver_liveliness(self, sample):
-        try:
-            driver = int(str(sample.key_expr).rsplit("/", 1)[-1], 16)
-        except ValueError:
-            return
         if sample.kind == self._zenoh.SampleKind.DELETE:
-            with self._cmd_lock:
-                if self.holder == driver:
-                    self._release(self.clock(), "link_drop")
+            self.lease.driver_gone(str(sample.key_expr).rsplit("/", 1)[-1])
 
     def _watch(self):
         period = 0.01
         next_status = self.clock()
         while not self._stop.wait(period):
+            self.lease.tick()
             now = self.clock()
-            with self._cmd_lock:
-                if self._active and self._last_cmd_t is not None and now - self._last_cmd_t > self.deadman_timeout:
-                    self._halt("deadman")
-                elif self._tripped and self.hold_hz > 0 and now - self._last_zero >= 1.0 / self.hold_hz:
-                    self._last_zero = now
-                    self.cmd["zero_hold"] += 1
-                    self._emit(0.0, 0.0)
-                if self.holder is not None and now - self._holder_t > self.lease_timeout:
-                    self.cmd["lease_expired"] += 1
-                    self.holder = None
             if self.status_hz > 0 and now >= next_status:
                 next_status = now + 1.0 / self.status_hz
                 try:
                     self._send_status()
-                except Exception as exc:
-                    self._note_error("status", exc)
+                except (ValueError, TypeError) as exc:  # extra status fields that are not JSON
+                    self._note_error("status", exc)  # (never let it end this thread: the deadman lives here)

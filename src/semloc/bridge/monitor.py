@@ -5,6 +5,15 @@ history, so a monitor started late or restarted sees robots at once), asks
 each for its map, decodes everything it publishes and keeps short histories
 for the plots. ``snapshot()`` gives a JSON-able view used by both the
 terminal and the web page of ``semloc monitor``.
+
+It trusts only the robot: the map reply names the robot's Zenoh session (the
+reply's ``replier_id``, which Zenoh sets, and the ``zid`` the bridge writes
+in the map must agree, and one session only may answer), and a sample on
+``semloc/<robot>/...`` is shown only if its Zenoh source info names that
+session. Samples before the map is known (``unverified``) and samples or
+replies from any other session (``foreign``) are ignored and counted
+(``RobotView.ignored``, ``ignored`` in the snapshot). docs/bridge.md says
+what this does and does not stop.
 """
 from __future__ import annotations
 
@@ -29,6 +38,10 @@ class RobotView:
         self.ever_alive = False
         self.map: Optional[dict] = None
         self.map_error: Optional[str] = None
+        self.zid: Optional[str] = None  # the robot's Zenoh session, from its map reply
+        self.waiting = False  # samples arrived before the robot's session was known
+        self.ignored = collections.Counter()  # samples not from the robot's session: unverified, foreign
+        self.last_foreign: Optional[str] = None
         self.latest: Dict[str, object] = {}
         self.last_rx: Dict[str, float] = {}
         self.rx_times = {t: collections.deque(maxlen=128) for t in TOPICS}
@@ -65,10 +78,12 @@ class MonitorClient:
     def close(self):
         self._stop.set()
         self._worker.join(timeout=2.0)
+        import zenoh
+
         for ent in (self._sub, self._live):
             try:
                 ent.undeclare()
-            except Exception:
+            except zenoh.ZError:  # the session was closed first
                 pass
 
     def __enter__(self):
@@ -95,7 +110,7 @@ class MonitorClient:
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
                 r.alive = r.ever_alive = True
-                r.map = None  # a (re)started bridge may serve a new map
+                r.map = r.zid = None  # a (re)started bridge: a new session, maybe a new map
                 r.events.append((time.time(), "alive"))
             else:
                 r.alive = False
@@ -108,6 +123,8 @@ class MonitorClient:
         if name is None or topic not in TOPICS:
             return
         r = self._robot(name)
+        if not self._trusted(r, sample, topic):
+            return
         msg = r.decoder(sample.payload.to_bytes(), expect=TOPICS[topic])
         if msg is None:
             return
@@ -137,35 +154,85 @@ class MonitorClient:
                 sc = r.latest.get("scene")
                 r.sup_hist.append((msg.stamp, msg.p, msg.p_g, None if sc is None else sc.p))
 
+    def _trusted(self, r: RobotView, sample, topic: str) -> bool:
+        """Whether ``sample`` comes from the robot's own session (else ignored and counted)."""
+        si = sample.source_info
+        src = None if si is None else str(si.source_id.zid)
+        with self._lock:
+            if r.zid is None:
+                r.waiting = True
+                r.ignored["unverified"] += 1
+                return False
+            if src != r.zid:
+                self._foreign(r, f"{topic} from session {src or '(no source info)'}, not the robot's {r.zid}")
+                return False
+        return True
+
+    def _foreign(self, r: RobotView, what: str):
+        with self._lock:
+            r.ignored["foreign"] += 1
+            r.last_foreign = what
+
     def _fetch_maps(self):
         while not self._stop.wait(0.2):
             with self._lock:
-                todo = [r for r in self.robots.values() if r.map is None and (r.alive or r.latest)]
+                todo = [r for r in self.robots.values() if r.map is None and (r.alive or r.waiting)]
             for r in todo:
                 self.fetch_map(r.name)
 
     def fetch_map(self, name: str, timeout: float = 1.0) -> Optional[dict]:
+        """Ask robot ``name`` for its map; the session that answers becomes the one trusted
+        for its samples (None and ``map_error`` set when no single session answers correctly)."""
+        import zenoh
+
         r = self._robot(name)
+        answers, error = {}, None
         try:
-            for reply in self.session.get(Keys(name).map, timeout=timeout):
+            # every session that answers, unmerged: an impostor must not hide behind the robot, nor it behind one
+            for reply in self.session.get(Keys(name).map, timeout=timeout, target=zenoh.QueryTarget.ALL,
+                                          consolidation=zenoh.ConsolidationMode.NONE):
                 if reply.ok is not None:
                     m = r.decoder(reply.ok.payload.to_bytes(), expect=wire.MAP)
-                    if m is not None:
-                        with self._lock:
-                            r.map = m
-                            r.map_error = None
-                        return m
+                    rid = reply.replier_id
+                    zid = None if rid is None else str(rid.zid)
+                    if m is None:
+                        error = r.decoder.last_error
+                    elif zid is None or m.get("zid") != zid:
+                        self._foreign(r, f"map reply from session {zid} that says it is {m.get('zid')}")
+                        error = f"a map reply whose session ({zid}) is not the one it names ({m.get('zid')})"
+                    else:
+                        answers[zid] = m
                 elif reply.err is not None:
-                    r.map_error = reply.err.payload.to_bytes().decode("utf-8", "replace")
-        except Exception as exc:
-            r.map_error = str(exc)
+                    error = reply.err.payload.to_bytes().decode("utf-8", "replace")
+        except zenoh.ZError as exc:  # the session closed under us
+            error = str(exc)
+        with self._lock:
+            if len(answers) == 1:
+                (r.zid, r.map), = answers.items()
+                r.map_error = None
+                r.waiting = False
+                return r.map
+            if len(answers) > 1:
+                self._foreign(r, f"{len(answers)} sessions answer as robot {name!r}")
+                error = f"{len(answers)} sessions answer as robot {name!r} ({', '.join(sorted(answers))}): trusting none"
+                r.map, r.zid = None, None
+            r.map_error = error or f"no answer from robot {name!r} within {timeout} s"
         return None
 
     def fetch_posterior(self, name: str, timeout: float = 1.0) -> Optional[wire.NodesFull]:
-        """The full current node posterior (P(s), P(s^G) as float32) from the robot."""
+        """The full current node posterior (P(s), P(s^G) as float32) from the robot's own session."""
+        import zenoh
+
         r = self._robot(name)
-        for reply in self.session.get(Keys(name).posterior, timeout=timeout):
+        if r.zid is None:
+            self.fetch_map(name, timeout)
+        for reply in self.session.get(Keys(name).posterior, timeout=timeout, target=zenoh.QueryTarget.ALL,
+                                      consolidation=zenoh.ConsolidationMode.NONE):
             if reply.ok is not None:
+                rid = reply.replier_id
+                if rid is None or str(rid.zid) != r.zid:
+                    self._foreign(r, f"posterior from session {rid and rid.zid}, not the robot's {r.zid}")
+                    continue
                 return r.decoder(reply.ok.payload.to_bytes(), expect=wire.NODES_FULL)
         return None
 
@@ -205,6 +272,7 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
         "alive": r.alive,
         "map_loaded": r.map is not None,
         "map_error": r.map_error,
+        "zid": r.zid,
         "n_nodes": len(node_ids) or (nodes.n if nodes is not None else 0),
         "age": age,
         "link": _link_state(r, age),
@@ -212,6 +280,8 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
         "received": dict(r.received),
         "gaps": dict(r.gaps),
         "rejected": dict(r.decoder.rejected),
+        "ignored": dict(r.ignored),
+        "last_foreign": r.last_foreign,
         "pose": None,
         "scene": None,
         "supernodes": None,

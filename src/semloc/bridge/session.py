@@ -9,7 +9,7 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 PREFIX = "semloc"
 _ROBOT_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
@@ -46,8 +46,9 @@ class Keys:
     claim = property(lambda s: f"{s.base}/teleop/claim")
     drivers = property(lambda s: f"{s.base}/teleop/drivers/*")
 
-    def driver(self, driver_id: int) -> str:
-        return f"{self.base}/teleop/drivers/{driver_id:016x}"
+    def driver(self, token: str) -> str:
+        """The liveliness token of the lease holder (``token`` = :func:`semloc.bridge.wire.token_tag`)."""
+        return f"{self.base}/teleop/drivers/{token}"
 
 
 ALL_ALIVE = f"{PREFIX}/*/alive"
@@ -61,12 +62,15 @@ def robot_of(key: str) -> Optional[str]:
 
 def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Sequence[str]] = None,
                 connect: Optional[Sequence[str]] = None, multicast: Optional[bool] = None,
-                user: Optional[str] = None, password: Optional[str] = None, dictionary_file=None):
+                user: Optional[str] = None, password: Optional[str] = None, dictionary_file=None,
+                overrides: Optional[Mapping[str, object]] = None):
     """A ``zenoh.Config`` from a JSON5 file (firmware_config/zenoh/*.json5) plus overrides.
 
     With no file the defaults are a peer with multicast scouting off and no
     endpoints. Overrides replace the file's values (``listen``/``connect`` are
-    endpoint lists such as ``["tcp/127.0.0.1:7447"]``).
+    endpoint lists such as ``["tcp/127.0.0.1:7447"]``); ``overrides`` sets any
+    other key by its path, e.g. ``{"transport/link/tls/root_ca_certificate":
+    "/etc/semloc/ca.pem"}``, last.
     """
     import zenoh
 
@@ -76,7 +80,7 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
             raise ValueError(f"zenoh config {path}: no such file")
         try:
             cfg = zenoh.Config.from_file(str(path))
-        except Exception as exc:  # zenoh raises ZError with the parser's message
+        except zenoh.ZError as exc:  # the parser's message
             raise ValueError(f"zenoh config {path}: {exc}") from None
     else:
         cfg = zenoh.Config()
@@ -100,16 +104,23 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
         if dictionary_file is not None:
             auth["dictionary_file"] = str(dictionary_file)
         cfg.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    for key, value in (overrides or {}).items():
+        try:
+            cfg.insert_json5(key, json.dumps(value))
+        except zenoh.ZError as exc:
+            raise ValueError(f"zenoh config {path or '(defaults)'}: cannot set {key} = {value!r} ({exc})") from None
     return cfg
 
 
 def auth_configured(cfg) -> bool:
     """Whether user/password authentication is set in this config (a dictionary of accepted users)."""
+    import zenoh
+
     try:
         usrpwd = json.loads(cfg.get_json("transport/auth/usrpwd"))
-    except Exception:
+    except zenoh.ZError:  # no such section in this zenoh version's schema
         return False
-    return bool(usrpwd and usrpwd.get("dictionary_file"))
+    return bool(isinstance(usrpwd, dict) and usrpwd.get("dictionary_file"))
 
 
 def open_session(cfg, what: str = "zenoh"):
@@ -117,5 +128,5 @@ def open_session(cfg, what: str = "zenoh"):
 
     try:
         return zenoh.open(cfg)
-    except Exception as exc:
+    except zenoh.ZError as exc:
         raise ValueError(f"cannot open the Zenoh session for {what} ({exc})") from None

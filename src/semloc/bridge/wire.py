@@ -1,4 +1,4 @@
-"""The semloc wire format (version 1): what the bridge puts on Zenoh.
+"""The semloc wire format (version 2): what the bridge puts on Zenoh.
 
 Pure Python + numpy, no Zenoh: a monitor in any language can implement this
 from docs/bridge.md, which specifies every byte. Summary:
@@ -11,14 +11,25 @@ from docs/bridge.md, which specifies every byte. Summary:
 * the compact node posterior sends all N values when N <= k ("dense"), else
   the top k (index, q) pairs and the quantized mass left over ("sparse").
 
+* teleop messages prove the driver's lease: a claim reply gives the driver a
+  random 128-bit secret, and every command and release carries an
+  HMAC-SHA256 (first 16 bytes) of its own bytes under that secret, never the
+  secret itself; the public name of a holder is the name it chose plus a tag
+  hashed from the secret (:func:`public_name`).
+
 Decoding never raises on bad input from the network: :class:`Decoder` returns
 ``None`` and counts the reason (``version``, ``type``, ``short``, ``long``,
-``sum``, ``index``, ``value``, ``utf8``, ``json``, ``oversize``).
+``sum``, ``index``, ``value``, ``utf8``, ``json``, ``oversize``). Version 1
+payloads are recognised and refused with "wire version 1 is no longer
+accepted: upgrade semloc".
 """
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import math
+import re
 import struct
 import threading
 from collections import Counter
@@ -29,12 +40,17 @@ import numpy as np
 
 from semloc.util import json_default
 
-VERSION = 1
+VERSION = 2
+V1_REFUSAL = "wire version 1 is no longer accepted: upgrade semloc"
 HEADER = struct.Struct("<BBHId")  # version, type, flags, seq, stamp
 HEADER_SIZE = HEADER.size  # 16
 QMAX = 65535  # one quantum = 1 / 65535
 MAX_PAYLOAD = 1 << 20  # anything bigger is dropped unread ("oversize")
 FULL_SUM_TOL = 1e-3  # float32 full posteriors must sum to 1 within this
+SECRET_SIZE = 16  # the lease secret of a CLAIM_REPLY (128 bits)
+MAC_SIZE = 16  # HMAC-SHA256 truncated to 16 bytes on CMD_VEL and CLAIM
+NO_PROOF = bytes(MAC_SIZE)  # the proof of a first claim (no secret yet)
+DRIVER_NAME_RE = re.compile(r"^[A-Za-z0-9_.@-]{1,32}$")
 
 # message types
 POSE = 1
@@ -180,10 +196,15 @@ class Status:
 class CmdVel:
     seq: int
     stamp: float
-    driver: int
     linear_x: float
     angular_z: float
     release: bool
+    mac: bytes  # HMAC-SHA256(secret, signed)[:16]
+    signed: bytes  # the bytes the MAC covers (header and velocities)
+
+    def proves(self, secret: bytes) -> bool:
+        """Whether this command was made with the lease ``secret``."""
+        return hmac.compare_digest(self.mac, lease_mac(secret, self.signed))
 
 
 @dataclass
@@ -198,17 +219,56 @@ class NodesFull:
 class Claim:
     seq: int
     stamp: float
-    driver: int
+    name: str  # the public name the driver chose
     release: bool
+    proof: bytes  # NO_PROOF for a first claim, else HMAC-SHA256(secret, signed)[:16]
+    signed: bytes
+
+    @property
+    def has_proof(self) -> bool:
+        return self.proof != NO_PROOF
+
+    def proves(self, secret: bytes) -> bool:
+        return self.has_proof and hmac.compare_digest(self.proof, lease_mac(secret, self.signed))
 
 
 @dataclass
 class ClaimReply:
     seq: int
     stamp: float
-    holder: int  # current holder after the request (0 = nobody)
     granted: bool
+    secret: Optional[bytes]  # the lease secret (granted claims only)
+    holder: Optional[str]  # public name of the holder after the request (None = nobody)
     reason: str
+
+
+# ---------------------------------------------------------------- lease proofs
+def lease_mac(secret: bytes, signed: bytes) -> bytes:
+    """HMAC-SHA256 of ``signed`` under the lease secret, first 16 bytes."""
+    return hmac.new(bytes(secret), bytes(signed), hashlib.sha256).digest()[:MAC_SIZE]
+
+
+def lease_tag(secret: bytes) -> str:
+    """8 hex digits hashed from the secret: tells leases apart without revealing the secret."""
+    return hashlib.sha256(b"semloc lease tag\0" + bytes(secret)).hexdigest()[:8]
+
+
+def token_tag(secret: bytes) -> str:
+    """16 hex digits hashed from the secret: the key chunk of the driver's liveliness token
+    (``semloc/<robot>/teleop/drivers/<token_tag>``), known only to the driver and the robot."""
+    return hashlib.sha256(b"semloc driver token\0" + bytes(secret)).hexdigest()[:16]
+
+
+def public_name(name: str, secret: bytes) -> str:
+    """What status, refusals and monitors show for a holder: ``<name>#<lease_tag>``."""
+    return f"{name}#{lease_tag(secret)}"
+
+
+def check_driver_name(name: str) -> str:
+    """A driver name is 1-32 characters of letters, digits and ``_ . @ -``."""
+    if not isinstance(name, str) or not DRIVER_NAME_RE.match(name):
+        raise ValueError(f"driver name {name!r}: use 1-32 letters, digits, '_', '.', '@' or '-'")
+    return name
 
 
 # ---------------------------------------------------------------- encoding
@@ -283,17 +343,17 @@ def _json_bytes(obj) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=json_default).encode("utf-8")
 
 
-
-
 def encode_status(seq, stamp, data: dict, lost: bool = False) -> bytes:
     return _header(STATUS, F_LOST if lost else 0, seq, stamp) + _json_bytes(data)
 
 
-CMD_BODY = struct.Struct("<Qff")
+CMD_BODY = struct.Struct("<ff")  # linear_x, angular_z; then the 16-byte MAC
 
 
-def encode_cmd_vel(seq, stamp, driver: int, linear_x: float, angular_z: float, release: bool = False) -> bytes:
-    return _header(CMD_VEL, F_RELEASE if release else 0, seq, stamp) + CMD_BODY.pack(driver, linear_x, angular_z)
+def encode_cmd_vel(seq, stamp, secret: bytes, linear_x: float, angular_z: float, release: bool = False) -> bytes:
+    """A command under the lease ``secret`` (40 bytes): header, velocities, MAC of both."""
+    signed = _header(CMD_VEL, F_RELEASE if release else 0, seq, stamp) + CMD_BODY.pack(linear_x, angular_z)
+    return signed + lease_mac(secret, signed)
 
 
 def encode_nodes_full(seq, stamp, p, p_g=None) -> bytes:
@@ -308,12 +368,29 @@ def encode_map(seq, stamp, data: dict) -> bytes:
     return _header(MAP, 0, seq, stamp) + _json_bytes(data)
 
 
-def encode_claim(seq, stamp, driver: int, release: bool = False) -> bytes:
-    return _header(CLAIM, F_RELEASE if release else 0, seq, stamp) + struct.pack("<Q", driver)
+def encode_claim(seq, stamp, name: str, secret: Optional[bytes] = None, release: bool = False) -> bytes:
+    """A claim (``secret`` None: a first claim, no proof) or, with the secret, a renewal or
+    (``release``) a release of the lease."""
+    signed = _header(CLAIM, F_RELEASE if release else 0, seq, stamp) + _str8(check_driver_name(name))
+    return signed + (NO_PROOF if secret is None else lease_mac(secret, signed))
 
 
-def encode_claim_reply(seq, stamp, holder: int, granted: bool, reason: str = "") -> bytes:
-    return _header(CLAIM_REPLY, F_GRANTED if granted else 0, seq, stamp) + struct.pack("<Q", holder) + _str8(reason)
+def encode_claim_reply(seq, stamp, granted: bool, secret: Optional[bytes], holder: Optional[str],
+                       reason: str = "") -> bytes:
+    if secret is not None and len(secret) != SECRET_SIZE:
+        raise ValueError(f"a lease secret is {SECRET_SIZE} bytes, got {len(secret)}")
+    return (_header(CLAIM_REPLY, F_GRANTED if granted else 0, seq, stamp) + (secret or bytes(SECRET_SIZE))
+            + _str8(holder or "") + _str8(reason))
+
+
+def encode_v1_claim_refusal(reason: str = V1_REFUSAL) -> bytes:
+    """A version 1 CLAIM_REPLY (not granted, holder 0, ``reason``): the one v1 message the
+    robot still sends, so that a v1 teleop prints why it is refused."""
+    return struct.pack("<BBHId", 1, CLAIM_REPLY, 0, 0, 0.0) + struct.pack("<Q", 0) + _str8(reason)
+
+
+def is_version_1(buf) -> bool:
+    return len(buf) >= HEADER_SIZE and bytes(buf[:1]) == b"\x01"
 
 
 # ---------------------------------------------------------------- decoding
@@ -363,8 +440,10 @@ def decode_header(buf: bytes) -> Header:
     if len(buf) < HEADER_SIZE:
         raise WireError("short", f"{len(buf)} bytes, a header needs {HEADER_SIZE}")
     v, t, flags, seq, stamp = HEADER.unpack_from(buf, 0)
+    if v == 1:
+        raise WireError("version", V1_REFUSAL)
     if v != VERSION:
-        raise WireError("version", f"wire version {v}, this decoder reads {VERSION}")
+        raise WireError("version", f"wire version {v} is unknown: this decoder reads version {VERSION}")
     if t not in TYPE_NAMES:
         raise WireError("type", f"unknown message type {t}")
     return Header(v, t, flags, seq, stamp)
@@ -438,11 +517,13 @@ def decode(buf, expect: Optional[int] = None):
             raise WireError("json", "body is not a JSON object")
         out = Status(h.seq, h.stamp, bool(h.flags & F_LOST), data) if h.type == STATUS else data
     elif h.type == CMD_VEL:
-        driver, v, w = CMD_BODY.unpack(r.take(CMD_BODY.size))
+        v, w = CMD_BODY.unpack(r.take(CMD_BODY.size))
+        signed_end = r.pos
+        mac = r.take(MAC_SIZE)
         r.end()
         if not (math.isfinite(v) and math.isfinite(w)):
             raise WireError("value", "non-finite velocity")
-        out = CmdVel(h.seq, h.stamp, driver, v, w, bool(h.flags & F_RELEASE))
+        out = CmdVel(h.seq, h.stamp, v, w, bool(h.flags & F_RELEASE), mac, buf[:signed_end])
     elif h.type == NODES_FULL:
         (n,) = r.unpack("<I")
         p = np.frombuffer(r.take(4 * n), dtype="<f4").astype(np.float64)
@@ -452,14 +533,20 @@ def decode(buf, expect: Optional[int] = None):
         _check_full(pg, "P(s^G)")
         out = NodesFull(h.seq, h.stamp, p, pg)
     elif h.type == CLAIM:
-        (driver,) = r.unpack("<Q")
+        name = r.str8()
+        signed_end = r.pos
+        proof = r.take(MAC_SIZE)
         r.end()
-        out = Claim(h.seq, h.stamp, driver, bool(h.flags & F_RELEASE))
+        if not DRIVER_NAME_RE.match(name):
+            raise WireError("value", f"driver name {name[:40]!r} is not 1-32 letters, digits, '_', '.', '@' or '-'")
+        out = Claim(h.seq, h.stamp, name, bool(h.flags & F_RELEASE), proof, buf[:signed_end])
     else:  # CLAIM_REPLY
-        (holder,) = r.unpack("<Q")
+        secret = r.take(SECRET_SIZE)
+        holder = r.str8()
         reason = r.str8()
         r.end()
-        out = ClaimReply(h.seq, h.stamp, holder, bool(h.flags & F_GRANTED), reason)
+        granted = bool(h.flags & F_GRANTED)
+        out = ClaimReply(h.seq, h.stamp, granted, secret if granted else None, holder or None, reason)
     return out
 
 
@@ -479,13 +566,17 @@ class Decoder:
         try:
             msg = decode(buf, expect)
         except WireError as exc:
-            with self._lock:
-                self.rejected[exc.reason] += 1
-                self.last_error = str(exc)
+            self.reject(exc.reason, str(exc))
             return None
         with self._lock:
             self.accepted[TYPE_NAMES[expect] if expect else _type_name(msg)] += 1
         return msg
+
+    def reject(self, reason: str, message: str) -> None:
+        """Count a payload refused for a reason outside the format (e.g. its key, its source)."""
+        with self._lock:
+            self.rejected[reason] += 1
+            self.last_error = message
 
     @property
     def total_rejected(self) -> int:

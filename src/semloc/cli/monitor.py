@@ -146,7 +146,10 @@ def render_text(snap: dict, width: int = 100, max_rows: int = 12) -> str:
         st = r["status"] or {}
         rates = " ".join(f"{t}={v:g}" for t, v in r["rates"].items() if v)
         lines.append(f"   rx Hz: {rates or '-'}   gaps {sum(r['gaps'].values())}   rejected "
-                     f"{sum(r['rejected'].values())}   pipeline {st.get('rates', {})}")
+                     f"{sum(r['rejected'].values())}   not from the robot {r['ignored'].get('foreign', 0)}"
+                     f"   pipeline {st.get('rates', {})}")
+        if r.get("map_error"):
+            lines.append(f"   map: {r['map_error']}")
         if st.get("last_error"):
             lines.append(f"   last error: {st['last_error']}")
         tele = st.get("teleop") or {}

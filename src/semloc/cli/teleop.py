@@ -6,7 +6,9 @@ Keys (one per step, no Enter needed in a terminal): w/s faster forward/back,
 a/d turn left/right, space stop, q quit. Commands go to
 ``semloc/<robot>/cmd_vel`` at --rate Hz, clamped to the robot profile; the
 robot's bridge stops it when they stop arriving (deadman) and accepts one
-driver at a time. Piped input (not a terminal) is read as the same keys.
+driver at a time: the claim reply gives this process the lease secret that
+every command proves; others see only ``--name`` and a tag. Piped input (not
+a terminal) is read as the same keys.
 """
 from __future__ import annotations
 
@@ -28,6 +30,9 @@ def add_arguments(p):
     p.add_argument("--angular-step", type=float, metavar="RAD_S", help="turn-rate change per a/d key (default max/5)")
     p.add_argument("--wait", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the robot to appear (default 5)")
+    p.add_argument("--name", metavar="NAME",
+                   help="the public name others see while you drive, 1-32 of A-Z a-z 0-9 _ . @ - "
+                        "(default user@host); a tag from the lease is added")
 
 
 def _find_robot(session, wanted, wait: float) -> str:
@@ -82,10 +87,14 @@ def run(args) -> int:
     from semloc.bridge.motion import load_profile
     from semloc.bridge.teleop import TeleopClient, TeleopRefused
 
+    from semloc.bridge.wire import check_driver_name
+
     try:
         profile = load_profile(args.profile)
+        if args.name is not None:
+            check_driver_name(args.name)
     except ValueError as exc:
-        raise CLIError(str(exc)) from None
+        raise CLIError(str(exc) if args.name is None else f"--name: {exc}") from None
     if args.rate <= 1.0 / profile.deadman_timeout:
         raise CLIError(f"--rate {args.rate}: must exceed {1.0 / profile.deadman_timeout:g} Hz "
                        f"(the {profile.deadman_timeout} s deadman would stop the robot between commands)")
@@ -94,13 +103,13 @@ def run(args) -> int:
     try:
         robot = _find_robot(session, args.robot, args.wait)
         client = TeleopClient(session, robot, profile, rate_hz=args.rate, linear_step=args.linear_step,
-                              angular_step=args.angular_step)
+                              angular_step=args.angular_step, name=args.name)
         try:
             client.start()
         except TeleopRefused as exc:
             raise CLIError(str(exc)) from None
-        print(f"driving {robot!r} ({profile.name}: |v|<={profile.max_linear} m/s, |w|<={profile.max_angular} rad/s)"
-              " - w/s speed, a/d turn, space stop, q quit", file=sys.stderr, flush=True)
+        print(f"driving {robot!r} as {client.public_name} ({profile.name}: |v|<={profile.max_linear} m/s, "
+              f"|w|<={profile.max_angular} rad/s) - w/s speed, a/d turn, space stop, q quit", file=sys.stderr, flush=True)
         shown = None
         for k in _keys(sys.stdin):
             if k is not None and not client.key(k):

@@ -1,0 +1,96 @@
+"""Helpers for the bridge tests and benchmarks: waiting, recording on_cmd_vel, and the shipped
+secure Zenoh configuration adapted to loopback (free port, certificates from make_certs.sh and a
+users file in a temporary directory)."""
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from semloc.bridge import make_config
+
+REPO = Path(__file__).resolve().parents[1]
+ZENOH_CONFIGS = REPO / "firmware_config" / "zenoh"
+USERS = {"mobe": "robot-pw", "operator": "op-pw", "viewer": "vw-pw"}
+
+
+def wait_for(pred, timeout=5.0, step=0.02):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+def near(a, b, tol=1e-6):
+    """float32 on the wire: 0.3 arrives as 0.30000001."""
+    return all(abs(x - y) <= tol for x, y in zip(a, b))
+
+
+class Outputs:
+    """Records on_cmd_vel calls with their time."""
+
+    def __init__(self):
+        self.calls = []
+        self.lock = threading.Lock()
+
+    def __call__(self, v, w):
+        with self.lock:
+            self.calls.append((time.monotonic(), v, w))
+
+    def last(self):
+        with self.lock:
+            return self.calls[-1] if self.calls else None
+
+    def moves(self):
+        """How many outputs were not a stop (zero-hold repeats zeros on its own)."""
+        with self.lock:
+            return sum(1 for _, v, w in self.calls if (v, w) != (0.0, 0.0))
+
+    def first_zero_after(self, t):
+        with self.lock:
+            return next((c[0] for c in self.calls if c[0] > t and c[1] == 0 and c[2] == 0), None)
+
+
+def make_certs(directory: Path, host: str = "localhost") -> Path:
+    """Run the shipped make_certs.sh into ``directory`` (CA and robot certificate for ``host``)."""
+    subprocess.run(["sh", str(ZENOH_CONFIGS / "make_certs.sh"), str(directory), host], check=True,
+                   capture_output=True)
+    return Path(directory)
+
+
+class SecureSetup:
+    """The shipped robot-secure.json5 / laptop-secure.json5 on a free loopback port, with the
+    certificates of ``certs`` and a users file of :data:`USERS` in ``tmp``."""
+
+    def __init__(self, tmp: Path, certs: Path, port: int):
+        self.certs, self.port = Path(certs), port
+        self.users = Path(tmp) / "users.txt"
+        self.users.write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
+        self.users.chmod(0o600)
+        self.endpoint = f"tls/localhost:{port}"
+
+    def robot_config(self):
+        c = self.certs
+        return make_config(ZENOH_CONFIGS / "robot-secure.json5", listen=[f"tls/127.0.0.1:{self.port}"], overrides={
+            "transport/link/tls/root_ca_certificate": str(c / "ca.pem"),
+            "transport/link/tls/listen_private_key": str(c / "robot-key.pem"),
+            "transport/link/tls/listen_certificate": str(c / "robot.pem"),
+            "transport/auth/usrpwd/password": USERS["mobe"],
+            "transport/auth/usrpwd/dictionary_file": str(self.users),
+        })
+
+    def laptop_config(self, user, password=None, ca=None, mode=None):
+        return secure_laptop_config(self.endpoint, ca or self.certs / "ca.pem", user,
+                                    USERS.get(user, "") if password is None else password, mode)
+
+
+def secure_laptop_config(endpoint: str, ca, user: str, password: str, mode=None):
+    """The shipped laptop-secure.json5 connecting to ``endpoint`` with CA ``ca`` as ``user``."""
+    return make_config(ZENOH_CONFIGS / "laptop-secure.json5", connect=[endpoint], mode=mode, overrides={
+        "transport/link/tls/root_ca_certificate": str(ca),
+        "transport/auth/usrpwd/user": user,
+        "transport/auth/usrpwd/password": password,
+    })
