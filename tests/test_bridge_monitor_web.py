@@ -12,15 +12,15 @@ pytest.importorskip("zenoh")
 cv2 = pytest.importorskip("cv2")
 
 from semloc.bridge import Bridge, make_config  # noqa: E402
-from semloc.bridge.demo import core_results  # noqa: E402
-from semloc.core import load_map  # noqa: E402
+from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
+
+UC3M = default_world()
 from semloc.util import free_port  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(not shutil.which(CHROMIUM), reason="chromium is not installed")]
 
-UC3M = load_map("worlds/uc3m.yaml")
 SUP = list(UC3M.supernode_ids)
 
 
@@ -39,7 +39,7 @@ def live(tmp_path):
     stop = threading.Event()
 
     def publish():
-        for res in core_results(UC3M, seed=5):
+        for res in synthetic_steps(UC3M, seed=5, dt=0.1):
             if stop.is_set():
                 return
             bridge.publish_result(res)

@@ -19,10 +19,9 @@ zenoh = pytest.importorskip("zenoh")
 
 from bridge_helpers import Outputs, SecureSetup, make_certs, near, wait_for  # noqa: E402
 from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, wire  # noqa: E402
-from semloc.bridge.demo import core_results  # noqa: E402
+from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
 from semloc.bridge.session import Keys, open_session  # noqa: E402
-from semloc.core import load_map  # noqa: E402
 from semloc.util import free_port  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
@@ -31,7 +30,7 @@ KEYS = Keys("mobe")
 CMD_KEYS = [KEYS.cmd_vel, "semloc/mobe/*", "semloc/**", "**", "semloc/mobe/cmd_$*", "semloc/mobe/teleop/*"]
 CLAIM_KEYS = [KEYS.claim, "semloc/mobe/teleop/*", "semloc/**", "**", "semloc/mobe/*/claim"]
 POSE_KEYS = [KEYS.pose, "semloc/mobe/*", "semloc/**", "**", "semloc/mobe/pos$*"]
-UC3M = load_map("worlds/uc3m.yaml")
+UC3M = default_world()
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +40,7 @@ def secure(tmp_path_factory):
     setup.outputs = Outputs()
     setup.bridge = Bridge("mobe", config=setup.robot_config(), world=UC3M, on_cmd_vel=setup.outputs,
                           profile=Profile(), status_hz=5.0)
-    setup.steps = core_results(UC3M, seed=3)
+    setup.steps = synthetic_steps(UC3M, seed=3)
     yield setup
     setup.bridge.close()
 
