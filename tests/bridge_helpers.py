@@ -94,3 +94,56 @@ def secure_laptop_config(endpoint: str, ca, user: str, password: str, mode=None)
         "transport/auth/usrpwd/user": user,
         "transport/auth/usrpwd/password": password,
     })
+
+
+TELEOP_CHILD = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from bridge_helpers import USERS, secure_laptop_config
+from semloc.bridge import TeleopClient, make_config
+from semloc.bridge.session import open_session
+endpoint, ca = sys.argv[2], sys.argv[3]
+cfg = (secure_laptop_config(endpoint, ca, "operator", USERS["operator"]) if endpoint.startswith("tls/")
+       else make_config(mode="client", connect=[endpoint]))
+t = TeleopClient(open_session(cfg), "mobe", rate_hz=20, name="child")
+t.start()
+t.set_target(0.2, 0.0)
+print("driving", flush=True)
+time.sleep(60)
+"""
+
+
+def cut_a_driving_teleop(bridge, outputs: Outputs, endpoint: str, cut, ca=None, settle: float = 0.0):
+    """Run a ``TeleopClient`` (20 Hz, target 0.2 m/s) in its own process against ``bridge`` over
+    ``endpoint`` (tls/... uses the secure laptop config with CA ``ca``), then send it signal ``cut``
+    (SIGSTOP: frozen, link up; SIGKILL: killed, link down). Returns (seconds from the last accepted
+    command to the first zero output, seconds from the cut to it, the bridge's reason for that stop,
+    the longest gap between two watchdog ticks meanwhile: how late a deadman could be)."""
+    import os
+    import signal
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", TELEOP_CHILD, str(Path(__file__).parent), endpoint, str(ca)],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        if child.stdout.readline().strip() != "driving" or not wait_for(
+                lambda: near(bridge.last_output, (0.2, 0.0)), timeout=10):
+            raise AssertionError("the teleop process did not drive the robot")
+        time.sleep(settle)
+        os.kill(child.pid, cut)
+        t_cut = time.monotonic()
+        if not wait_for(lambda: outputs.first_zero_after(t_cut) is not None, timeout=3, step=0.005):
+            raise AssertionError("the robot did not stop")
+        stop = outputs.first_zero_after(t_cut)
+        reason = next(r for t, r in bridge.stop_events if t >= t_cut)
+        last_cmd = bridge.lease.last_cmd_t
+        return stop - last_cmd, stop - t_cut, reason, bridge.watchdog_gap(last_cmd)
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(5)
+
+
+def deadman_in_time(after_last_cmd: float, deadman: float, watchdog_gap: float) -> bool:
+    """The deadman acted after its timeout and at the first watchdog tick past it (10 ms apart on an
+    idle machine; a starved thread ticks later, and bridge.watchdog_gap() says by how much)."""
+    return deadman < after_last_cmd <= deadman + max(watchdog_gap, 0.01) + 0.02

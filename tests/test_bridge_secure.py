@@ -5,19 +5,16 @@ What must hold (docs/bridge.md "Who may do what"): the viewer cannot command, cl
 that a monitor shows, under any key expression; a second driver that knows the holder's public name
 cannot move the robot or release the lease; the legitimate driver drives; the deadman and the
 liveliness stop hold over TLS."""
-import os
 import signal
-import subprocess
-import sys
-import textwrap
 import time
-from pathlib import Path
 
 import pytest
 
 zenoh = pytest.importorskip("zenoh")
+BLOCK = zenoh.CongestionControl.BLOCK  # test puts must not be dropped on a busy machine: what is counted is the point
 
-from bridge_helpers import Outputs, SecureSetup, make_certs, near, wait_for  # noqa: E402
+from bridge_helpers import (Outputs, SecureSetup, cut_a_driving_teleop, deadman_in_time, make_certs, near,  # noqa: E402
+                            wait_for)
 from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, wire  # noqa: E402
 from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
@@ -77,7 +74,8 @@ def test_the_viewer_watches_the_map_the_posterior_and_the_samples(secure):
     try:
         assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].zid == secure.bridge.zid)
         publish(secure, 5)
-        assert wait_for(lambda: (mon.snapshot()["robots"][0]["nodes"] or {}).get("n") == UC3M.N)
+        assert wait_for(lambda: (mon.snapshot()["robots"][0]["nodes"] or {}).get("n") == UC3M.N
+                        and mon.snapshot()["robots"][0]["status"] is not None)  # status: 5 Hz
         snap = mon.snapshot()["robots"][0]
         assert snap["map_loaded"] and snap["pose"] is not None and snap["status"]["robot"] == "mobe"
         assert mon.fetch_posterior("mobe").p.size == UC3M.N
@@ -99,8 +97,8 @@ def test_the_viewer_cannot_command_under_any_key_expression_even_with_a_leaked_s
         for key in CMD_KEYS:
             for _ in range(30):
                 seq += 1
-                v.put(key, wire.encode_cmd_vel(seq, 0.0, secret, 0.4, 0.0))
-            v.put(key, wire.encode_cmd_vel(seq + 1, 0.0, secret, 0.0, 0.0, release=True))
+                v.put(key, wire.encode_cmd_vel(seq, 0.0, secret, 0.4, 0.0), congestion_control=BLOCK)
+            v.put(key, wire.encode_cmd_vel(seq + 1, 0.0, secret, 0.0, 0.0, release=True), congestion_control=BLOCK)
             seq += 1
         time.sleep(0.5)
         assert out.moves() == n and b.cmd["accepted"] == accepted  # 0 of 186 reached on_cmd_vel
@@ -148,11 +146,11 @@ def test_the_viewer_cannot_publish_a_pose_or_a_map_that_a_monitor_shows(secure):
         real = mon.snapshot()["robots"][0]["pose"]["node"]
         forged = zenoh.SourceInfo(robot_source[-1].source_id, 10**6)  # the robot's own id, copied
         fake = wire.encode_pose(10**6, 1e9, "FAKE", "classroom", None, 1.0, 1.0, 0.0)
-        pub = v.declare_publisher(KEYS.pose)
+        pub = v.declare_publisher(KEYS.pose, congestion_control=BLOCK)
         for key in POSE_KEYS:
             for _ in range(10):
-                v.put(key, fake)
-                v.put(key, fake, source_info=forged)
+                v.put(key, fake, congestion_control=BLOCK)
+                v.put(key, fake, source_info=forged, congestion_control=BLOCK)
         for _ in range(10):
             pub.put(fake, source_info=forged)
         # an impostor map queryable and liveliness token are not allowed either
@@ -196,12 +194,16 @@ def test_a_second_driver_that_knows_the_public_name_cannot_move_or_release(secur
         guesses = [public.encode()[:16], tag.encode().ljust(16, b"\0"), bytes.fromhex(tag) * 4, bytes(16)]
         before = dict(b.cmd)
         for seq, g in enumerate(guesses, 5000):
-            s2.put(KEYS.cmd_vel, wire.encode_cmd_vel(seq, 0.0, g, -0.5, 0.0))
-            s2.put(KEYS.cmd_vel, wire.encode_cmd_vel(seq + 100, 0.0, g, 0.0, 0.0, release=True))
+            s2.put(KEYS.cmd_vel, wire.encode_cmd_vel(seq, 0.0, g, -0.5, 0.0), congestion_control=BLOCK)
+            s2.put(KEYS.cmd_vel, wire.encode_cmd_vel(seq + 100, 0.0, g, 0.0, 0.0, release=True),
+                   congestion_control=BLOCK)
             rep = list(s2.get(KEYS.claim, payload=wire.encode_claim(seq + 200, 0.0, "alice", g, release=True),
                               timeout=1.0))
             assert not wire.decode(rep[0].ok.payload.to_bytes()).granted
-        assert wait_for(lambda: b.cmd["bad_proof"] - before.get("bad_proof", 0) == 3 * len(guesses))
+        # and a replay of the holder's own command (here rebuilt; seq 1 was its claim: too old)
+        s2.put(KEYS.cmd_vel, wire.encode_cmd_vel(1, 0.0, a.secret, -0.5, 0.0), congestion_control=BLOCK)
+        assert wait_for(lambda: b.cmd["bad_proof"] - before.get("bad_proof", 0) == 3 * len(guesses)
+                        and b.cmd["replayed"] - before.get("replayed", 0) == 1)
         time.sleep(0.2)
         assert b.holder == public and all(v >= 0 for _, v, _ in out.calls[-20:])
         assert near(b.last_output, (0.1, 0.0))  # the legitimate driver still drives
@@ -226,7 +228,7 @@ def test_zenoh_matches_rules_by_inclusion_not_intersection(secure):
         driver.claim()
         n, rejected = out.moves(), dict(b.decoder.rejected)
         for key in ("semloc/mobe/*", "semloc/**", "**", "semloc/mobe/cmd_$*", "semloc/*/cmd_vel"):
-            op.put(key, wire.encode_cmd_vel(driver._next_seq(), 0.0, driver.secret, 0.3, 0.0))
+            op.put(key, wire.encode_cmd_vel(driver._next_seq(), 0.0, driver.secret, 0.3, 0.0), congestion_control=BLOCK)
         for key in ("semloc/*/map", "semloc/mobe/*", "**"):
             assert [r for r in v.get(key, timeout=0.5) if r.ok is not None] == []
         time.sleep(0.3)
@@ -243,36 +245,13 @@ def test_zenoh_matches_rules_by_inclusion_not_intersection(secure):
             x.close()
 
 
-TELEOP_CHILD = textwrap.dedent("""
-    import sys, time
-    sys.path.insert(0, sys.argv[1])
-    from bridge_helpers import secure_laptop_config
-    from semloc.bridge import TeleopClient
-    from semloc.bridge.session import open_session
-    s = open_session(secure_laptop_config(sys.argv[2], sys.argv[3], "operator", "op-pw"))
-    t = TeleopClient(s, "mobe", rate_hz=20, name="child")
-    t.start()
-    t.set_target(0.2, 0.0)
-    print("driving", flush=True)
-    time.sleep(60)
-""")
-
-
 @pytest.mark.parametrize("cut", [signal.SIGSTOP, signal.SIGKILL], ids=["frozen", "killed"])
 def test_deadman_and_liveliness_stop_hold_over_tls(secure, cut):
-    b, out = secure.bridge, secure.outputs
-    child = subprocess.Popen([sys.executable, "-c", TELEOP_CHILD, str(Path(__file__).parent), secure.endpoint,
-                              str(secure.certs / "ca.pem")], stdout=subprocess.PIPE, text=True)
-    try:
-        assert child.stdout.readline().strip() == "driving"
-        assert wait_for(lambda: near(b.last_output, (0.2, 0.0)), timeout=5)
-        os.kill(child.pid, cut)
-        t_cut = time.monotonic()
-        assert wait_for(lambda: out.first_zero_after(t_cut) is not None, timeout=2)
-        stop = out.first_zero_after(t_cut)
-        assert stop - b.lease.last_cmd_t <= 0.6 and stop - t_cut <= 0.6
-        assert b.stop_events[-1][1] == ("deadman" if cut == signal.SIGSTOP else "link_drop")
-    finally:
-        os.kill(child.pid, signal.SIGKILL)
-        child.wait(5)
+    b = secure.bridge
+    after_cmd, after_cut, reason, gap = cut_a_driving_teleop(b, secure.outputs, secure.endpoint, cut,
+                                                             ca=secure.certs / "ca.pem")
+    if cut == signal.SIGSTOP:
+        assert reason == "deadman" and deadman_in_time(after_cmd, b.deadman_timeout, gap), (after_cmd, gap)
+    else:
+        assert reason == "link_drop" and after_cut <= 0.6
     assert wait_for(lambda: b.holder is None, timeout=3)  # lease freed (link drop) or expired (frozen)

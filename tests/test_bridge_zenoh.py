@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 zenoh = pytest.importorskip("zenoh")
+BLOCK = zenoh.CongestionControl.BLOCK  # test puts must not be dropped on a busy machine: what is counted is the point
 
-from bridge_helpers import Outputs, near, wait_for  # noqa: E402
+from bridge_helpers import Outputs, cut_a_driving_teleop, deadman_in_time, near, wait_for  # noqa: E402
 from semloc.bridge import Bridge, MonitorClient, TeleopClient, TeleopRefused, make_config, wire  # noqa: E402
 from semloc.bridge.demo import default_world, synthetic_steps  # noqa: E402
 from semloc.bridge.motion import Profile  # noqa: E402
@@ -65,8 +66,10 @@ def test_posteriors_arrive_decoded_and_equal_to_what_was_published(robot):
         sent.append(res)
         robot.publish_result(res)
         time.sleep(0.04)
-    assert wait_for(lambda: len(got.get("nodes_g", [])) == 10 and len(got.get("supernodes", [])) == 10)
+    assert wait_for(lambda: all(len(got.get(t, [])) == 10 for t in ("nodes", "nodes_g", "supernodes", "pose"))), \
+        {t: [m.stamp for m in got.get(t, [])] for t in ("nodes", "pose")}
     for res, nodes, nodes_g, sup, pose in zip(sent, got["nodes"], got["nodes_g"], got["supernodes"], got["pose"]):
+        assert pose.stamp == res.t
         st = res.step
         assert nodes.stamp == res.t and not nodes.semantic and nodes_g.semantic
         assert np.max(np.abs(nodes.full() - st.node)) <= Q
@@ -196,7 +199,7 @@ def test_malformed_and_oversized_payloads_are_dropped_and_counted(robot):
         good = wire.encode_cmd_vel(1, 0.0, b"k" * 16, 0.1, 0.0)
         for payload in (b"junk", good[:-1], good + b"\0" * 4, bytes([9]) + good[1:], bytes(wire.MAX_PAYLOAD + 10),
                         wire.encode_pose(1, 0, "a", "b", None, 0.1, 0.1, 0.0)):
-            s.put(Keys("mobe").cmd_vel, payload)
+            s.put(Keys("mobe").cmd_vel, payload, congestion_control=BLOCK)
         assert wait_for(lambda: robot.decoder.total_rejected == 6)
         assert robot.decoder.rejected == {"short": 2, "long": 1, "version": 1, "oversize": 1, "type": 1}
         assert robot.outputs.last() is None  # nothing reached cmd_vel
@@ -223,10 +226,10 @@ def test_monitor_shows_only_what_the_robots_own_session_published(robot):
         robot.publish_pose("3", "garage", None, 0.5, 0.6, 1.0, stamp=1.0)
         assert wait_for(lambda: (mon.snapshot()["robots"][0]["pose"] or {}).get("node") == "3")
         fake = wire.encode_pose(1, 2.0, "FAKE", "classroom", None, 0.99, 0.99, 0.0)
-        pub = intruder.declare_publisher(Keys("mobe").pose)
+        pub = intruder.declare_publisher(Keys("mobe").pose, congestion_control=BLOCK)
         time.sleep(0.2)
         for _ in range(5):
-            intruder.put(Keys("mobe").pose, fake)
+            intruder.put(Keys("mobe").pose, fake, congestion_control=BLOCK)
             pub.put(fake, source_info=zenoh.SourceInfo(pub.id, 1))
         assert wait_for(lambda: mon.robots["mobe"].ignored["foreign"] == 10)
         snap = mon.snapshot()["robots"][0]
@@ -305,7 +308,7 @@ def test_deadman_stops_within_half_a_second_of_the_last_command(robot):
         assert wait_for(lambda: robot.last_output == (0.0, 0.0), timeout=2)
         stop_t, reason = robot.stop_events[-1]
         assert reason == "deadman"
-        assert stop_t - last_cmd <= 0.5 + 0.1
+        assert deadman_in_time(stop_t - last_cmd, 0.5, robot.watchdog_gap(last_cmd)), stop_t - last_cmd
         time.sleep(0.5)  # and it stays stopped (zero re-sent)
         assert robot.last_output == (0.0, 0.0) and robot.cmd["zero_hold"] >= 1
         t.close()
@@ -313,35 +316,13 @@ def test_deadman_stops_within_half_a_second_of_the_last_command(robot):
         s.close()
 
 
-TELEOP_CHILD = textwrap.dedent("""
-    import sys, time
-    from semloc.bridge import TeleopClient, make_config
-    from semloc.bridge.session import open_session
-    s = open_session(make_config(mode="client", connect=[sys.argv[1]]))
-    t = TeleopClient(s, "mobe", rate_hz=20)
-    t.start()
-    t.set_target(0.2, 0.0)
-    print("driving", flush=True)
-    time.sleep(60)
-""")
-
-
 @pytest.mark.parametrize("cut", [signal.SIGSTOP, signal.SIGKILL], ids=["frozen", "killed"])
 def test_deadman_stops_on_link_cut(robot, cut):
-    child = subprocess.Popen([PY, "-c", TELEOP_CHILD, robot.endpoint], stdout=subprocess.PIPE, text=True)
-    try:
-        assert child.stdout.readline().strip() == "driving"
-        assert wait_for(lambda: near(robot.last_output, (0.2, 0.0)), timeout=5)
-        os.kill(child.pid, cut)
-        t_cut = time.monotonic()
-        assert wait_for(lambda: robot.outputs.first_zero_after(t_cut) is not None, timeout=2)
-        assert robot.outputs.first_zero_after(t_cut) - robot.lease.last_cmd_t <= 0.6
-        assert robot.outputs.first_zero_after(t_cut) - t_cut <= 0.6
-        # frozen: the link stays up, the deadman stops it; killed: its liveliness token goes at once
-        assert robot.stop_events[-1][1] == ("deadman" if cut == signal.SIGSTOP else "link_drop")
-    finally:
-        os.kill(child.pid, signal.SIGKILL)
-        child.wait(5)
+    after_cmd, after_cut, reason, gap = cut_a_driving_teleop(robot, robot.outputs, robot.endpoint, cut)
+    if cut == signal.SIGSTOP:  # frozen: the link stays up, the deadman stops it
+        assert reason == "deadman" and deadman_in_time(after_cmd, robot.deadman_timeout, gap), (after_cmd, gap)
+    else:  # killed: its liveliness token goes at once
+        assert reason == "link_drop" and after_cut <= 0.6
 
 
 def test_second_driver_is_refused_until_the_first_lets_go_or_times_out(robot):
@@ -386,7 +367,7 @@ def test_commands_and_claims_count_only_on_their_exact_keys(robot):
         n = robot.outputs.moves()
         for key in HOSTILE_KEYS:
             for _ in range(3):
-                s.put(key, wire.encode_cmd_vel(t._next_seq(), 0.0, t.secret, 0.3, 0.0))
+                s.put(key, wire.encode_cmd_vel(t._next_seq(), 0.0, t.secret, 0.3, 0.0), congestion_control=BLOCK)
         assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS))
         for key in ("semloc/mobe/teleop/*", "semloc/**", "semloc/mobe/teleop/cl$*"):
             replies = list(s.get(key, payload=wire.encode_claim(t._next_seq(), 0.0, "mallory", None, release=True),
@@ -402,41 +383,6 @@ def test_commands_and_claims_count_only_on_their_exact_keys(robot):
         s.close()
 
 
-def test_a_driver_that_knows_the_holders_public_name_cannot_move_or_release(robot):
-    s1, s2 = laptop(robot.endpoint), laptop(robot.endpoint)
-    try:
-        a = TeleopClient(s1, "mobe", rate_hz=20, name="alice")
-        a.start()
-        a.set_target(0.1, 0.0)
-        assert wait_for(lambda: near(robot.last_output, (0.1, 0.0)), timeout=3)
-        public = MonitorClient(s2)
-        assert wait_for(lambda: ((public.snapshot()["robots"] or [{}])[0].get("status") or {}).get("teleop", {})
-                        .get("driver") == a.public_name)
-        name = public.snapshot()["robots"][0]["status"]["teleop"]["driver"]
-        public.close()
-        keys = Keys("mobe")
-        # everything a second driver could build from the public name
-        guesses = [name.encode()[:16].ljust(16, b"\0"), name.split("#")[1].encode().ljust(16, b"\0"),
-                   bytes.fromhex(name.split("#")[1]).ljust(16, b"\0"), bytes(16)]
-        for seq, g in enumerate(guesses, 1000):
-            s2.put(keys.cmd_vel, wire.encode_cmd_vel(seq, 0.0, g, -0.5, 0.0))
-            s2.put(keys.cmd_vel, wire.encode_cmd_vel(seq + 100, 0.0, g, 0.0, 0.0, release=True))
-            for rep in s2.get(keys.claim, payload=wire.encode_claim(seq + 200, 0.0, "alice", g, release=True),
-                              timeout=1.0):
-                assert not wire.decode(rep.ok.payload.to_bytes()).granted
-        # and a replay of the holder's own commands, sniffed (here: rebuilt) from the wire
-        replay = wire.encode_cmd_vel(1, 0.0, a.secret, -0.5, 0.0)  # seq 1 was the claim: too old
-        s2.put(keys.cmd_vel, replay)
-        assert wait_for(lambda: robot.cmd["bad_proof"] == 3 * len(guesses) and robot.cmd["replayed"] == 1)
-        time.sleep(0.2)
-        assert robot.holder == a.public_name and all(c[1] >= 0 for c in robot.outputs.calls)
-        assert near(robot.last_output, (0.1, 0.0))  # the legitimate driver still drives
-        a.close()
-    finally:
-        s1.close()
-        s2.close()
-
-
 def test_a_version_1_teleop_is_told_to_upgrade(robot):
     s = laptop(robot.endpoint)
     try:
@@ -448,7 +394,7 @@ def test_a_version_1_teleop_is_told_to_upgrade(robot):
         # a v1 CLAIM_REPLY a v1 client decodes: not granted, holder 0, the reason
         assert body[0] == 1 and body[1] == wire.CLAIM_REPLY and body[25:].decode() == wire.V1_REFUSAL
         v1_cmd = struct.pack("<BBHId", 1, wire.CMD_VEL, 0, 2, 0.0) + struct.pack("<Qff", 0xE613, 0.2, 0.0)
-        s.put(Keys("mobe").cmd_vel, v1_cmd)
+        s.put(Keys("mobe").cmd_vel, v1_cmd, congestion_control=BLOCK)
         assert wait_for(lambda: robot.decoder.rejected["version"] == 2)
         assert robot.decoder.last_error == "version: " + wire.V1_REFUSAL and robot.outputs.last() is None
     finally:

@@ -183,6 +183,7 @@ class Bridge:
         self._last_stamp = 0.0
         self._full = None  # (stamp, p, p_g) of the newest node posterior
         self._t0 = clock()
+        self._ticks = collections.deque(maxlen=2000)  # (time, time since the previous tick) of the watchdog
         self.lease = TeleopLease(self.profile, self._emit, clock, deadman_timeout, lease_timeout, hold_hz)
 
         s = self.session
@@ -383,6 +384,7 @@ class Bridge:
                 "errors": dict(self.errors),
                 "rejected": dict(self.decoder.rejected),
                 "auth": self.authenticated,
+                "watchdog_gap_ms": round(self.watchdog_gap() * 1e3, 1),
             }
             st.update({k: v for k, v in self._user_status.items() if k not in ("rates", "last_error")})
         st["teleop"] = self.lease.status()
@@ -485,12 +487,24 @@ class Bridge:
         if sample.kind == self._zenoh.SampleKind.DELETE:
             self.lease.driver_gone(str(sample.key_expr).rsplit("/", 1)[-1])
 
+    def watchdog_gap(self, since: Optional[float] = None) -> float:
+        """The longest time between two watchdog ticks (s) since clock time ``since`` (default:
+        the last 10 s). The deadman acts at the first tick after its timeout, so it can be late by
+        this much: 10 ms when the CPU is free, more when the machine starves the thread."""
+        with self._lock:
+            ticks = list(self._ticks)
+        since = (ticks[-1][0] - 10.0 if ticks else 0.0) if since is None else since
+        return max((gap for t, gap in ticks if t >= since), default=0.0)
+
     def _watch(self):
         period = 0.01
-        next_status = self.clock()
+        next_status = last = self.clock()
         while not self._stop.wait(period):
             self.lease.tick()
             now = self.clock()
+            with self._lock:
+                self._ticks.append((now, now - last))
+            last = now
             if self.status_hz > 0 and now >= next_status:
                 next_status = now + 1.0 / self.status_hz
                 try:

@@ -214,7 +214,8 @@ class MonitorClient:
                 return r.map
             if len(answers) > 1:
                 self._foreign(r, f"{len(answers)} sessions answer as robot {name!r}")
-                error = f"{len(answers)} sessions answer as robot {name!r} ({', '.join(sorted(answers))}): trusting none"
+                error = (f"{len(answers)} sessions answer as robot {name!r} ({', '.join(sorted(answers))}): "
+                         "trusting none")
                 r.map, r.zid = None, None
             r.map_error = error or f"no answer from robot {name!r} within {timeout} s"
         return None
