@@ -21,9 +21,7 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(not shutil.which(CHROMIUM), reason="chromium is not installed")]
 
-SUP = ["laboratory", "garage", "classroom"]
-NODE_SUP = ["laboratory"] * 8 + ["garage"] * 5 + ["classroom"] * 7
-NODES = [f"n{i}" for i in range(20)]
+SUP = list(UC3M.supernode_ids)
 
 
 def chromium(tmp_path, url, *extra):
@@ -37,8 +35,7 @@ def chromium(tmp_path, url, *extra):
 @pytest.fixture
 def live(tmp_path):
     port = free_port()
-    bridge = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]),
-                    world={"node_ids": NODES, "supernode_ids": SUP, "scenes": SUP, "node_supernode": NODE_SUP})
+    bridge = Bridge("mobe", config=make_config(listen=[f"tcp/127.0.0.1:{port}"]), world=UC3M)
     stop = threading.Event()
 
     def publish():

@@ -58,11 +58,17 @@ def main(argv=None) -> int:
     from .bridge import Bridge
     from .session import make_config
 
-    world = load_map(args.map) if args.map else default_world()
+    if not args.rate > 0:
+        ap.error(f"--rate {args.rate}: must be positive")
     listen = args.listen if args.listen is not None else (None if args.config else ["tcp/127.0.0.1:7447"])
-    cfg = make_config(args.config, listen=listen)
-    bridge = Bridge(args.robot, config=cfg, world=world,
-                    on_cmd_vel=lambda v, w: print(f"cmd_vel linear_x={v:+.3f} angular_z={w:+.3f}", flush=True))
+    try:
+        world = load_map(args.map) if args.map else default_world()
+        cfg = make_config(args.config, listen=listen)
+        bridge = Bridge(args.robot, config=cfg, world=world,
+                        on_cmd_vel=lambda v, w: print(f"cmd_vel linear_x={v:+.3f} angular_z={w:+.3f}", flush=True))
+    except ValueError as exc:  # a bad map, config or endpoint: one line, no traceback
+        print(f"semloc.bridge.demo: {exc}", file=sys.stderr)
+        return 2
     print(f"demo robot {args.robot!r} publishing on {listen or args.config}", file=sys.stderr, flush=True)
     t_end = time.monotonic() + args.duration if args.duration > 0 else None
     try:
