@@ -12,11 +12,12 @@
 Zenoh is imported only when a session is opened, so ``wire`` works without it.
 """
 from . import wire
+from .errors import BridgeError, SessionError
 from .lease import TeleopLease
 from .motion import Profile, VelocityLimiter, load_profile
 from .session import Keys, make_config
 
-__all__ = ["Bridge", "MonitorClient", "TeleopClient", "TeleopLease", "TeleopRefused", "Keys", "Profile",
+__all__ = ["Bridge", "BridgeError", "SessionError", "MonitorClient", "TeleopClient", "TeleopLease", "TeleopRefused", "Keys", "Profile",
            "VelocityLimiter", "load_profile", "make_config", "wire"]
 
 

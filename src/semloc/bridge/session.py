@@ -5,6 +5,8 @@ bridge, the monitor, the teleop and docs/bridge.md agree.
 """
 from __future__ import annotations
 
+from semloc.bridge.errors import SessionError
+
 import json
 import re
 from dataclasses import dataclass
@@ -18,7 +20,7 @@ _ROBOT_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 def check_robot_name(name: str) -> str:
     """A robot name is one key chunk: letters, digits, ``_ . -`` (no ``/ * $ # ?``)."""
     if not isinstance(name, str) or not _ROBOT_RE.match(name):
-        raise ValueError(f"robot name {name!r}: use 1-64 letters, digits, '_', '.' or '-'")
+        raise SessionError(f"robot name {name!r}: use 1-64 letters, digits, '_', '.' or '-'")
     return name
 
 
@@ -77,18 +79,18 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
     if path is not None:
         path = Path(path)
         if not path.is_file():
-            raise ValueError(f"zenoh config {path}: no such file")
+            raise SessionError(f"zenoh config {path}: no such file")
         try:
             cfg = zenoh.Config.from_file(str(path))
         except zenoh.ZError as exc:  # the parser's message
-            raise ValueError(f"zenoh config {path}: {exc}") from None
+            raise SessionError(f"zenoh config {path}: {exc}") from None
     else:
         cfg = zenoh.Config()
         cfg.insert_json5("mode", json.dumps(mode or "peer"))
         cfg.insert_json5("scouting/multicast/enabled", "false")
     if mode is not None:
         if mode not in ("peer", "client", "router"):
-            raise ValueError(f"zenoh mode {mode!r}: use peer, client or router")
+            raise SessionError(f"zenoh mode {mode!r}: use peer, client or router")
         cfg.insert_json5("mode", json.dumps(mode))
     if multicast is not None:
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
@@ -108,7 +110,7 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
         try:
             cfg.insert_json5(key, json.dumps(value))
         except zenoh.ZError as exc:
-            raise ValueError(f"zenoh config {path or '(defaults)'}: cannot set {key} = {value!r} ({exc})") from None
+            raise SessionError(f"zenoh config {path or '(defaults)'}: cannot set {key} = {value!r} ({exc})") from None
     return cfg
 
 
@@ -129,4 +131,4 @@ def open_session(cfg, what: str = "zenoh"):
     try:
         return zenoh.open(cfg)
     except zenoh.ZError as exc:
-        raise ValueError(f"cannot open the Zenoh session for {what} ({exc})") from None
+        raise SessionError(f"cannot open the Zenoh session for {what} ({exc})") from None

@@ -14,6 +14,8 @@ velocities:
 """
 from __future__ import annotations
 
+from semloc.bridge.errors import BridgeError
+
 import getpass
 import logging
 import re
@@ -31,7 +33,7 @@ from .session import Keys
 log = logging.getLogger("semloc.teleop")
 
 
-class TeleopRefused(RuntimeError):
+class TeleopRefused(BridgeError, RuntimeError):
     """The robot is driven by someone else, refused us, or did not answer."""
 
 

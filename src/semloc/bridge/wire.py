@@ -25,6 +25,8 @@ accepted: upgrade semloc".
 """
 from __future__ import annotations
 
+from semloc.bridge.errors import BridgeError
+
 import hashlib
 import hmac
 import json
@@ -78,7 +80,7 @@ F_RELEASE = 1 << 0  # CMD_VEL, CLAIM: the driver lets go
 F_GRANTED = 1 << 0  # CLAIM_REPLY
 
 
-class WireError(ValueError):
+class WireError(BridgeError, ValueError):
     """A payload that does not follow the wire format; ``reason`` is the counter name."""
 
     def __init__(self, reason: str, message: str):
