@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from semloc.core.metrics import PAPER
 from semloc.experiments.base import (ExperimentResult, Trace, get_world, make_events, parse_all, pct, ppf,
                                      run_trace, stat)
-from semloc.report.figures import DARK_GREEN, LIGHT_GREEN, png_bytes, scene_colours
+from semloc.report.figures import DARK_GREEN, LIGHT_GREEN, draw_bars, png_bytes, scene_colours
 from semloc.sim.events import SynthConfig, measured_accuracy, synth_events, true_scenes
 
 SEC_PER_STEP = 2.7  # mean view + transit of teleop_walk (seconds), to place a kidnap mid-run
@@ -23,27 +23,7 @@ C_ALPHA = ["#1f6b2a", "#2f6fd0", "#b03a8c"]
 
 
 def _bars(ax, groups, series, ylabel, title, hline=None, annotate=False):
-    """Grouped bars with std error bars on an axis; series = {label: (means, stds, colour)}."""
-    n = len(series)
-    w = 0.8 / max(n, 1)
-    x = np.arange(len(groups))
-    for j, (label, (mu, sd, colour)) in enumerate(series.items()):
-        mu = np.array([np.nan if v is None else v for v in mu], dtype=float)
-        sd = np.array([0.0 if v is None else v for v in sd], dtype=float)
-        xs = x - 0.4 + w * (j + 0.5)
-        ax.bar(xs, mu, w, yerr=sd, color=colour, label=label, capsize=3)
-        if annotate:
-            for xx, m in zip(xs, mu):
-                if np.isfinite(m):
-                    ax.text(xx, m, f"{m:.2f}" if abs(m) < 10 else f"{m:.0f}", ha="center", va="bottom", fontsize=7)
-    if hline is not None:
-        ax.axhline(hline, color="black", lw=0.8, ls=":")
-    ax.set_xticks(x)
-    ax.set_xticklabels(groups, fontsize=8)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
-    ax.grid(axis="y", alpha=0.3)
+    draw_bars(ax, groups, series, ylabel, title, hline=hline, annotate=annotate, fontsize=7)
 
 
 def _m(s):

@@ -382,27 +382,38 @@ def errorbar_plot(title: str, xlabel: str, ylabel: str, series: dict, xticks: Op
     return fig
 
 
-def grouped_bars(title: str, ylabel: str, groups: Sequence[str], series: dict, figsize=(8, 4.2),
-                 hline: Optional[float] = None, ylim=None) -> Figure:
-    """Grouped bars with ±1 std error bars: ``series = {label: (means, stds, colour)}``."""
-    fig = Figure(figsize=figsize)
-    ax = fig.add_subplot(1, 1, 1)
+def draw_bars(ax, groups: Sequence[str], series: dict, ylabel: str, title: str, hline: Optional[float] = None,
+              annotate: bool = False, ylim=None, fontsize: int = 8) -> None:
+    """Grouped bars with ±1 std error bars on ``ax``: ``series = {label: (means, stds, colour)}``
+    (None means are left out, None stds are 0); ``annotate`` writes each mean above its bar."""
     n = len(series)
     w = 0.8 / max(n, 1)
     x = np.arange(len(groups))
     for j, (label, (mu, sd, colour)) in enumerate(series.items()):
         mu = np.array([np.nan if v is None else v for v in mu], dtype=float)
         sd = np.array([0.0 if v is None else v for v in sd], dtype=float)
-        ax.bar(x - 0.4 + w * (j + 0.5), mu, w, yerr=sd, color=colour, label=label, capsize=3)
+        xs = x - 0.4 + w * (j + 0.5)
+        ax.bar(xs, mu, w, yerr=sd, color=colour, label=label, capsize=3)
+        if annotate:
+            for xx, m in zip(xs, mu):
+                if np.isfinite(m):
+                    ax.text(xx, m, f"{m:.2f}" if abs(m) < 10 else f"{m:.0f}", ha="center", va="bottom", fontsize=7)
     if hline is not None:
         ax.axhline(hline, color="black", lw=0.8, ls=":")
     ax.set_xticks(x)
-    ax.set_xticklabels(groups, fontsize=9)
+    ax.set_xticklabels(groups, fontsize=fontsize + 1)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     if ylim:
         ax.set_ylim(*ylim)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=fontsize - 1)
     ax.grid(axis="y", alpha=0.3)
+
+
+def grouped_bars(title: str, ylabel: str, groups: Sequence[str], series: dict, figsize=(8, 4.2),
+                 hline: Optional[float] = None, ylim=None) -> Figure:
+    """A figure of :func:`draw_bars`: ``series = {label: (means, stds, colour)}``."""
+    fig = Figure(figsize=figsize)
+    draw_bars(fig.add_subplot(1, 1, 1), groups, series, ylabel, title, hline=hline, ylim=ylim)
     fig.tight_layout()
     return fig
