@@ -39,7 +39,7 @@ import struct
 from typing import Iterator, Optional
 
 from semloc.drivers.base import DriverError
-from semloc.drivers.recording import Problem, RecordingDriver, RecordMessage
+from semloc.drivers.recording import Problem, RecordingDriver, RecordMessage, open_recording_file
 
 log = logging.getLogger("semloc.drivers")
 
@@ -216,11 +216,7 @@ class _BagScanner:
         return out
 
     def scan(self) -> Iterator[object]:
-        try:
-            size = os.path.getsize(self.path)
-            f = open(self.path, "rb")
-        except OSError as exc:
-            raise DriverError(f"cannot open recording {self.path}: {exc.strerror or exc}") from None
+        f, size = open_recording_file(self.path)
         with f:
             magic = f.read(len(_MAGIC))
             if magic != _MAGIC:

@@ -33,7 +33,8 @@ from typing import Iterator, Optional
 
 from semloc.drivers.base import DriverError
 from semloc.drivers.recording import (DEFAULT_TOPICS, MAX_LOOKAHEAD, REQUIRED_ROLES,  # noqa: F401 (re-exported)
-                                      Problem, RecordingDriver, RecordMessage, Synchronizer, resolve_topics)
+                                      Problem, RecordingDriver, RecordMessage, Synchronizer, open_recording_file,
+                                      resolve_topics)
 
 # the names this module had before the shared parts moved to semloc.drivers.recording
 _Problem, _Msg, _Synchronizer, _resolve_topics, _MAX_LOOKAHEAD = (Problem, RecordMessage, Synchronizer,
@@ -122,11 +123,7 @@ class _RecordScanner:
         from mcap.data_stream import ReadDataStream
         from mcap.records import Channel, Header, Message, Schema
 
-        try:
-            size = os.path.getsize(self.path)
-            f = open(self.path, "rb")
-        except OSError as exc:
-            raise DriverError(f"cannot open recording {self.path}: {exc.strerror or exc}") from None
+        f, size = open_recording_file(self.path)
         with f:
             magic = f.read(8)
             if magic != _MAGIC:

@@ -545,21 +545,16 @@ class RecordingDriver(Driver):
                     if n:
                         log.warning("recording %s: %d %s", self.path, n, what)
 
+    def _decode(self, what: str, m: RecordMessage, decode):
+        try:
+            return decode(m.decoded)
+        except ros_images.BadMessage as exc:
+            raise DriverError(f"recording {self.path}: {what} message on {m.topic} (record at byte offset "
+                              f"{m.offset}) cannot be decoded: {exc}") from None
+
     def _make_frame(self, r: _Ready) -> Frame:
-        try:
-            color = ros_images.decode_color(r.color.decoded)
-        except ros_images.BadMessage as exc:
-            raise DriverError(
-                f"recording {self.path}: colour message on {r.color.topic} (record at byte offset "
-                f"{r.color.offset}) cannot be decoded: {exc}"
-            ) from None
-        try:
-            depth = ros_images.decode_depth(r.depth.decoded)
-        except ros_images.BadMessage as exc:
-            raise DriverError(
-                f"recording {self.path}: depth message on {r.depth.topic} (record at byte offset "
-                f"{r.depth.offset}) cannot be decoded: {exc}"
-            ) from None
+        color = self._decode("colour", r.color, ros_images.decode_color)
+        depth = self._decode("depth", r.depth, ros_images.decode_depth)
         if depth.shape != color.shape[:2]:
             raise DriverError(
                 f"recording {self.path}: depth {depth.shape[1]}x{depth.shape[0]} and colour "
@@ -600,6 +595,14 @@ class RecordingDriver(Driver):
 # --------------------------------------------------------------------------- which driver for a file
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG_MAGIC = b"#ROSBAG V2.0\n"
+
+
+def open_recording_file(path: str):
+    """(binary file object, size) of a recording; DriverError naming it when it cannot be opened."""
+    try:
+        return open(path, "rb"), os.path.getsize(path)
+    except OSError as exc:
+        raise DriverError(f"cannot open recording {path}: {exc.strerror or exc}") from None
 
 
 def recording_format(path: str) -> Optional[str]:

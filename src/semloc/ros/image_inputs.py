@@ -162,13 +162,19 @@ class ImagePairs:
                 self.subs.pop(t)[1].unregister()
         return True
 
-    def _callback(self, msg, args):
-        stream, topic = args
+    def _arrived(self, topic: str, msg) -> Optional[int]:
+        """Every incoming message: count what its publisher lost before it; its stamp (None: dropped, bad)."""
         self.bad.watch(topic, msg)
         try:
-            stamp = ros_images.stamp_ns(msg.header)
+            return ros_images.stamp_ns(msg.header)
         except (ros_images.BadMessage, AttributeError) as exc:
             self.bad.drop(topic, exc)
+            return None
+
+    def _callback(self, msg, args):
+        stream, topic = args
+        stamp = self._arrived(topic, msg)
+        if stamp is None:
             return
         with self.lock:
             if not self._lock_transport(stream, topic):
@@ -216,11 +222,8 @@ class ImagePairs:
 
     def _on_join(self, msg):
         topic = self.join_sub.name
-        self.bad.watch(topic, msg)
-        try:
-            stamp = ros_images.stamp_ns(msg.header)
-        except (ros_images.BadMessage, AttributeError) as exc:
-            self.bad.drop(topic, exc)
+        stamp = self._arrived(topic, msg)
+        if stamp is None:
             return
         with self.lock:
             if stamp in self.waiting:
