@@ -13,7 +13,11 @@ APT_PKGS  := ros-core-dev catkin ros-message-generation ros-std-msgs ros-std-srv
              python3-rosnode python3-rosgraph python3-std-msgs python3-std-srvs \
              python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-catkin-pkg \
              python3-venv python3-dev build-essential cmake \
-             libopenni2-0 libopenni2-dev chromium
+             libopenni2-0 libopenni2-dev chromium \
+             python3-tf2-ros ros-tf2-msgs python3-tf2-msgs python3-visualization-msgs ros-visualization-msgs \
+             python3-diagnostic-updater python3-diagnostic-msgs ros-diagnostic-msgs \
+             python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev \
+             rviz xvfb xauth imagemagick
 # The environment every command runs in: Debian's ROS hooks, the catkin devel
 # space (generated messages) and the venv.
 RUN       := source $(CURDIR)/scripts/semloc_env.sh &&

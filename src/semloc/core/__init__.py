@@ -13,6 +13,8 @@ docs/model.md                         here
 §8 scene assignment              :meth:`SemanticLocalizer._assign`
 §9 fusion (Eq. 5), propagation   :func:`semloc.core.model.fuse`, ``propagate``
 §10 run figures                  :mod:`semloc.core.metrics`
+§13 external evidence            ``SemanticLocalizer.step(level_evidence=...)``, ``check_evidence``
+§15 metric pose, pose → prior    :func:`semloc.core.pose.metric_pose`, ``position_prior``
 ===============================  ===========================================
 """
 from semloc.core.detection import SUM_TOL, Detection, ProbabilityError, check_distribution, check_probability
@@ -22,8 +24,9 @@ from semloc.core.filter import LevelEstimate, SemanticLocalizer, StepResult
 from semloc.core.maps import MapError, WorldMap, load_map, parse_map, save_map
 from semloc.core.metrics import format_figures, run_figures, step_record
 from semloc.core.params import ParamError, Params, ParamSpec, ParamTable
+from semloc.core.pose import MetricPose, metric_pose, position_prior, room_outlines
 
-__all__ = ["CoreError", "Detection", "Event", "EventError", "LevelEstimate", "MapError", "ParamError", "ParamSpec",
-           "ParamTable", "Params", "ProbabilityError", "SUM_TOL", "SemanticLocalizer", "StepResult", "WorldMap",
-           "check_distribution", "check_probability", "format_figures", "load_map", "parse_event", "parse_map",
-           "run_figures", "save_map", "step_record"]
+__all__ = ["CoreError", "Detection", "Event", "EventError", "LevelEstimate", "MapError", "MetricPose", "ParamError",
+           "ParamSpec", "ParamTable", "Params", "ProbabilityError", "SUM_TOL", "SemanticLocalizer", "StepResult", "WorldMap",
+           "check_distribution", "check_probability", "format_figures", "load_map", "metric_pose", "parse_event",
+           "parse_map", "position_prior", "room_outlines", "run_figures", "save_map", "step_record"]

@@ -99,6 +99,21 @@ def world_transitions(world: WorldMap, p_stay: float, derive_bearing: bool = Fal
                              np.concatenate([fwd, back]), p_stay=p_stay)
 
 
+def check_weights(w, n: int, what: str) -> np.ndarray:
+    """A vector of ``n`` finite non-negative weights (likelihoods up to a factor), or ProbabilityError."""
+    try:
+        v = np.asarray(w, dtype=float)
+    except (TypeError, ValueError):
+        raise ProbabilityError(f"{what}: weights must be numbers") from None
+    if v.shape != (n,):
+        raise ProbabilityError(f"{what}: {v.size} weight(s) of shape {v.shape} for {n} entities "
+                               f"(one weight per entity, in map order)")
+    if not np.all(np.isfinite(v)) or np.any(v < 0):
+        bad = int(np.flatnonzero(~np.isfinite(v) | (v < 0))[0])
+        raise ProbabilityError(f"{what}: weight {bad} is {v[bad]!r}; weights must be finite and >= 0")
+    return v
+
+
 class SemanticLocalizer:
     """HMM node filter + abstraction + scene assignment + semantic fusion.
 
@@ -117,10 +132,19 @@ class SemanticLocalizer:
         self.reset(initial_node)
 
     # ---------------------------------------------------------------- state
-    def reset(self, initial_node=None, keep_labels: bool = True) -> None:
-        """Back to global localization (uniform), or certainty at ``initial_node``."""
+    def reset(self, initial_node=None, keep_labels: bool = True, prior: Optional[np.ndarray] = None) -> None:
+        """Back to global localization (uniform), certainty at ``initial_node``, or a given
+        ``prior`` over the nodes (e.g. :func:`semloc.core.pose.position_prior`; docs/model.md §5)."""
         N = self.world.N
-        if initial_node is None:
+        if prior is not None:
+            if initial_node is not None:
+                raise ProbabilityError("reset: give an initial node or a prior, not both")
+            self.prior = check_weights(prior, N, "reset prior")
+            z = self.prior.sum()
+            if z <= 0.0:
+                raise ProbabilityError("reset prior: every node has probability 0")
+            self.prior = self.prior / z
+        elif initial_node is None:
             self.prior = np.full(N, 1.0 / N)
         else:
             self.prior = np.zeros(N)
@@ -130,6 +154,15 @@ class SemanticLocalizer:
         self._buffer: list[np.ndarray] = []
         if not keep_labels or not hasattr(self, "_labels"):
             self._labels = np.array([-1 if k is None else k for k in self.world.preset_labels()], dtype=np.int64)
+
+    def set_params(self, params: Params) -> None:
+        """New model parameters from the next step on (ROS dynamic_reconfigure); the
+        transitions are rebuilt when ``p_stay`` or ``derive_bearing`` change."""
+        old = self.params
+        self.params = params
+        if (params.p_stay, params.derive_bearing) != (old.p_stay, old.derive_bearing):
+            self.tr = world_transitions(self.world, params.p_stay, params.derive_bearing)
+            self._w = np.empty_like(self.tr.a)
 
     @property
     def labels(self) -> list[Optional[int]]:
@@ -172,10 +205,14 @@ class SemanticLocalizer:
         (rad), Δθ_t is its change since the previous step's heading (§3; no
         previous heading → GUC = 1); scene: P(ξ | O) of this frame over the
         map's scenes (§7), or None; level_evidence: optional extra evidence
-        {level: weights over that level's entities} for levels >= 2 (§9).
+        {level: weights over that level's entities, in map order} at any level
+        (0 = nodes, 1 = supernodes, >= 2 above; §9, §13). A weight vector of the
+        wrong length, or with a negative or non-finite weight, is a
+        ProbabilityError naming its level (nothing is changed then).
         """
         prm = self.params
         N = self.world.N
+        level_evidence = self.check_evidence(level_evidence)
         delta = None
         if heading is not None and self.prev_heading is not None:
             delta = float(wrap_angle(heading - self.prev_heading))
@@ -236,6 +273,17 @@ class SemanticLocalizer:
             mg, tie_g = map_estimate(pg, prm.tie_tol)
             levels.append(LevelEstimate(lv.name, lv.ids, p, pg, m, mg, tie, tie_g))
         return StepResult(levels, self._labels.copy(), lost, fusion, assigned, delta)
+
+    def check_evidence(self, level_evidence: Optional[Mapping[int, np.ndarray]]) -> dict:
+        """{level: weight vector} checked against the map's levels (docs/model.md §13)."""
+        out = {}
+        for lvl, w in (level_evidence or {}).items():
+            if isinstance(lvl, bool) or not isinstance(lvl, (int, np.integer)) or not 0 <= lvl < len(self._levels):
+                raise ProbabilityError(f"level evidence: level {lvl!r} is not one of the map's levels "
+                                       f"0..{len(self._levels) - 1} ({', '.join(lv.name for lv in self._levels)})")
+            out[int(lvl)] = check_weights(w, self._sizes[lvl], f"level evidence at level {lvl} "
+                                                               f"({self._levels[lvl].name})")
+        return out
 
     def _abstract_up(self, p_level: np.ndarray, level: int) -> list[np.ndarray]:
         """Eq. 2 applied upward from ``level``: [P at level, level + 1, ...]."""

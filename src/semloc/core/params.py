@@ -234,3 +234,9 @@ class Params(ParamTable):
     derive_bearing: bool = param(False, "derive a missing β_ji from node headings h_i − h_j", "§3",
                                  dynamic=False)
     tie_tol: float = param(1e-9, "states within this of the maximum are a tie", "§6", "", 0.0)
+    pose_estimate: str = param("mean", '"mean": the metric pose is the posterior mean of the node positions; '
+                                       '"map": the MAP node\'s position', "§15", choices=("mean", "map"))
+    pose_sigma: float = param(0.5, "spread of the robot's position around a node it is at (m)", "§15", "σ_p", 0.0,
+                              100.0)
+    yaw_sigma: float = param(0.2, "spread of the robot's heading around a node's heading (rad)", "§15", "σ_θ", 0.0,
+                             math.pi)

@@ -24,6 +24,7 @@ import numpy as np
 from semloc.core import Detection, Params, SemanticLocalizer, StepResult, WorldMap
 from semloc.core.detection import ProbabilityError, check_distribution
 from semloc.core.model import entropy
+from semloc.core.pose import metric_pose, position_prior
 from semloc.errors import SemlocError
 from semloc.pipeline.segment import FrameObs, Observation, PipelineConfig, ViewSegmenter
 
@@ -55,6 +56,12 @@ class SemanticPose:
     supernode_id_hmm: object = None
     step_index: int = -1  # the observation step this pose is of (0-based)
     t: Optional[float] = None  # the step's time (s)
+    # docs/model.md §15, for a map with node positions (else None): the metric pose of P(s^G)
+    position: Optional[tuple] = None  # (x, y) m in ``frame``
+    covariance: Optional[tuple] = None  # 2x2 ((σxx, σxy), (σxy, σyy)) m²
+    yaw: Optional[float] = None  # rad in ``frame``; None when no node with mass has a heading
+    yaw_variance: Optional[float] = None  # rad²
+    frame: Optional[str] = None  # the map's frame
 
 
 @dataclass
@@ -99,13 +106,95 @@ class Pipeline:
         self.steps = 0
         self.frames = 0
         self.last: Optional[FrameResult] = None
+        self.evidence: dict = {}  # level -> weights, fused at the next step (docs/model.md §13)
         self.stats = {"frames_with_scene_truth": 0, "p0_correct": 0, "scene_correct": 0}
 
     # ------------------------------------------------------------------ API
-    def reset(self, initial_node=None) -> None:
-        """Global localization again (uniform), or certain at ``initial_node``; learned labels are kept."""
-        self.localizer.reset(initial_node)
+    def reset(self, initial_node=None, prior=None) -> None:
+        """Global localization again (uniform), certain at ``initial_node``, or a ``prior`` over
+        the nodes; learned labels are kept, pending evidence is dropped."""
+        try:
+            self.localizer.reset(initial_node, prior=prior)
+        except ProbabilityError as exc:
+            raise PipelineInputError(str(exc)) from None
         self.segmenter.reset()
+        self.evidence = {}
+
+    def reset_at_position(self, xy, covariance=None) -> np.ndarray:
+        """Restart from a metric position (docs/model.md §15: the prior of ``position_prior``
+        with ``pose_sigma``), e.g. RViz's "2D Pose Estimate". Returns the prior."""
+        positions = self.world.positions()
+        if positions is None:
+            raise PipelineInputError(f"the map {self.world.path or self.world.name or ''} has no node positions; "
+                                     "a metric initial pose needs them (docs/map-format.md)")
+        try:
+            prior = position_prior(positions, xy, covariance, self.params.pose_sigma)
+        except ProbabilityError as exc:
+            raise PipelineInputError(str(exc)) from None
+        self.reset(prior=prior)
+        return prior
+
+    def level_index(self, level) -> int:
+        """A level of the map by index or by name (``node``, ``supernode``, the map's ``levels:``)."""
+        names = [lv.name for lv in self.world.levels]
+        if isinstance(level, str) and level.strip().lstrip("-").isdigit():
+            level = int(level)
+        if isinstance(level, (int, np.integer)) and not isinstance(level, bool):
+            if 0 <= level < len(names):
+                return int(level)
+        elif level in names:
+            return names.index(level)
+        aliases = {"room": 1, "supernodes": 1, "nodes": 0}
+        if isinstance(level, str) and level in aliases:
+            return aliases[level]
+        raise PipelineInputError(f"evidence level {level!r} is not one of the map's levels "
+                                 f"{', '.join(f'{k} ({n})' for k, n in enumerate(names))}")
+
+    def add_evidence(self, level, weights, ids: Optional[Sequence] = None, default: float = 0.0) -> np.ndarray:
+        """External evidence over one level's entities, fused at the next step (docs/model.md §13).
+
+        ``weights``: likelihoods (up to a factor) in map order, or aligned with
+        ``ids`` (entity ids of that level; entities not listed get
+        ``default``). Several evidences of one level before a step multiply.
+        Returns the level's weight vector; PipelineInputError names a bad entry."""
+        lvl = self.level_index(level)
+        lv = self.world.levels[lvl]
+        try:
+            if ids is not None and len(ids):
+                if len(ids) != len(weights):
+                    raise ProbabilityError(f"evidence: {len(weights)} likelihoods for {len(ids)} ids")
+                index = {str(i): k for k, i in enumerate(lv.ids)}
+                w = np.full(len(lv.ids), float(default))
+                seen = set()
+                for i, v in zip(ids, weights):
+                    if str(i) not in index:
+                        raise ProbabilityError(f"evidence: {lv.name} {i!r} is not in the map")
+                    if str(i) in seen:
+                        raise ProbabilityError(f"evidence: {lv.name} {i!r} is listed twice")
+                    seen.add(str(i))
+                    w[index[str(i)]] = float(v)
+            else:
+                w = weights
+            w = self.localizer.check_evidence({lvl: w})[lvl]
+        except (ProbabilityError, TypeError, ValueError) as exc:
+            raise PipelineInputError(str(exc)) from None
+        old = self.evidence.get(lvl)
+        if old is not None:
+            w = old * w
+            top = w.max()
+            if top > 0:
+                w = w / top  # a scale does not change Eq. 5; keep products of many messages from underflowing
+        self.evidence[lvl] = w
+        return w
+
+    def update(self, params: Optional[Params] = None, config: Optional[PipelineConfig] = None) -> None:
+        """New model parameters and/or pipeline settings from the next frame on (ROS dynamic_reconfigure)."""
+        if params is not None:
+            self.params = params
+            self.localizer.set_params(params)
+        if config is not None:
+            self.config = config
+            self.segmenter.cfg = config
 
     def world_with_labels(self) -> WorldMap:
         """The map with the scene labels learned so far (for ``save_map``)."""
@@ -159,7 +248,8 @@ class Pipeline:
         prev = self.last
         step, pose, obs = (prev.step, prev.pose, prev.observation) if prev else (None, None, None)
         for obs in obs_list:
-            step = self.localizer.step(obs.detections, obs.heading, obs.scene)
+            evidence, self.evidence = self.evidence, {}
+            step = self.localizer.step(obs.detections, obs.heading, obs.scene, level_evidence=evidence)
             pose = self._pose(step, self.steps, obs.t)
             self.steps += 1
         res = FrameResult(fo.t, fo.seq, detections, fo.p0, fo.scene, bool(obs_list), step, pose, obs, fo.truth,
@@ -179,7 +269,14 @@ class Pipeline:
             p_supernode=float(s.supernode_g[m]), entropy=entropy(s.node_g),
             tie=bool(s.levels[0].tie_g or s.levels[1].tie_g), lost=s.lost,
             node_id_hmm=w.node_ids[s.map_node], supernode_id_hmm=w.supernode_ids[s.map_supernode],
-            step_index=index, t=t)
+            step_index=index, t=t, **self._metric(s.node_g))
+
+    def _metric(self, p_nodes) -> dict:
+        mp = metric_pose(self.world, p_nodes, self.params)
+        if mp is None:
+            return {}
+        return {"position": mp.position, "covariance": mp.covariance, "yaw": mp.yaw, "yaw_variance": mp.yaw_variance,
+                "frame": mp.frame}
 
     def _scene_vector(self, v, what: str) -> Optional[np.ndarray]:
         if v is None:
