@@ -8,6 +8,7 @@ find_package(catkin REQUIRED COMPONENTS
   geometry_msgs
   nav_msgs
   std_srvs
+  dynamic_reconfigure
 )
 
 # The Python package lives in src/semloc (see setup.py).
@@ -26,7 +27,12 @@ if(SEMLOC_MSGS OR SEMLOC_SRVS)
   generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs nav_msgs)
 endif()
 
-catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs nav_msgs std_srvs)
+# dynamic_reconfigure: cfg/*.cfg generate their rows from semloc's parameter
+# table (semloc.ros.dynparams), running in the project's venv.
+generate_dynamic_reconfigure_options(cfg/ModelParams.cfg cfg/PipelineSettings.cfg)
+
+catkin_package(CATKIN_DEPENDS message_runtime std_msgs sensor_msgs geometry_msgs nav_msgs std_srvs
+               dynamic_reconfigure)
 
 # ROS node executables (thin wrappers over semloc.ros) live in nodes/.
 file(GLOB SEMLOC_NODES ${PROJECT_SOURCE_DIR}/nodes/*)
@@ -34,5 +40,12 @@ if(SEMLOC_NODES)
   catkin_install_python(PROGRAMS ${SEMLOC_NODES} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
 
-install(DIRECTORY launch firmware_config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY launch firmware_config rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY src/semloc/data/worlds DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# The nodes of an install space run with the interpreter that has semloc's
+# Python dependencies: by default the source tree's venv (make venv);
+# -DSEMLOC_PYTHON=/path/to/python to choose another (semloc.ros._bootstrap).
+set(SEMLOC_PYTHON "${PROJECT_SOURCE_DIR}/.venv/bin/python" CACHE STRING "interpreter of the installed nodes")
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/semloc_python "${SEMLOC_PYTHON}\n")
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/semloc_python DESTINATION ${CATKIN_PACKAGE_PYTHON_DESTINATION}/ros)

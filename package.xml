@@ -20,6 +20,13 @@
   <depend>geometry_msgs</depend>
   <depend>nav_msgs</depend>
   <depend>std_srvs</depend>
+  <depend>dynamic_reconfigure</depend>
+  <depend>visualization_msgs</depend>
+  <depend>diagnostic_msgs</depend>
+
+  <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>diagnostic_updater</exec_depend>
+  <exec_depend>rviz</exec_depend>
 
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>

@@ -24,128 +24,15 @@ import time
 import pytest
 from semloc.util import free_port, stop_process_group  # noqa: E402
 
+from ros_fixtures import (Collector, Launch, _describe, _detections, _node_procs, _nodes, _procs_with,  # noqa: F401
+                          _stamp, _wait, ros)
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
 
 pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
-
-
-def _procs_with(uri: str) -> list[int]:
-    """Processes (other than this one) whose environment names our master."""
-    key = f"ROS_MASTER_URI={uri}".encode()
-    out = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            with open(f"/proc/{pid}/environ", "rb") as f:
-                if key in f.read().split(b"\0"):
-                    with open(f"/proc/{pid}/stat") as st:
-                        if st.read().split(") ", 1)[1].startswith("Z"):
-                            continue  # a zombie already exited
-                    out.append(int(pid))
-        except OSError:
-            pass
-    return out
-
-
-def _wait(cond, timeout: float, what: str, step: float = 0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-class Launch:
-    """A roslaunch process of ours (its own session), stopped with SIGINT like a user's Ctrl-C."""
-
-    def __init__(self, env, log_dir, *args):
-        self.log = open(os.path.join(log_dir, f"roslaunch-{args[1] if len(args) > 1 else 'x'}-{time.time():.0f}.log"), "w")
-        self.proc = subprocess.Popen(["roslaunch", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def output(self) -> str:
-        self.log.flush()
-        with open(self.log.name) as f:
-            return f.read()
-
-    def stop(self):
-        stop_process_group(self.proc)
-        self.log.close()
-
-
-@pytest.fixture(scope="module")
-def ros(tmp_path_factory):
-    """roscore on a free loopback port; this process is a rospy node on it."""
-    import rosgraph
-    import rospy
-
-    tmp = tmp_path_factory.mktemp("ros")
-    port = free_port()
-    uri = f"http://127.0.0.1:{port}"
-    env = dict(os.environ, ROS_MASTER_URI=uri, ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp / "log"),
-               ROS_HOME=str(tmp / "home"), PYTHONUNBUFFERED="1")
-    env.pop("ROS_HOSTNAME", None)
-    core_log = open(tmp / "roscore.log", "w")
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=core_log, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, start_new_session=True)
-    master = rosgraph.Master("/semloc_test", master_uri=uri)
-
-    def up():
-        try:
-            master.getPid()
-            return True
-        except Exception:
-            return False
-
-    saved = {k: os.environ.get(k) for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME")}
-    try:
-        _wait(up, 30, "roscore")
-        os.environ.update(ROS_MASTER_URI=uri, ROS_IP="127.0.0.1")
-        os.environ.pop("ROS_HOSTNAME", None)
-        rospy.init_node("semloc_test", anonymous=True, disable_signals=True)
-        yield {"env": env, "uri": uri, "tmp": tmp, "master": master}
-    finally:
-        rospy.signal_shutdown("tests done")
-        stop_process_group(core)
-        core_log.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        left = _wait(lambda: not _procs_with(uri) or None, 20, "every ROS process to exit") if _procs_with(uri) else True
-        assert left and not _procs_with(uri)
-
-
-class Collector:
-    def __init__(self, topic, cls):
-        import rospy
-
-        self.msgs = []
-        self.lock = threading.Lock()
-        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=1000)
-
-    def _cb(self, m):
-        import rospy
-
-        with self.lock:
-            self.msgs.append((rospy.get_time(), m))
-
-    def snapshot(self):
-        with self.lock:
-            return list(self.msgs)
-
-    def close(self):
-        self.sub.unregister()
 
 
 # ------------------------------------------------------ localization_node
@@ -160,54 +47,6 @@ def localization(ros):
         launch.stop()
         left = _node_procs(ros["uri"])
         assert not left, f"processes of localization.launch survived: {_describe(left)}"
-
-
-def _nodes(ros):
-    try:
-        import rosnode
-
-        return set(rosnode.get_node_names())
-    except Exception:
-        return set()
-
-
-def _node_procs(uri):
-    """Our processes on the master other than roscore's own (rosmaster, rosout)."""
-    out = []
-    for pid in _procs_with(uri):
-        try:
-            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
-        except OSError:
-            continue
-        if not any(k in cmd for k in (b"rosmaster", b"rosout", b"roscore")):
-            out.append(pid)
-    return out
-
-
-def _describe(pids):
-    out = []
-    for pid in pids:
-        try:
-            out.append(f"{pid}: " + open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()[:200])
-        except OSError:
-            out.append(f"{pid}: (gone)")
-    return "; ".join(out)
-
-
-def _stamp(i):
-    import rospy
-
-    return rospy.Time(1_000 + i // 30, (i % 30) * 33_000_000)
-
-
-def _detections(i, cls, p=0.9, probs=None, names=()):
-    from semloc.msg import Detection, DetectionArray
-
-    m = DetectionArray(class_names=list(names))
-    m.header.stamp, m.header.frame_id = _stamp(i), "camera_rgb_optical_frame"
-    if cls is not None:
-        m.detections.append(Detection(class_name=cls, probability=p, class_probs=list(probs or [])))
-    return m
 
 
 def test_localization_node_survives_malformed_detections(ros, localization):
@@ -270,7 +109,7 @@ def test_localization_services(ros, localization, tmp_path):
     from semloc.msg import DetectionArray, Distribution
     from semloc.srv import SaveMap, SetInitialNode
 
-    for s in ("global_localization", "set_initial_node", "save_map"):
+    for s in ("global_localization", "global_localization_trigger", "set_initial_node", "save_map"):
         rospy.wait_for_service(f"/tloc/{s}", timeout=20)
     r = rospy.ServiceProxy("/tloc/set_initial_node", SetInitialNode)(node="nowhere")
     assert not r.success and "nowhere" in r.message
@@ -289,7 +128,7 @@ def test_localization_services(ros, localization, tmp_path):
         d = dists.snapshot()[-1][1]
         garage = sum(p for nid, p in zip(d.ids, d.probabilities) if 8 <= int(nid) <= 12)
         assert garage > 0.9  # started at node 9 (garage) and saw garage objects
-        r = rospy.ServiceProxy("/tloc/global_localization", Trigger)()
+        r = rospy.ServiceProxy("/tloc/global_localization_trigger", Trigger)()
         assert r.success and "uniform" in r.message
         out = tmp_path / "learned.yaml"
         r = rospy.ServiceProxy("/tloc/save_map", SaveMap)(path=str(out))

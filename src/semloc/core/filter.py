@@ -274,6 +274,16 @@ class SemanticLocalizer:
             levels.append(LevelEstimate(lv.name, lv.ids, p, pg, m, mg, tie, tie_g))
         return StepResult(levels, self._labels.copy(), lost, fusion, assigned, delta)
 
+    def belief(self) -> StepResult:
+        """The current prior (after a reset, or the next step's prior) as a StepResult:
+        every level abstracted from it (Eq. 2), no fusion (P^G = P), ``fusion: "none"``."""
+        P = self._abstract_all(self.prior.copy())
+        levels = []
+        for lv, p in zip(self._levels, P):
+            m, tie = map_estimate(p, self.params.tie_tol)
+            levels.append(LevelEstimate(lv.name, lv.ids, p, p, m, m, tie, tie))
+        return StepResult(levels, self._labels.copy(), False, "none")
+
     def check_evidence(self, level_evidence: Optional[Mapping[int, np.ndarray]]) -> dict:
         """{level: weight vector} checked against the map's levels (docs/model.md §13)."""
         out = {}

@@ -120,6 +120,12 @@ class Pipeline:
         self.segmenter.reset()
         self.evidence = {}
 
+    def belief(self) -> tuple:
+        """(StepResult, SemanticPose) of the current prior — what a reset leaves — with
+        ``step_index`` -1 (no step since)."""
+        s = self.localizer.belief()
+        return s, self._pose(s, -1, self.last.t if self.last else None)
+
     def reset_at_position(self, xy, covariance=None) -> np.ndarray:
         """Restart from a metric position (docs/model.md §15: the prior of ``position_prior``
         with ``pose_sigma``), e.g. RViz's "2D Pose Estimate". Returns the prior."""

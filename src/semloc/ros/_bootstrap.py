@@ -11,7 +11,11 @@ itself with that venv's python (same argv, same environment), so ``rosrun``,
 
 The venv is ``$SEMLOC_PYTHON`` if set (an interpreter path; ``SEMLOC_PYTHON=``
 empty disables the re-exec), else ``<repository>/.venv/bin/python`` next to
-the source tree this module lives in. Only the standard library is used here.
+the source tree this module lives in, else — in a catkin install space, where
+this module is a copy — the interpreter named in the file ``semloc_python``
+beside it (written by ``catkin_make install``; CMake variable
+``SEMLOC_PYTHON``, default the source tree's venv). Only the standard
+library is used here.
 """
 from __future__ import annotations
 
@@ -27,7 +31,15 @@ def venv_python() -> str | None:
     here = os.path.realpath(os.path.dirname(__file__))  # <repo>/src/semloc/ros
     root = os.path.dirname(os.path.dirname(os.path.dirname(here)))
     cand = os.path.join(root, ".venv", "bin", "python")
-    return cand if os.path.exists(cand) else None
+    if os.path.exists(cand):
+        return cand
+    recorded = os.path.join(here, "semloc_python")  # an install space
+    try:
+        with open(recorded, encoding="utf-8") as fh:
+            cand = fh.read().strip()
+    except OSError:
+        return None
+    return cand or None
 
 
 def ensure_venv() -> None:

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import sys
 
-from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
+                               diagnostics_param, fatal, rate_status, read_params)
 
 PARAMS = [
     Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion) or "mcap" (replay a recording)'),
@@ -24,7 +25,7 @@ PARAMS = [
     Param("width", 640, int, "OpenNI2 video mode width"),
     Param("height", 480, int, "OpenNI2 video mode height"),
     Param("fps", 30, int, "OpenNI2 video mode frame rate"),
-    Param("recording", "", str, "MCAP file to replay (driver mcap)"),
+    Param("recording", "", str, "MCAP file to replay (driver mcap)", path=True),
     Param("rate", 1.0, float, "replay speed (1 = real time, 0 = as fast as possible)"),
     Param("loop", False, bool, "replay the recording again from the start when it ends"),
     Param("start_offset", 0.0, float, "seconds of the recording to skip"),
@@ -34,8 +35,25 @@ PARAMS = [
     Param("publish_odom", True, bool, "publish the recording's odometry heading on odom"),
     Param("odom_frame_id", "odom", str, "frame_id of odom"),
     Param("base_frame_id", "base_link", str, "child_frame_id of odom"),
+    Param("publish_odom_tf", True, bool, "broadcast odom → base_link from the odometry it publishes (when nothing "
+                                         "else in the graph does)"),
     Param("publish_truth", True, bool, "publish a labelled recording's ground truth on ground_truth"),
     Param("exit_at_end", False, bool, "shut the node down at the end of the recording (default: stay up, idle)"),
+    diagnostics_param(),
+]
+
+#: names as the launch files wire them, relative to the robot's namespace (docs/ros.md)
+INTERFACE = COMMON_INTERFACE + [
+    Iface("pub", "camera/rgb/image_raw", "sensor_msgs/Image", "colour, rgb8"),
+    Iface("pub", "camera/rgb/camera_info", "sensor_msgs/CameraInfo", "colour intrinsics"),
+    Iface("pub", "camera/depth/image_raw", "sensor_msgs/Image", "depth, 16UC1 mm, registered to rgb"),
+    Iface("pub", "camera/depth/camera_info", "sensor_msgs/CameraInfo", "depth intrinsics"),
+    Iface("pub", "odom", "nav_msgs/Odometry", "the recording's odometry (heading)", "~publish_odom, a recording"),
+    Iface("pub", "ground_truth", "std_msgs/String", "a labelled recording's truth (JSON with the image stamp)",
+          "~publish_truth, a recording"),
+    Iface("pub", "/tf", "tf2_msgs/TFMessage", "odom → base_link", "~publish_odom_tf, a recording"),
+    Iface("tf", "odom → base_link", "~odom_frame_id → ~base_frame_id", "the odometry as a transform",
+          "~publish_odom_tf, a recording"),
 ]
 
 
@@ -81,6 +99,28 @@ class CameraNode:
         self.pub_depth_info = rospy.Publisher("depth/camera_info", CameraInfo, queue_size=2)
         self.pub_odom = rospy.Publisher("odom", Odometry, queue_size=10) if p["publish_odom"] else None
         self.pub_truth = rospy.Publisher("ground_truth", String, queue_size=10) if p["publish_truth"] else None
+        self.tf_pub = None
+        if p["publish_odom"] and p["publish_odom_tf"]:
+            import tf2_ros
+
+            self.tf_pub = tf2_ros.TransformBroadcaster()
+        self.meter = RateMeter()
+        self.ended = False
+        self.diag = Diagnostics(f"camera {p['driver']} {p['device_id'] if p['driver'] == 'openni2' else p['recording']}")
+        self.diag.add("camera", self.diag_camera)
+
+    def diag_camera(self, stat):
+        p = self.p
+        stat.add("driver", p["driver"])
+        stat.add("frames", str(self.frames))
+        stat.add("bad frames", str(self.bad.count))
+        expected = p["fps"] if p["driver"] == "openni2" else None
+        rate_status(stat, self.meter, "camera", expected)
+        if self.ended:
+            stat.summary(Diagnostics.OK, f"end of recording after {self.frames} frames")
+        elif self.meter.idle() > 2.0:
+            stat.summary(Diagnostics.ERROR if p["driver"] == "openni2" else Diagnostics.WARN,
+                         f"no frame for {self.meter.idle():.1f} s")
 
     def publish(self, frame) -> None:
         import rospy
@@ -97,7 +137,10 @@ class CameraNode:
             return
         # Odometry and truth first: a consumer of the image finds them already there.
         if self.pub_odom is not None and frame.odom_heading is not None:
-            self.pub_odom.publish(convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"]))
+            odom = convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"])
+            if self.tf_pub is not None:
+                self.tf_pub.sendTransform(convert.odometry_transform_msg(odom))
+            self.pub_odom.publish(odom)
         if self.pub_truth is not None and frame.truth:
             self.pub_truth.publish(convert.truth_msg(frame.truth, stamp))
         self.pub_rgb_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["rgb_frame_id"]))
@@ -105,6 +148,7 @@ class CameraNode:
         self.pub_depth.publish(depth)
         self.pub_rgb.publish(rgb)
         self.frames += 1
+        self.meter.tick()
 
     def spin(self) -> int:
         import rospy
@@ -132,6 +176,7 @@ class CameraNode:
                 if self.p["driver"] == "openni2":
                     continue  # a timeout: the Xtion had no frame in 0.5 s
                 rospy.loginfo(f"camera_node: end of recording after {self.frames} frames")
+                self.ended = True
                 if self.p["exit_at_end"]:
                     rospy.signal_shutdown("end of recording")
                     break

@@ -20,10 +20,34 @@ from typing import Any, Optional, Sequence
 
 from semloc.core.params import ParamError, closest_name
 
-__all__ = ["BadMessages", "Param", "ParamError", "fatal", "read_params", "table_params"]
+__all__ = ["BadMessages", "Diagnostics", "Iface", "Param", "ParamError", "RateMeter", "fatal", "read_params",
+           "resolve_path", "table_params"]
 
 #: private sub-namespaces that nodes write themselves (not parameters a user sets)
 RESERVED = ("stats/", "bad_messages")
+
+
+@dataclass(frozen=True)
+class Iface:
+    """One entry of a node's ROS interface, for docs/ros.md and the test that checks it.
+
+    kind: ``pub``, ``sub``, ``srv`` (a service it offers) or ``tf`` (a transform
+    it broadcasts, ``name`` = "parent → child"); name: relative to the node's
+    namespace, ``~`` = private, ``/`` = global; when: the condition under
+    which it exists ("" = always)."""
+
+    kind: str
+    name: str
+    type: str
+    help: str
+    when: str = ""
+
+
+#: what every node has (docs/ros.md): the bad-message counter and its diagnostics
+COMMON_INTERFACE = [
+    Iface("pub", "~bad_messages", "std_msgs/UInt32", "input messages dropped for bad content (latched)"),
+    Iface("pub", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "the node's statuses (diagnostic_updater)"),
+]
 
 
 @dataclass(frozen=True)
@@ -39,6 +63,7 @@ class Param:
     table: Optional[type] = None
     field: Optional[str] = None
     dynamic: bool = False
+    path: bool = False  # a file or directory: a relative value resolves against the caller's directory
 
     def doc_default(self) -> str:
         if self.table is not None:
@@ -122,7 +147,139 @@ def read_params(spec: Sequence[Param], strict: bool = True) -> dict:
         errors = unknown_params(spec, private)
         if errors:
             raise ParamError(errors[0] + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
-    return {p.name: coerce(p, rospy.get_param("~" + p.name, p.default)) for p in spec}
+    out = {p.name: coerce(p, rospy.get_param("~" + p.name, p.default)) for p in spec}
+    for p in spec:
+        if p.path and out[p.name]:
+            out[p.name] = resolve_path(out[p.name])
+    return out
+
+
+def resolve_path(path: str) -> str:
+    """An absolute path for a file parameter. roslaunch starts nodes in ROS_HOME, not
+    where the user typed ``roslaunch``; that directory is still the environment's
+    ``PWD`` (a shell sets it and roslaunch passes it on), so a relative path
+    resolves there, like it would for any command; ``~`` is expanded. Without a
+    valid PWD, the process's own directory is used."""
+    import os
+
+    path = os.path.expanduser(path)
+    if os.path.isabs(path):
+        return path
+    base = os.environ.get("PWD", "")
+    if not base or not os.path.isabs(base) or not os.path.isdir(base):
+        base = os.getcwd()
+    return os.path.normpath(os.path.join(base, path))
+
+
+class RateMeter:
+    """Events per second over the last ``window`` seconds (monotonic clock), and the
+    latest values attached to them (latencies)."""
+
+    def __init__(self, window: float = 5.0):
+        import collections
+        import time
+
+        self.window = window
+        self.times: "collections.deque" = collections.deque()
+        self.values: "collections.deque" = collections.deque()
+        self.total = 0
+        self.start = time.monotonic()
+        self._lock = threading.Lock()
+
+    def tick(self, value: Optional[float] = None) -> None:
+        import time
+
+        now = time.monotonic()
+        with self._lock:
+            self.total += 1
+            self.times.append(now)
+            self.values.append(value)
+            self._trim(now)
+
+    def _trim(self, now: float) -> None:
+        while self.times and now - self.times[0] > self.window:
+            self.times.popleft()
+            self.values.popleft()
+
+    def rate(self) -> float:
+        import time
+
+        now = time.monotonic()
+        with self._lock:
+            self._trim(now)
+            span = min(self.window, now - self.start)
+            return len(self.times) / span if span > 0 else 0.0
+
+    def recent(self) -> list:
+        with self._lock:
+            return [v for v in self.values if v is not None]
+
+    def idle(self) -> float:
+        """Seconds since the last event (since the start before the first)."""
+        import time
+
+        with self._lock:
+            last = self.times[-1] if self.times else self.start
+        return time.monotonic() - last
+
+
+class Diagnostics:
+    """A node's diagnostic_updater: ``add(name, fn)`` with ``fn(stat)`` filling a
+    DiagnosticStatusWrapper (``stat.summary(level, text)``, ``stat.add(key, value)``);
+    published on /diagnostics every ``~diagnostic_period`` seconds as "<node>: <name>"."""
+
+    OK, WARN, ERROR = 0, 1, 2
+
+    def __init__(self, hardware_id: str):
+        import diagnostic_updater
+        import rospy
+
+        self.updater = diagnostic_updater.Updater()
+        self.updater.setHardwareID(hardware_id)
+        self.timer = rospy.Timer(rospy.Duration(0.25), self._tick)
+
+    def add(self, name: str, fn) -> None:
+        def run(stat):
+            try:
+                fn(stat)
+            except Exception as exc:  # a diagnostics bug must not kill the node
+                stat.summary(self.ERROR, f"diagnostics failed: {exc}")
+            return stat
+
+        self.updater.add(name, run)
+
+    def _tick(self, _event) -> None:
+        try:
+            self.updater.update()
+        except Exception:  # the master may be gone at shutdown
+            pass
+
+    def close(self) -> None:
+        self.timer.shutdown()
+
+
+def diagnostics_param() -> "Param":
+    return Param("diagnostic_period", 1.0, float, "seconds between two /diagnostics messages (diagnostic_updater)")
+
+
+def rate_status(stat, meter: RateMeter, what: str, expected: Optional[float] = None, warn_below: float = 0.5) -> None:
+    """Fill ``stat`` with a meter's rate (and latency values, ms) and a WARN when the rate is
+    below ``warn_below`` of ``expected``."""
+    import statistics
+
+    r = meter.rate()
+    stat.add(f"{what} rate (Hz)", f"{r:.2f}")
+    stat.add(f"{what} total", str(meter.total))
+    lat = meter.recent()
+    if lat:
+        stat.add("latency median (ms)", f"{1000 * statistics.median(lat):.1f}")
+        stat.add("latency max (ms)", f"{1000 * max(lat):.1f}")
+    if expected:
+        stat.add(f"{what} expected rate (Hz)", f"{expected:.2f}")
+        if r < warn_below * expected:
+            stat.summary(Diagnostics.WARN, f"{what} rate {r:.1f} Hz, below {warn_below:.0%} of {expected:.1f} Hz")
+            return
+    stat.summary(Diagnostics.OK, f"{what} {r:.1f} Hz")
 
 
 class BadMessages:

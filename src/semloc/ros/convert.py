@@ -288,3 +288,92 @@ def truth_msg(truth: Mapping, stamp) -> "object":
         doc["recorded_stamp_ns"] = doc["stamp_ns"]
     doc["stamp_ns"] = stamp_to_ns(stamp)
     return String(data=json.dumps(doc, default=str))
+
+
+# ------------------------------------------------------------ metric pose, tf
+def pose_cov_msg(pose, stamp, frame_id: str):
+    """A SemanticPose with a metric pose (docs/model.md §15) -> geometry_msgs/PoseWithCovarianceStamped.
+
+    Covariance row-major over (x, y, z, roll, pitch, yaw), as AMCL's: x/y from
+    the pose, yaw's variance at [35], the rest 0. An unknown yaw (None) is
+    sent as 0 with the variance of a uniform angle."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    from semloc.ros.frames import quaternion_from_yaw
+
+    msg = PoseWithCovarianceStamped(header=_header(stamp, frame_id))
+    p = msg.pose.pose
+    p.position.x, p.position.y = (float(v) for v in pose.position)
+    q = quaternion_from_yaw(pose.yaw if pose.yaw is not None else 0.0)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
+    cov = [0.0] * 36
+    (sxx, sxy), (syx, syy) = pose.covariance
+    cov[0], cov[1], cov[6], cov[7] = float(sxx), float(sxy), float(syx), float(syy)
+    cov[35] = float(pose.yaw_variance)
+    msg.pose.covariance = cov
+    return msg
+
+
+def initialpose_from_msg(msg):
+    """geometry_msgs/PoseWithCovarianceStamped (RViz's "2D Pose Estimate") -> ((x, y), 2x2 covariance, yaw)."""
+    from semloc.ros.frames import yaw_from_quaternion
+
+    p = msg.pose.pose
+    xy = (float(p.position.x), float(p.position.y))
+    q = (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
+    cov = list(msg.pose.covariance)
+    vals = list(xy) + list(q) + cov
+    if not all(math.isfinite(v) for v in vals):
+        raise BadMessage(f"initial pose {xy} / orientation {q} / covariance has a non-finite value")
+    if len(cov) != 36:
+        raise BadMessage(f"initial pose covariance has {len(cov)} values, not 36")
+    yaw = yaw_from_quaternion(*q) if sum(v * v for v in q) > 1e-12 else None
+    return xy, np.array([[cov[0], cov[1]], [cov[6], cov[7]]]), yaw
+
+
+def transform_msg(T, parent: str, child: str, stamp):
+    """A 4x4 rigid transform (parent -> child) as geometry_msgs/TransformStamped."""
+    from geometry_msgs.msg import TransformStamped
+
+    from semloc.ros.frames import translation_quaternion
+
+    (x, y, z), (qx, qy, qz, qw) = translation_quaternion(T)
+    msg = TransformStamped(header=_header(stamp, parent), child_frame_id=child)
+    t, r = msg.transform.translation, msg.transform.rotation
+    t.x, t.y, t.z = x, y, z
+    r.x, r.y, r.z, r.w = qx, qy, qz, qw
+    return msg
+
+
+def matrix_from_transform(msg):
+    """geometry_msgs/TransformStamped -> 4x4 matrix."""
+    from semloc.ros.frames import matrix
+
+    t, r = msg.transform.translation, msg.transform.rotation
+    return matrix((t.x, t.y, t.z), (r.x, r.y, r.z, r.w))
+
+
+def odometry_transform_msg(odom_msg):
+    """The odom -> base transform that a nav_msgs/Odometry message describes."""
+    from geometry_msgs.msg import TransformStamped
+
+    msg = TransformStamped(header=odom_msg.header, child_frame_id=odom_msg.child_frame_id)
+    p = odom_msg.pose.pose
+    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = (
+        p.position.x, p.position.y, p.position.z)
+    msg.transform.rotation = p.orientation
+    return msg
+
+
+# ----------------------------------------------------------------- evidence
+def evidence_from_msg(msg) -> tuple:
+    """semloc/Evidence -> (level, ids or None, likelihoods, default); the pipeline checks them
+    against the map (docs/model.md §13)."""
+    level = msg.level.strip()
+    if not level:
+        raise BadMessage("evidence level is empty (node, supernode, a level name of the map, or its index)")
+    ids = [str(i) for i in msg.ids] or None
+    lik = [float(v) for v in msg.likelihoods]
+    if ids is not None and len(ids) != len(lik):
+        raise BadMessage(f"evidence has {len(lik)} likelihoods for {len(ids)} ids")
+    return level, ids, lik, float(msg.default_likelihood)

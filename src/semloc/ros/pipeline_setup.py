@@ -13,14 +13,15 @@ from semloc.ros.common import Param, ParamError, table_params
 
 #: recognition_node's: the map (its vocabulary and order) and the models.
 RECOGNITION_PARAMS = [
-    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
-    Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)"),
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required", path=True),
+    Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc)", path=True),
 ]
 #: localization_node's: the map, the models it checks the map against, and every model parameter (``~NAME``).
 PIPELINE_PARAMS = [
-    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required", path=True),
     Param("models", "", str, "if set, check at start that these trained recognizers cover the map's "
-                             "vocabulary (what recognition_node will report); localization itself needs no model"),
+                             "vocabulary (what recognition_node will report); localization itself needs no model",
+          path=True),
     Param("semantic", True, bool, "fuse scene recognition in (docs/model.md §9); false = the plain HMM"),
 ] + table_params(Params)
 

@@ -17,12 +17,22 @@ import collections
 import sys
 import threading
 
-from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
+                               diagnostics_param, fatal, rate_status, read_params)
 from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 
 PARAMS = RECOGNITION_PARAMS + [
     Param("use_depth", True, bool, "pair each colour image with the depth image of the same stamp"),
     Param("pair_window", 10, int, "unpaired images kept while waiting for their partner"),
+    diagnostics_param(),
+]
+
+INTERFACE = COMMON_INTERFACE + [
+    Iface("sub", "camera/rgb/image_raw", "sensor_msgs/Image", "colour images"),
+    Iface("sub", "camera/depth/image_raw", "sensor_msgs/Image", "depth images, paired by stamp", "~use_depth"),
+    Iface("sub", "camera/rgb/camera_info", "sensor_msgs/CameraInfo", "intrinsics"),
+    Iface("pub", "detections", "semloc/DetectionArray", "the image's objects, with its stamp"),
+    Iface("pub", "scene", "semloc/SceneEstimate", "P0(ξ) and P(ξ|O), the map's scene order"),
 ]
 
 
@@ -52,8 +62,19 @@ class RecognitionNode:
         ]
         if p["use_depth"]:
             self.subs.append(rospy.Subscriber("camera/depth/image_raw", Image, self.on_depth, queue_size=2, buff_size=big))
+        self.meter = RateMeter()  # values: latency (s) image stamp -> publication
+        self.diag = Diagnostics(f"semloc recognizer, map {pipeline.world.name or pipeline.world.path}")
+        self.diag.add("recognition", self.diag_recognition)
         self.worker = threading.Thread(target=self.work, name="recognition", daemon=True)
         self.worker.start()
+
+    def diag_recognition(self, stat):
+        stat.add("frames", str(self.frames))
+        stat.add("dropped frames (recognition behind the camera)", str(self.dropped))
+        stat.add("bad messages", str(self.bad.count))
+        rate_status(stat, self.meter, "recognition")
+        if self.meter.total == 0:
+            stat.summary(Diagnostics.OK, "waiting for images")
 
     # ---- callbacks: only pairing, no work
     def on_info(self, msg):
@@ -145,6 +166,7 @@ class RecognitionNode:
         self.pub_scene.publish(convert.scene_to_msg(world.scenes, rec.p0, rec.scene, stamp, fid))
         self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
         self.frames += 1
+        self.meter.tick(max(0.0, (rospy.Time.now() - stamp).to_sec()))
         if self.frames % 30 == 0:
             rospy.set_param("~stats/frames", self.frames)
             rospy.set_param("~stats/dropped_frames", self.dropped)

@@ -13,15 +13,30 @@ import collections
 import sys
 import threading
 
-from semloc.ros.common import Param, ParamError, fatal, read_params
+from semloc.ros.common import (Diagnostics, Iface, Param, ParamError, RateMeter, diagnostics_param, fatal, rate_status,
+                               read_params)
 
 PARAMS = [
     Param("robot", "", str, "robot name, the Zenoh key chunk semloc/<robot>/... (default: the node's namespace)"),
     Param("config", "", str, "Zenoh configuration file (JSON5; default: a peer, multicast scouting off)"),
     Param("listen", "", str, 'Zenoh endpoints to listen on, comma-separated (e.g. "tcp/0.0.0.0:7447"); overrides ~config'),
     Param("connect", "", str, "Zenoh endpoints to connect to, comma-separated (e.g. a router); overrides ~config"),
-    Param("map", "", str, "map file served on semloc/<robot>/map (default: none, ids learned from the topics)"),
-    Param("base_profile", "", str, "robot base profile YAML with the teleop limits (default: firmware_config/robot/mobe.yaml)"),
+    Param("map", "", str, "map file served on semloc/<robot>/map (default: none, ids learned from the topics)",
+          path=True),
+    Param("base_profile", "", str, "robot base profile YAML with the teleop limits (default: firmware_config/robot/mobe.yaml)",
+          path=True),
+    diagnostics_param(),
+]
+
+INTERFACE = [
+    Iface("pub", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "the node's statuses (diagnostic_updater)"),
+    Iface("sub", "semantic_pose", "semloc/SemanticPose", "the pose, grouped with the distributions by stamp"),
+    Iface("sub", "node_distribution", "semloc/Distribution", "P(s)"),
+    Iface("sub", "node_distribution_semantic", "semloc/Distribution", "P(s^G)"),
+    Iface("sub", "supernode_distribution", "semloc/Distribution", "P(S)"),
+    Iface("sub", "supernode_distribution_semantic", "semloc/Distribution", "P(S^G)"),
+    Iface("sub", "scene", "semloc/SceneEstimate", "the scene estimate of the step's image"),
+    Iface("pub", "cmd_vel", "geometry_msgs/Twist", "teleop from Zenoh, clamped to the base profile"),
 ]
 
 _PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
@@ -40,10 +55,22 @@ class ZenohBridgeNode:
         self.scenes = collections.OrderedDict()
         self.pub_cmd = rospy.Publisher("cmd_vel", Twist, queue_size=5)
         self.bridge = bridge_factory(self.on_cmd_vel)
+        self.meter = RateMeter()
+        self.failures = 0
+        self.diag = Diagnostics(f"zenoh robot {p.get('robot') or ''}".strip())
+        self.diag.add("zenoh bridge", self.diag_bridge)
         self.subs = [rospy.Subscriber("semantic_pose", SemanticPose, self.on_part, callback_args="pose", queue_size=20),
                      rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20)]
         for part, (topic, _) in _PARTS.items():
             self.subs.append(rospy.Subscriber(topic, Distribution, self.on_part, callback_args=part, queue_size=20))
+
+    def diag_bridge(self, stat):
+        stat.add("publish failures", str(self.failures))
+        rate_status(stat, self.meter, "steps to Zenoh")
+        if self.failures:
+            stat.summary(Diagnostics.WARN, f"{self.failures} Zenoh publications failed")
+        elif self.meter.total == 0:
+            stat.summary(Diagnostics.OK, "waiting for localization_node's steps")
 
     def on_cmd_vel(self, v: float, w: float):
         from geometry_msgs.msg import Twist
@@ -91,7 +118,9 @@ class ZenohBridgeNode:
         try:
             self.bridge.publish_step(s * 1e-9, pose, probs["node"], probs["node_g"], probs["supernode"],
                                      probs["supernode_g"], p0=p0, scene=posterior)
+            self.meter.tick(max(0.0, (rospy.Time.now() - parts["pose"].header.stamp).to_sec()))
         except Exception as exc:  # a Zenoh fault must not take the robot's ROS graph down
+            self.failures += 1
             rospy.logwarn_throttle(5.0, f"zenoh_bridge: publish failed: {exc}")
 
 
