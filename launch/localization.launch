@@ -14,9 +14,10 @@
   <arg name="odom" default="odom" doc="topic of nav_msgs/Odometry (optional)"/>
   <arg name="unknown_class" default="drop" doc="drop: a class not in the map makes the message bad; ignore: skip it"/>
   <arg name="initial_node" default="" doc="start at this node (empty: global localization)"/>
+  <arg name="rviz" default="false" doc="start RViz on the map, the posterior and the pose (rviz/semloc.rviz)"/>
 
   <group ns="$(arg robot)">
-    <node pkg="semloc" type="localization_node" name="localization_node" output="screen">
+    <node pkg="semloc" type="localization_node" name="localization_node" output="screen" required="true">
       <param name="map" type="str" value="$(arg map)"/>
       <param name="semantic" value="$(arg semantic)"/>
       <param name="unknown_class" type="str" value="$(arg unknown_class)"/>
@@ -26,5 +27,6 @@
       <remap from="scene" to="$(arg scene)"/>
       <remap from="odom" to="$(arg odom)"/>
     </node>
+    <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find semloc)/rviz/semloc.rviz"/>
   </group>
 </launch>

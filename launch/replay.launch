@@ -11,6 +11,7 @@
   <arg name="models" default="" doc="trained recognizers' directory (empty: the models shipped with semloc)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
+  <arg name="rviz" default="false" doc="start RViz on the map, the posterior and the pose (rviz/semloc.rviz)"/>
 
   <group ns="$(arg robot)">
     <include file="$(find semloc)/launch/include/graph.launch.xml">
@@ -23,6 +24,7 @@
       <arg name="models" value="$(arg models)"/>
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
+      <arg name="rviz" value="$(arg rviz)"/>
     </include>
   </group>
 </launch>

@@ -11,6 +11,7 @@
   <arg name="device_id" default="#1" doc="OpenNI2 device: #1 (first), a URI or a serial number"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
+  <arg name="rviz" default="false" doc="start RViz on the map, the posterior and the pose (rviz/semloc.rviz)"/>
   <arg name="bridge" default="false" doc="start the Zenoh bridge (semloc.bridge)"/>
   <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5"
        doc="Zenoh configuration of the bridge (default: listen on tcp/0.0.0.0:7447; robot-secure.json5 for TLS and users)"/>
@@ -24,6 +25,7 @@
       <arg name="models" value="$(arg models)"/>
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
+      <arg name="rviz" value="$(arg rviz)"/>
       <arg name="respawn" value="true"/>
     </include>
 

@@ -180,3 +180,59 @@ def _detections(i, cls, p=0.9, probs=None, names=()):
     if cls is not None:
         m.detections.append(Detection(class_name=cls, probability=p, class_probs=list(probs or [])))
     return m
+
+
+def positioned_map(src: str, dst) -> str:
+    """``src`` with node positions (docs/model.md §15): as it is when it has them, else its rooms
+    8 m apart along x with their nodes on a 2.5 m circle. Written to ``dst``; returns its path."""
+    import math
+    from dataclasses import replace
+
+    from semloc.core import load_map, save_map
+
+    w = load_map(src)
+    if w.positions() is None:
+        pos = {}
+        for m in range(w.M):
+            members = [i for i in range(w.N) if w.node_supernode[i] == m]
+            for k, i in enumerate(members):
+                a = 2 * math.pi * k / len(members)
+                pos[i] = (round(8.0 * m + 2.5 * math.cos(a), 3), round(2.5 * math.sin(a), 3))
+        w = replace(w, nodes=[replace(n, position=pos[i]) for i, n in enumerate(w.nodes)])
+    save_map(w, str(dst))
+    return str(dst)
+
+
+def resolve(robot_ns: str, node: str, name: str) -> str:
+    """A name of a node's INTERFACE (docs/ros.md) as the graph has it."""
+    if name.startswith("~"):
+        return node + "/" + name[1:]
+    if name.startswith("/"):
+        return name
+    return robot_ns.rstrip("/") + "/" + name
+
+
+#: what rospy gives every node by itself
+ROSPY_OWN = {("pub", "/rosout"), ("srv", "~get_loggers"), ("srv", "~set_logger_level")}
+
+
+def check_interface(master, node: str, robot_ns: str, interface) -> None:
+    """The node advertises exactly what its INTERFACE (docs/ros.md's table) says, with those types."""
+    import rosservice
+
+    pubs, subs, srvs = master.getSystemState()
+    types = dict(master.getTopicTypes())
+    have = {("pub", t) for t, ns in pubs if node in ns} | {("sub", t) for t, ns in subs if node in ns} | \
+        {("srv", s) for s, ns in srvs if node in ns}
+    want = {}
+    for i in interface:
+        if i.kind == "tf":
+            continue
+        want[(i.kind, resolve(robot_ns, node, i.name))] = i.type
+    own = {(k, resolve(robot_ns, node, n)) for k, n in ROSPY_OWN}
+    missing = sorted(set(want) - have)
+    extra = sorted(have - set(want) - own)
+    assert not missing and not extra, f"{node}: documented but not there: {missing}; there but not documented: {extra}"
+    for (kind, name), typ in want.items():
+        got = rosservice.get_service_type(name) if kind == "srv" else types.get(name)
+        assert got == typ, f"{node}: {kind} {name} is {got}, docs/ros.md says {typ}"

@@ -12,10 +12,14 @@
   <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
-  <arg name="respawn" default="false" doc="restart a node that dies"/>
+  <arg name="respawn" default="false" doc="restart a node that dies (else a node that dies ends the launch)"/>
+  <arg name="rviz" default="false" doc="start RViz with rviz/semloc.rviz (the map, the posterior, the pose)"/>
+  <!-- a node that dies ends the launch when it is not respawned (required) -->
+  <arg name="required" value="$(eval not respawn)"/>
 
   <group ns="camera">
-    <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)">
+    <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)"
+          required="$(arg required)">
       <param name="driver" value="$(arg driver)"/>
       <param name="device_id" type="str" value="$(arg device_id)"/>
       <param name="recording" type="str" value="$(arg recording)"/>
@@ -26,15 +30,19 @@
     </node>
   </group>
 
-  <node pkg="semloc" type="recognition_node" name="recognition_node" output="screen" respawn="$(arg respawn)">
+  <node pkg="semloc" type="recognition_node" name="recognition_node" output="screen" respawn="$(arg respawn)"
+          required="$(arg required)">
     <param name="map" type="str" value="$(arg map)"/>
     <param name="models" type="str" value="$(arg models)"/>
   </node>
 
-  <node pkg="semloc" type="localization_node" name="localization_node" output="screen" respawn="$(arg respawn)">
+  <node pkg="semloc" type="localization_node" name="localization_node" output="screen" respawn="$(arg respawn)"
+          required="$(arg required)">
     <param name="map" type="str" value="$(arg map)"/>
     <param name="models" type="str" value="$(arg models)"/>
     <param name="semantic" value="$(arg semantic)"/>
     <rosparam if="$(eval arg('params') != '')" command="load" file="$(arg params)"/>
   </node>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find semloc)/rviz/semloc.rviz"/>
 </launch>

@@ -98,6 +98,8 @@ INTERFACE = COMMON_INTERFACE + [
     Iface("srv", "global_localization_trigger", "std_srvs/Trigger", "reset to uniform, with a message"),
     Iface("srv", "set_initial_node", "semloc/SetInitialNode", "restart concentrated on one node"),
     Iface("srv", "save_map", "semloc/SaveMap", "the map with the labels learned so far"),
+    Iface("srv", "~tf2_frames", "tf2_msgs/FrameGraph", "the tf2 listener's frame graph (tf2_ros)",
+          "map with positions, ~publish_tf"),
     Iface("srv", "~set_parameters", "dynamic_reconfigure/Reconfigure", "change model parameters"),
     Iface("srv", "~pipeline/set_parameters", "dynamic_reconfigure/Reconfigure", "change pipeline settings"),
     Iface("tf", "map → odom", "~global_frame_id → ~odom_frame_id", "the semantic pose carried by odometry",
@@ -197,6 +199,10 @@ class LocalizationNode:
 
     # ------------------------------------------------------ dynamic_reconfigure
     def _start_reconfigure(self):
+        import rospkg.manifest
+
+        if rospkg.manifest._static_rosdep_view is None:  # dynamic_reconfigure's load_manifest would ask rosdep,
+            rospkg.manifest._static_rosdep_view = False  # and print "the rosdep view is empty" on every start
         from dynamic_reconfigure.server import Server
 
         from semloc.cfg import ModelParamsConfig, PipelineSettingsConfig
