@@ -40,7 +40,10 @@ if(SEMLOC_NODES)
   catkin_install_python(PROGRAMS ${SEMLOC_NODES} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
 
-install(DIRECTORY launch firmware_config rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+# firmware_config/robot/mobe.yaml links to the package data: install the file, not the link
+install(DIRECTORY firmware_config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION} PATTERN "mobe.yaml" EXCLUDE)
+install(FILES src/semloc/data/robot/mobe.yaml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/firmware_config/robot)
 install(DIRECTORY src/semloc/data/worlds DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 
 # The nodes of an install space run with the interpreter that has semloc's

@@ -4,8 +4,10 @@
     python -m semloc.ros.paramdoc --check    # exit 1 if a table differs from the code (the tests run this)
 
 Each table stands in its document between ``<!-- params:NAME -->`` and
-``<!-- /params:NAME -->``; NAME is a node (``localization_node``, ...) or a
-table (``Params``, ``PipelineConfig``). Nothing here imports rospy.
+``<!-- /params:NAME -->``; NAME is a node (``localization_node``, ...: its
+parameters), ``iface_<node>`` (its topics, services and transforms, from the
+module's ``INTERFACE``; tests/test_ros_citizen.py checks them against a real
+roscore) or a table (``Params``, ``PipelineConfig``). Nothing here imports rospy.
 """
 from __future__ import annotations
 
@@ -35,6 +37,16 @@ def node_table(params) -> str:
     return "\n".join(rows)
 
 
+def interface_table(ifaces) -> str:
+    """A node's topics, services and transforms (its ``INTERFACE``) as a table."""
+    kinds = {"pub": "publishes", "sub": "subscribes", "srv": "service", "tf": "tf"}
+    rows = ["| | name | type | when | meaning |", "|---|---|---|---|---|"]
+    for i in ifaces:
+        rows.append(f"| {kinds[i.kind]} | `{i.name}` | {_cell(i.type)} | {_cell(i.when) or 'always'} | "
+                    f"{_cell(i.help)} |")
+    return "\n".join(rows)
+
+
 def model_table(table) -> str:
     rows = ["| name | symbol | default | range | section | meaning |", "|---|---|---|---|---|---|"]
     for s in table.spec():
@@ -49,7 +61,11 @@ def tables() -> dict:
     from semloc.core.params import Params
     from semloc.pipeline.segment import PipelineConfig
 
+    import importlib
+
     out = {n: node_table(p) for n, p in node_params().items()}
+    for n in NODES:
+        out["iface_" + n] = interface_table(importlib.import_module(f"semloc.ros.{n}").INTERFACE)
     out["Params"] = model_table(Params)
     out["PipelineConfig"] = model_table(PipelineConfig)
     return out
