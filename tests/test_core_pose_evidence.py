@@ -174,3 +174,20 @@ def test_set_params_rebuilds_the_transitions():
     res = loc.step([])
     fresh = SemanticLocalizer(world(p_stay=0.9)).step([])
     np.testing.assert_allclose(res.node, fresh.node)
+
+
+def test_evidence_and_new_params_give_the_same_on_the_fused_loops():
+    from semloc.core import kernels
+
+    if not kernels.available():
+        pytest.skip("numba not installed")
+    out = []
+    for fast in (False, True):
+        loc = SemanticLocalizer(world(), fast=fast)
+        loc.set_params(loc.params.updated({"p_stay": 0.7, "alpha": 0.2}))
+        loc.step([Detection("door", 0.9)], heading=0.1, level_evidence={0: np.array([1.0, 2.0, 3.0, 4.0])})
+        res = loc.step([Detection("table", 0.8)], heading=0.6, scene=np.array([0.3, 0.7]),
+                       level_evidence={1: np.array([1.0, 2.0])})
+        out.append((res.node, res.node_g, loc.belief().node))
+    for a, b in zip(*out):
+        np.testing.assert_allclose(a, b, atol=1e-12)

@@ -80,7 +80,7 @@ def test_markers_one_per_node_at_its_position(ros, loc, world):
         pos = world.positions()
         for m in nodes:
             assert (m.pose.position.x, m.pose.position.y) == pytest.approx(tuple(pos[m.id]))
-            assert m.header.frame_id == "map" and m.text == str(world.node_ids[m.id])
+            assert m.header.frame_id == "map"
         doors = {m.id for m in nodes if m.type == m.CUBE}
         assert doors == {i for i, n in enumerate(world.nodes) if n.kind == "door"}
         labels = {m.id: m.text for m in arr.markers if m.ns == "labels"}

@@ -57,17 +57,17 @@ def graph_markers(world, outlines: Sequence[np.ndarray], p_nodes: np.ndarray, p_
         m.scale.x = m.scale.y = m.scale.z = 0.35
         r, g, b = heat(p_nodes[i] / top if top > 0 else 0.0)
         m.color = ColorRGBA(r, g, b, 0.95)
-        m.text = f"{n.id}"  # not drawn for a sphere; tools reading the array can find the node by it
         out.markers.append(m)
         t = marker("labels", i, Marker.TEXT_VIEW_FACING)
         t.pose.position.x, t.pose.position.y, t.pose.position.z = float(pos[i, 0]), float(pos[i, 1]), LABEL_Z
-        t.scale.z = 0.22
+        t.scale.z = 0.3
         t.color = ColorRGBA(0.1, 0.1, 0.1, 1.0)
         t.text = f"{n.id} {n.object}\n{n.supernode}"
         out.markers.append(t)
 
     e = marker("edges", 0, Marker.LINE_LIST)
     e.scale.x = 0.04
+    e.color = ColorRGBA(0.55, 0.55, 0.55, 1.0)  # RViz warns about a transparent marker even with per-point colours
     sup = world.node_supernode
     for edge in world.edges:
         a, b = world.node_index[edge.a], world.node_index[edge.b]
