@@ -22,3 +22,11 @@ def semloc_cmd():
     """The installed `semloc` command (the venv's console script)."""
     exe = os.path.join(os.path.dirname(sys.executable), "semloc")
     return [exe] if os.path.exists(exe) else [sys.executable, "-m", "semloc"]
+
+
+try:  # the real-roscore fixture shared by every tests/test_ros_*.py (one roscore per session)
+    import rosgraph  # noqa: F401
+
+    from ros_fixtures import ros  # noqa: F401
+except ImportError:  # no ROS on this machine: the ROS tests skip themselves
+    pass

@@ -68,9 +68,11 @@ class Launch:
         self.log.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def ros(tmp_path_factory):
-    """roscore on a free loopback port; this process is a rospy node on it."""
+    """roscore on a free loopback port; this process is a rospy node on it. One for the whole
+    session (tests/conftest.py): rospy.init_node can be called once per process, and rospy is
+    dead after its shutdown."""
     import rosgraph
     import rospy
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from ros_fixtures import (UC3M, Collector, Launch, _detections, _node_procs, _describe, _nodes, _wait, check_interface,
-                          positioned_map, ros)  # noqa: F401
+                          positioned_map)  # noqa: F401
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")

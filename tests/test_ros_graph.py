@@ -25,7 +25,7 @@ import pytest
 from semloc.util import free_port, stop_process_group  # noqa: E402
 
 from ros_fixtures import (Collector, Launch, _describe, _detections, _node_procs, _nodes, _procs_with,  # noqa: F401
-                          _stamp, _wait, ros)
+                          _stamp, _wait)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

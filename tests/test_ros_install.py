@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from ros_fixtures import ROOT, UC3M, Collector, _describe, _node_procs, _wait, ros  # noqa: F401
+from ros_fixtures import ROOT, UC3M, Collector, _describe, _node_procs, _wait  # noqa: F401
 from semloc.util import stop_process_group
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
