@@ -1,6 +1,7 @@
 """The parameter tables of docs/ros.md and docs/model.md, generated from the code.
 
-    python -m semloc.ros.paramdoc            # rewrite the tables in docs/ros.md, docs/model.md, docs/pipeline.md
+    python -m semloc.ros.paramdoc            # rewrite the tables in docs/ros.md, docs/model.md, docs/pipeline.md,
+                                             # docs/perception.md
     python -m semloc.ros.paramdoc --check    # exit 1 if a table differs from the code (the tests run this)
 
 Each table stands in its document between ``<!-- params:NAME -->`` and
@@ -59,6 +60,7 @@ def model_table(table) -> str:
 
 def tables() -> dict:
     from semloc.core.params import Params
+    from semloc.perception.detectors import DetectorConfig
     from semloc.pipeline.segment import PipelineConfig
 
     import importlib
@@ -68,6 +70,7 @@ def tables() -> dict:
         out["iface_" + n] = interface_table(importlib.import_module(f"semloc.ros.{n}").INTERFACE)
     out["Params"] = model_table(Params)
     out["PipelineConfig"] = model_table(PipelineConfig)
+    out["DetectorConfig"] = model_table(DetectorConfig)
     return out
 
 
@@ -89,7 +92,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     gen = tables()
     bad = []
-    for doc in ("docs/ros.md", "docs/model.md", "docs/pipeline.md"):
+    for doc in ("docs/ros.md", "docs/model.md", "docs/pipeline.md", "docs/perception.md"):
         path = os.path.join(args.root, doc)
         if not os.path.isfile(path):
             continue
