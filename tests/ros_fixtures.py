@@ -218,8 +218,9 @@ def resolve(robot_ns: str, node: str, name: str) -> str:
 ROSPY_OWN = {("pub", "/rosout"), ("srv", "~get_loggers"), ("srv", "~set_logger_level")}
 
 
-def check_interface(master, node: str, robot_ns: str, interface) -> None:
-    """The node advertises exactly what its INTERFACE (docs/ros.md's table) says, with those types."""
+def check_interface(master, node: str, robot_ns: str, interface, unmet=()) -> None:
+    """The node advertises exactly what its INTERFACE (docs/ros.md's table) says, with those types;
+    ``unmet``: the ``when`` conditions that do not hold in this graph (those entries must be absent)."""
     import rosservice
 
     pubs, subs, srvs = master.getSystemState()
@@ -228,7 +229,7 @@ def check_interface(master, node: str, robot_ns: str, interface) -> None:
         {("srv", s) for s, ns in srvs if node in ns}
     want = {}
     for i in interface:
-        if i.kind == "tf":
+        if i.kind == "tf" or i.when in unmet:
             continue
         want[(i.kind, resolve(robot_ns, node, i.name))] = i.type
     own = {(k, resolve(robot_ns, node, n)) for k, n in ROSPY_OWN}

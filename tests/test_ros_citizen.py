@@ -256,7 +256,8 @@ def test_replay_tf_diagnostics_and_interface(ros, rec_dir, world):
 
         master = ros["master"]
         check_interface(master, "/mobe/localization_node", "/mobe", localization_node.INTERFACE)
-        check_interface(master, "/mobe/recognition_node", "/mobe", recognition_node.INTERFACE)
+        check_interface(master, "/mobe/recognition_node", "/mobe", recognition_node.INTERFACE,
+                        unmet={"~detector topic"})  # the default detector: svm
         check_interface(master, "/mobe/camera/camera_node", "/mobe", camera_node.INTERFACE)
 
         wanted = {"mobe/camera/camera_node: camera", "mobe/recognition_node: recognition",

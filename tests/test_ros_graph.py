@@ -28,7 +28,7 @@ import yaml
 from semloc.util import free_port, stop_process_group  # noqa: E402
 
 from ros_fixtures import (Collector, Launch, _describe, _detections, _node_procs, _nodes, _procs_with,  # noqa: F401
-                          _stamp, _wait)
+                          _stamp, _wait, check_interface)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -240,6 +240,9 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
     try:
         _wait(lambda: "on Zenoh key" in open(log.name).read() or node.poll() is not None, 60, "zenoh_bridge")
         assert node.poll() is None, open(log.name).read()
+        from semloc.ros import zenoh_bridge
+
+        check_interface(ros["master"], "/tloc/zenoh_bridge", "/tloc", zenoh_bridge.INTERFACE)  # docs/ros.md's table
         session = open_session(make_config(mode="client", connect=[f"tcp/127.0.0.1:{port}"]), "test client")
         sub = session.declare_subscriber("semloc/tloc/pose", lambda s: poses.append(wire.decode(bytes(s.payload.to_bytes()))))
         _wait(lambda: pub.get_num_connections() > 0, 30, "localization_node on detections")
