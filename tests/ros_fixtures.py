@@ -239,3 +239,17 @@ def check_interface(master, node: str, robot_ns: str, interface, unmet=()) -> No
     for (kind, name), typ in want.items():
         got = rosservice.get_service_type(name) if kind == "srv" else types.get(name)
         assert got == typ, f"{node}: {kind} {name} is {got}, docs/ros.md says {typ}"
+
+
+def localization_launch(ros, robot: str, map_path: str):
+    """localization.launch in namespace ``robot`` on ``map_path``, for a module fixture:
+    ``yield from localization_launch(...)``; checks at the end that none of its processes is left."""
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", f"robot:={robot}", f"map:={map_path}")
+    try:
+        _wait(lambda: f"/{robot}/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
+        assert launch.alive(), launch.output()
+        yield launch
+    finally:
+        launch.stop()
+        left = _node_procs(ros["uri"])
+        assert not left, f"processes of localization.launch survived: {_describe(left)}"

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from ros_fixtures import (UC3M, Collector, Launch, _detections, _node_procs, _describe, _nodes, _wait, check_interface,
-                          positioned_map)  # noqa: F401
+                          localization_launch, positioned_map)  # noqa: F401
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
@@ -37,15 +37,7 @@ def world(pmap):
 
 @pytest.fixture(scope="module")
 def loc(ros, pmap):
-    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", "robot:=tcit", f"map:={pmap}")
-    try:
-        _wait(lambda: "/tcit/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
-        assert launch.alive(), launch.output()
-        yield launch
-    finally:
-        launch.stop()
-        left = _node_procs(ros["uri"])
-        assert not left, f"processes of localization.launch survived: {_describe(left)}"
+    yield from localization_launch(ros, "tcit", pmap)
 
 
 def _publisher(topic, cls, sub=None):

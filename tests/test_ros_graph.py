@@ -28,7 +28,7 @@ import yaml
 from semloc.util import free_port, stop_process_group  # noqa: E402
 
 from ros_fixtures import (Collector, Launch, _describe, _detections, _node_procs, _nodes, _procs_with,  # noqa: F401
-                          _stamp, _wait, check_interface)
+                          _stamp, _wait, check_interface, localization_launch)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -41,15 +41,7 @@ pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (
 # ------------------------------------------------------ localization_node
 @pytest.fixture(scope="module")
 def localization(ros):
-    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", "robot:=tloc", f"map:={UC3M}")
-    try:
-        _wait(lambda: "/tloc/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
-        assert launch.alive(), launch.output()
-        yield launch
-    finally:
-        launch.stop()
-        left = _node_procs(ros["uri"])
-        assert not left, f"processes of localization.launch survived: {_describe(left)}"
+    yield from localization_launch(ros, "tloc", UC3M)
 
 
 def test_localization_node_survives_malformed_detections(ros, localization):
