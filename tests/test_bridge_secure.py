@@ -141,8 +141,14 @@ def test_the_viewer_cannot_publish_a_pose_or_a_map_that_a_monitor_shows(secure):
     spy = v.declare_subscriber(KEYS.pose, lambda s: robot_source.append(s.source_info))
     try:
         assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].zid == secure.bridge.zid)
-        publish(secure, 3)
-        assert wait_for(lambda: robot_source and mon.snapshot()["robots"][0]["pose"] is not None)
+        last = None
+        for _ in range(3):
+            res = next(secure.steps)
+            secure.bridge.publish_result(res)
+            last = str(res.pose.node_id)
+            time.sleep(0.03)
+        # the robot's last real pose has arrived (a loaded machine may deliver the three late)
+        assert wait_for(lambda: robot_source and (mon.snapshot()["robots"][0]["pose"] or {}).get("node") == last)
         real = mon.snapshot()["robots"][0]["pose"]["node"]
         forged = zenoh.SourceInfo(robot_source[-1].source_id, 10**6)  # the robot's own id, copied
         fake = wire.encode_pose(10**6, 1e9, "FAKE", "classroom", None, 1.0, 1.0, 0.0)
