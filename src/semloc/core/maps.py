@@ -583,8 +583,9 @@ def _represent_dict(dumper, data):
 
 
 def _represent_list(dumper, data):
-    # Lists of scalars (vocabularies, positions, extents) on one line.
-    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=_flat(data))
+    # Lists of numbers (positions, extents) on one line; vocabularies stay one name a line.
+    numbers = bool(data) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=numbers)
 
 
 _FlowDumper.add_representer(dict, _represent_dict)
