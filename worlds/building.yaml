@@ -1,10 +1,11 @@
-semloc_map: 1
+semloc_map: 2
 name: building
 levels:
 - node
 - room
 - floor
 - building
+frame: map
 objects:
 - door
 - chair
@@ -25,399 +26,399 @@ scenes:
 - kitchen
 - corridor
 supernodes:
-- {id: f0r00_corridor, parent: floor0}
-- {id: f0r01_office, parent: floor0}
-- {id: f0r02_office, parent: floor0}
-- {id: f0r03_laboratory, parent: floor0}
-- {id: f0r04_classroom, parent: floor0}
-- {id: f0r05_office, parent: floor0}
-- {id: f0r06_kitchen, parent: floor0}
-- {id: f0r07_laboratory, parent: floor0}
-- {id: f0r08_classroom, parent: floor0}
-- {id: f0r09_office, parent: floor0}
-- {id: f0r10_garage, parent: floor0}
-- {id: f0r11_office, parent: floor0}
-- {id: f0r12_classroom, parent: floor0}
-- {id: f0r13_laboratory, parent: floor0}
-- {id: f0r14_office, parent: floor0}
-- {id: f0r15_corridor, parent: floor0}
-- {id: f1r00_corridor, parent: floor1}
-- {id: f1r01_office, parent: floor1}
-- {id: f1r02_office, parent: floor1}
-- {id: f1r03_laboratory, parent: floor1}
-- {id: f1r04_classroom, parent: floor1}
-- {id: f1r05_office, parent: floor1}
-- {id: f1r06_kitchen, parent: floor1}
-- {id: f1r07_laboratory, parent: floor1}
-- {id: f1r08_classroom, parent: floor1}
-- {id: f1r09_office, parent: floor1}
-- {id: f1r10_garage, parent: floor1}
-- {id: f1r11_office, parent: floor1}
-- {id: f1r12_classroom, parent: floor1}
-- {id: f1r13_laboratory, parent: floor1}
-- {id: f1r14_office, parent: floor1}
-- {id: f1r15_corridor, parent: floor1}
+- {id: f0r00_corridor, parent: floor0, extent: [0.0, 0.0, 53.5, 12.0]}
+- {id: f0r01_office, parent: floor0, extent: [0.0, 12.5, 13.0, 25.5]}
+- {id: f0r02_office, parent: floor0, extent: [13.5, 12.5, 26.5, 25.5]}
+- {id: f0r03_laboratory, parent: floor0, extent: [27.0, 12.5, 40.0, 25.5]}
+- {id: f0r04_classroom, parent: floor0, extent: [40.5, 12.5, 53.5, 25.5]}
+- {id: f0r05_office, parent: floor0, extent: [6.75, -13.5, 19.75, -0.5]}
+- {id: f0r06_kitchen, parent: floor0, extent: [20.25, -13.5, 33.25, -0.5]}
+- {id: f0r07_laboratory, parent: floor0, extent: [33.75, -13.5, 46.75, -0.5]}
+- {id: f0r08_classroom, parent: floor0, extent: [54.0, 12.5, 67.0, 25.5]}
+- {id: f0r09_office, parent: floor0, extent: [67.5, 12.5, 80.5, 25.5]}
+- {id: f0r10_garage, parent: floor0, extent: [81.0, 12.5, 94.0, 25.5]}
+- {id: f0r11_office, parent: floor0, extent: [94.5, 12.5, 107.5, 25.5]}
+- {id: f0r12_classroom, parent: floor0, extent: [60.75, -13.5, 73.75, -0.5]}
+- {id: f0r13_laboratory, parent: floor0, extent: [74.25, -13.5, 87.25, -0.5]}
+- {id: f0r14_office, parent: floor0, extent: [87.75, -13.5, 100.75, -0.5]}
+- {id: f0r15_corridor, parent: floor0, extent: [54.0, 0.0, 107.5, 12.0]}
+- {id: f1r00_corridor, parent: floor1, extent: [0.0, 60.0, 53.5, 72.0]}
+- {id: f1r01_office, parent: floor1, extent: [0.0, 72.5, 13.0, 85.5]}
+- {id: f1r02_office, parent: floor1, extent: [13.5, 72.5, 26.5, 85.5]}
+- {id: f1r03_laboratory, parent: floor1, extent: [27.0, 72.5, 40.0, 85.5]}
+- {id: f1r04_classroom, parent: floor1, extent: [40.5, 72.5, 53.5, 85.5]}
+- {id: f1r05_office, parent: floor1, extent: [6.75, 46.5, 19.75, 59.5]}
+- {id: f1r06_kitchen, parent: floor1, extent: [20.25, 46.5, 33.25, 59.5]}
+- {id: f1r07_laboratory, parent: floor1, extent: [33.75, 46.5, 46.75, 59.5]}
+- {id: f1r08_classroom, parent: floor1, extent: [54.0, 72.5, 67.0, 85.5]}
+- {id: f1r09_office, parent: floor1, extent: [67.5, 72.5, 80.5, 85.5]}
+- {id: f1r10_garage, parent: floor1, extent: [81.0, 72.5, 94.0, 85.5]}
+- {id: f1r11_office, parent: floor1, extent: [94.5, 72.5, 107.5, 85.5]}
+- {id: f1r12_classroom, parent: floor1, extent: [60.75, 46.5, 73.75, 59.5]}
+- {id: f1r13_laboratory, parent: floor1, extent: [74.25, 46.5, 87.25, 59.5]}
+- {id: f1r14_office, parent: floor1, extent: [87.75, 46.5, 100.75, 59.5]}
+- {id: f1r15_corridor, parent: floor1, extent: [54.0, 60.0, 107.5, 72.0]}
 groups:
 - {id: floor0, parent: building}
 - {id: floor1, parent: building}
 nodes:
-- {id: 0, supernode: f0r00_corridor, object: sofa, kind: object, heading: 2.298}
-- {id: 1, supernode: f0r00_corridor, object: shelf, kind: object, heading: 2.242}
-- {id: 2, supernode: f0r00_corridor, object: door, kind: door, heading: 1.767}
-- {id: 3, supernode: f0r01_office, object: chair, kind: object, heading: -1.981}
-- {id: 4, supernode: f0r01_office, object: table, kind: object, heading: 0.075}
-- {id: 5, supernode: f0r01_office, object: monitor, kind: object, heading: 0.816}
-- {id: 6, supernode: f0r01_office, object: shelf, kind: object, heading: 1.841}
-- {id: 7, supernode: f0r01_office, object: door, kind: door, heading: -2.55}
-- {id: 8, supernode: f0r02_office, object: chair, kind: object, heading: 0.243}
-- {id: 9, supernode: f0r02_office, object: shelf, kind: object, heading: 2.453}
-- {id: 10, supernode: f0r02_office, object: table, kind: object, heading: 0.845}
-- {id: 11, supernode: f0r02_office, object: monitor, kind: object, heading: 0.6}
-- {id: 12, supernode: f0r02_office, object: door, kind: door, heading: -0.652}
-- {id: 13, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.084}
-- {id: 14, supernode: f0r03_laboratory, object: table, kind: object, heading: -2.745}
-- {id: 15, supernode: f0r03_laboratory, object: chair, kind: object, heading: -2.918}
-- {id: 16, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.385}
-- {id: 17, supernode: f0r03_laboratory, object: cabinet, kind: object, heading: 0.626}
-- {id: 18, supernode: f0r03_laboratory, object: door, kind: door, heading: 1.747}
-- {id: 19, supernode: f0r04_classroom, object: table, kind: object, heading: 0.12}
-- {id: 20, supernode: f0r04_classroom, object: chair, kind: object, heading: 0.881}
-- {id: 21, supernode: f0r04_classroom, object: table, kind: object, heading: -0.001}
-- {id: 22, supernode: f0r04_classroom, object: chair, kind: object, heading: 1.021}
-- {id: 23, supernode: f0r04_classroom, object: whiteboard, kind: object, heading: -0.268}
-- {id: 24, supernode: f0r04_classroom, object: door, kind: door, heading: -1.394}
-- {id: 25, supernode: f0r05_office, object: shelf, kind: object, heading: -1.161}
-- {id: 26, supernode: f0r05_office, object: chair, kind: object, heading: -1.699}
-- {id: 27, supernode: f0r05_office, object: monitor, kind: object, heading: -1.326}
-- {id: 28, supernode: f0r05_office, object: table, kind: object, heading: -2.7}
-- {id: 29, supernode: f0r05_office, object: door, kind: door, heading: 1.673}
-- {id: 30, supernode: f0r06_kitchen, object: chair, kind: object, heading: -0.713}
-- {id: 31, supernode: f0r06_kitchen, object: table, kind: object, heading: 2.878}
-- {id: 32, supernode: f0r06_kitchen, object: sink, kind: object, heading: 2.182}
-- {id: 33, supernode: f0r06_kitchen, object: cabinet, kind: object, heading: -3.138}
-- {id: 34, supernode: f0r06_kitchen, object: door, kind: door, heading: -1.824}
-- {id: 35, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -0.504}
-- {id: 36, supernode: f0r07_laboratory, object: chair, kind: object, heading: 0.416}
-- {id: 37, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -1.894}
-- {id: 38, supernode: f0r07_laboratory, object: cabinet, kind: object, heading: 1.099}
-- {id: 39, supernode: f0r07_laboratory, object: table, kind: object, heading: -1.025}
-- {id: 40, supernode: f0r07_laboratory, object: door, kind: door, heading: -1.186}
-- {id: 41, supernode: f0r08_classroom, object: table, kind: object, heading: -1.593}
-- {id: 42, supernode: f0r08_classroom, object: whiteboard, kind: object, heading: -2.507}
-- {id: 43, supernode: f0r08_classroom, object: table, kind: object, heading: -2.765}
-- {id: 44, supernode: f0r08_classroom, object: chair, kind: object, heading: 1.866}
-- {id: 45, supernode: f0r08_classroom, object: chair, kind: object, heading: -2.025}
-- {id: 46, supernode: f0r08_classroom, object: door, kind: door, heading: 0.373}
-- {id: 47, supernode: f0r09_office, object: chair, kind: object, heading: 3.049}
-- {id: 48, supernode: f0r09_office, object: table, kind: object, heading: 1.693}
-- {id: 49, supernode: f0r09_office, object: monitor, kind: object, heading: -0.507}
-- {id: 50, supernode: f0r09_office, object: shelf, kind: object, heading: -0.73}
-- {id: 51, supernode: f0r09_office, object: door, kind: door, heading: -0.661}
-- {id: 52, supernode: f0r10_garage, object: cabinet, kind: object, heading: 2.289}
-- {id: 53, supernode: f0r10_garage, object: bicycle, kind: object, heading: 2.984}
-- {id: 54, supernode: f0r10_garage, object: shelf, kind: object, heading: 0.583}
-- {id: 55, supernode: f0r10_garage, object: bicycle, kind: object, heading: 3.128}
-- {id: 56, supernode: f0r10_garage, object: door, kind: door, heading: -3.018}
-- {id: 57, supernode: f0r11_office, object: monitor, kind: object, heading: -2.877}
-- {id: 58, supernode: f0r11_office, object: table, kind: object, heading: -2.222}
-- {id: 59, supernode: f0r11_office, object: shelf, kind: object, heading: -0.367}
-- {id: 60, supernode: f0r11_office, object: chair, kind: object, heading: -3.081}
-- {id: 61, supernode: f0r11_office, object: door, kind: door, heading: 0.693}
-- {id: 62, supernode: f0r12_classroom, object: table, kind: object, heading: -2.575}
-- {id: 63, supernode: f0r12_classroom, object: table, kind: object, heading: 0.52}
-- {id: 64, supernode: f0r12_classroom, object: chair, kind: object, heading: -1.615}
-- {id: 65, supernode: f0r12_classroom, object: chair, kind: object, heading: 0.636}
-- {id: 66, supernode: f0r12_classroom, object: whiteboard, kind: object, heading: -0.806}
-- {id: 67, supernode: f0r12_classroom, object: door, kind: door, heading: -0.294}
-- {id: 68, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 2.303}
-- {id: 69, supernode: f0r13_laboratory, object: table, kind: object, heading: -1.993}
-- {id: 70, supernode: f0r13_laboratory, object: chair, kind: object, heading: -2.173}
-- {id: 71, supernode: f0r13_laboratory, object: cabinet, kind: object, heading: 2.566}
-- {id: 72, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 1.997}
-- {id: 73, supernode: f0r13_laboratory, object: door, kind: door, heading: -1.574}
-- {id: 74, supernode: f0r14_office, object: shelf, kind: object, heading: 1.175}
-- {id: 75, supernode: f0r14_office, object: monitor, kind: object, heading: -0.702}
-- {id: 76, supernode: f0r14_office, object: table, kind: object, heading: -0.11}
-- {id: 77, supernode: f0r14_office, object: chair, kind: object, heading: -2.648}
-- {id: 78, supernode: f0r14_office, object: door, kind: door, heading: -2.844}
-- {id: 79, supernode: f0r15_corridor, object: shelf, kind: object, heading: -2.898}
-- {id: 80, supernode: f0r15_corridor, object: sofa, kind: object, heading: 2.907}
-- {id: 81, supernode: f0r15_corridor, object: door, kind: door, heading: -1.644}
-- {id: 82, supernode: f1r00_corridor, object: sofa, kind: object, heading: -1.527}
-- {id: 83, supernode: f1r00_corridor, object: shelf, kind: object, heading: 2.034}
-- {id: 84, supernode: f1r00_corridor, object: door, kind: door, heading: 0.606}
-- {id: 85, supernode: f1r01_office, object: chair, kind: object, heading: 2.697}
-- {id: 86, supernode: f1r01_office, object: table, kind: object, heading: 2.998}
-- {id: 87, supernode: f1r01_office, object: shelf, kind: object, heading: -2.347}
-- {id: 88, supernode: f1r01_office, object: monitor, kind: object, heading: -0.13}
-- {id: 89, supernode: f1r01_office, object: door, kind: door, heading: 0.965}
-- {id: 90, supernode: f1r02_office, object: monitor, kind: object, heading: 2.622}
-- {id: 91, supernode: f1r02_office, object: shelf, kind: object, heading: -1.86}
-- {id: 92, supernode: f1r02_office, object: chair, kind: object, heading: -3.037}
-- {id: 93, supernode: f1r02_office, object: table, kind: object, heading: -1.45}
-- {id: 94, supernode: f1r02_office, object: door, kind: door, heading: -0.341}
-- {id: 95, supernode: f1r03_laboratory, object: chair, kind: object, heading: -0.824}
-- {id: 96, supernode: f1r03_laboratory, object: monitor, kind: object, heading: 0.453}
-- {id: 97, supernode: f1r03_laboratory, object: cabinet, kind: object, heading: -2.315}
-- {id: 98, supernode: f1r03_laboratory, object: monitor, kind: object, heading: -0.866}
-- {id: 99, supernode: f1r03_laboratory, object: table, kind: object, heading: 2.456}
-- {id: 100, supernode: f1r03_laboratory, object: door, kind: door, heading: 3.019}
-- {id: 101, supernode: f1r04_classroom, object: chair, kind: object, heading: 2.661}
-- {id: 102, supernode: f1r04_classroom, object: chair, kind: object, heading: -0.158}
-- {id: 103, supernode: f1r04_classroom, object: whiteboard, kind: object, heading: -0.896}
-- {id: 104, supernode: f1r04_classroom, object: table, kind: object, heading: -1.182}
-- {id: 105, supernode: f1r04_classroom, object: table, kind: object, heading: -2.931}
-- {id: 106, supernode: f1r04_classroom, object: door, kind: door, heading: 0.618}
-- {id: 107, supernode: f1r05_office, object: monitor, kind: object, heading: 1.448}
-- {id: 108, supernode: f1r05_office, object: shelf, kind: object, heading: -1.138}
-- {id: 109, supernode: f1r05_office, object: chair, kind: object, heading: 3.138}
-- {id: 110, supernode: f1r05_office, object: table, kind: object, heading: -2.669}
-- {id: 111, supernode: f1r05_office, object: door, kind: door, heading: 0.29}
-- {id: 112, supernode: f1r06_kitchen, object: table, kind: object, heading: 1.843}
-- {id: 113, supernode: f1r06_kitchen, object: cabinet, kind: object, heading: 2.608}
-- {id: 114, supernode: f1r06_kitchen, object: chair, kind: object, heading: -0.931}
-- {id: 115, supernode: f1r06_kitchen, object: sink, kind: object, heading: 1.163}
-- {id: 116, supernode: f1r06_kitchen, object: door, kind: door, heading: 2.519}
-- {id: 117, supernode: f1r07_laboratory, object: chair, kind: object, heading: 0.785}
-- {id: 118, supernode: f1r07_laboratory, object: monitor, kind: object, heading: -0.739}
-- {id: 119, supernode: f1r07_laboratory, object: monitor, kind: object, heading: 0.519}
-- {id: 120, supernode: f1r07_laboratory, object: table, kind: object, heading: 0.684}
-- {id: 121, supernode: f1r07_laboratory, object: cabinet, kind: object, heading: -2.638}
-- {id: 122, supernode: f1r07_laboratory, object: door, kind: door, heading: 0.876}
-- {id: 123, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.701}
-- {id: 124, supernode: f1r08_classroom, object: table, kind: object, heading: 1.477}
-- {id: 125, supernode: f1r08_classroom, object: table, kind: object, heading: 0.509}
-- {id: 126, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.374}
-- {id: 127, supernode: f1r08_classroom, object: whiteboard, kind: object, heading: 2.126}
-- {id: 128, supernode: f1r08_classroom, object: door, kind: door, heading: -2.615}
-- {id: 129, supernode: f1r09_office, object: monitor, kind: object, heading: -0.12}
-- {id: 130, supernode: f1r09_office, object: shelf, kind: object, heading: -1.695}
-- {id: 131, supernode: f1r09_office, object: chair, kind: object, heading: 1.246}
-- {id: 132, supernode: f1r09_office, object: table, kind: object, heading: -0.017}
-- {id: 133, supernode: f1r09_office, object: door, kind: door, heading: 0.719}
-- {id: 134, supernode: f1r10_garage, object: cabinet, kind: object, heading: -0.83}
-- {id: 135, supernode: f1r10_garage, object: shelf, kind: object, heading: -2.242}
-- {id: 136, supernode: f1r10_garage, object: bicycle, kind: object, heading: 0.702}
-- {id: 137, supernode: f1r10_garage, object: bicycle, kind: object, heading: 0.116}
-- {id: 138, supernode: f1r10_garage, object: door, kind: door, heading: 1.594}
-- {id: 139, supernode: f1r11_office, object: table, kind: object, heading: -0.011}
-- {id: 140, supernode: f1r11_office, object: chair, kind: object, heading: -1.624}
-- {id: 141, supernode: f1r11_office, object: shelf, kind: object, heading: -0.598}
-- {id: 142, supernode: f1r11_office, object: monitor, kind: object, heading: -1.567}
-- {id: 143, supernode: f1r11_office, object: door, kind: door, heading: 0.843}
-- {id: 144, supernode: f1r12_classroom, object: whiteboard, kind: object, heading: 0.522}
-- {id: 145, supernode: f1r12_classroom, object: chair, kind: object, heading: -1.153}
-- {id: 146, supernode: f1r12_classroom, object: chair, kind: object, heading: -2.286}
-- {id: 147, supernode: f1r12_classroom, object: table, kind: object, heading: -0.022}
-- {id: 148, supernode: f1r12_classroom, object: table, kind: object, heading: 2.118}
-- {id: 149, supernode: f1r12_classroom, object: door, kind: door, heading: 2.191}
-- {id: 150, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -0.31}
-- {id: 151, supernode: f1r13_laboratory, object: cabinet, kind: object, heading: -1.413}
-- {id: 152, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -1.796}
-- {id: 153, supernode: f1r13_laboratory, object: chair, kind: object, heading: -0.54}
-- {id: 154, supernode: f1r13_laboratory, object: table, kind: object, heading: 0.79}
-- {id: 155, supernode: f1r13_laboratory, object: door, kind: door, heading: -0.038}
-- {id: 156, supernode: f1r14_office, object: table, kind: object, heading: -1.129}
-- {id: 157, supernode: f1r14_office, object: chair, kind: object, heading: 2.065}
-- {id: 158, supernode: f1r14_office, object: shelf, kind: object, heading: -1.394}
-- {id: 159, supernode: f1r14_office, object: monitor, kind: object, heading: 0.676}
-- {id: 160, supernode: f1r14_office, object: door, kind: door, heading: 1.12}
-- {id: 161, supernode: f1r15_corridor, object: sofa, kind: object, heading: 0.443}
-- {id: 162, supernode: f1r15_corridor, object: shelf, kind: object, heading: -1.2}
-- {id: 163, supernode: f1r15_corridor, object: door, kind: door, heading: 1.832}
-- {id: 164, supernode: f0r00_corridor, object: door, kind: door, heading: 0.0}
+- {id: 0, supernode: f0r00_corridor, object: sofa, kind: object, heading: 2.431, position: [25.007, 7.5]}
+- {id: 1, supernode: f0r00_corridor, object: shelf, kind: object, heading: -3.031, position: [23.868, 5.68]}
+- {id: 2, supernode: f0r00_corridor, object: door, kind: door, heading: 0.0, position: [54.0, 3.0]}
+- {id: 3, supernode: f0r01_office, object: chair, kind: object, heading: -1.981, position: [5.583, 16.891]}
+- {id: 4, supernode: f0r01_office, object: table, kind: object, heading: 0.075, position: [9.192, 19.202]}
+- {id: 5, supernode: f0r01_office, object: monitor, kind: object, heading: 0.816, position: [8.316, 20.93]}
+- {id: 6, supernode: f0r01_office, object: shelf, kind: object, heading: 1.841, position: [5.873, 21.265]}
+- {id: 7, supernode: f0r01_office, object: door, kind: door, heading: -1.571, position: [6.5, 12.0]}
+- {id: 8, supernode: f0r02_office, object: chair, kind: object, heading: 0.065, position: [22.694, 19.175]}
+- {id: 9, supernode: f0r02_office, object: shelf, kind: object, heading: 2.453, position: [18.108, 20.557]}
+- {id: 10, supernode: f0r02_office, object: table, kind: object, heading: 1.127, position: [20.988, 21.077]}
+- {id: 11, supernode: f0r02_office, object: monitor, kind: object, heading: 0.497, position: [22.022, 20.097]}
+- {id: 12, supernode: f0r02_office, object: door, kind: door, heading: -1.571, position: [20.0, 12.0]}
+- {id: 13, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.014, position: [32.514, 21.078]}
+- {id: 14, supernode: f0r03_laboratory, object: table, kind: object, heading: -2.521, position: [31.588, 17.633]}
+- {id: 15, supernode: f0r03_laboratory, object: chair, kind: object, heading: 3.141, position: [30.65, 19.002]}
+- {id: 16, supernode: f0r03_laboratory, object: monitor, kind: object, heading: 2.455, position: [31.605, 20.553]}
+- {id: 17, supernode: f0r03_laboratory, object: cabinet, kind: object, heading: 0.626, position: [35.404, 20.377]}
+- {id: 18, supernode: f0r03_laboratory, object: door, kind: door, heading: -1.571, position: [33.5, 12.0]}
+- {id: 19, supernode: f0r04_classroom, object: table, kind: object, heading: 0.539, position: [48.974, 20.181]}
+- {id: 20, supernode: f0r04_classroom, object: chair, kind: object, heading: 1.159, position: [47.921, 21.108]}
+- {id: 21, supernode: f0r04_classroom, object: table, kind: object, heading: -0.281, position: [49.21, 18.362]}
+- {id: 22, supernode: f0r04_classroom, object: chair, kind: object, heading: 1.579, position: [46.977, 21.85]}
+- {id: 23, supernode: f0r04_classroom, object: whiteboard, kind: object, heading: -1.151, position: [47.937, 16.9]}
+- {id: 24, supernode: f0r04_classroom, object: door, kind: door, heading: -1.571, position: [45.75, 12.0]}
+- {id: 25, supernode: f0r05_office, object: shelf, kind: object, heading: -0.898, position: [14.777, -8.916]}
+- {id: 26, supernode: f0r05_office, object: chair, kind: object, heading: -1.86, position: [12.594, -9.204]}
+- {id: 27, supernode: f0r05_office, object: monitor, kind: object, heading: -1.428, position: [13.613, -9.524]}
+- {id: 28, supernode: f0r05_office, object: table, kind: object, heading: -2.7, position: [11.171, -7.983]}
+- {id: 29, supernode: f0r05_office, object: door, kind: door, heading: 1.571, position: [13.25, 0.0]}
+- {id: 30, supernode: f0r06_kitchen, object: chair, kind: object, heading: -0.713, position: [28.641, -8.635]}
+- {id: 31, supernode: f0r06_kitchen, object: table, kind: object, heading: 2.859, position: [24.541, -6.359]}
+- {id: 32, supernode: f0r06_kitchen, object: sink, kind: object, heading: 2.129, position: [25.532, -5.049]}
+- {id: 33, supernode: f0r06_kitchen, object: cabinet, kind: object, heading: -2.714, position: [24.657, -7.954]}
+- {id: 34, supernode: f0r06_kitchen, object: door, kind: door, heading: 1.571, position: [26.5, 0.0]}
+- {id: 35, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -0.448, position: [42.323, -7.996]}
+- {id: 36, supernode: f0r07_laboratory, object: chair, kind: object, heading: 0.416, position: [42.354, -6.071]}
+- {id: 37, supernode: f0r07_laboratory, object: monitor, kind: object, heading: -1.894, position: [39.52, -9.181]}
+- {id: 38, supernode: f0r07_laboratory, object: cabinet, kind: object, heading: 1.099, position: [41.295, -4.951]}
+- {id: 39, supernode: f0r07_laboratory, object: table, kind: object, heading: -1.081, position: [41.332, -9.03]}
+- {id: 40, supernode: f0r07_laboratory, object: door, kind: door, heading: 1.571, position: [40.0, 0.0]}
+- {id: 41, supernode: f0r08_classroom, object: table, kind: object, heading: -1.416, position: [60.885, 16.53]}
+- {id: 42, supernode: f0r08_classroom, object: whiteboard, kind: object, heading: -2.706, position: [58.415, 18.03]}
+- {id: 43, supernode: f0r08_classroom, object: table, kind: object, heading: 2.707, position: [58.414, 19.968]}
+- {id: 44, supernode: f0r08_classroom, object: chair, kind: object, heading: 1.866, position: [59.831, 21.201]}
+- {id: 45, supernode: f0r08_classroom, object: chair, kind: object, heading: -2.036, position: [59.468, 16.944]}
+- {id: 46, supernode: f0r08_classroom, object: door, kind: door, heading: -1.571, position: [65.5, 12.0]}
+- {id: 47, supernode: f0r09_office, object: chair, kind: object, heading: 3.049, position: [71.361, 19.245]}
+- {id: 48, supernode: f0r09_office, object: table, kind: object, heading: 1.693, position: [73.683, 21.581]}
+- {id: 49, supernode: f0r09_office, object: monitor, kind: object, heading: -0.352, position: [76.159, 18.207]}
+- {id: 50, supernode: f0r09_office, object: shelf, kind: object, heading: -0.885, position: [75.552, 17.104]}
+- {id: 51, supernode: f0r09_office, object: door, kind: door, heading: -1.571, position: [74.0, 12.0]}
+- {id: 52, supernode: f0r10_garage, object: cabinet, kind: object, heading: 1.999, position: [86.545, 21.092]}
+- {id: 53, supernode: f0r10_garage, object: bicycle, kind: object, heading: 2.75, position: [85.374, 19.878]}
+- {id: 54, supernode: f0r10_garage, object: shelf, kind: object, heading: 0.583, position: [89.42, 20.266]}
+- {id: 55, supernode: f0r10_garage, object: bicycle, kind: object, heading: -2.631, position: [85.493, 17.876]}
+- {id: 56, supernode: f0r10_garage, object: door, kind: door, heading: -1.571, position: [87.5, 12.0]}
+- {id: 57, supernode: f0r11_office, object: monitor, kind: object, heading: -2.849, position: [98.798, 18.337]}
+- {id: 58, supernode: f0r11_office, object: table, kind: object, heading: -2.219, position: [99.551, 17.087]}
+- {id: 59, supernode: f0r11_office, object: shelf, kind: object, heading: -0.367, position: [103.147, 18.175]}
+- {id: 60, supernode: f0r11_office, object: chair, kind: object, heading: 3.004, position: [98.474, 19.35]}
+- {id: 61, supernode: f0r11_office, object: door, kind: door, heading: -1.571, position: [100.75, 12.0]}
+- {id: 62, supernode: f0r12_classroom, object: table, kind: object, heading: -2.575, position: [65.309, -8.235]}
+- {id: 63, supernode: f0r12_classroom, object: table, kind: object, heading: 0.267, position: [69.517, -6.38]}
+- {id: 64, supernode: f0r12_classroom, object: chair, kind: object, heading: -1.615, position: [67.128, -9.747]}
+- {id: 65, supernode: f0r12_classroom, object: chair, kind: object, heading: 0.889, position: [68.794, -5.098]}
+- {id: 66, supernode: f0r12_classroom, object: whiteboard, kind: object, heading: -0.806, position: [69.085, -8.912]}
+- {id: 67, supernode: f0r12_classroom, object: door, kind: door, heading: 1.571, position: [67.25, 0.0]}
+- {id: 68, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 2.328, position: [78.93, -5.074]}
+- {id: 69, supernode: f0r13_laboratory, object: table, kind: object, heading: -1.772, position: [80.26, -9.401]}
+- {id: 70, supernode: f0r13_laboratory, object: chair, kind: object, heading: -2.394, position: [78.843, -8.768]}
+- {id: 71, supernode: f0r13_laboratory, object: cabinet, kind: object, heading: 2.848, position: [78.548, -6.334]}
+- {id: 72, supernode: f0r13_laboratory, object: monitor, kind: object, heading: 1.888, position: [80.033, -4.815]}
+- {id: 73, supernode: f0r13_laboratory, object: door, kind: door, heading: 1.571, position: [81.25, 0.0]}
+- {id: 74, supernode: f0r14_office, object: shelf, kind: object, heading: 1.164, position: [95.16, -4.888]}
+- {id: 75, supernode: f0r14_office, object: monitor, kind: object, heading: -0.722, position: [96.164, -8.685]}
+- {id: 76, supernode: f0r14_office, object: table, kind: object, heading: -0.09, position: [96.889, -7.238]}
+- {id: 77, supernode: f0r14_office, object: chair, kind: object, heading: -2.648, position: [92.225, -8.09]}
+- {id: 78, supernode: f0r14_office, object: door, kind: door, heading: 1.571, position: [93.75, 0.0]}
+- {id: 79, supernode: f0r15_corridor, object: shelf, kind: object, heading: -2.726, position: [78.097, 4.829]}
+- {id: 80, supernode: f0r15_corridor, object: sofa, kind: object, heading: 2.735, position: [78.086, 7.147]}
+- {id: 81, supernode: f0r15_corridor, object: door, kind: door, heading: 3.142, position: [53.5, 7.5]}
+- {id: 82, supernode: f1r00_corridor, object: sofa, kind: object, heading: -0.3, position: [29.52, 65.143]}
+- {id: 83, supernode: f1r00_corridor, object: shelf, kind: object, heading: 2.842, position: [23.979, 66.856]}
+- {id: 84, supernode: f1r00_corridor, object: door, kind: door, heading: 0.0, position: [54.0, 63.0]}
+- {id: 85, supernode: f1r01_office, object: chair, kind: object, heading: 2.537, position: [4.608, 80.307]}
+- {id: 86, supernode: f1r01_office, object: table, kind: object, heading: -3.125, position: [3.65, 78.953]}
+- {id: 87, supernode: f1r01_office, object: shelf, kind: object, heading: -2.347, position: [4.608, 77.073]}
+- {id: 88, supernode: f1r01_office, object: monitor, kind: object, heading: -0.13, position: [9.028, 78.669]}
+- {id: 89, supernode: f1r01_office, object: door, kind: door, heading: -1.571, position: [6.5, 72.0]}
+- {id: 90, supernode: f1r02_office, object: monitor, kind: object, heading: 2.622, position: [18.004, 80.142]}
+- {id: 91, supernode: f1r02_office, object: shelf, kind: object, heading: -2.162, position: [18.718, 77.09]}
+- {id: 92, supernode: f1r02_office, object: chair, kind: object, heading: -3.037, position: [17.414, 78.729]}
+- {id: 93, supernode: f1r02_office, object: table, kind: object, heading: -1.441, position: [20.33, 76.471]}
+- {id: 94, supernode: f1r02_office, object: door, kind: door, heading: -1.571, position: [24.75, 72.0]}
+- {id: 95, supernode: f1r03_laboratory, object: chair, kind: object, heading: -0.629, position: [35.4, 77.617]}
+- {id: 96, supernode: f1r03_laboratory, object: monitor, kind: object, heading: 0.453, position: [35.568, 80.007]}
+- {id: 97, supernode: f1r03_laboratory, object: cabinet, kind: object, heading: -2.315, position: [31.739, 77.087]}
+- {id: 98, supernode: f1r03_laboratory, object: monitor, kind: object, heading: -1.061, position: [34.622, 76.992]}
+- {id: 99, supernode: f1r03_laboratory, object: table, kind: object, heading: 2.456, position: [31.604, 80.551]}
+- {id: 100, supernode: f1r03_laboratory, object: door, kind: door, heading: -1.571, position: [33.5, 72.0]}
+- {id: 101, supernode: f1r04_classroom, object: chair, kind: object, heading: 2.661, position: [44.961, 80.063]}
+- {id: 102, supernode: f1r04_classroom, object: chair, kind: object, heading: -0.007, position: [49.85, 78.98]}
+- {id: 103, supernode: f1r04_classroom, object: whiteboard, kind: object, heading: -0.679, position: [48.907, 77.461]}
+- {id: 104, supernode: f1r04_classroom, object: table, kind: object, heading: -1.549, position: [47.061, 76.201]}
+- {id: 105, supernode: f1r04_classroom, object: table, kind: object, heading: -2.931, position: [44.653, 78.498]}
+- {id: 106, supernode: f1r04_classroom, object: door, kind: door, heading: -1.571, position: [43.5, 72.0]}
+- {id: 107, supernode: f1r05_office, object: monitor, kind: object, heading: 1.436, position: [13.593, 55.527]}
+- {id: 108, supernode: f1r05_office, object: shelf, kind: object, heading: -1.138, position: [14.215, 50.912]}
+- {id: 109, supernode: f1r05_office, object: chair, kind: object, heading: 3.065, position: [10.558, 53.207]}
+- {id: 110, supernode: f1r05_office, object: table, kind: object, heading: -2.596, position: [11.284, 51.806]}
+- {id: 111, supernode: f1r05_office, object: door, kind: door, heading: 1.571, position: [11.75, 60.0]}
+- {id: 112, supernode: f1r06_kitchen, object: table, kind: object, heading: 1.896, position: [26.015, 55.179]}
+- {id: 113, supernode: f1r06_kitchen, object: cabinet, kind: object, heading: 2.608, position: [24.77, 54.17]}
+- {id: 114, supernode: f1r06_kitchen, object: chair, kind: object, heading: -0.931, position: [28.153, 51.115]}
+- {id: 115, supernode: f1r06_kitchen, object: sink, kind: object, heading: 0.784, position: [28.697, 54.942]}
+- {id: 116, supernode: f1r06_kitchen, object: door, kind: door, heading: 1.571, position: [28.25, 60.0]}
+- {id: 117, supernode: f1r07_laboratory, object: chair, kind: object, heading: 1.287, position: [40.894, 55.208]}
+- {id: 118, supernode: f1r07_laboratory, object: monitor, kind: object, heading: -0.739, position: [42.172, 51.249]}
+- {id: 119, supernode: f1r07_laboratory, object: monitor, kind: object, heading: 0.034, position: [43.048, 53.095]}
+- {id: 120, supernode: f1r07_laboratory, object: table, kind: object, heading: 0.666, position: [42.137, 54.483]}
+- {id: 121, supernode: f1r07_laboratory, object: cabinet, kind: object, heading: -2.638, position: [38.236, 51.89]}
+- {id: 122, supernode: f1r07_laboratory, object: door, kind: door, heading: 1.571, position: [39.5, 60.0]}
+- {id: 123, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.748, position: [62.406, 77.232]}
+- {id: 124, supernode: f1r08_classroom, object: table, kind: object, heading: 1.365, position: [60.99, 81.349]}
+- {id: 125, supernode: f1r08_classroom, object: table, kind: object, heading: 0.509, position: [62.508, 80.121]}
+- {id: 126, supernode: f1r08_classroom, object: chair, kind: object, heading: -0.327, position: [62.678, 78.261]}
+- {id: 127, supernode: f1r08_classroom, object: whiteboard, kind: object, heading: 2.237, position: [59.017, 80.887]}
+- {id: 128, supernode: f1r08_classroom, object: door, kind: door, heading: -1.571, position: [60.5, 72.0]}
+- {id: 129, supernode: f1r09_office, object: monitor, kind: object, heading: -0.385, position: [76.132, 78.136]}
+- {id: 130, supernode: f1r09_office, object: shelf, kind: object, heading: -1.695, position: [73.684, 76.47]}
+- {id: 131, supernode: f1r09_office, object: chair, kind: object, heading: 1.246, position: [74.734, 81.18]}
+- {id: 132, supernode: f1r09_office, object: table, kind: object, heading: 0.248, position: [76.278, 79.577]}
+- {id: 133, supernode: f1r09_office, object: door, kind: door, heading: -1.571, position: [76.25, 72.0]}
+- {id: 134, supernode: f1r10_garage, object: cabinet, kind: object, heading: -0.83, position: [89.255, 77.081]}
+- {id: 135, supernode: f1r10_garage, object: shelf, kind: object, heading: -2.242, position: [85.976, 77.081]}
+- {id: 136, supernode: f1r10_garage, object: bicycle, kind: object, heading: 0.86, position: [89.131, 80.895]}
+- {id: 137, supernode: f1r10_garage, object: bicycle, kind: object, heading: -0.042, position: [90.248, 78.885]}
+- {id: 138, supernode: f1r10_garage, object: door, kind: door, heading: -1.571, position: [87.5, 72.0]}
+- {id: 139, supernode: f1r11_office, object: table, kind: object, heading: 0.092, position: [103.639, 79.243]}
+- {id: 140, supernode: f1r11_office, object: chair, kind: object, heading: -1.972, position: [100.102, 76.883]}
+- {id: 141, supernode: f1r11_office, object: shelf, kind: object, heading: -0.629, position: [102.9, 77.617]}
+- {id: 142, supernode: f1r11_office, object: monitor, kind: object, heading: -1.541, position: [101.083, 76.201]}
+- {id: 143, supernode: f1r11_office, object: door, kind: door, heading: -1.571, position: [103.5, 72.0]}
+- {id: 144, supernode: f1r12_classroom, object: whiteboard, kind: object, heading: 0.686, position: [69.146, 54.552]}
+- {id: 145, supernode: f1r12_classroom, object: chair, kind: object, heading: -1.153, position: [68.183, 50.898]}
+- {id: 146, supernode: f1r12_classroom, object: chair, kind: object, heading: -2.286, position: [65.578, 51.075]}
+- {id: 147, supernode: f1r12_classroom, object: table, kind: object, heading: -0.186, position: [69.658, 52.547]}
+- {id: 148, supernode: f1r12_classroom, object: table, kind: object, heading: 2.125, position: [66.04, 54.956]}
+- {id: 149, supernode: f1r12_classroom, object: door, kind: door, heading: 1.571, position: [67.5, 60.0]}
+- {id: 150, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -0.209, position: [83.098, 52.502]}
+- {id: 151, supernode: f1r13_laboratory, object: cabinet, kind: object, heading: -1.344, position: [81.29, 50.661]}
+- {id: 152, supernode: f1r13_laboratory, object: monitor, kind: object, heading: -1.865, position: [80.083, 50.799]}
+- {id: 153, supernode: f1r13_laboratory, object: chair, kind: object, heading: -0.641, position: [82.634, 51.595]}
+- {id: 154, supernode: f1r13_laboratory, object: table, kind: object, heading: 0.79, position: [82.65, 54.918]}
+- {id: 155, supernode: f1r13_laboratory, object: door, kind: door, heading: 1.571, position: [80.75, 60.0]}
+- {id: 156, supernode: f1r14_office, object: table, kind: object, heading: -0.9, position: [95.773, 51.081]}
+- {id: 157, supernode: f1r14_office, object: chair, kind: object, heading: 2.065, position: [93.159, 55.025]}
+- {id: 158, supernode: f1r14_office, object: shelf, kind: object, heading: -1.623, position: [94.107, 50.254]}
+- {id: 159, supernode: f1r14_office, object: monitor, kind: object, heading: 0.676, position: [96.161, 54.533]}
+- {id: 160, supernode: f1r14_office, object: door, kind: door, heading: 1.571, position: [94.25, 60.0]}
+- {id: 161, supernode: f1r15_corridor, object: sofa, kind: object, heading: 0.411, position: [83.408, 67.159]}
+- {id: 162, supernode: f1r15_corridor, object: shelf, kind: object, heading: -0.411, position: [83.408, 64.841]}
+- {id: 163, supernode: f1r15_corridor, object: door, kind: door, heading: 3.142, position: [53.5, 67.5]}
+- {id: 164, supernode: f0r00_corridor, object: door, kind: door, heading: 3.142, position: [-0.5, 6.0]}
 edges:
-- {from: 0, to: 1, bearing: -0.056, bearing_back: 0.056}
-- {from: 0, to: 2, bearing: -0.531, bearing_back: 0.531}
+- {from: 0, to: 1, bearing: 0.821, bearing_back: -0.821}
+- {from: 0, to: 2, bearing: -2.431, bearing_back: 2.431}
 - {from: 3, to: 4, bearing: 2.056, bearing_back: -2.056}
 - {from: 4, to: 5, bearing: 0.741, bearing_back: -0.741}
 - {from: 5, to: 6, bearing: 1.025, bearing_back: -1.025}
 - {from: 3, to: 6, bearing: -2.461, bearing_back: 2.461}
-- {from: 3, to: 7, bearing: -0.569, bearing_back: 0.569}
-- {from: 8, to: 9, bearing: 2.21, bearing_back: -2.21}
-- {from: 9, to: 10, bearing: -1.608, bearing_back: 1.608}
-- {from: 10, to: 11, bearing: -0.245, bearing_back: 0.245}
-- {from: 8, to: 11, bearing: 0.357, bearing_back: -0.357}
-- {from: 8, to: 12, bearing: -0.895, bearing_back: 0.895}
-- {from: 13, to: 14, bearing: 1.454, bearing_back: -1.454}
-- {from: 14, to: 15, bearing: -0.173, bearing_back: 0.173}
-- {from: 15, to: 16, bearing: -0.98, bearing_back: 0.98}
-- {from: 16, to: 17, bearing: -1.759, bearing_back: 1.759}
-- {from: 13, to: 17, bearing: -1.458, bearing_back: 1.458}
-- {from: 13, to: 18, bearing: -0.337, bearing_back: 0.337}
-- {from: 19, to: 20, bearing: 0.761, bearing_back: -0.761}
-- {from: 20, to: 21, bearing: -0.882, bearing_back: 0.882}
-- {from: 21, to: 22, bearing: 1.022, bearing_back: -1.022}
-- {from: 22, to: 23, bearing: -1.289, bearing_back: 1.289}
-- {from: 19, to: 23, bearing: -0.388, bearing_back: 0.388}
-- {from: 19, to: 24, bearing: -1.514, bearing_back: 1.514}
-- {from: 25, to: 26, bearing: -0.538, bearing_back: 0.538}
-- {from: 26, to: 27, bearing: 0.373, bearing_back: -0.373}
-- {from: 27, to: 28, bearing: -1.374, bearing_back: 1.374}
-- {from: 25, to: 28, bearing: -1.539, bearing_back: 1.539}
-- {from: 25, to: 29, bearing: 2.834, bearing_back: -2.834}
-- {from: 30, to: 31, bearing: -2.692, bearing_back: 2.692}
-- {from: 31, to: 32, bearing: -0.696, bearing_back: 0.696}
-- {from: 32, to: 33, bearing: 0.963, bearing_back: -0.963}
-- {from: 30, to: 33, bearing: -2.425, bearing_back: 2.425}
-- {from: 30, to: 34, bearing: -1.111, bearing_back: 1.111}
-- {from: 35, to: 36, bearing: 0.92, bearing_back: -0.92}
+- {from: 3, to: 7, bearing: 0.41, bearing_back: -0.41}
+- {from: 8, to: 9, bearing: 2.388, bearing_back: -2.388}
+- {from: 9, to: 10, bearing: -1.326, bearing_back: 1.326}
+- {from: 10, to: 11, bearing: -0.63, bearing_back: 0.63}
+- {from: 8, to: 11, bearing: 0.432, bearing_back: -0.432}
+- {from: 8, to: 12, bearing: -1.636, bearing_back: 1.636}
+- {from: 13, to: 14, bearing: 1.748, bearing_back: -1.748}
+- {from: 14, to: 15, bearing: -0.621, bearing_back: 0.621}
+- {from: 15, to: 16, bearing: -0.686, bearing_back: 0.686}
+- {from: 16, to: 17, bearing: -1.829, bearing_back: 1.829}
+- {from: 13, to: 17, bearing: -1.388, bearing_back: 1.388}
+- {from: 13, to: 18, bearing: 2.698, bearing_back: -2.698}
+- {from: 19, to: 20, bearing: 0.62, bearing_back: -0.62}
+- {from: 20, to: 21, bearing: -1.44, bearing_back: 1.44}
+- {from: 21, to: 22, bearing: 1.86, bearing_back: -1.86}
+- {from: 22, to: 23, bearing: -2.73, bearing_back: 2.73}
+- {from: 19, to: 23, bearing: -1.69, bearing_back: 1.69}
+- {from: 19, to: 24, bearing: -2.11, bearing_back: 2.11}
+- {from: 25, to: 26, bearing: -0.962, bearing_back: 0.962}
+- {from: 26, to: 27, bearing: 0.432, bearing_back: -0.432}
+- {from: 27, to: 28, bearing: -1.272, bearing_back: 1.272}
+- {from: 25, to: 28, bearing: -1.802, bearing_back: 1.802}
+- {from: 25, to: 29, bearing: 2.469, bearing_back: -2.469}
+- {from: 30, to: 31, bearing: -2.711, bearing_back: 2.711}
+- {from: 31, to: 32, bearing: -0.73, bearing_back: 0.73}
+- {from: 32, to: 33, bearing: 1.44, bearing_back: -1.44}
+- {from: 30, to: 33, bearing: -2.001, bearing_back: 2.001}
+- {from: 30, to: 34, bearing: 2.284, bearing_back: -2.284}
+- {from: 35, to: 36, bearing: 0.864, bearing_back: -0.864}
 - {from: 36, to: 37, bearing: -2.31, bearing_back: 2.31}
 - {from: 37, to: 38, bearing: 2.993, bearing_back: -2.993}
-- {from: 38, to: 39, bearing: -2.124, bearing_back: 2.124}
-- {from: 35, to: 39, bearing: -0.521, bearing_back: 0.521}
-- {from: 35, to: 40, bearing: -0.682, bearing_back: 0.682}
-- {from: 41, to: 42, bearing: -0.914, bearing_back: 0.914}
-- {from: 42, to: 43, bearing: -0.258, bearing_back: 0.258}
-- {from: 43, to: 44, bearing: -1.652, bearing_back: 1.652}
-- {from: 44, to: 45, bearing: 2.392, bearing_back: -2.392}
-- {from: 41, to: 45, bearing: -0.432, bearing_back: 0.432}
-- {from: 41, to: 46, bearing: 1.966, bearing_back: -1.966}
+- {from: 38, to: 39, bearing: -2.18, bearing_back: 2.18}
+- {from: 35, to: 39, bearing: -0.633, bearing_back: 0.633}
+- {from: 35, to: 40, bearing: 2.019, bearing_back: -2.019}
+- {from: 41, to: 42, bearing: -1.29, bearing_back: 1.29}
+- {from: 42, to: 43, bearing: -0.87, bearing_back: 0.87}
+- {from: 43, to: 44, bearing: -0.841, bearing_back: 0.841}
+- {from: 44, to: 45, bearing: 2.381, bearing_back: -2.381}
+- {from: 41, to: 45, bearing: -0.62, bearing_back: 0.62}
+- {from: 41, to: 46, bearing: -0.155, bearing_back: 0.155}
 - {from: 47, to: 48, bearing: -1.356, bearing_back: 1.356}
-- {from: 48, to: 49, bearing: -2.2, bearing_back: 2.2}
-- {from: 49, to: 50, bearing: -0.223, bearing_back: 0.223}
-- {from: 47, to: 50, bearing: 2.504, bearing_back: -2.504}
-- {from: 47, to: 51, bearing: 2.573, bearing_back: -2.573}
-- {from: 52, to: 53, bearing: 0.695, bearing_back: -0.695}
-- {from: 53, to: 54, bearing: -2.401, bearing_back: 2.401}
-- {from: 54, to: 55, bearing: 2.545, bearing_back: -2.545}
-- {from: 52, to: 55, bearing: 0.839, bearing_back: -0.839}
-- {from: 52, to: 56, bearing: 0.976, bearing_back: -0.976}
-- {from: 57, to: 58, bearing: 0.655, bearing_back: -0.655}
-- {from: 58, to: 59, bearing: 1.855, bearing_back: -1.855}
-- {from: 59, to: 60, bearing: -2.714, bearing_back: 2.714}
-- {from: 57, to: 60, bearing: -0.204, bearing_back: 0.204}
-- {from: 57, to: 61, bearing: -2.713, bearing_back: 2.713}
-- {from: 62, to: 63, bearing: 3.095, bearing_back: -3.095}
-- {from: 63, to: 64, bearing: -2.135, bearing_back: 2.135}
-- {from: 64, to: 65, bearing: 2.251, bearing_back: -2.251}
-- {from: 65, to: 66, bearing: -1.442, bearing_back: 1.442}
+- {from: 48, to: 49, bearing: -2.045, bearing_back: 2.045}
+- {from: 49, to: 50, bearing: -0.533, bearing_back: 0.533}
+- {from: 47, to: 50, bearing: 2.349, bearing_back: -2.349}
+- {from: 47, to: 51, bearing: 1.663, bearing_back: -1.663}
+- {from: 52, to: 53, bearing: 0.751, bearing_back: -0.751}
+- {from: 53, to: 54, bearing: -2.167, bearing_back: 2.167}
+- {from: 54, to: 55, bearing: 3.069, bearing_back: -3.069}
+- {from: 52, to: 55, bearing: 1.653, bearing_back: -1.653}
+- {from: 52, to: 56, bearing: 2.713, bearing_back: -2.713}
+- {from: 57, to: 58, bearing: 0.63, bearing_back: -0.63}
+- {from: 58, to: 59, bearing: 1.852, bearing_back: -1.852}
+- {from: 59, to: 60, bearing: -2.912, bearing_back: 2.912}
+- {from: 57, to: 60, bearing: -0.43, bearing_back: 0.43}
+- {from: 57, to: 61, bearing: 1.278, bearing_back: -1.278}
+- {from: 62, to: 63, bearing: 2.842, bearing_back: -2.842}
+- {from: 63, to: 64, bearing: -1.882, bearing_back: 1.882}
+- {from: 64, to: 65, bearing: 2.504, bearing_back: -2.504}
+- {from: 65, to: 66, bearing: -1.695, bearing_back: 1.695}
 - {from: 62, to: 66, bearing: 1.769, bearing_back: -1.769}
-- {from: 62, to: 67, bearing: 2.281, bearing_back: -2.281}
-- {from: 68, to: 69, bearing: 1.987, bearing_back: -1.987}
-- {from: 69, to: 70, bearing: -0.18, bearing_back: 0.18}
-- {from: 70, to: 71, bearing: -1.544, bearing_back: 1.544}
-- {from: 71, to: 72, bearing: -0.569, bearing_back: 0.569}
-- {from: 68, to: 72, bearing: -0.306, bearing_back: 0.306}
-- {from: 68, to: 73, bearing: 2.406, bearing_back: -2.406}
-- {from: 74, to: 75, bearing: -1.877, bearing_back: 1.877}
-- {from: 75, to: 76, bearing: 0.592, bearing_back: -0.592}
-- {from: 76, to: 77, bearing: -2.538, bearing_back: 2.538}
-- {from: 74, to: 77, bearing: 2.46, bearing_back: -2.46}
-- {from: 74, to: 78, bearing: 2.264, bearing_back: -2.264}
-- {from: 79, to: 80, bearing: -0.478, bearing_back: 0.478}
-- {from: 79, to: 81, bearing: 1.254, bearing_back: -1.254}
-- {from: 7, to: 1, bearing: -1.491, bearing_back: 1.491}
-- {from: 12, to: 1, bearing: 2.894, bearing_back: -2.894}
-- {from: 18, to: 1, bearing: 0.495, bearing_back: -0.495}
-- {from: 24, to: 1, bearing: -2.647, bearing_back: 2.647}
-- {from: 29, to: 1, bearing: 0.569, bearing_back: -0.569}
-- {from: 34, to: 1, bearing: -2.217, bearing_back: 2.217}
-- {from: 40, to: 1, bearing: -2.855, bearing_back: 2.855}
-- {from: 46, to: 80, bearing: 2.534, bearing_back: -2.534}
-- {from: 51, to: 80, bearing: -2.715, bearing_back: 2.715}
-- {from: 56, to: 80, bearing: -0.358, bearing_back: 0.358}
-- {from: 61, to: 80, bearing: 2.214, bearing_back: -2.214}
-- {from: 67, to: 80, bearing: -3.082, bearing_back: 3.082}
-- {from: 73, to: 80, bearing: -1.802, bearing_back: 1.802}
-- {from: 78, to: 80, bearing: -0.532, bearing_back: 0.532}
-- {from: 2, to: 80, bearing: 1.14, bearing_back: -1.14}
-- {from: 81, to: 1, bearing: -2.397, bearing_back: 2.397}
-- {from: 82, to: 83, bearing: -2.722, bearing_back: 2.722}
-- {from: 82, to: 84, bearing: 2.133, bearing_back: -2.133}
-- {from: 85, to: 86, bearing: 0.301, bearing_back: -0.301}
-- {from: 86, to: 87, bearing: 0.938, bearing_back: -0.938}
+- {from: 62, to: 67, bearing: -2.137, bearing_back: 2.137}
+- {from: 68, to: 69, bearing: 2.183, bearing_back: -2.183}
+- {from: 69, to: 70, bearing: -0.622, bearing_back: 0.622}
+- {from: 70, to: 71, bearing: -1.041, bearing_back: 1.041}
+- {from: 71, to: 72, bearing: -0.96, bearing_back: 0.96}
+- {from: 68, to: 72, bearing: -0.44, bearing_back: 0.44}
+- {from: 68, to: 73, bearing: -0.757, bearing_back: 0.757}
+- {from: 74, to: 75, bearing: -1.886, bearing_back: 1.886}
+- {from: 75, to: 76, bearing: 0.632, bearing_back: -0.632}
+- {from: 76, to: 77, bearing: -2.558, bearing_back: 2.558}
+- {from: 74, to: 77, bearing: 2.471, bearing_back: -2.471}
+- {from: 74, to: 78, bearing: 0.407, bearing_back: -0.407}
+- {from: 79, to: 80, bearing: -0.822, bearing_back: 0.822}
+- {from: 79, to: 81, bearing: -0.415, bearing_back: 0.415}
+- {from: 7, to: 1, bearing: -1.46, bearing_back: 1.46}
+- {from: 12, to: 1, bearing: -1.46, bearing_back: 1.46}
+- {from: 18, to: 1, bearing: -1.46, bearing_back: 1.46}
+- {from: 24, to: 1, bearing: -1.46, bearing_back: 1.46}
+- {from: 29, to: 1, bearing: 1.681, bearing_back: -1.681}
+- {from: 34, to: 1, bearing: 1.681, bearing_back: -1.681}
+- {from: 40, to: 1, bearing: 1.681, bearing_back: -1.681}
+- {from: 46, to: 80, bearing: -1.977, bearing_back: 1.977}
+- {from: 51, to: 80, bearing: -1.977, bearing_back: 1.977}
+- {from: 56, to: 80, bearing: -1.977, bearing_back: 1.977}
+- {from: 61, to: 80, bearing: -1.977, bearing_back: 1.977}
+- {from: 67, to: 80, bearing: 1.164, bearing_back: -1.164}
+- {from: 73, to: 80, bearing: 1.164, bearing_back: -1.164}
+- {from: 78, to: 80, bearing: 1.164, bearing_back: -1.164}
+- {from: 2, to: 80, bearing: 2.735, bearing_back: -2.735}
+- {from: 81, to: 1, bearing: 0.11, bearing_back: -0.11}
+- {from: 82, to: 83, bearing: -3.141, bearing_back: 3.141}
+- {from: 82, to: 84, bearing: 0.3, bearing_back: -0.3}
+- {from: 85, to: 86, bearing: 0.621, bearing_back: -0.621}
+- {from: 86, to: 87, bearing: 0.778, bearing_back: -0.778}
 - {from: 87, to: 88, bearing: 2.217, bearing_back: -2.217}
-- {from: 85, to: 88, bearing: -2.827, bearing_back: 2.827}
-- {from: 85, to: 89, bearing: -1.732, bearing_back: 1.732}
-- {from: 90, to: 91, bearing: 1.801, bearing_back: -1.801}
-- {from: 91, to: 92, bearing: -1.177, bearing_back: 1.177}
-- {from: 92, to: 93, bearing: 1.587, bearing_back: -1.587}
-- {from: 90, to: 93, bearing: 2.211, bearing_back: -2.211}
-- {from: 90, to: 94, bearing: -2.963, bearing_back: 2.963}
-- {from: 95, to: 96, bearing: 1.277, bearing_back: -1.277}
+- {from: 85, to: 88, bearing: -2.667, bearing_back: 2.667}
+- {from: 85, to: 89, bearing: 2.175, bearing_back: -2.175}
+- {from: 90, to: 91, bearing: 1.499, bearing_back: -1.499}
+- {from: 91, to: 92, bearing: -0.875, bearing_back: 0.875}
+- {from: 92, to: 93, bearing: 1.596, bearing_back: -1.596}
+- {from: 90, to: 93, bearing: 2.22, bearing_back: -2.22}
+- {from: 90, to: 94, bearing: 2.09, bearing_back: -2.09}
+- {from: 95, to: 96, bearing: 1.082, bearing_back: -1.082}
 - {from: 96, to: 97, bearing: -2.768, bearing_back: 2.768}
-- {from: 97, to: 98, bearing: 1.449, bearing_back: -1.449}
-- {from: 98, to: 99, bearing: -2.961, bearing_back: 2.961}
-- {from: 95, to: 99, bearing: -3.003, bearing_back: 3.003}
-- {from: 95, to: 100, bearing: -2.44, bearing_back: 2.44}
-- {from: 101, to: 102, bearing: -2.819, bearing_back: 2.819}
-- {from: 102, to: 103, bearing: -0.738, bearing_back: 0.738}
-- {from: 103, to: 104, bearing: -0.286, bearing_back: 0.286}
-- {from: 104, to: 105, bearing: -1.749, bearing_back: 1.749}
+- {from: 97, to: 98, bearing: 1.254, bearing_back: -1.254}
+- {from: 98, to: 99, bearing: -2.766, bearing_back: 2.766}
+- {from: 95, to: 99, bearing: 3.085, bearing_back: -3.085}
+- {from: 95, to: 100, bearing: -0.942, bearing_back: 0.942}
+- {from: 101, to: 102, bearing: -2.668, bearing_back: 2.668}
+- {from: 102, to: 103, bearing: -0.672, bearing_back: 0.672}
+- {from: 103, to: 104, bearing: -0.87, bearing_back: 0.87}
+- {from: 104, to: 105, bearing: -1.382, bearing_back: 1.382}
 - {from: 101, to: 105, bearing: 0.691, bearing_back: -0.691}
-- {from: 101, to: 106, bearing: -2.043, bearing_back: 2.043}
-- {from: 107, to: 108, bearing: -2.586, bearing_back: 2.586}
-- {from: 108, to: 109, bearing: -2.007, bearing_back: 2.007}
-- {from: 109, to: 110, bearing: 0.476, bearing_back: -0.476}
-- {from: 107, to: 110, bearing: 2.166, bearing_back: -2.166}
-- {from: 107, to: 111, bearing: -1.158, bearing_back: 1.158}
-- {from: 112, to: 113, bearing: 0.765, bearing_back: -0.765}
+- {from: 101, to: 106, bearing: 2.051, bearing_back: -2.051}
+- {from: 107, to: 108, bearing: -2.574, bearing_back: 2.574}
+- {from: 108, to: 109, bearing: -2.08, bearing_back: 2.08}
+- {from: 109, to: 110, bearing: 0.622, bearing_back: -0.622}
+- {from: 107, to: 110, bearing: 2.251, bearing_back: -2.251}
+- {from: 107, to: 111, bearing: 0.135, bearing_back: -0.135}
+- {from: 112, to: 113, bearing: 0.712, bearing_back: -0.712}
 - {from: 113, to: 114, bearing: 2.744, bearing_back: -2.744}
-- {from: 114, to: 115, bearing: 2.094, bearing_back: -2.094}
-- {from: 112, to: 115, bearing: -0.68, bearing_back: 0.68}
-- {from: 112, to: 116, bearing: 0.676, bearing_back: -0.676}
-- {from: 117, to: 118, bearing: -1.524, bearing_back: 1.524}
-- {from: 118, to: 119, bearing: 1.258, bearing_back: -1.258}
-- {from: 119, to: 120, bearing: 0.165, bearing_back: -0.165}
-- {from: 120, to: 121, bearing: 2.961, bearing_back: -2.961}
-- {from: 117, to: 121, bearing: 2.86, bearing_back: -2.86}
-- {from: 117, to: 122, bearing: 0.091, bearing_back: -0.091}
-- {from: 123, to: 124, bearing: 2.178, bearing_back: -2.178}
-- {from: 124, to: 125, bearing: -0.968, bearing_back: 0.968}
-- {from: 125, to: 126, bearing: -0.883, bearing_back: 0.883}
-- {from: 126, to: 127, bearing: 2.5, bearing_back: -2.5}
-- {from: 123, to: 127, bearing: 2.827, bearing_back: -2.827}
-- {from: 123, to: 128, bearing: -1.914, bearing_back: 1.914}
-- {from: 129, to: 130, bearing: -1.575, bearing_back: 1.575}
+- {from: 114, to: 115, bearing: 1.715, bearing_back: -1.715}
+- {from: 112, to: 115, bearing: -1.112, bearing_back: 1.112}
+- {from: 112, to: 116, bearing: -0.325, bearing_back: 0.325}
+- {from: 117, to: 118, bearing: -2.026, bearing_back: 2.026}
+- {from: 118, to: 119, bearing: 0.773, bearing_back: -0.773}
+- {from: 119, to: 120, bearing: 0.632, bearing_back: -0.632}
+- {from: 120, to: 121, bearing: 2.979, bearing_back: -2.979}
+- {from: 117, to: 121, bearing: 2.358, bearing_back: -2.358}
+- {from: 117, to: 122, bearing: 0.284, bearing_back: -0.284}
+- {from: 123, to: 124, bearing: 2.113, bearing_back: -2.113}
+- {from: 124, to: 125, bearing: -0.856, bearing_back: 0.856}
+- {from: 125, to: 126, bearing: -0.836, bearing_back: 0.836}
+- {from: 126, to: 127, bearing: 2.564, bearing_back: -2.564}
+- {from: 123, to: 127, bearing: 2.985, bearing_back: -2.985}
+- {from: 123, to: 128, bearing: -0.823, bearing_back: 0.823}
+- {from: 129, to: 130, bearing: -1.31, bearing_back: 1.31}
 - {from: 130, to: 131, bearing: 2.941, bearing_back: -2.941}
-- {from: 131, to: 132, bearing: -1.263, bearing_back: 1.263}
-- {from: 129, to: 132, bearing: 0.103, bearing_back: -0.103}
-- {from: 129, to: 133, bearing: 0.839, bearing_back: -0.839}
+- {from: 131, to: 132, bearing: -0.998, bearing_back: 0.998}
+- {from: 129, to: 132, bearing: 0.633, bearing_back: -0.633}
+- {from: 129, to: 133, bearing: -1.186, bearing_back: 1.186}
 - {from: 134, to: 135, bearing: -1.412, bearing_back: 1.412}
-- {from: 135, to: 136, bearing: 2.944, bearing_back: -2.944}
-- {from: 136, to: 137, bearing: -0.586, bearing_back: 0.586}
-- {from: 134, to: 137, bearing: 0.946, bearing_back: -0.946}
-- {from: 134, to: 138, bearing: 2.424, bearing_back: -2.424}
-- {from: 139, to: 140, bearing: -1.613, bearing_back: 1.613}
-- {from: 140, to: 141, bearing: 1.026, bearing_back: -1.026}
-- {from: 141, to: 142, bearing: -0.969, bearing_back: 0.969}
-- {from: 139, to: 142, bearing: -1.556, bearing_back: 1.556}
-- {from: 139, to: 143, bearing: 0.854, bearing_back: -0.854}
-- {from: 144, to: 145, bearing: -1.675, bearing_back: 1.675}
+- {from: 135, to: 136, bearing: 3.102, bearing_back: -3.102}
+- {from: 136, to: 137, bearing: -0.902, bearing_back: 0.902}
+- {from: 134, to: 137, bearing: 0.788, bearing_back: -0.788}
+- {from: 134, to: 138, bearing: -0.741, bearing_back: 0.741}
+- {from: 139, to: 140, bearing: -2.064, bearing_back: 2.064}
+- {from: 140, to: 141, bearing: 1.343, bearing_back: -1.343}
+- {from: 141, to: 142, bearing: -0.912, bearing_back: 0.912}
+- {from: 139, to: 142, bearing: -1.633, bearing_back: 1.633}
+- {from: 139, to: 143, bearing: -1.663, bearing_back: 1.663}
+- {from: 144, to: 145, bearing: -1.839, bearing_back: 1.839}
 - {from: 145, to: 146, bearing: -1.133, bearing_back: 1.133}
-- {from: 146, to: 147, bearing: 2.264, bearing_back: -2.264}
-- {from: 147, to: 148, bearing: 2.14, bearing_back: -2.14}
-- {from: 144, to: 148, bearing: 1.596, bearing_back: -1.596}
-- {from: 144, to: 149, bearing: 1.669, bearing_back: -1.669}
-- {from: 150, to: 151, bearing: -1.103, bearing_back: 1.103}
-- {from: 151, to: 152, bearing: -0.383, bearing_back: 0.383}
-- {from: 152, to: 153, bearing: 1.256, bearing_back: -1.256}
-- {from: 153, to: 154, bearing: 1.33, bearing_back: -1.33}
-- {from: 150, to: 154, bearing: 1.1, bearing_back: -1.1}
-- {from: 150, to: 155, bearing: 0.272, bearing_back: -0.272}
-- {from: 156, to: 157, bearing: -3.089, bearing_back: 3.089}
-- {from: 157, to: 158, bearing: 2.824, bearing_back: -2.824}
-- {from: 158, to: 159, bearing: 2.07, bearing_back: -2.07}
-- {from: 156, to: 159, bearing: 1.805, bearing_back: -1.805}
-- {from: 156, to: 160, bearing: 2.249, bearing_back: -2.249}
-- {from: 161, to: 162, bearing: -1.643, bearing_back: 1.643}
-- {from: 161, to: 163, bearing: 1.389, bearing_back: -1.389}
-- {from: 89, to: 83, bearing: 1.069, bearing_back: -1.069}
-- {from: 94, to: 83, bearing: 2.375, bearing_back: -2.375}
-- {from: 100, to: 83, bearing: -0.985, bearing_back: 0.985}
-- {from: 106, to: 83, bearing: 1.416, bearing_back: -1.416}
-- {from: 111, to: 83, bearing: 1.744, bearing_back: -1.744}
-- {from: 116, to: 83, bearing: -0.485, bearing_back: 0.485}
-- {from: 122, to: 83, bearing: 1.158, bearing_back: -1.158}
-- {from: 128, to: 162, bearing: 1.415, bearing_back: -1.415}
-- {from: 133, to: 162, bearing: -1.919, bearing_back: 1.919}
-- {from: 138, to: 162, bearing: -2.794, bearing_back: 2.794}
-- {from: 143, to: 162, bearing: -2.043, bearing_back: 2.043}
-- {from: 149, to: 162, bearing: 2.892, bearing_back: -2.892}
-- {from: 155, to: 162, bearing: -1.162, bearing_back: 1.162}
-- {from: 160, to: 162, bearing: -2.32, bearing_back: 2.32}
-- {from: 84, to: 162, bearing: -1.806, bearing_back: 1.806}
-- {from: 163, to: 83, bearing: 0.202, bearing_back: -0.202}
-- {from: 1, to: 164, bearing: -2.242, bearing_back: 2.242}
-- {from: 164, to: 83, bearing: 2.034, bearing_back: -2.034}
+- {from: 146, to: 147, bearing: 2.1, bearing_back: -2.1}
+- {from: 147, to: 148, bearing: 2.311, bearing_back: -2.311}
+- {from: 144, to: 148, bearing: 1.439, bearing_back: -1.439}
+- {from: 144, to: 149, bearing: 0.885, bearing_back: -0.885}
+- {from: 150, to: 151, bearing: -1.135, bearing_back: 1.135}
+- {from: 151, to: 152, bearing: -0.521, bearing_back: 0.521}
+- {from: 152, to: 153, bearing: 1.224, bearing_back: -1.224}
+- {from: 153, to: 154, bearing: 1.431, bearing_back: -1.431}
+- {from: 150, to: 154, bearing: 0.999, bearing_back: -0.999}
+- {from: 150, to: 155, bearing: 1.78, bearing_back: -1.78}
+- {from: 156, to: 157, bearing: 2.965, bearing_back: -2.965}
+- {from: 157, to: 158, bearing: 2.595, bearing_back: -2.595}
+- {from: 158, to: 159, bearing: 2.299, bearing_back: -2.299}
+- {from: 156, to: 159, bearing: 1.576, bearing_back: -1.576}
+- {from: 156, to: 160, bearing: 2.471, bearing_back: -2.471}
+- {from: 161, to: 162, bearing: -0.822, bearing_back: 0.822}
+- {from: 161, to: 163, bearing: 2.731, bearing_back: -2.731}
+- {from: 89, to: 83, bearing: -1.87, bearing_back: 1.87}
+- {from: 94, to: 83, bearing: -1.87, bearing_back: 1.87}
+- {from: 100, to: 83, bearing: -1.87, bearing_back: 1.87}
+- {from: 106, to: 83, bearing: -1.87, bearing_back: 1.87}
+- {from: 111, to: 83, bearing: 1.271, bearing_back: -1.271}
+- {from: 116, to: 83, bearing: 1.271, bearing_back: -1.271}
+- {from: 122, to: 83, bearing: 1.271, bearing_back: -1.271}
+- {from: 128, to: 162, bearing: 1.16, bearing_back: -1.16}
+- {from: 133, to: 162, bearing: 1.16, bearing_back: -1.16}
+- {from: 138, to: 162, bearing: 1.16, bearing_back: -1.16}
+- {from: 143, to: 162, bearing: 1.16, bearing_back: -1.16}
+- {from: 149, to: 162, bearing: -1.982, bearing_back: 1.982}
+- {from: 155, to: 162, bearing: -1.982, bearing_back: 1.982}
+- {from: 160, to: 162, bearing: -1.982, bearing_back: 1.982}
+- {from: 84, to: 162, bearing: -0.411, bearing_back: 0.411}
+- {from: 163, to: 83, bearing: -0.3, bearing_back: 0.3}
+- {from: 1, to: 164, bearing: -0.11, bearing_back: 0.11}
+- {from: 164, to: 83, bearing: -0.3, bearing_back: 0.3}
