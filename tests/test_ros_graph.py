@@ -16,15 +16,19 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 import pytest
 import yaml
-from ros_harness import Collector, Launch, _describe, _node_procs, _nodes, _wait  # the `ros` fixture: tests/conftest.py
 from semloc.util import free_port, stop_process_group  # noqa: E402
+
+from ros_fixtures import (Collector, Launch, _describe, _detections, _node_procs, _nodes, _procs_with,  # noqa: F401
+                          _stamp, _wait, check_interface, localization_launch)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -37,31 +41,7 @@ pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (
 # ------------------------------------------------------ localization_node
 @pytest.fixture(scope="module")
 def localization(ros):
-    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", "robot:=tloc", f"map:={UC3M}")
-    try:
-        _wait(lambda: "/tloc/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
-        assert launch.alive(), launch.output()
-        yield launch
-    finally:
-        launch.stop()
-        left = _node_procs(ros["uri"])
-        assert not left, f"processes of localization.launch survived: {_describe(left)}"
-
-
-def _stamp(i):
-    import rospy
-
-    return rospy.Time(1_000 + i // 30, (i % 30) * 33_000_000)
-
-
-def _detections(i, cls, p=0.9, probs=None, names=()):
-    from semloc.msg import Detection, DetectionArray
-
-    m = DetectionArray(class_names=list(names))
-    m.header.stamp, m.header.frame_id = _stamp(i), "camera_rgb_optical_frame"
-    if cls is not None:
-        m.detections.append(Detection(class_name=cls, probability=p, class_probs=list(probs or [])))
-    return m
+    yield from localization_launch(ros, "tloc", UC3M)
 
 
 def test_localization_node_survives_malformed_detections(ros, localization):
@@ -129,7 +109,7 @@ def test_localization_services(ros, localization, tmp_path):
     from semloc.msg import DetectionArray, Distribution
     from semloc.srv import SaveMap, SetInitialNode
 
-    for s in ("global_localization", "set_initial_node", "save_map"):
+    for s in ("global_localization", "global_localization_trigger", "set_initial_node", "save_map"):
         rospy.wait_for_service(f"/tloc/{s}", timeout=20)
     r = rospy.ServiceProxy("/tloc/set_initial_node", SetInitialNode)(node="nowhere")
     assert not r.success and "nowhere" in r.message
@@ -148,7 +128,7 @@ def test_localization_services(ros, localization, tmp_path):
         d = dists.snapshot()[-1][1]
         garage = sum(p for nid, p in zip(d.ids, d.probabilities) if 8 <= int(nid) <= 12)
         assert garage > 0.9  # started at node 9 (garage) and saw garage objects
-        r = rospy.ServiceProxy("/tloc/global_localization", Trigger)()
+        r = rospy.ServiceProxy("/tloc/global_localization_trigger", Trigger)()
         assert r.success and "uniform" in r.message
         out = tmp_path / "learned.yaml"
         r = rospy.ServiceProxy("/tloc/save_map", SaveMap)(path=str(out))
@@ -257,6 +237,9 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
     try:
         _wait(lambda: "on Zenoh key" in open(log.name).read() or node.poll() is not None, 60, "zenoh_bridge")
         assert node.poll() is None, open(log.name).read()
+        from semloc.ros import zenoh_bridge
+
+        check_interface(ros["master"], "/tloc/zenoh_bridge", "/tloc", zenoh_bridge.INTERFACE)  # docs/ros.md's table
         session = open_session(make_config(mode="client", connect=[f"tcp/127.0.0.1:{port}"]), "test client")
         sub = session.declare_subscriber("semloc/tloc/pose", lambda s: poses.append(wire.decode(bytes(s.payload.to_bytes()))))
         _wait(lambda: pub.get_num_connections() > 0, 30, "localization_node on detections")

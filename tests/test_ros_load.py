@@ -1,4 +1,4 @@
-"""The ROS graph under load and on rosbags, on a real roscore (tests/ros_harness.py).
+"""The ROS graph under load and on rosbags, on a real roscore (tests/ros_fixtures.py).
 
 * A flood of 5,000 DetectionArray messages: every message is either processed
   or counted as dropped (sequence gaps + the node's full queue), and the next
@@ -20,7 +20,7 @@ import sys
 import time
 
 import pytest
-from ros_harness import Collector, Launch, _describe, _node_procs, _wait  # the `ros` fixture: tests/conftest.py
+from ros_fixtures import Collector, Launch, _describe, _node_procs, _wait  # the `ros` fixture: tests/conftest.py
 from semloc.util import stop_process_group
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -30,13 +30,33 @@ import sys
 import threading
 
 from semloc.ros import image_inputs
-from semloc.ros.common import BadMessages, Param, ParamError, fatal, read_params
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
+                               diagnostics_param, fatal, rate_status, read_params)
 from semloc.ros.pipeline_setup import RECOGNITION_PARAMS, make_pipeline
 
 PARAMS = RECOGNITION_PARAMS + image_inputs.PARAMS + [
     Param("detections_in", "detections", str, "~detector topic: the DetectionArray topic of the external detector "
                                               "(one message per image, the image's stamp); another topic than "
                                               "detections is republished on detections in the map's classes"),
+    diagnostics_param(),
+]
+
+INTERFACE = COMMON_INTERFACE + [
+    Iface("sub", "camera/rgb/image_raw", "sensor_msgs/Image", "colour images (raw; ~image_transport auto keeps "
+                                                               "the variant that delivers first)"),
+    Iface("sub", "camera/depth/image_raw", "sensor_msgs/Image", "depth images, paired by stamp", "~use_depth"),
+    Iface("sub", "camera/rgb/image_raw/compressed", "sensor_msgs/CompressedImage", "colour images, JPEG or PNG",
+          "~image_transport compressed"),
+    Iface("sub", "camera/depth/image_raw/compressedDepth", "sensor_msgs/CompressedImage",
+          "depth images, PNG after the compressedDepth header", "~image_transport compressed"),
+    Iface("sub", "camera/depth/image_raw/compressed", "sensor_msgs/CompressedImage", "depth images, a bare 16-bit PNG",
+          "~image_transport auto, before the first depth image"),
+    Iface("sub", "camera/rgb/camera_info", "sensor_msgs/CameraInfo", "intrinsics"),
+    Iface("pub", "detections", "semloc/DetectionArray", "the image's objects, with its stamp",
+          "not ~detector topic with ~detections_in detections"),
+    Iface("sub", "~detections_in", "semloc/DetectionArray", "an external detector's detections (the parameter "
+                                                             "names the topic)", "~detector topic"),
+    Iface("pub", "scene", "semloc/SceneEstimate", "P0(ξ) and P(ξ|O), the map's scene order"),
 ]
 
 
@@ -58,6 +78,9 @@ class RecognitionNode:
         # images (raw or compressed), paired by stamp; with an external detector, joined with its detections
         self.inputs = image_inputs.ImagePairs(p, self.bad,
                                               join=(p["detections_in"], DetectionArray) if self.external else None)
+        self.meter = RateMeter()  # values: latency (s) image stamp -> publication
+        self.diag = Diagnostics(f"semloc recognizer, map {pipeline.world.name or pipeline.world.path}")
+        self.diag.add("recognition", self.diag_recognition)
         self.worker = threading.Thread(target=self.work, name="recognition", daemon=True)
         self.worker.start()
 
@@ -65,6 +88,17 @@ class RecognitionNode:
     def dropped(self) -> int:
         """Image pairs replaced by a newer one before the recognizer took them."""
         return self.inputs.superseded
+
+    def diag_recognition(self, stat):
+        stat.add("frames", str(self.frames))
+        stat.add("dropped frames (recognition behind the camera)", str(self.dropped))
+        stat.add("bad messages", str(self.bad.count))
+        for reason, n in self.bad.counts().items():
+            if n:
+                stat.add(f"dropped: {reason}", str(n))
+        rate_status(stat, self.meter, "recognition")
+        if self.meter.total == 0:
+            stat.summary(Diagnostics.OK, "waiting for images")
 
     # ---- the worker: convert, recognize, publish
     def work(self):
@@ -106,6 +140,7 @@ class RecognitionNode:
         if self.pub_det is not None:
             self.pub_det.publish(convert.detections_to_msg(rec.detections, stamp, fid, world.objects))
         self.frames += 1
+        self.meter.tick(max(0.0, (rospy.Time.now() - stamp).to_sec()))
         if self.frames % 30 == 0:
             rospy.set_param("~stats/frames", self.frames)
             rospy.set_param("~stats/dropped_frames", self.dropped)

@@ -1,9 +1,6 @@
-"""What the real-roscore tests share: a roscore of our own on a free loopback port, roslaunch
-processes stopped like a user's Ctrl-C, rospy collectors, and the check that nothing is left.
-
-Every fixture tears down what it started and checks that no process with the
-test's ROS_MASTER_URI is left.
-"""
+"""Shared by the real-roscore tests: a roscore of our own on a free loopback port
+(module-scoped fixture ``ros``), roslaunch processes stopped like Ctrl-C, topic
+collectors, and the checks that no process of ours is left behind."""
 from __future__ import annotations
 
 import os
@@ -12,7 +9,11 @@ import threading
 import time
 
 import pytest
+
 from semloc.util import free_port, stop_process_group
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
 
 
 def _procs_with(uri: str) -> list[int]:
@@ -47,10 +48,12 @@ def _wait(cond, timeout: float, what: str, step: float = 0.05):
 class Launch:
     """A roslaunch process of ours (its own session), stopped with SIGINT like a user's Ctrl-C."""
 
-    def __init__(self, env, log_dir, *args):
+    def __init__(self, env, log_dir, *args, cwd=None):
         self.log = open(os.path.join(log_dir, f"roslaunch-{args[1] if len(args) > 1 else 'x'}-{time.time():.0f}.log"), "w")
+        if cwd is not None:  # as a shell in that directory would start it
+            env = dict(env, PWD=str(cwd))
         self.proc = subprocess.Popen(["roslaunch", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
+                                     stdin=subprocess.DEVNULL, start_new_session=True, cwd=cwd)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -67,8 +70,9 @@ class Launch:
 
 @pytest.fixture(scope="session")
 def ros(tmp_path_factory):
-    """roscore on a free loopback port; this process is a rospy node on it. One per test session
-    (tests/conftest.py offers it to every module): rospy initializes once per process."""
+    """roscore on a free loopback port; this process is a rospy node on it. One for the whole
+    session (tests/conftest.py): rospy.init_node can be called once per process, and rospy is
+    dead after its shutdown."""
     import rosgraph
     import rospy
 
@@ -162,3 +166,90 @@ def _describe(pids):
         except OSError:
             out.append(f"{pid}: (gone)")
     return "; ".join(out)
+
+
+def _stamp(i):
+    import rospy
+
+    return rospy.Time(1_000 + i // 30, (i % 30) * 33_000_000)
+
+
+def _detections(i, cls, p=0.9, probs=None, names=()):
+    from semloc.msg import Detection, DetectionArray
+
+    m = DetectionArray(class_names=list(names))
+    m.header.stamp, m.header.frame_id = _stamp(i), "camera_rgb_optical_frame"
+    if cls is not None:
+        m.detections.append(Detection(class_name=cls, probability=p, class_probs=list(probs or [])))
+    return m
+
+
+def positioned_map(src: str, dst) -> str:
+    """``src`` with node positions (docs/model.md §15): as it is when it has them, else its rooms
+    8 m apart along x with their nodes on a 2.5 m circle. Written to ``dst``; returns its path."""
+    import math
+    from dataclasses import replace
+
+    from semloc.core import load_map, save_map
+
+    w = load_map(src)
+    if w.positions() is None:
+        pos = {}
+        for m in range(w.M):
+            members = [i for i in range(w.N) if w.node_supernode[i] == m]
+            for k, i in enumerate(members):
+                a = 2 * math.pi * k / len(members)
+                pos[i] = (round(8.0 * m + 2.5 * math.cos(a), 3), round(2.5 * math.sin(a), 3))
+        w = replace(w, nodes=[replace(n, position=pos[i]) for i, n in enumerate(w.nodes)])
+    save_map(w, str(dst))
+    return str(dst)
+
+
+def resolve(robot_ns: str, node: str, name: str) -> str:
+    """A name of a node's INTERFACE (docs/ros.md) as the graph has it."""
+    if name.startswith("~"):
+        return node + "/" + name[1:]
+    if name.startswith("/"):
+        return name
+    return robot_ns.rstrip("/") + "/" + name
+
+
+#: what rospy gives every node by itself
+ROSPY_OWN = {("pub", "/rosout"), ("srv", "~get_loggers"), ("srv", "~set_logger_level")}
+
+
+def check_interface(master, node: str, robot_ns: str, interface, unmet=()) -> None:
+    """The node advertises exactly what its INTERFACE (docs/ros.md's table) says, with those types;
+    ``unmet``: the ``when`` conditions that do not hold in this graph (those entries must be absent)."""
+    import rosservice
+
+    pubs, subs, srvs = master.getSystemState()
+    types = dict(master.getTopicTypes())
+    have = {("pub", t) for t, ns in pubs if node in ns} | {("sub", t) for t, ns in subs if node in ns} | \
+        {("srv", s) for s, ns in srvs if node in ns}
+    want = {}
+    for i in interface:
+        if i.kind == "tf" or i.when in unmet:
+            continue
+        want[(i.kind, resolve(robot_ns, node, i.name))] = i.type
+    own = {(k, resolve(robot_ns, node, n)) for k, n in ROSPY_OWN}
+    missing = sorted(set(want) - have)
+    extra = sorted(have - set(want) - own)
+    assert not missing and not extra, f"{node}: documented but not there: {missing}; there but not documented: {extra}"
+    for (kind, name), typ in want.items():
+        got = rosservice.get_service_type(name) if kind == "srv" else types.get(name)
+        assert got == typ, f"{node}: {kind} {name} is {got}, docs/ros.md says {typ}"
+
+
+def localization_launch(ros, robot: str, map_path: str):
+    """localization.launch in namespace ``robot`` on ``map_path``, for a module fixture:
+    ``yield from localization_launch(...)``; checks at the end that none of its processes is left."""
+    launch = Launch(ros["env"], ros["tmp"], "semloc", "localization.launch", f"robot:={robot}", f"map:={map_path}")
+    try:
+        _wait(lambda: f"/{robot}/localization_node" in _nodes(ros) or not launch.alive(), 60, "localization_node")
+        assert launch.alive(), launch.output()
+        yield launch
+    finally:
+        launch.stop()
+        left = _node_procs(ros["uri"])
+        assert not left, f"processes of localization.launch survived: {_describe(left)}"
