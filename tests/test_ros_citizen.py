@@ -238,11 +238,24 @@ def test_replay_tf_diagnostics_and_interface(ros, rec_dir, world):
         _wait(lambda: looked_up() or not launch.alive(), 90, "map → base_link through tf2", 0.2)
         assert launch.alive(), launch.output()[-3000:]
         tr = lookups[-1]
-        # map → base_link = map → odom · odom → base_link carries the last metric pose's position
-        # (the recording's odometry only turns)
-        positions = [(m.pose.pose.position.x, m.pose.pose.position.y) for _, m in metric.snapshot()]
+        # map → base_link = map → odom · odom → base_link: the metric pose of a step, carried since by the
+        # odometry (AMCL's rule). map → odom is rigid, so the distance from that metric pose is exactly the
+        # distance odometry has moved base_link since the step's stamp.
         xy = (tr.transform.translation.x, tr.transform.translation.y)
-        assert min(math.dist(xy, p) for p in positions) < 1e-6
+
+        def odom_xy(stamp):
+            t = buf.lookup_transform("odom", "base_link", stamp, rospy.Duration(1.0))
+            return (t.transform.translation.x, t.transform.translation.y)
+
+        now = odom_xy(tr.header.stamp)
+        gaps = []
+        for _, m in metric.snapshot():
+            try:
+                moved = math.dist(now, odom_xy(m.header.stamp))
+            except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+                continue
+            gaps.append(abs(math.dist(xy, (m.pose.pose.position.x, m.pose.pose.position.y)) - moved))
+        assert gaps and min(gaps) < 1e-4, sorted(gaps)[:3]
         pos = world.positions()
         assert pos[:, 0].min() - 1 <= xy[0] <= pos[:, 0].max() + 1 and pos[:, 1].min() - 1 <= xy[1] <= pos[:, 1].max() + 1
 
