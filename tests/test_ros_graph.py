@@ -86,10 +86,13 @@ def test_localization_node_survives_malformed_detections(ros, localization):
         _wait(lambda: len(poses.snapshot()) > n_before + 10, 20, "semantic poses after the bad messages")
         assert localization.alive(), localization.output()
         assert "/tloc/localization_node" in _nodes(ros)
-        assert bad.snapshot()[-1][1].data == 4  # exactly the four bad ones; the empty array is fine
         import rospy
 
+        # exactly the four bad ones (the empty array is fine); ~bad_messages also counts what a loaded machine
+        # made the node drop (queue reasons), never less than the bad ones
+        _wait(lambda: rospy.get_param("/tloc/localization_node/stats/dropped/bad_content", 0) >= 4, 10, "stats")
         assert rospy.get_param("/tloc/localization_node/stats/dropped/bad_content") == 4
+        assert bad.snapshot()[-1][1].data >= 4
         out = localization.output()
         assert "probability" in out and "unicorn" in out  # logged through rosout, naming the field
         for _, d in dists.snapshot():

@@ -235,9 +235,29 @@ def test_recorded_bag_replays_with_the_same_steps_as_its_mcap_twin(ros, recorded
     # rosbag record connects after the camera starts: the bag begins a few frames in
     skip = (first - t0) * 1e-9
     assert 0 <= skip < 3.0
+    # the twin: the MCAP recording's frames that the bag holds (rosbag record misses the first frames,
+    # and on a loaded machine a publisher's queue may drop one: a live recording)
+    with recording_driver(recorded_bag["bag"], rate=0) as d:
+        stamps = {f.stamp_ns for f in d}
+    n_mcap = 0
+    twin_path = recorded_bag["tmp"] / "twin_frames.mcap"
+    from mcap_ros1.reader import read_ros1_messages
+    from mcap_ros1.writer import Writer
+
+    with open(recorded_bag["mcap"], "rb") as src, open(twin_path, "wb") as dst:
+        w = Writer(dst)
+        for m in read_ros1_messages(src):
+            header = getattr(m.ros_msg, "header", None)
+            st = json.loads(m.ros_msg.data)["stamp_ns"] if m.channel.topic.endswith("ground_truth") else \
+                (header.stamp.to_nsec() if header is not None else None)
+            n_mcap += m.channel.topic == "/camera/rgb/image_raw/compressed"
+            if st is None or st in stamps:
+                w.write_message(m.channel.topic, m.ros_msg, log_time=m.log_time_ns, publish_time=m.log_time_ns)
+        w.finish()
+    print(f"rosbag record: {len(stamps)} of the recording's {n_mcap} frames (from {skip:.2f} s in)")
+    assert len(stamps) >= 0.8 * n_mcap
     bag = _replay(semloc, recorded_bag["bag"], str(recorded_bag["tmp"] / "bag.jsonl"))
-    twin = _replay(semloc, recorded_bag["mcap"], str(recorded_bag["tmp"] / "mcap.jsonl"),
-                   "--start-offset", f"{skip - 0.01:.6f}" if skip > 0 else "0")
+    twin = _replay(semloc, str(twin_path), str(recorded_bag["tmp"] / "mcap.jsonl"))
     assert len(bag) >= 5
     _approx_equal(bag, twin)
 
@@ -285,5 +305,11 @@ def test_bag_launch_plays_the_recorded_bag_with_the_same_poses(ros, recorded_bag
         poses.close()
         truth.close()
         launch.stop()
+        import rospy
+
+        try:  # bag.launch's global use_sim_time outlives it on the master: later launches must not inherit it
+            rospy.delete_param("/use_sim_time")
+        except KeyError:
+            pass
     left = set(_node_procs(ros["uri"])) - before
     assert not left, f"processes of bag.launch survived: {_describe(left)}"

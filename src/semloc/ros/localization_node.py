@@ -69,8 +69,8 @@ PARAMS = PIPELINE_PARAMS + CONFIG_PARAMS + [
     Param("odom_max_age", 1.0, float, "odometry older than this (s) before a detection gives no heading"),
     Param("unknown_class", "drop", str, '"drop": a detection of a class not in the map makes the message bad; '
                                          '"ignore": skip that detection'),
-    Param("queue_size", 20, int, "input messages (detections, scene) waiting for the filter at most; when full "
-                                 "the oldest is dropped (newest wins) and counted"),
+    Param("queue_size", 100, int, "input messages (detections, scene) waiting for the filter at most; when full "
+                                  "the oldest is dropped (newest wins) and counted"),
     Param("scene_window", 100, int, "scene estimates over which /diagnostics judges scene recognition"),
     Param("scene_warn_accuracy", 0.5, float, "/diagnostics warns when P0's accuracy against the ground truth "
                                              "falls below this over the window"),
