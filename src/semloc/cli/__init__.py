@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 # name -> (module, one-line help)
@@ -31,14 +32,30 @@ class CLIError(SemlocError):
     """An error the user can fix: printed without a traceback, exit code 2."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (or SIGHUP) turned into an exception, so outputs are left as after Ctrl-C (docs/reliability.md)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error: ``semloc <cmd>: error: ... (see semloc <cmd> --help)``, exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(wanted: str | None = None) -> argparse.ArgumentParser:
     from semloc import __version__
 
-    parser = argparse.ArgumentParser(prog="semloc", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="semloc", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"semloc {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    parser.command_parsers = {}
     for name, (module, helptext) in COMMANDS.items():
-        p = sub.add_parser(name, help=helptext, description=helptext)
+        p = parser.command_parsers[name] = sub.add_parser(name, help=helptext, description=helptext)
         # Load the module's arguments only for the command being run (or for
         # its --help); the top-level --help lists every command cheaply.
         if name == wanted:
@@ -48,21 +65,90 @@ def build_parser(wanted: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _log_handler(command: str) -> logging.Handler:
+    """Warnings of the layers (a damaged recording, a v1 model file) as ``semloc <cmd>: warning: ...`` lines."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setLevel(logging.WARNING)
+    class _Format(logging.Formatter):
+        def format(self, record):
+            return f"semloc {command}: {record.levelname.lower()}: {' '.join(record.getMessage().split())}"
+
+    handler.setFormatter(_Format())
+    logging.getLogger("semloc").addHandler(handler)
+    return handler
+
+
+def _on_signal(signum, frame):
+    raise Terminated(signum)
+
+
+def _install_signal_handlers():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            old[sig] = signal.signal(sig, _on_signal)
+        except (ValueError, OSError):  # pragma: no cover - not the main thread of the interpreter
+            pass
+    return old
+
+
 def main(argv=None) -> int:
+    import os
+    import signal
+
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv[0] if argv else None)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        owner = parser.command_parsers.get(getattr(args, "command", None), parser)
+        owner.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    from semloc.util import take_kept_partials
+
+    def say(text: str) -> None:
+        kept = take_kept_partials()
+        note = f" (old output untouched; the partial result is in {', '.join(kept)})" if kept else ""
+        print(f"semloc {args.command}: {' '.join(text.split())}{note}", file=sys.stderr)
+
+    old = _install_signal_handlers()
+    handler = _log_handler(args.command)
     try:
         return int(args._run(args) or 0)
     except SemlocError as exc:  # CLIError and every layer's error: one line, no traceback
-        print(f"semloc {args.command}: error: {exc}", file=sys.stderr)
+        say(f"error: {exc}")
         return 2
+    except Terminated as exc:
+        say(f"terminated by signal {exc.signum}")
+        return 128 + exc.signum
     except KeyboardInterrupt:
-        print(f"semloc {args.command}: interrupted", file=sys.stderr)
+        say("interrupted")
         return 130
+    except BrokenPipeError:  # `semloc ... | head`: the reader has gone; say nothing more
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+        return 141
+    except OSError as exc:  # an I/O failure the command did not name itself
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        say(f"error: {where}{exc.strerror or exc}")
+        return 2
+    except (Exception, RecursionError, MemoryError) as exc:  # a bug: still one line unless asked for the traceback
+        if os.environ.get("SEMLOC_DEBUG"):
+            raise
+        say(f"internal error (a bug; SEMLOC_DEBUG=1 shows the traceback): {type(exc).__name__}: {str(exc)[:200]}")
+        return 70
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+        logging.getLogger("semloc").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover
