@@ -44,36 +44,39 @@ def default_profile_path() -> Optional[Path]:
 
 def load_profile(path=None) -> Profile:
     """Load a profile YAML; ``None`` means :func:`default_profile_path` (or the built-in MOB-E values)."""
-    import yaml
+    from semloc.core.maps import MapError, load_yaml_document, read_yaml_text
+    from semloc.util import short_repr
 
     if path is None:
         path = default_profile_path()
         if path is None:
             return Profile()
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"robot profile {path}: cannot read ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"robot profile {path}: not YAML ({exc})") from None
+    try:  # the bounded YAML reader of map files: size, UTF-8, nesting and aliases checked
+        data = load_yaml_document(read_yaml_text(path, "robot profile", limit=1 << 20), str(path))
+    except MapError as exc:
+        raise ValueError(f"robot profile {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"robot profile {path}: expected a mapping of limits")
     fields = Profile.__dataclass_fields__
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(map(str, set(data) - set(fields)))
     if unknown:
         raise ValueError(f"robot profile {path}: unknown key(s) {', '.join(unknown)}")
     kw = {}
     for key, value in data.items():
         if key in ("name", "drive"):
+            if not isinstance(value, (str, int)) or isinstance(value, bool):
+                raise ValueError(f"robot profile {path}: {key} must be a name")
             kw[key] = str(value)
             continue
         try:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(value)  # "0.5" and true are not numbers
             v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"robot profile {path}: {key} = {value!r} is not a number") from None
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"robot profile {path}: {key} = {short_repr(value)} is not a number") from None
         if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"robot profile {path}: {key} = {value!r} must be a positive number")
+            raise ValueError(f"robot profile {path}: {key} = {short_repr(value)} must be a positive number")
         kw[key] = v
     return Profile(**kw)
 

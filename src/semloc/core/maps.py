@@ -14,7 +14,11 @@ A map file is YAML (format documented in docs/map-format.md)::
     params: {p_stay: 0.2}
 
 Every rule of docs/model.md §1 is checked at load; a violation raises
-:class:`MapError` naming the entry and its line in the file.
+:class:`MapError` naming the entry and its line in the file. Loading is
+bounded (docs/reliability.md): at most :data:`MAX_MAP_BYTES` of UTF-8, YAML
+nesting at most :data:`MAX_DEPTH` deep, at most :data:`MAX_YAML_NODES` nodes
+with aliases expanded (an alias bomb is refused before it is built), numbers
+within ±2^63, names at most :data:`MAX_NAME` characters.
 """
 from __future__ import annotations
 
@@ -28,10 +32,17 @@ import yaml
 
 from semloc.core.errors import CoreError
 from semloc.core.params import ParamError, Params
-from semloc.util import atomic_write
+from semloc.util import atomic_write, short_repr
 
 FORMAT_VERSION = 1
 KINDS = ("object", "door")
+#: Limits of what load_map reads (docs/reliability.md).
+MAX_MAP_BYTES = 8 << 20
+MAX_DEPTH = 32  # YAML nesting (a map needs 4)
+MAX_YAML_NODES = 2_000_000  # YAML nodes with aliases expanded
+MAX_NAME = 256  # characters of an id or a name
+MAX_INT = 2 ** 63  # |integer| anywhere in a map
+MAX_LEVELS = 32  # levels of the hierarchy
 
 
 class MapError(CoreError):
@@ -196,7 +207,62 @@ class _LineDict(dict):
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader whose mappings remember the line they start on (1-based)."""
+    """SafeLoader whose mappings remember the line they start on (1-based),
+    with bounded nesting and a bounded size once aliases are expanded."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise MapError(f"line {mark.line + 1}: YAML nested deeper than {MAX_DEPTH} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_document(self):
+        node = super().compose_document()
+        _check_expanded_size(node)
+        return node
+
+
+def _check_expanded_size(root) -> None:
+    """Refuse a document whose node graph, with every alias expanded, exceeds
+    MAX_YAML_NODES (a 'billion laughs' bomb), or that refers to itself."""
+    size: dict = {}
+    stack = [(root, False)]
+    on_path: set = set()
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            on_path.discard(key)
+            if isinstance(node, yaml.SequenceNode):
+                kids = node.value
+            elif isinstance(node, yaml.MappingNode):
+                kids = [x for kv in node.value for x in kv]
+            else:
+                kids = []
+            total = 1 + sum(size[id(k)] for k in kids)
+            if total > MAX_YAML_NODES:
+                raise MapError(f"line {node.start_mark.line + 1}: the YAML expands to more than {MAX_YAML_NODES} "
+                               f"nodes (aliases repeat it: an alias bomb?)")
+            size[key] = total
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise MapError(f"line {node.start_mark.line + 1}: a YAML alias refers to the collection it is in")
+        on_path.add(key)
+        stack.append((node, True))
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend((k, False) for k in node.value if id(k) not in size)
+        elif isinstance(node, yaml.MappingNode):
+            stack.extend((k, False) for kv in node.value for k in kv if id(k) not in size)
 
 
 def _construct_mapping(loader, node, deep=False):
@@ -204,14 +270,42 @@ def _construct_mapping(loader, node, deep=False):
     d = _LineDict()
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            kind = "a list" if isinstance(key_node, yaml.SequenceNode) else "a mapping"
+            raise MapError(f"line {key_node.start_mark.line + 1}: a mapping key must be a name or a number, "
+                           f"got {kind}") from None
         if key in d:
-            raise MapError(f"line {key_node.start_mark.line + 1}: duplicate key {key!r}")
+            raise MapError(f"line {key_node.start_mark.line + 1}: duplicate key {short_repr(key)}")
         d[key] = loader.construct_object(value_node, deep=deep)
     d.line = node.start_mark.line + 1
     return d
 
 
+def _construct_int(loader, node):
+    text = str(node.value).replace("_", "")
+    if len(text.lstrip("+-")) > 40:  # int() of a 5000-digit number raises; any of 40 digits is out of range anyway
+        raise MapError(f"line {node.start_mark.line + 1}: number of {len(text)} digits is out of range")
+    return yaml.SafeLoader.construct_yaml_int(loader, node)
+
+
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
+    """A YAML error as one line with its line and column (or byte offset)."""
+    if isinstance(exc, yaml.reader.ReaderError):
+        where = len(text[:exc.position].encode("utf-8")) if isinstance(text, str) else exc.position
+        code = ord(exc.character) if isinstance(exc.character, str) else int(exc.character)
+        return f"not valid YAML: {exc.reason} (character #x{code:04x}) at byte offset {where}"
+    if isinstance(exc, yaml.MarkedYAMLError):
+        mark = exc.problem_mark or exc.context_mark
+        parts = [p for p in (exc.context, exc.problem) if p]
+        at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        return f"{at}not valid YAML: {' '.join(' '.join(parts).split())}"
+    return f"not valid YAML: {' '.join(str(exc).split())}"
 
 
 def _where(entry, what: str) -> str:
@@ -220,15 +314,65 @@ def _where(entry, what: str) -> str:
 
 
 def _is_id(v) -> bool:
-    return (isinstance(v, int) and not isinstance(v, bool)) or (isinstance(v, str) and v != "")
+    return ((isinstance(v, int) and not isinstance(v, bool) and abs(v) < MAX_INT)
+            or (isinstance(v, str) and 0 < len(v) <= MAX_NAME))
 
 
 def _number(v, where: str, name: str) -> Optional[float]:
     if v is None:
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise MapError(f"{where}: {name} must be a finite number (radians), got {v!r}")
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, int) and abs(v) >= MAX_INT)
+            or not math.isfinite(float(v))):
+        raise MapError(f"{where}: {name} must be a finite number (radians), got {short_repr(v)}")
     return float(v)
+
+
+#: Fields of each entry list that must be an id (or absent) / a name (or absent), checked before any lookup.
+_ID_FIELDS = {"supernodes": ("id", "parent"), "groups": ("id", "parent"), "nodes": ("id", "supernode"),
+              "edges": ("from", "to")}
+_NAME_FIELDS = {"supernodes": ("scene", "name"), "groups": ("name",), "nodes": ("object", "kind", "name"),
+                "edges": ()}
+
+
+def _check_shapes(doc: dict, source: str) -> None:
+    """Types before meaning: every id a hashable integer or name, every name a
+    short string, every number within range, anywhere in the document; so the
+    rules of parse_map never meet a list where a scalar belongs."""
+    for key in ("name",):
+        v = doc.get(key)
+        if v is not None and not (isinstance(v, str) and len(v) <= MAX_NAME):
+            raise MapError(f"{source}: '{key}' must be a name (a string of at most {MAX_NAME} characters), "
+                           f"got {short_repr(v)}")
+    for key, ids in _ID_FIELDS.items():
+        lst = doc.get(key)
+        if not isinstance(lst, list):
+            continue
+        for k, e in enumerate(lst):
+            if not isinstance(e, dict):
+                continue
+            where = _where(e, f"{source}: {key}[{k}]")
+            for f in ids:
+                v = e.get(f)
+                if v is not None and not _is_id(v):
+                    raise MapError(f"{where}: '{f}' must be an integer or a non-empty string of at most {MAX_NAME} "
+                                   f"characters, got {short_repr(v)}")
+            for f in _NAME_FIELDS[key]:
+                v = e.get(f)
+                if v is not None and not (isinstance(v, str) and len(v) <= MAX_NAME):
+                    raise MapError(f"{where}: '{f}' must be a name (a string), got {short_repr(v)}")
+    # Numbers anywhere (format-2 fields and params included): integers within ±2^63.
+    stack = [(doc, source)]
+    while stack:
+        v, where = stack.pop()
+        if isinstance(v, dict):
+            where = _where(v, where) if getattr(v, "line", None) else where
+            stack.extend((x, where) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, where) for x in v)
+        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) >= MAX_INT:
+            raise MapError(f"{where}: number {short_repr(v)} is out of range (|n| < 2^63)")
+        elif isinstance(v, str) and len(v) > 1 << 16:
+            raise MapError(f"{where}: a string of {len(v)} characters")
 
 
 def _check_keys(entry: dict, allowed: set, where: str):
@@ -238,13 +382,15 @@ def _check_keys(entry: dict, allowed: set, where: str):
 
 
 def _vocabulary(doc: dict, key: str, source: str) -> list[str]:
+    from collections import Counter
+
     vocab = doc.get(key)
     if not isinstance(vocab, list) or not vocab:
         raise MapError(f"{source}: '{key}' must be a non-empty list of names")
     for v in vocab:
-        if not isinstance(v, str) or not v:
-            raise MapError(f"{source}: '{key}' entry {v!r} is not a name")
-    dup = sorted({v for v in vocab if vocab.count(v) > 1})
+        if not isinstance(v, str) or not v or len(v) > MAX_NAME:
+            raise MapError(f"{source}: '{key}' entry {short_repr(v)} is not a name")
+    dup = sorted(v for v, n in Counter(vocab).items() if n > 1)
     if dup:
         raise MapError(f"{source}: '{key}' lists {', '.join(dup)} more than once")
     return list(vocab)
@@ -256,7 +402,8 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
         raise MapError(f"{source}: a map file is a YAML mapping with semloc_map, objects, scenes, supernodes, nodes, edges")
     _check_keys(doc, {"semloc_map", "name", "objects", "scenes", "supernodes", "groups", "nodes", "edges", "params", "levels"}, source)
     if doc.get("semloc_map") != FORMAT_VERSION:
-        raise MapError(f"{source}: 'semloc_map: {FORMAT_VERSION}' (the format version) is required, got {doc.get('semloc_map')!r}")
+        raise MapError(f"{source}: 'semloc_map: {FORMAT_VERSION}' (the format version) is required, got {short_repr(doc.get('semloc_map'))}")
+    _check_shapes(doc, source)
     objects = _vocabulary(doc, "objects", source)
     scenes = _vocabulary(doc, "scenes", source)
 
@@ -268,7 +415,7 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
             raise MapError(f"{source}: '{key}' must be a non-empty list")
         for k, e in enumerate(lst):
             if not isinstance(e, dict):
-                raise MapError(f"{source}: {key}[{k}] must be a mapping, got {e!r}")
+                raise MapError(f"{source}: {key}[{k}] must be a mapping, got {short_repr(e)}")
         return lst
 
     # Supernodes (level 1).
@@ -382,7 +529,8 @@ def parse_map(doc: Any, source: str = "<map>") -> WorldMap:
 
 
 def _check_chains(supernodes: list[Supernode], groups: list[Group], source: str):
-    """Every node belongs to exactly one chain of ancestors of one length."""
+    """Every node belongs to exactly one chain of ancestors of one length; a
+    group's parent is a group (never a supernode: no cycle through the levels)."""
     with_parent = [s for s in supernodes if s.parent is not None]
     if with_parent and len(with_parent) != len(supernodes):
         lone = next(s for s in supernodes if s.parent is None)
@@ -393,45 +541,92 @@ def _check_chains(supernodes: list[Supernode], groups: list[Group], source: str)
     for s in with_parent:
         if s.parent in sup_ids:
             raise MapError(f"{_where(s, f'{source}: supernode {s.id!r}')}: parent {s.parent!r} is a supernode, not a higher level")
+    for g in groups:
+        if g.parent is not None and not _is_id(g.parent):
+            raise MapError(f"{_where(g, f'{source}: group {g.id!r}')}: parent {short_repr(g.parent)} is not an id")
+        if g.parent in sup_ids:
+            raise MapError(f"{_where(g, f'{source}: group {g.id!r}')}: parent {g.parent!r} is a supernode; a group "
+                           f"sits above the supernodes (this would make a cycle through the levels)")
+        if g.parent == g.id:
+            raise MapError(f"{_where(g, f'{source}: group {g.id!r}')}: is its own parent")
     depth_of: dict = {}
 
-    def depth(gid, trail=()):
-        if gid in trail:
-            raise MapError(f"{source}: groups form a cycle through {gid!r}")
-        if gid in depth_of:
-            return depth_of[gid]
-        g = gmap.get(gid)
-        d = 0 if g is None or g.parent is None else 1 + depth(g.parent, trail + (gid,))
-        depth_of[gid] = d
-        return d
+    def depth(gid):
+        trail: list = []
+        cur = gid
+        while cur not in depth_of:
+            if cur in trail:
+                raise MapError(f"{source}: groups form a cycle through {cur!r}")
+            if len(trail) > MAX_LEVELS:
+                raise MapError(f"{source}: more than {MAX_LEVELS} levels above the supernodes (from {gid!r})")
+            g = gmap.get(cur)
+            if g is None or g.parent is None:
+                depth_of[cur] = 0
+                break
+            trail.append(cur)
+            cur = g.parent
+        d = depth_of[cur]
+        for t in reversed(trail):
+            d += 1
+            depth_of[t] = d
+        return depth_of[gid]
 
     depths = {depth(s.parent) for s in with_parent}
+    for g in groups:
+        depth(g.id)
     if len(depths) > 1:
         raise MapError(f"{source}: the chains of ancestors above the supernodes have different depths {sorted(depths)}")
     referenced = {s.parent for s in with_parent}
     frontier = set(referenced)
     while frontier:
-        frontier = {gmap[g].parent for g in frontier if g in gmap and gmap[g].parent is not None}
+        frontier = {gmap[g].parent for g in frontier if g in gmap and gmap[g].parent is not None} - referenced
         referenced |= frontier
     for g in groups:
         if g.id not in referenced:
             raise MapError(f"{_where(g, f'{source}: group {g.id!r}')}: no supernode or group below it (an empty group)")
 
 
+def read_yaml_text(path: str | os.PathLike, what: str = "map file", limit: int = MAX_MAP_BYTES) -> str:
+    """The text of a YAML file (a map, a profile): at most ``limit`` bytes of
+    UTF-8 (MapError naming the byte offset otherwise). Pipes work (read once)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except IsADirectoryError:
+        raise MapError(f"{path}: is a directory, not a {what}") from None
+    except OSError as exc:
+        raise MapError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise MapError(f"{path}: {what} larger than {limit >> 10} KiB (it is a small YAML file)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise MapError(f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at byte offset {exc.start} "
+                       f"(line {line})") from None
+
+
+def load_yaml_document(text: str, source: str):
+    """One YAML document through the bounded loader; MapError (one line, with the place) on anything wrong."""
+    try:
+        loader = _Loader(text)
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
+    except MapError as exc:
+        raise MapError(f"{source}: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise MapError(f"{source}: {_yaml_problem(exc, text)}") from None
+    except (ValueError, TypeError, OverflowError, RecursionError) as exc:  # a constructor refusing a scalar
+        raise MapError(f"{source}: not a valid YAML value: {' '.join(str(exc).split())[:200]}") from None
+
+
 def load_map(path: str | os.PathLike) -> WorldMap:
     """Load and validate a map file (docs/model.md §1). Raises MapError naming the entry."""
     path = os.fspath(path)
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise MapError(f"{path}: cannot read map file: {exc.strerror}") from None
-    try:
-        doc = yaml.load(text, Loader=_Loader)
-    except MapError as exc:
-        raise MapError(f"{path}: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise MapError(f"{path}: not valid YAML: {exc}") from None
+    doc = load_yaml_document(read_yaml_text(path), path)
     world = parse_map(doc, source=path)
     world.path = path
     return world
@@ -484,5 +679,5 @@ def save_map(world: WorldMap, path: str | os.PathLike) -> None:
     leaves a half-written file behind."""
     path = os.fspath(path)
     text = dump_map(world)
-    parse_map(yaml.load(text, Loader=_Loader), source=path)  # never write a map we could not load
+    parse_map(load_yaml_document(text, path), source=path)  # never write a map we could not load
     atomic_write(path, text)

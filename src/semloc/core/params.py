@@ -125,17 +125,21 @@ class ParamTable:
 
     @classmethod
     def _unknown(cls, names) -> ParamError:
+        from semloc.util import short_repr
+
         parts = []
         for n in names:
-            hint = closest_name(n, cls.names())
-            parts.append(f"{n!r}" + (f" (did you mean {hint!r}?)" if hint else ""))
+            hint = closest_name(str(n)[:100], cls.names())
+            parts.append(short_repr(n) + (f" (did you mean {hint!r}?)" if hint else ""))
         return ParamError(f"unknown {cls._what}(s) {', '.join(parts)}; known: {', '.join(cls.names())}")
 
     # ------------------------------------------------------------ values
     @classmethod
     def _check(cls, spec: ParamSpec, v) -> None:
         def bad(why: str):
-            raise ParamError(f"{cls._what} {spec.name}={v!r}: {why}")
+            from semloc.util import short_repr
+
+            raise ParamError(f"{cls._what} {spec.name}={short_repr(v)}: {why}")
 
         if spec.type is bool:
             if not isinstance(v, bool):
@@ -143,6 +147,8 @@ class ParamTable:
         elif spec.type is int:
             if isinstance(v, bool) or not isinstance(v, int):
                 bad("must be an integer")
+            if abs(v) >= 2 ** 63:
+                bad("out of range")
         elif spec.type is float:
             if not _number_ok(v):
                 bad("must be a finite number")
@@ -186,7 +192,7 @@ class ParamTable:
             raise ParamError(f"{cls._what} {name}: value of {len(text)} characters is not a {spec.type.__name__}")
         try:
             v = yaml.safe_load(text)
-        except yaml.YAMLError:
+        except (yaml.YAMLError, ValueError, TypeError, OverflowError):  # `!!int x` raises ValueError
             raise ParamError(f"{cls._what} {name}={text!r}: not a {spec.type.__name__}") from None
         return cls.coerce(name, v)
 

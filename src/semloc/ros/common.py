@@ -82,12 +82,16 @@ def coerce(p: Param, value):
             return p.table.coerce(p.field, value)
         except ParamError as exc:
             raise ParamError(f"parameter ~{p.name}: {str(exc).split(': ', 1)[-1]}") from None
+    from semloc.util import short_repr
+
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2 ** 63:
+        raise ParamError(f"parameter ~{p.name}={short_repr(value)}: out of range")
     if p.type is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if p.type is str and isinstance(value, (int, float)) and not isinstance(value, bool):
         return str(value)  # e.g. ~initial_node:=3
     if (p.type is int and isinstance(value, bool)) or not isinstance(value, p.type):
-        raise ParamError(f"parameter ~{p.name}={value!r} must be of type {p.type.__name__}")
+        raise ParamError(f"parameter ~{p.name}={short_repr(value)} must be of type {p.type.__name__}")
     if p.type is float:
         import math
 
