@@ -75,7 +75,10 @@ def test_bad_line_stops_naming_line_and_field(tmp_path, uc3m_path, semloc_cmd, b
     r = run(semloc_cmd, "--map", uc3m_path, "--events", str(ev), "--out", str(out))
     assert r.returncode == 2
     assert f"ev.jsonl:4: field '{field}'" in r.stderr
-    lines = out.read_text().splitlines()
+    assert not out.exists()  # a failed run never replaces (or creates) the output
+    partial = tmp_path / "out.jsonl.partial"
+    assert str(partial) in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    lines = partial.read_text().splitlines()
     assert len(lines) == 3 and all(json.loads(x) for x in lines)  # what was written stays valid
 
 

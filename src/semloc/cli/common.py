@@ -47,37 +47,33 @@ def load_world(path: str, overrides=None):
 
 
 class JsonlWriter:
-    """Writes one JSON object per line, flushed, so a fault leaves complete lines."""
+    """Writes one JSON object per line to ``fh`` (None: nowhere), flushed line by line.
 
-    def __init__(self, path: Optional[str]):
-        self.path = path
-        if path in (None, ""):
-            self.fh = None
-        elif path == "-":
-            self.fh = sys.stdout
-        else:
-            d = os.path.dirname(os.path.abspath(path))
-            os.makedirs(d, exist_ok=True)
-            try:
-                self.fh = open(path, "w", encoding="utf-8")
-            except OSError as exc:
-                raise CLIError(f"--out {path}: {exc.strerror}") from None
+    Open ``fh`` with :func:`semloc.util.atomic_output` so that the target is
+    replaced only when the run succeeds (docs/reliability.md)."""
+
+    def __init__(self, fh):
+        self.fh = fh
+        self.lines = 0
 
     def write(self, obj: dict) -> None:
         if self.fh is not None:
             self.fh.write(json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n")
             self.fh.flush()
+            self.lines += 1
 
-    def close(self) -> None:
-        if self.fh not in (None, sys.stdout):
-            self.fh.close()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
+def open_input(path: str, flag: str):
+    """A binary stream of an input file, ``-`` = stdin; pipes and FIFOs
+    (``<(cmd)``) work. A missing file or a directory is a CLIError naming ``flag``."""
+    if path == "-":
+        return sys.stdin.buffer
+    if os.path.isdir(path):
+        raise CLIError(f"{flag} {path}: is a directory, not a file")
+    try:
+        return open(path, "rb")
+    except OSError as exc:
+        raise CLIError(f"{flag} {path}: {exc.strerror or exc}") from None
 
 
 def progress(iterable=None, total=None, desc=None, disable=None, unit="step"):

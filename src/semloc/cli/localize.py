@@ -10,7 +10,8 @@ import json
 import sys
 
 from semloc.cli import CLIError
-from semloc.cli.common import JsonlWriter, add_map_arguments, load_world, parse_param_overrides, progress
+from semloc.cli.common import (JsonlWriter, add_map_arguments, load_world, open_input, parse_param_overrides,
+                               progress)
 
 
 def add_arguments(p):
@@ -25,55 +26,69 @@ def add_arguments(p):
 
 
 def _count_lines(path):
-    if path == "-":
+    """Lines of a regular file (for the progress bar's total); None for a pipe or
+    FIFO, which must not be read twice."""
+    from semloc.util import is_regular_file
+
+    if path == "-" or not is_regular_file(path):
         return None
     with open(path, "rb") as fh:
         return sum(1 for _ in fh)
 
 
+def _initial_node(world, initial, map_path):
+    if initial is None:
+        return None
+    cand = [int(initial)] if len(initial) < 20 and initial.lstrip("-").isdigit() else []
+    for c in cand + [initial]:
+        if c in world.node_index:
+            return c
+    raise CLIError(f"--initial-node {initial!r}: no such node in {map_path}")
+
+
 def run(args) -> int:
-    from semloc.core import (EventError, SemanticLocalizer, format_figures, parse_event, run_figures, save_map,
-                             step_record)
+    from semloc.core import SemanticLocalizer, format_figures, run_figures, save_map, step_record
+    from semloc.core.events import MAX_LINE_BYTES, EventError, parse_event_line
+    from semloc.errors import SemlocError
+    from semloc.util import atomic_output, bounded_lines, check_output_file
 
+    # Outputs first: a run that cannot write its result is refused before any work.
+    if args.out:
+        check_output_file(args.out, "--out")
+    if args.save_map:
+        check_output_file(args.save_map, "--save-map")
     world = load_world(args.map, parse_param_overrides(args.param))
-    initial = args.initial_node
-    if initial is not None:
-        try:
-            world.find_node(int(initial) if initial.lstrip("-").isdigit() else initial)
-        except KeyError:
-            raise CLIError(f"--initial-node {initial!r}: no such node in {args.map}") from None
-        initial = int(initial) if initial.lstrip("-").isdigit() and int(initial) in world.node_index else initial
+    initial = _initial_node(world, args.initial_node, args.map)
     loc = SemanticLocalizer(world, semantic=not args.no_semantic, initial_node=initial)
-
-    try:
-        src = sys.stdin if args.events == "-" else open(args.events, "r", encoding="utf-8")
-        total = _count_lines(args.events)
-    except OSError as exc:
-        raise CLIError(f"--events {args.events}: {exc.strerror}") from None
+    src = open_input(args.events, "--events")
+    total = _count_lines(args.events)
+    name = "<stdin>" if args.events == "-" else args.events
 
     records, bad = [], []
-    with JsonlWriter(args.out) as out, src:
-        for lineno, line in enumerate(progress(src, total=total, desc="localize"), start=1):
-            if not line.strip():
+    with atomic_output(args.out, "w", flag="--out") as fh, src:
+        out = JsonlWriter(fh)
+        for lineno, raw in progress(bounded_lines(src, MAX_LINE_BYTES), total=total, desc="localize"):
+            if not raw.strip():
                 continue
             try:
-                try:
-                    obj = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise EventError("<json>", f"invalid JSON: {exc.msg} at column {exc.colno}") from None
-                ev = parse_event(obj, world)
-            except EventError as exc:
-                msg = f"{args.events}:{lineno}: {exc}"
+                ev = parse_event_line(raw, world)
+                res = loc.step(ev.detections, ev.heading, ev.scene)
+            except (EventError, SemlocError) as exc:
+                msg = f"{name}:{lineno}: {exc}"
                 if not args.skip_bad:
                     raise CLIError(msg + " (use --skip-bad to skip bad lines)") from None
                 bad.append(msg)
                 print(f"semloc localize: skipped {msg}", file=sys.stderr)
                 continue
-            res = loc.step(ev.detections, ev.heading, ev.scene)
             extra = {"scene": ev.scene.tolist()} if ev.scene is not None else None  # P(ξ|O), for the report's Fig. 6
             rec = step_record(world, res, ev.t, ev.truth, kidnap=ev.kidnap, header=not records, extra=extra)
             out.write(rec)
             records.append({k: rec[k] for k in rec if k not in ("node", "node_g")})
+        if not records:
+            what = f"all {len(bad)} lines were bad" if bad else "it has no event line"
+            raise CLIError(f"--events {name}: no observation step ({what}); nothing was written")
+        if args.save_map:
+            save_map(loc.world_with_labels(), args.save_map)
 
     fig = run_figures(records)
     fig["bad_lines"] = len(bad)
@@ -86,6 +101,5 @@ def run(args) -> int:
         labels = loc.label_names()
         print("scene labels: " + ", ".join(f"{sid}={lab or '?'}" for sid, lab in zip(world.supernode_ids, labels)))
     if args.save_map:
-        save_map(loc.world_with_labels(), args.save_map)
         print(f"map with learned labels written to {args.save_map}")
     return 0

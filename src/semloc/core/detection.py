@@ -35,6 +35,8 @@ def check_probability(v: Any, what: str) -> float:
     """``v`` as a probability in [0, 1]: a finite number, at most :data:`SUM_TOL` above 1 (then clipped)."""
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ProbabilityError(f"{what}: a probability must be a number, got {_short(v)}")
+    if isinstance(v, int) and abs(v) > 2:  # float() of a 400-digit integer overflows
+        raise ProbabilityError(f"{what}: probability {_short(v)} is outside [0, 1]")
     f = float(v)
     if not math.isfinite(f):
         raise ProbabilityError(f"{what}: probability {f} is not finite")
@@ -96,8 +98,9 @@ def check_distribution(values, names: Sequence[str], what: str, *, partial: bool
 
 
 def _short(v) -> str:
-    r = repr(v)
-    return r if len(r) <= 40 else r[:37] + "..."
+    from semloc.util import short_repr
+
+    return short_repr(v, 40)
 
 
 @dataclass(frozen=True)
@@ -148,9 +151,11 @@ class Detection:
 def _finite_tuple(v, n: int, what: str) -> Optional[tuple]:
     if v is None:
         return None
+    if isinstance(v, (str, bytes, Mapping)) or isinstance(v, bool):
+        raise ProbabilityError(f"{what}: expected {n} numbers, got {_short(v)}")
     try:
         t = tuple(float(x) for x in v)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ProbabilityError(f"{what}: expected {n} numbers, got {_short(v)}") from None
     if len(t) != n or not all(math.isfinite(x) for x in t):
         raise ProbabilityError(f"{what}: expected {n} finite numbers, got {_short(v)}")

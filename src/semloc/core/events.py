@@ -7,10 +7,13 @@ One event is one observation step::
      "truth": {"node": 3}}
 
 ``probs``, ``heading``, ``scene`` and ``truth`` are optional. This module
-works on parsed dicts; reading files is the caller's business.
+works on parsed dicts (:func:`parse_event`) and on the raw bytes of one line
+(:func:`parse_event_line`: UTF-8, JSON, nesting and size checked, every
+failure an :class:`EventError`); reading files is the caller's business.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -20,6 +23,10 @@ import numpy as np
 from semloc.core.detection import Detection, ProbabilityError, check_distribution, check_probability
 from semloc.core.errors import CoreError
 from semloc.core.maps import WorldMap
+from semloc.util import short_repr
+
+#: Longest event line read (bytes); a longer one is a bad line.
+MAX_LINE_BYTES = 1 << 20
 
 
 class EventError(CoreError):
@@ -43,6 +50,38 @@ class Event:
     kidnap: bool = False
 
 
+def _finite(v) -> bool:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    if isinstance(v, int):
+        return abs(v) < 2 ** 63
+    return math.isfinite(v)
+
+
+def decode_json_line(raw: bytes, field: str = "<json>", limit: int = MAX_LINE_BYTES) -> Any:
+    """One JSON text from the bytes of a line; EventError naming the byte (column) on
+    non-UTF-8, invalid JSON, nesting deeper than Python can parse or a number too long."""
+    if len(raw) > limit:
+        raise EventError(field, f"line of more than {limit} bytes (the limit)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise EventError(field, f"not UTF-8: byte 0x{raw[exc.start]:02x} at column {exc.start + 1}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise EventError(field, f"invalid JSON: {exc.msg} at column {exc.colno}") from None
+    except RecursionError:
+        raise EventError(field, "invalid JSON: nested too deeply") from None
+    except ValueError:  # the only other failure of json.loads: an integer of more than 4300 digits
+        raise EventError(field, "invalid JSON: a number of thousands of digits") from None
+
+
+def parse_event_line(raw: bytes, world: WorldMap) -> Event:
+    """:func:`parse_event` of one line's bytes (see :func:`decode_json_line`)."""
+    return parse_event(decode_json_line(raw), world)
+
+
 def _prob(v: Any, where: str) -> float:
     try:
         return check_probability(v, where)
@@ -55,7 +94,8 @@ def _distribution(d: Any, names, where: str, what: str) -> np.ndarray:
         raise EventError(where, f"must be a non-empty object {{{what}: probability}}")
     for name, v in d.items():
         if name not in names:
-            raise EventError(f"{where}.{name}", f"unknown {what} {name!r}; the map's are {', '.join(names)}")
+            key = name if len(name) <= 40 else short_repr(name, 40)  # JSON keys are strings
+            raise EventError(f"{where}.{key}", f"unknown {what} {short_repr(name)}; the map's are {', '.join(names)}")
         _prob(v, f"{where}.{name}")
     try:
         return check_distribution(d, names, where, partial=True)
@@ -68,8 +108,8 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
     if not isinstance(obj, dict):
         raise EventError("<event>", f"an event is a JSON object, got {type(obj).__name__}")
     t = obj.get("t", None)
-    if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t)):
-        raise EventError("t", f"must be a finite number of seconds, got {t!r}")
+    if t is not None and not _finite(t):
+        raise EventError("t", f"must be a finite number of seconds, got {short_repr(t)}")
 
     dets_in = obj.get("detections", [])
     if dets_in is None:
@@ -83,7 +123,8 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
             raise EventError(where, "a detection is an object with 'class' and 'p'")
         cls = d.get("class")
         if not isinstance(cls, str) or cls not in world.object_index:
-            raise EventError(f"{where}.class", f"unknown class {cls!r}; the map's are {', '.join(world.objects)}")
+            raise EventError(f"{where}.class", f"unknown class {short_repr(cls)}; the map's are "
+                                               f"{', '.join(world.objects)}")
         if "p" not in d:
             raise EventError(f"{where}.p", "missing")
         p = _prob(d["p"], f"{where}.p")
@@ -94,8 +135,8 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
         dets.append(Detection(cls, p, probs, source="events"))
 
     heading = obj.get("heading")
-    if heading is not None and (isinstance(heading, bool) or not isinstance(heading, (int, float)) or not math.isfinite(heading)):
-        raise EventError("heading", f"must be a number (radians), got {heading!r}")
+    if heading is not None and not _finite(heading):
+        raise EventError("heading", f"must be a finite number (radians), got {short_repr(heading)}")
     scene = obj.get("scene")
     scene_vec = _distribution(scene, world.scenes, "scene", "scene") if scene is not None else None
 
@@ -105,12 +146,15 @@ def parse_event(obj: Any, world: WorldMap) -> Event:
             raise EventError("truth", "must be an object like {\"node\": 3} or {\"supernode\": \"lab\"}")
         for key, finder in (("node", world.find_node), ("supernode", world.find_supernode)):
             if truth.get(key) is not None:
+                v = truth[key]
+                if isinstance(v, bool) or not (isinstance(v, str) or (isinstance(v, int) and abs(v) < 2 ** 63)):
+                    raise EventError(f"truth.{key}", f"must be a {key} id (an integer or a string), got {short_repr(v)}")
                 try:
                     finder(truth[key])
                 except KeyError as exc:
                     raise EventError(f"truth.{key}", str(exc.args[0])) from None
     kidnap = obj.get("kidnap", False)
     if not isinstance(kidnap, bool):  # "false" is a string, not false
-        raise EventError("kidnap", f"must be true or false, got {kidnap!r}")
+        raise EventError("kidnap", f"must be true or false, got {short_repr(kidnap)}")
     return Event(float(t) if t is not None else None, dets, float(heading) if heading is not None else None,
                  scene_vec, truth, kidnap)
