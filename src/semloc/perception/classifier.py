@@ -33,6 +33,9 @@ class LinearProbSVM:
         bad = [f"{k} {got} (expected {want})" for k, (got, want) in shapes.items() if got != want]
         if bad:
             raise ValueError("inconsistent classifier arrays: " + ", ".join(bad))
+        if not (self.scale > 0).all() or not all(np.isfinite(a).all() for a in (self.mean, self.scale, self.W,
+                                                                                   self.b, self.A, self.a0)):
+            raise ValueError("classifier arrays hold NaN, infinite or non-positive scale values")
         # fold the standardization into the SVM weights once
         self._Wt = (self.W / self.scale[None, :]).T.astype(np.float32)
         self._b = (self.b - (self.W * (self.mean / self.scale)[None, :]).sum(1)).astype(np.float32)

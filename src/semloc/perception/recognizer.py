@@ -119,21 +119,38 @@ class Recognizer:
         oh, oa = read_model(os.path.join(d, FILES["objects"]), "objects")
         sh, sa = read_model(os.path.join(d, FILES["scenes"]), "scenes")
         ch, ca = read_model(os.path.join(d, FILES["cooccurrence"]), "cooccurrence")
+        for h, name, key in ((oh, "objects", "classes"), (sh, "scenes", "classes"), (ch, "cooccurrence", "classes"),
+                             (ch, "cooccurrence", "scenes")):
+            v = h.get(key)
+            if not isinstance(v, list) or not v or not all(isinstance(c, str) and c for c in v) or len(set(v)) != len(v):
+                raise ModelError(f"model file {os.path.join(d, FILES[name])} is corrupt: header '{key}' is not a "
+                                 f"list of distinct names")
         try:
             osvm = LinearProbSVM.from_arrays(oh["classes"], oa)
             ssvm = LinearProbSVM.from_arrays(sh["classes"], sa)
-        except (KeyError, ValueError) as exc:
+        except (KeyError, ValueError, IndexError, TypeError) as exc:
             raise ModelError(f"models in {d} are corrupt: {exc}") from None
         if ch.get("classes") != oh["classes"][1:] or ch.get("scenes") != sh["classes"]:
             raise ModelError(f"models in {d} do not belong together: co-occurrence vocabulary "
                              f"{ch.get('classes')} × {ch.get('scenes')} differs from the object model's "
                              f"{oh['classes'][1:]} and the scene model's {sh['classes']}")
+        cpath = os.path.join(d, FILES["cooccurrence"])
         if "counts" not in ca:
-            raise ModelError(f"model file {os.path.join(d, FILES['cooccurrence'])} is corrupt: no counts")
-        fdim = ObjectFeatureSettings.from_json(oh.get("features", {})).dim
-        if osvm.dim != fdim:
-            raise ModelError(f"object model in {d} expects {osvm.dim} features but its settings give {fdim}")
-        return cls(oh, osvm, sh, ssvm, ca["counts"], ch, path=d)
+            raise ModelError(f"model file {cpath} is corrupt: no counts")
+        counts = ca["counts"]
+        if counts.dtype.kind not in "iuf" or (counts < 0).any():
+            raise ModelError(f"model file {cpath}: co-occurrence counts must be non-negative numbers "
+                             f"({int((counts < 0).sum()) if counts.dtype.kind in 'iuf' else 'not numbers'} are not)")
+        try:
+            fdim = ObjectFeatureSettings.from_json(oh.get("features", {})).dim
+            if osvm.dim != fdim:
+                raise ModelError(f"object model in {d} expects {osvm.dim} features but its settings give {fdim}")
+            return cls(oh, osvm, sh, ssvm, counts, ch, path=d)
+        except ModelError:
+            raise
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
+            raise ModelError(f"models in {d} are corrupt: a header setting is invalid "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})") from None
 
     # --------------------------------------------------------- vocabulary
     @property

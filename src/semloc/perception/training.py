@@ -33,9 +33,10 @@ import numpy as np
 from semloc.core.scene import count_cooccurrence
 from semloc.perception.classifier import LinearProbSVM
 from semloc.perception.features import ObjectFeatureSettings, SceneFeatureSettings, frame_features, region_features
-from semloc.perception.model_io import FORMAT_VERSION, ModelError, write_model
+from semloc.perception.model_io import FORMAT_VERSION, ModelError, encode_model
 from semloc.perception.recognizer import (BACKGROUND, FILES, Recognizer, _check_images, _intrinsics)
 from semloc.perception.regions import RegionSettings, propose_regions
+from semloc.util import atomic_write_many
 
 
 @dataclass
@@ -232,9 +233,11 @@ def save(recognizer: Recognizer, out_dir: str, figures: Optional[dict] = None) -
     if figures is not None:
         oh["figures"] = figures
     paths = [os.path.join(out_dir, FILES[k]) for k in ("objects", "scenes", "cooccurrence")]
-    write_model(paths[0], "objects", oh, r.object_svm.arrays())
-    write_model(paths[1], "scenes", sh, r.scene_svm.arrays())
-    write_model(paths[2], "cooccurrence", ch, {"counts": r.counts_all})
+    os.makedirs(out_dir, exist_ok=True)
+    # all three on disk before any replaces the old one: a fault never leaves models that do not belong together
+    atomic_write_many({paths[0]: encode_model("objects", oh, r.object_svm.arrays()),
+                       paths[1]: encode_model("scenes", sh, r.scene_svm.arrays()),
+                       paths[2]: encode_model("cooccurrence", ch, {"counts": r.counts_all})})
     return paths
 
 
