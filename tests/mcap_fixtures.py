@@ -166,3 +166,71 @@ def write_recording(
                 w.write_message(TRUTH, String(data=json.dumps(truth)), log_time=st)
         w.finish()
     return path
+
+
+# ------------------------------------------------------------------ record-level editing (corrupt-file tests)
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0F
+
+
+def records(data: bytes) -> list:
+    """[(offset, opcode, body)] of every top-level record of an intact MCAP file (data and summary sections)."""
+    assert data[:8] == MAGIC
+    out, pos = [], 8
+    while pos + 9 <= len(data) - 8:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        out.append((pos, op, data[pos + 9:pos + 9 + length]))
+        pos += 9 + length
+    return out
+
+
+def record(op: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", op, len(body)) + body
+
+
+def chunk_records(body: bytes) -> list:
+    """[(opcode, body)] of the records inside a chunk record's body (any compression mcap writes)."""
+    start, end, size, crc, clen = struct.unpack_from("<QQQII", body, 0)
+    comp = body[32:32 + clen].decode()
+    (dlen,) = struct.unpack_from("<Q", body, 32 + clen)
+    data = body[40 + clen:40 + clen + dlen]
+    if comp == "zstd":
+        import zstandard
+
+        data = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    elif comp == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(data)
+    out, pos = [], 0
+    while pos < len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        out.append((op, data[pos + 9:pos + 9 + length]))
+        pos += 9 + length
+    return out
+
+
+def chunk(inner: list, compression: str = "", claimed_size=None, crc=None, start: int = 0, end: int = 0) -> bytes:
+    """A chunk record's body holding ``inner`` [(opcode, body)], uncompressed or zstd; ``claimed_size`` /
+    ``crc`` override what the chunk says about its records (to build lying chunks)."""
+    import zlib
+
+    raw = b"".join(record(op, b) for op, b in inner)
+    data = raw
+    if compression == "zstd":
+        import zstandard
+
+        data = zstandard.ZstdCompressor().compress(raw)
+    size = len(raw) if claimed_size is None else claimed_size
+    c = zlib.crc32(raw) if crc is None else crc
+    comp = compression.encode()
+    return struct.pack("<QQQII", start, end, size, c, len(comp)) + comp + struct.pack("<Q", len(data)) + data
+
+
+def assemble(recs: list, footer: bool = False) -> bytes:
+    """MAGIC + records [(opcode, body)] (+ an empty footer and the closing magic when ``footer``)."""
+    out = MAGIC + b"".join(record(op, b) for op, b in recs)
+    if footer:
+        out += record(OP_FOOTER, struct.pack("<QQI", 0, 0, 0)) + MAGIC
+    return out

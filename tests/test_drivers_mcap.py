@@ -5,6 +5,7 @@ import json
 import logging
 import math
 import os
+import struct
 import time
 
 import numpy as np
@@ -210,41 +211,79 @@ def test_unsupported_encoding_fails_at_open(tmp_path):
 
 
 # ------------------------------------------------------------------ truncated and corrupt files
+# Recordings recover what they can (docs/drivers.md): a cut file ends normally after its last complete record
+# with one warning, a damaged chunk is skipped and reported once with its offset, the summary section supplies
+# the channels when the chunk that carried them is damaged. The files are built from records (mcap_fixtures).
 def _recording(tmp_path, n=30, **kw):
     # small chunks: several frames per chunk, many chunks per file
     return mf.write_recording(tmp_path / "full.mcap", n=n, width=64, height=48, chunk_size=20_000, **kw)
 
 
-def _read_until_error(path):
-    frames = []
-    drv = MCAPReplayDriver(path, rate=0)
-    drv.open()
-    with pytest.raises(DriverError) as ei:
-        for f in drv:
-            frames.append(f)
-    drv.close()
-    return frames, str(ei.value)
+def _read_all(path, caplog=None):
+    """(frames, problems, warnings logged) of one replay that must end normally."""
+    if caplog is not None:
+        caplog.clear()
+    with MCAPReplayDriver(path, rate=0) as drv:
+        frames = list(drv)
+        problems = list(drv.problems)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING] if caplog else []
+    return frames, problems, warnings
+
+
+def _ids(frames):
+    return [(int(f.depth[-1, -1]) - 500) // 10 for f in frames]
+
+
+def _channel_ids(data):
+    """topic -> channel id, from the channel records of the first chunk."""
+    out = {}
+    for op, b in mf.chunk_records(_chunks(data)[0][1]):
+        if op == mf.OP_CHANNEL:
+            cid, _, n = struct.unpack_from("<HHI", b)
+            out[b[8:8 + n].decode()] = cid
+    return out
+
+
+def _chunks(data):
+    return [(off, body) for off, op, body in mf.records(data) if op == mf.OP_CHUNK]
 
 
 @pytest.mark.parametrize("keep", [0.35, 0.6, 0.9])
-def test_truncated_file_yields_intact_frames_then_error(tmp_path, keep):
+def test_cut_file_ends_normally_after_its_last_complete_record(tmp_path, keep, caplog):
     full = _recording(tmp_path)
     data = open(full, "rb").read()
     cut = int(len(data) * keep)
     bad = tmp_path / "cut.mcap"
     bad.write_bytes(data[:cut])
-    frames, msg = _read_until_error(bad)
-    assert str(bad) in msg and "truncated" in msg
-    offset = int(msg.split("byte offset ")[1].split(":")[0].split(" ")[0])
-    assert 8 <= offset <= cut
-    # every frame read is a correct, consecutive frame from the start
-    assert len(frames) >= 1
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert [p.kind for p in problems] == ["truncated"]
+    assert problems[0].offset <= cut and str(bad) in warnings[0] and f"byte offset {problems[0].offset}" in warnings[0]
     for i, f in enumerate(frames):
         _check_frame(f, i)
-    # and no intact frame was lost: all frames whose records lie wholly before the cut were delivered.
-    # The writer packs ~4 frames per 20 kB chunk; at most one chunk's worth may be missing.
-    per_frame = len(data) / 30
-    assert len(frames) >= int(cut / per_frame) - 6
+    # the cut is reported where the first incomplete record starts
+    assert problems[0].offset == next(off for off, _, body in mf.records(data) if off + 9 + len(body) > cut)
+    # every frame whose colour lies in a complete chunk before the cut was delivered (but one whose depth
+    # may have been in the lost chunk)
+    complete = [body for off, body in _chunks(data) if off + 9 + len(body) <= cut]
+    colour = _channel_ids(data)[mf.COLOR_RAW]
+    n_colour = sum(1 for body in complete for op, b in mf.chunk_records(body)
+                   if op == mf.OP_MESSAGE and struct.unpack_from("<H", b)[0] == colour)
+    assert n_colour >= 3 and len(frames) >= n_colour - 1
+
+
+def test_file_cut_right_after_its_last_chunk_keeps_every_frame(tmp_path, caplog):
+    """No data-end record, no summary, no footer: the last frame is there, the end is normal, one warning."""
+    full = _recording(tmp_path, n=12)
+    data = open(full, "rb").read()
+    end = max(off + 9 + len(body) for off, body in _chunks(data))
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(data[:end])
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert _ids(frames) == list(range(12))
+    assert [p.kind for p in problems] == ["truncated"] and len(warnings) == 1
+    assert "without its data-end record" in warnings[0]
 
 
 def test_truncated_inside_magic_and_header(tmp_path):
@@ -253,69 +292,171 @@ def test_truncated_inside_magic_and_header(tmp_path):
     for cut in (5, 30):
         bad = tmp_path / f"cut{cut}.mcap"
         bad.write_bytes(data[:cut])
-        with pytest.raises(DriverError, match=rf"cut{cut}.mcap .*truncated"):
+        with pytest.raises(DriverError, match=rf"cut{cut}.mcap .*(truncated|cut|without)"):
             MCAPReplayDriver(bad).open()
 
 
-def test_flipped_bytes_skip_the_bad_chunk_and_report_it(tmp_path):
+def _flip(data: bytearray, off: int, body: bytes, where: float = 0.5, n: int = 16):
+    mid = off + 9 + int(len(body) * where)
+    for k in range(n):
+        data[mid + k] ^= 0xFF
+
+
+def test_flipped_bytes_skip_the_bad_chunk_and_report_it_once(tmp_path, caplog):
     full = _recording(tmp_path)
     data = bytearray(open(full, "rb").read())
-    good = _all(full, rate=0)
-    assert len(good) == 30
-    # locate the chunk records and damage the payload of the third one
-    from mcap.stream_reader import StreamReader  # noqa: F401  (the format is MCAP; offsets from our own walk)
-    import struct
-
-    pos, chunks = 8, []
-    while True:
-        op, length = struct.unpack("<BQ", data[pos:pos + 9])
-        if op == 0x0F:
-            break
-        if op == 0x06:
-            chunks.append((pos, length))
-        pos += 9 + length
+    assert len(_read_all(full)[0]) == 30
+    chunks = _chunks(bytes(data))
     assert len(chunks) >= 5
-    cpos, clen = chunks[2]
-    mid = cpos + 9 + clen // 2
-    for k in range(16):
-        data[mid + k] ^= 0xFF
+    cpos, body = chunks[2]
+    _flip(data, cpos, body)
     bad = tmp_path / "flipped.mcap"
     bad.write_bytes(bytes(data))
-    frames, msg = _read_until_error(bad)
-    assert str(bad) in msg and f"corrupt at byte offset {cpos}" in msg
-    # frames from the damaged chunk are missing, every other frame is delivered intact
-    idx = [int(f.depth[-1, -1]) for f in frames]
-    ids = [(d - 500) // 10 for d in idx]
-    assert ids == sorted(ids) and len(ids) < 30
-    assert ids[-1] == 29  # reading went on past the damage
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert [(p.kind, p.offset) for p in problems] == [("chunk", cpos)]
+    assert sum(f"corrupt at byte offset {cpos}" in w for w in warnings) == 1
+    ids = _ids(frames)
+    assert ids == sorted(ids) and ids[-1] == 29  # reading went on past the damage
     missing = sorted(set(range(30)) - set(ids))
     assert 1 <= len(missing) <= 8 and missing == list(range(missing[0], missing[-1] + 1))
     for f, i in zip(frames, ids):
         _check_frame(f, i)
 
 
-def test_corrupt_record_length_stops_with_offset(tmp_path):
+def test_damaged_first_chunk_the_summary_supplies_the_channels(tmp_path, caplog):
+    """The first chunk carries every schema and channel record; with it damaged, the summary's copies decode
+    the messages of every other chunk."""
     full = _recording(tmp_path)
     data = bytearray(open(full, "rb").read())
-    import struct
+    cpos, body = _chunks(bytes(data))[0]
+    assert {op for op, _ in mf.chunk_records(body)} >= {mf.OP_SCHEMA, mf.OP_CHANNEL}
+    _flip(data, cpos, body, where=0.9)
+    bad = tmp_path / "first.mcap"
+    bad.write_bytes(bytes(data))
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert [(p.kind, p.offset) for p in problems] == [("chunk", cpos)]
+    ids = _ids(frames)
+    assert ids[-1] == 29 and len(ids) >= 22 and ids == sorted(ids)
+    for f, i in zip(frames, ids):
+        _check_frame(f, i)
 
-    pos, chunks = 8, []
-    while True:
-        op, length = struct.unpack("<BQ", data[pos:pos + 9])
-        if op == 0x0F:
-            break
-        if op == 0x06:
-            chunks.append(pos)
-        pos += 9 + length
-    target = chunks[3]
-    data[target + 8] = 0x7F  # length's top byte: now claims far more than the file holds
+    # without the summary (the file cut before it) the channels are gone with the first chunk: the error says
+    # which topics are missing and where the file is damaged
+    recs = mf.records(bytes(data))
+    data_end = next(off for off, op, _ in recs if op == mf.OP_DATA_END)
+    cut = tmp_path / "first-cut.mcap"
+    cut.write_bytes(bytes(data[:data_end]))
+    with pytest.raises(DriverError, match=rf"first-cut.mcap lacks required topic.*damaged: is corrupt at byte "
+                                          rf"offset {cpos}"):
+        MCAPReplayDriver(cut).open()
+
+
+def test_broken_framing_resumes_at_the_next_chunk_of_the_index(tmp_path, caplog):
+    full = _recording(tmp_path)
+    data = bytearray(open(full, "rb").read())
+    chunks = _chunks(bytes(data))
+    target = chunks[3][0]
+    data[target + 8] = 0x7F  # the length's top byte: the record now claims far more than the file holds
     bad = tmp_path / "len.mcap"
     bad.write_bytes(bytes(data))
-    frames, msg = _read_until_error(bad)
-    assert f"byte offset {target}" in msg and str(bad) in msg
-    for i, f in enumerate(frames):
-        _check_frame(f, i)
-    assert len(frames) >= max(1, int(target / (len(data) / 30)) - 2)
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert [(p.kind, p.offset) for p in problems] == [("chunk", target)]
+    assert f"resumed at the next chunk of the index (byte offset {chunks[4][0]}" in warnings[0]
+    ids = _ids(frames)
+    assert ids[-1] == 29 and 1 <= 30 - len(ids) <= 8
+    # without the index (the summary cut off) the next chunk is found by its signature
+    data_end = next(off for off, op, _ in mf.records(bytes(open(full, "rb").read())) if op == mf.OP_DATA_END)
+    cut = tmp_path / "len-cut.mcap"
+    cut.write_bytes(bytes(data[:data_end]))
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames2, problems, warnings = _read_all(cut, caplog)
+    assert [(p.kind, p.offset) for p in problems] == [("chunk", target), ("truncated", data_end)]
+    assert f"resumed at a chunk found after it (byte offset {chunks[4][0]}" in warnings[0]
+    assert _ids(frames2) == ids
+    # and a file cut inside that broken record (nothing after it) ends there, normally
+    cut2 = tmp_path / "len-cut2.mcap"
+    cut2.write_bytes(bytes(data[:chunks[4][0] - 100]))
+    frames3, problems, _ = _read_all(cut2)
+    assert [(p.kind, p.offset, p.stop) for p in problems] == [("truncated", target, True)]
+    assert _ids(frames3) == ids[:len(frames3)] and len(frames3) >= 2
+
+
+def test_lying_chunks_are_refused_without_inflating_them(tmp_path, caplog):
+    """Chunks built record by record: one claims 2^40 uncompressed bytes, one a wrong CRC, one an unknown
+    compression, one a zstd stream that inflates beyond its claim. Each is reported once; the good ones play."""
+    full = _recording(tmp_path, n=12)
+    data = open(full, "rb").read()
+    recs = mf.records(data)
+    chunks = [(off, body) for off, op, body in recs if op == mf.OP_CHUNK]
+    assert len(chunks) >= 4
+    inner = [mf.chunk_records(b) for _, b in chunks]
+    meta = [(op, b) for x in inner for op, b in x if op in (mf.OP_SCHEMA, mf.OP_CHANNEL)]
+    inner = [[(op, b) for op, b in x if op == mf.OP_MESSAGE] for x in inner]
+    header = next(b for _, op, b in recs if op == mf.OP_HEADER)
+    lies = [mf.chunk(inner[1], "zstd", claimed_size=1 << 40),
+            mf.chunk(inner[2], crc=12345),
+            mf.chunk(inner[3], compression="brotli")]
+    if len(inner) > 5:
+        lies.append(mf.chunk(inner[4], "zstd", claimed_size=100))
+    good = [mf.chunk(x, "zstd") for x in inner[len(lies) + 1:]]
+    bad = tmp_path / "lies.mcap"
+    bad.write_bytes(mf.assemble([(mf.OP_HEADER, header), (mf.OP_CHUNK, mf.chunk(meta + inner[0]))]
+                                + [(mf.OP_CHUNK, c) for c in lies + good] + [(mf.OP_DATA_END, b"\0\0\0\0")],
+                                footer=True))
+    import resource
+
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(bad, caplog)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0 < 200_000  # kB: nothing was inflated to 1 TB
+    assert [p.kind for p in problems] == ["chunk"] * len(lies)
+    texts = " ".join(warnings)
+    assert "more than the limit" in texts and "CRC" in texts and "brotli" in texts
+    assert len(frames) >= 2 and _ids(frames) == sorted(_ids(frames)) and _ids(frames)[-1] == 11
+
+
+def test_topic_with_the_wrong_message_type_is_refused_at_open(tmp_path):
+    from mcap_ros1.writer import Writer
+    from sensor_msgs.msg import CameraInfo, Image
+    from std_msgs.msg import String
+
+    p = tmp_path / "odd.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f)
+        hdr = mf._header(mf.T0_NS, "cam", 0)
+        w.write_message(mf.COLOR_RAW, String(data="not an image"))
+        w.write_message(mf.DEPTH_RAW, Image(header=hdr, height=4, width=4, encoding="16UC1", step=8, data=bytes(32)))
+        w.write_message(mf.INFO, CameraInfo(header=hdr, height=4, width=4))
+        w.finish()
+    with pytest.raises(DriverError, match=r"topic /camera/rgb/image_raw \(color\) carries 'std_msgs/String'"):
+        MCAPReplayDriver(p).open()
+
+
+def test_undecodable_frames_are_skipped_and_counted(tmp_path, caplog):
+    """A colour image whose data is short for its size, in the middle: that frame is skipped, the rest play."""
+    from mcap_ros1.writer import Writer
+    from sensor_msgs.msg import CameraInfo, Image
+
+    p = tmp_path / "short.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f)
+        for i in range(6):
+            st = mf.stamp_of(i)
+            hdr = mf._header(st, "cam", i)
+            data = mf.color_image(i, 64, 48).tobytes()
+            w.write_message(mf.COLOR_RAW, Image(header=hdr, height=48, width=64, encoding="rgb8", step=192,
+                                                data=data[:100] if i == 3 else data), log_time=st)
+            w.write_message(mf.DEPTH_RAW, Image(header=hdr, height=48, width=64, encoding="16UC1", step=128,
+                                                data=mf.depth_image(i, 64, 48).tobytes()), log_time=st)
+            w.write_message(mf.INFO, CameraInfo(header=hdr, height=48, width=64), log_time=st)
+        w.finish()
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        frames, problems, warnings = _read_all(p, caplog)
+    assert _ids(frames) == [0, 1, 2, 4, 5]
+    assert [p.kind for p in problems] == ["frame"] and f"stamp {mf.stamp_of(3)}" in warnings[0]
 
 
 def test_truncated_summary_only_is_not_an_error(tmp_path):
@@ -324,4 +465,5 @@ def test_truncated_summary_only_is_not_an_error(tmp_path):
     data = open(full, "rb").read()
     bad = tmp_path / "nosummary.mcap"
     bad.write_bytes(data[:-40])
-    assert len(_all(bad, rate=0)) == 6
+    frames, problems, _ = _read_all(bad)
+    assert len(frames) == 6 and problems == []

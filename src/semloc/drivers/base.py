@@ -12,8 +12,10 @@ from typing import Iterator, Optional
 
 import numpy as np
 
+from semloc.errors import SemlocError
 
-class DriverError(RuntimeError):
+
+class DriverError(SemlocError, RuntimeError):
     """A driver failure with a message that names the device, file or mode."""
 
 

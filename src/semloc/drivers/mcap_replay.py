@@ -15,11 +15,23 @@ The recording format (shared with :mod:`semloc.sim`, which writes it):
 
 Colour and depth with the identical header stamp form one frame.  Records are
 read in file order by a small framing loop of our own (not
-``mcap.reader.make_reader``), so that a truncated or corrupt file yields every
-intact frame and then a :class:`DriverError` naming the file and the byte
-offset of the first bad record.  A corrupt chunk whose record framing is
-intact is skipped and reading goes on; a broken framing or a truncation
-ends the stream.
+``mcap.reader.make_reader``), so that a damaged recording yields every frame
+it still holds (docs/drivers.md, docs/reliability.md):
+
+* when the end of the file is intact, the summary section is read first: its
+  schemas and channels decode the messages of every chunk even when the chunk
+  that carried the channel records is damaged, and its chunk index lets the
+  scan resume at the next chunk after a broken record framing;
+* a damaged chunk (CRC, compression, framing inside it) is skipped and
+  reported once with its byte offset; undecodable messages and frames are
+  skipped and counted;
+* a recording that ends without its data-end record (cut short) ends the
+  stream normally after its last complete record, with one warning.
+
+Problems are logged (logger ``semloc.drivers``) and kept in
+:attr:`MCAPReplayDriver.problems`; only a file with no intact frame at all is
+a :class:`DriverError`. Sizes are bounded: a chunk inflates to at most
+:data:`MAX_CHUNK_BYTES`, a record holds at most :data:`MAX_RECORD_BYTES`.
 """
 from __future__ import annotations
 
@@ -30,6 +42,7 @@ import logging
 import os
 import struct
 import time
+import zlib
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Iterator, Optional, Sequence
@@ -53,11 +66,25 @@ DEFAULT_TOPICS: dict[str, tuple[str, ...]] = {
     "truth": ("/semloc/ground_truth",),
 }
 REQUIRED_ROLES = ("color", "depth", "camera_info")
+#: role -> message types a topic of that role may carry.
+ROLE_SCHEMAS: dict[str, tuple[str, ...]] = {
+    "color": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
+    "depth": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
+    "camera_info": ("sensor_msgs/CameraInfo",),
+    "odom": ("nav_msgs/Odometry",),
+    "cmd_vel": ("geometry_msgs/Twist",),
+    "truth": ("std_msgs/String",),
+}
+_MAX_FRAME_WARNINGS = 5
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-_OP_DATA_END = 0x0F
+_OP_CHUNK_INDEX, _OP_STATISTICS, _OP_DATA_END = 0x08, 0x0B, 0x0F
 _KNOWN_OPCODES = set(range(0x01, 0x10))
+#: Bounds of what the reader inflates or holds (docs/reliability.md).
+MAX_CHUNK_BYTES = 512 << 20
+MAX_RECORD_BYTES = 1 << 30
+MAX_SUMMARY_BYTES = 64 << 20
 #: Complete frames held back waiting for their ground truth / camera_info / odom.
 _MAX_LOOKAHEAD = 8
 
@@ -65,9 +92,14 @@ _MAX_LOOKAHEAD = 8
 # --------------------------------------------------------------------------- file framing
 @dataclass
 class _Problem:
+    """Something wrong in a recording. ``stop``: nothing after ``offset`` can be
+    read (a truncation, a broken framing with no index to resume from);
+    ``kind``: "truncated", "chunk", "record", "message", "frame", "summary"."""
+
     offset: int
     text: str
-    fatal: bool
+    stop: bool
+    kind: str = "record"
 
 
 @dataclass
@@ -92,11 +124,57 @@ def _decoder_for(message_encoding: str, schema):
     return _DECODERS[key]
 
 
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    """A chunk's records, inflated to at most ``size`` bytes (the chunk's own claim, itself bounded)."""
+    if size > MAX_CHUNK_BYTES:
+        raise ValueError(f"claims {size} uncompressed bytes (more than the limit of {MAX_CHUNK_BYTES >> 20} MiB)")
+    if compression == "":
+        out = data
+    elif compression == "zstd":
+        import zstandard
+
+        parts, got = [], 0
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True) as r:
+            while got <= size:
+                b = r.read(min(1 << 20, size + 1 - got))
+                if not b:
+                    break
+                parts.append(b)
+                got += len(b)
+        out = b"".join(parts)
+    elif compression == "lz4":
+        import lz4.frame
+
+        out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
+    else:
+        raise ValueError(f"unknown compression {compression!r}")
+    if len(out) != size:
+        raise ValueError(f"inflates to {len(out)}{'+' if len(out) > size else ''} bytes, it claims {size}")
+    return out
+
+
+def _records(content: bytes) -> Iterator[tuple[int, bytes]]:
+    """(opcode, body) of the records packed in a chunk's uncompressed data."""
+    pos, n = 0, len(content)
+    while pos < n:
+        if pos + 9 > n:
+            raise ValueError(f"a record header is cut at byte {pos} of the chunk")
+        opcode, length = struct.unpack_from("<BQ", content, pos)
+        if pos + 9 + length > n:
+            raise ValueError(f"a record (opcode 0x{opcode:02x}) at byte {pos} of the chunk claims {length} bytes")
+        yield opcode, content[pos + 9:pos + 9 + length]
+        pos += 9 + length
+
+
 class _RecordScanner:
     """Walks an MCAP file record by record and yields decoded messages of chosen topics.
 
-    Problems (truncation, corruption) are yielded as :class:`_Problem`; after a
-    fatal one the scan ends.
+    When the end of the file is intact, the summary section is read first: its
+    schemas and channels make the messages of every chunk decodable even when
+    the chunk that held the channel records is damaged, and its chunk index
+    lets the scan resume at the next chunk after a broken record framing.
+    Without it (a cut file) the data section is read linearly. Problems are
+    yielded as :class:`_Problem`, each once; after one with ``stop`` the scan ends.
     """
 
     def __init__(self, path: str, topics: Optional[set[str]] = None):
@@ -106,6 +184,69 @@ class _RecordScanner:
         self.channels: dict[int, object] = {}
         self._decoders: dict[int, object] = {}
         self.header_profile: Optional[str] = None
+        self.summary_read = False
+        self.chunk_offsets: list[int] = []  # from the summary's chunk indexes
+        self.message_counts: dict[int, int] = {}  # channel id -> messages, from the summary's statistics
+        self.data_end: Optional[int] = None  # where the summary section starts
+        self.summary_problem: Optional[_Problem] = None
+
+    # -- the summary section
+    def read_summary(self, f, size: int) -> None:
+        """Schemas, channels, chunk indexes and statistics from the summary section,
+        when the footer and the closing magic are intact (and its CRC matches)."""
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Channel, ChunkIndex, Schema, Statistics
+
+        tail = 9 + 20 + len(_MAGIC)
+        if size < len(_MAGIC) + tail:
+            return
+        f.seek(size - tail)
+        end = f.read(tail)
+        if end[-len(_MAGIC):] != _MAGIC:
+            return
+        opcode, length = struct.unpack_from("<BQ", end, 0)
+        if opcode != _OP_FOOTER or length != 20:
+            return
+        summary_start, _, crc = struct.unpack_from("<QQI", end, 9)
+        footer_at = size - tail
+        self.data_end = summary_start if 8 <= summary_start <= footer_at else footer_at
+        if summary_start == 0 or summary_start == footer_at:
+            return  # a file without a summary
+        if not 8 <= summary_start < footer_at or footer_at - summary_start > MAX_SUMMARY_BYTES:
+            self.data_end = footer_at
+            self.summary_problem = _Problem(footer_at, f"has a footer at byte offset {footer_at} pointing at a "
+                                            f"summary at offset {summary_start} that cannot be", False, "summary")
+            return
+        f.seek(summary_start)
+        data = f.read(footer_at - summary_start)
+        if crc and zlib.crc32(end[:25], zlib.crc32(data)) != crc:
+            self.summary_problem = _Problem(summary_start, f"summary section at byte offset {summary_start} fails its "
+                                            f"CRC; reading the data section without it", False, "summary")
+            return
+        schemas, channels, chunks, counts = {}, {}, [], {}
+        try:
+            for opcode, body in _records(data):
+                stream = ReadDataStream(io.BytesIO(body))
+                if opcode == _OP_SCHEMA:
+                    s = Schema.read(stream)
+                    schemas[s.id] = s
+                elif opcode == _OP_CHANNEL:
+                    c = Channel.read(stream)
+                    channels[c.id] = c
+                elif opcode == _OP_CHUNK_INDEX:
+                    chunks.append(ChunkIndex.read(stream).chunk_start_offset)
+                elif opcode == _OP_STATISTICS:
+                    counts = dict(Statistics.read(stream).channel_message_counts)
+        except Exception as exc:  # a summary that passed its CRC (or has none) but does not parse
+            self.summary_problem = _Problem(summary_start, f"summary section at byte offset {summary_start} is "
+                                            f"unreadable ({type(exc).__name__}); reading the data section without it",
+                                            False, "summary")
+            return
+        self.schemas.update(schemas)
+        self.channels.update(channels)
+        self.chunk_offsets = sorted(o for o in chunks if 8 <= o < self.data_end)
+        self.message_counts = counts
+        self.summary_read = True
 
     # -- helpers
     def _decoder(self, channel_id: int):
@@ -113,7 +254,11 @@ class _RecordScanner:
         if dec is None:
             ch = self.channels[channel_id]
             schema = self.schemas.get(ch.schema_id)
-            dec = _decoder_for(ch.message_encoding, schema)
+            try:
+                dec = _decoder_for(ch.message_encoding, schema)
+            except Exception as exc:  # a schema text genpy cannot turn into a message class
+                raise DriverError(f"recording {self.path}: the schema {getattr(schema, 'name', None)!r} of topic "
+                                  f"{ch.topic} cannot be read ({type(exc).__name__}: {str(exc)[:100]})") from None
             if dec is None:
                 enc = getattr(schema, "encoding", None)
                 raise DriverError(
@@ -123,35 +268,80 @@ class _RecordScanner:
             self._decoders[channel_id] = dec
         return dec
 
-    def _records_in_chunk(self, content: bytes):
-        from mcap.data_stream import ReadDataStream
-        from mcap.records import Chunk
-        from mcap.stream_reader import breakup_chunk
-
-        chunk = Chunk.read(ReadDataStream(io.BytesIO(content)))
-        return breakup_chunk(chunk, validate_crc=True)
-
-    def _handle(self, rec, offset: int):
-        from mcap.records import Channel, Message, Schema
-
-        if isinstance(rec, Schema):
-            self.schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            self.channels[rec.id] = rec
-        elif isinstance(rec, Message):
-            ch = self.channels.get(rec.channel_id)
-            if ch is None:
-                raise ValueError(f"message on unknown channel id {rec.channel_id}")
-            if self.topics is not None and ch.topic not in self.topics:
-                return None
-            decoded = self._decoder(rec.channel_id)(rec.data)
-            return _Msg(ch.topic, offset, rec.log_time, decoded)
-        return None
-
-    def scan(self) -> Iterator[object]:
+    def _handle(self, opcode: int, body: bytes, offset: int, out: list) -> int:
+        """Add the message of one record to ``out``; returns 1 when a message could not be decoded."""
         from mcap.data_stream import ReadDataStream
         from mcap.records import Channel, Header, Message, Schema
 
+        stream = ReadDataStream(io.BytesIO(body))
+        if opcode == _OP_SCHEMA:
+            s = Schema.read(stream)
+            self.schemas.setdefault(s.id, s)
+        elif opcode == _OP_CHANNEL:
+            c = Channel.read(stream)
+            self.channels.setdefault(c.id, c)
+        elif opcode == _OP_HEADER:
+            self.header_profile = Header.read(stream).profile
+        elif opcode == _OP_MESSAGE:
+            rec = Message.read(stream, len(body))
+            ch = self.channels.get(rec.channel_id)
+            if ch is None:
+                return 1
+            if self.topics is not None and ch.topic not in self.topics:
+                return 0
+            dec = self._decoder(rec.channel_id)
+            try:
+                decoded = dec(rec.data)
+            except Exception:  # genpy: struct.error, DeserializationError, UnicodeDecodeError, ...
+                return 1
+            out.append(_Msg(ch.topic, offset, rec.log_time, decoded))
+        return 0
+
+    def _chunk(self, body: bytes, pos: int) -> tuple[list, int]:
+        (start, end, size, crc, clen) = struct.unpack_from("<QQQII", body, 0)
+        if 32 + clen + 8 > len(body):
+            raise ValueError("its compression name does not fit")
+        compression = body[32:32 + clen].decode("utf-8")
+        (dlen,) = struct.unpack_from("<Q", body, 32 + clen)
+        data = body[40 + clen:40 + clen + dlen]
+        if len(data) != dlen:
+            raise ValueError(f"claims {dlen} bytes of records, {len(data)} are there")
+        content = _decompress(compression, data, size)
+        if crc and zlib.crc32(content) != crc:
+            raise ValueError("CRC of its records does not match")
+        out: list = []
+        bad = 0
+        for opcode, rec in _records(content):
+            bad += self._handle(opcode, rec, pos, out)
+        return out, bad
+
+    def _resume_after(self, pos: int) -> Optional[int]:
+        i = bisect.bisect_right(self.chunk_offsets, pos)
+        return self.chunk_offsets[i] if i < len(self.chunk_offsets) else None
+
+    @staticmethod
+    def _search_chunk(f, start: int, limit: int) -> Optional[int]:
+        """The offset of the next plausible chunk record after ``start`` (no index: a broken framing in a file
+        without its summary), found by its signature: opcode 0x06, a length that fits, and a compression name
+        of '', 'zstd' or 'lz4' where the chunk keeps it."""
+        block = 1 << 20
+        pos = start
+        while pos < limit:
+            f.seek(pos)
+            buf = f.read(min(block + 64, limit - pos))
+            i = buf.find(b"\x06")
+            while 0 <= i < min(block, len(buf)):
+                if i + 45 <= len(buf):
+                    length, = struct.unpack_from("<Q", buf, i + 1)
+                    clen, = struct.unpack_from("<I", buf, i + 9 + 28)
+                    if (41 <= length <= limit - (pos + i) - 9 and clen in (0, 3, 4)
+                            and buf[i + 41:i + 41 + clen] in (b"", b"lz4", b"zstd")):
+                        return pos + i
+                i = buf.find(b"\x06", i + 1)
+            pos += block
+        return None
+
+    def scan(self) -> Iterator[object]:
         try:
             size = os.path.getsize(self.path)
             f = open(self.path, "rb")
@@ -161,69 +351,89 @@ class _RecordScanner:
             magic = f.read(8)
             if magic != _MAGIC:
                 if len(magic) < 8 and _MAGIC.startswith(magic):
-                    yield _Problem(0, f"is truncated at byte {len(magic)} (inside the MCAP magic)", True)
+                    yield _Problem(0, f"is truncated at byte {len(magic)} (inside the MCAP magic)", True, "truncated")
                 else:
-                    yield _Problem(0, "is not an MCAP file (bad magic at byte offset 0)", True)
+                    yield _Problem(0, "is not an MCAP file (bad magic at byte offset 0)", True, "fatal")
                 return
+            self.read_summary(f, size)
+            if self.summary_problem is not None:
+                yield self.summary_problem
+            limit = self.data_end if self.data_end is not None else size
             pos = 8
+            f.seek(pos)
             while True:
+                if pos >= limit and self.data_end is not None:
+                    return
                 head = f.read(9)
+                broken = None
                 if len(head) < 9:
-                    yield _Problem(
-                        pos,
-                        f"is truncated at byte offset {pos + len(head)} (file size {size}): it ends without "
-                        f"the data-end record (record framing stops at offset {pos})",
-                        True,
-                    )
+                    yield _Problem(pos, f"ends at byte offset {pos + len(head)} without its data-end record (a cut "
+                                   f"recording?): every complete record before offset {pos} was read", True,
+                                   "truncated")
                     return
                 opcode, length = struct.unpack("<BQ", head)
                 if opcode not in _KNOWN_OPCODES and opcode < 0x80:
-                    yield _Problem(pos, f"is corrupt at byte offset {pos}: unknown record opcode 0x{opcode:02x}", True)
-                    return
-                if pos + 9 + length > size:
-                    yield _Problem(
-                        pos,
-                        f"is truncated or corrupt at byte offset {pos}: the record there (opcode 0x{opcode:02x}) "
-                        f"claims {length} bytes but only {size - pos - 9} remain (file size {size})",
-                        True,
-                    )
-                    return
+                    broken = f"unknown record opcode 0x{opcode:02x}"
+                elif pos + 9 + length > limit or length > MAX_RECORD_BYTES:
+                    if self.data_end is None and self._search_chunk(f, pos + 1, size) is None:
+                        # no intact end and no chunk after it: this is where the file was cut
+                        yield _Problem(pos, f"is cut at byte offset {pos}: the record there (opcode 0x{opcode:02x}) "
+                                       f"claims {length} bytes but only {max(0, size - pos - 9)} remain (file size "
+                                       f"{size}); every complete record before it was read", True, "truncated")
+                        return
+                    broken = f"the record there (opcode 0x{opcode:02x}) claims {length} bytes, past the data section"
+                if broken is not None:
+                    nxt = self._resume_after(pos) if self.summary_read else self._search_chunk(f, pos + 1, limit)
+                    if nxt is None:
+                        yield _Problem(pos, f"is corrupt at byte offset {pos}: {broken}; nothing after it can be read",
+                                       True, "record")
+                        return
+                    how = "the next chunk of the index" if self.summary_read else "a chunk found after it"
+                    yield _Problem(pos, f"is corrupt at byte offset {pos}: {broken}; reading resumed at {how} "
+                                   f"(byte offset {nxt}, {nxt - pos} bytes skipped)", False, "chunk")
+                    pos = nxt
+                    f.seek(pos)
+                    continue
                 if opcode in (_OP_DATA_END, _OP_FOOTER):
                     return  # the summary section follows; messages are all read
                 if opcode in (_OP_CHUNK, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_HEADER):
-                    content = f.read(length)
+                    body = f.read(length)
                     try:
                         if opcode == _OP_CHUNK:
-                            records = self._records_in_chunk(content)
+                            out, bad = self._chunk(body, pos)
                         else:
-                            stream = ReadDataStream(io.BytesIO(content))
-                            if opcode == _OP_HEADER:
-                                self.header_profile = Header.read(stream).profile
-                                records = []
-                            elif opcode == _OP_SCHEMA:
-                                records = [Schema.read(stream)]
-                            elif opcode == _OP_CHANNEL:
-                                records = [Channel.read(stream)]
-                            else:
-                                records = [Message.read(stream, length)]
-                        out = []
-                        for rec in records:
-                            m = self._handle(rec, pos)
-                            if m is not None:
-                                out.append(m)
+                            out = []
+                            bad = self._handle(opcode, body, pos, out)
                     except DriverError:
                         raise
                     except Exception as exc:  # corrupt content, framing intact: skip the record
                         what = "chunk" if opcode == _OP_CHUNK else f"record (opcode 0x{opcode:02x})"
                         yield _Problem(
                             pos, f"is corrupt at byte offset {pos}: {what} of {length} bytes unreadable "
-                            f"({type(exc).__name__}: {exc})", False,
+                            f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]}); skipped", False,
+                            "chunk" if opcode == _OP_CHUNK else "record",
                         )
                     else:
+                        if bad:
+                            yield _Problem(pos, f"has {bad} undecodable message(s) in the record at byte offset "
+                                           f"{pos}; skipped", False, "message")
                         yield from out
                 else:
                     f.seek(length, os.SEEK_CUR)
                 pos += 9 + length
+
+
+def recording_summary(path: str) -> Optional[_RecordScanner]:
+    """The scanner after reading the summary section (channels, message counts), None if it has none."""
+    sc = _RecordScanner(path)
+    try:
+        with open(path, "rb") as f:
+            if f.read(8) != _MAGIC:
+                return None
+            sc.read_summary(f, os.path.getsize(path))
+    except OSError:
+        return None
+    return sc if sc.summary_read else None
 
 
 # --------------------------------------------------------------------------- synchronisation
@@ -271,8 +481,15 @@ class _Synchronizer:
         self.watermark = -1
         self.unmatched = 0
         self.truth_errors = 0
+        self.bad_messages = 0
 
     def add(self, m: _Msg) -> None:
+        try:
+            self._add(m)
+        except (AttributeError, TypeError, ValueError, OverflowError):  # a message without its role's fields
+            self.bad_messages += 1
+
+    def _add(self, m: _Msg) -> None:
         role = self.roles.get(m.topic)
         msg = m.decoded
         if role in ("color", "depth"):
@@ -300,7 +517,7 @@ class _Synchronizer:
             try:
                 d = json.loads(msg.data)
                 st = int(d["stamp_ns"])
-            except (ValueError, KeyError, TypeError):
+            except (ValueError, KeyError, TypeError, OverflowError, RecursionError):
                 self.truth_errors += 1
                 return
             self.truth[st] = d
@@ -393,9 +610,10 @@ class MCAPReplayDriver(Driver):
         topics: Optional[dict] = None,
     ):
         self.path = os.fspath(path) if path is not None else None
-        if rate is not None and (not isinstance(rate, (int, float)) or rate < 0):
+        if rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate >= 0
+                                 or rate == float("inf")):
             raise DriverError(f"replay rate must be >= 0 (0 or None = as fast as possible), got {rate!r}")
-        if start_offset is None or start_offset < 0:
+        if start_offset is None or not start_offset >= 0 or start_offset == float("inf"):
             raise DriverError(f"start_offset must be >= 0 seconds, got {start_offset!r}")
         self.rate = float(rate) if rate else 0.0
         self.loop = bool(loop)
@@ -420,6 +638,9 @@ class MCAPReplayDriver(Driver):
         if not self.path:
             raise DriverError("MCAPReplayDriver needs the path of a recording (.mcap)")
         if not os.path.isfile(self.path):
+            if os.path.exists(self.path) and not os.path.isdir(self.path):
+                raise DriverError(f"recording {self.path} is not a regular file (a pipe?); replay reads a seekable "
+                                  f"file (copy it to a file first)")
             raise DriverError(f"recording {self.path} does not exist (or is not a file)")
         present = self._topics_in_file()
         chosen: dict[str, Optional[str]] = {}
@@ -430,36 +651,45 @@ class MCAPReplayDriver(Driver):
             if hit is None and role in REQUIRED_ROLES:
                 missing.append(f"{role} ({' or '.join(cands)})")
         if missing:
+            damage = f" (it is damaged: {self._scan_problem.text})" if self._scan_problem is not None else ""
             raise DriverError(
                 f"recording {self.path} lacks required topic(s): {'; '.join(missing)}. "
-                f"Topics in the file: {', '.join(sorted(present)) or 'none'}"
+                f"Topics in the file: {', '.join(sorted(present)) or 'none'}{damage}"
             )
+        for role, topic in chosen.items():
+            schema = present.get(topic) if topic else None
+            if schema is not None and schema not in ROLE_SCHEMAS[role]:
+                raise DriverError(f"recording {self.path}: topic {topic} ({role}) carries {schema!r} messages; "
+                                  f"expected {' or '.join(ROLE_SCHEMAS[role])}")
         self.topics = chosen
+        self.problems = []
         self._probe_first_frame()
         self._is_open = True
         log.info("opened recording %s: %s, topics %s", self.path, self._mode, chosen)
 
-    def _topics_in_file(self) -> set[str]:
-        """Topics from the summary when there is one, else by scanning until the required roles are found."""
-        try:
-            from mcap.reader import make_reader
+    def _topics_in_file(self) -> dict[str, Optional[str]]:
+        """topic -> schema name, from the summary when there is one, else by scanning until the required roles
+        are found."""
+        def names(scanner):
+            return {ch.topic: getattr(scanner.schemas.get(ch.schema_id), "name", None)
+                    for ch in scanner.channels.values()}
 
-            with open(self.path, "rb") as f:
-                summary = make_reader(f).get_summary()
-            if summary is not None and summary.channels:
-                return {c.topic for c in summary.channels.values()}
-        except Exception:  # truncated/corrupt summary: fall back to a scan
-            pass
-        present: set[str] = set()
+        self._scan_problem = None
+        summary = recording_summary(self.path)
+        if summary is not None and summary.channels:
+            return names(summary)
         scanner = _RecordScanner(self.path, topics=set())
         want = [set(c) for r, c in self._topic_candidates.items() if r in REQUIRED_ROLES]
+        self._scan_problem = None
         for item in scanner.scan():
             present = {ch.topic for ch in scanner.channels.values()}
-            if isinstance(item, _Problem) and item.fatal and not present:
-                raise DriverError(f"recording {self.path} {item.text}")
+            if isinstance(item, _Problem):
+                self._scan_problem = self._scan_problem or item
+                if item.stop and not present:
+                    raise DriverError(f"recording {self.path} {item.text}")
             if all(w & present for w in want):
                 break
-        return {ch.topic for ch in scanner.channels.values()}
+        return names(scanner)
 
     def _probe_first_frame(self) -> None:
         """Decode the first frame to learn its mode and fail early on an unsupported encoding."""
@@ -468,8 +698,8 @@ class MCAPReplayDriver(Driver):
         problem = None
         for item in self._frames_once(probe=True):
             if isinstance(item, _Problem):
-                problem = item
-                if item.fatal:
+                problem = problem or item
+                if item.stop:
                     break
                 continue
             if first is None:
@@ -487,7 +717,7 @@ class MCAPReplayDriver(Driver):
         h, w = first.color.shape[:2]
         fps = 30
         if second_stamp is not None and second_stamp > first.stamp_ns:
-            fps = max(1, int(round(1e9 / (second_stamp - first.stamp_ns))))
+            fps = max(1, min(1000, int(round(1e9 / (second_stamp - first.stamp_ns)))))
         self._mode = VideoMode(w, h, fps, "rgb8")
         self._period_ns = int(round(1e9 / fps))
 
@@ -516,9 +746,10 @@ class MCAPReplayDriver(Driver):
     def read(self, timeout: float | None = None) -> Optional[Frame]:
         """The next frame (at its due time when ``rate`` > 0), or None at the end.
 
-        Raises :class:`DriverError` after the last intact frame of a
-        truncated/corrupt file, :class:`DriverTimeout` when the next frame is
-        due later than ``timeout`` seconds (it is kept for the next call).
+        A damaged or cut recording ends after its last intact frame (the
+        problems are in :attr:`problems`). Raises :class:`DriverTimeout` when
+        the next frame is due later than ``timeout`` seconds (it is kept for
+        the next call).
         """
         self._require_open()
         if not self._started:
@@ -549,21 +780,40 @@ class MCAPReplayDriver(Driver):
         time.sleep(delay)
         return True
 
+    @property
+    def damaged_chunks(self) -> int:
+        """Chunks (or records) of the recording that could not be read and were skipped."""
+        return sum(1 for p in self.problems if p.kind in ("chunk", "record"))
+
+    @property
+    def truncated(self) -> bool:
+        """Whether the recording ends without its data-end record (cut short)."""
+        return any(p.kind == "truncated" for p in self.problems)
+
+    def _report(self, item: _Problem) -> None:
+        """Log a problem of the first pass once (frames: the first few, then a count at the end)."""
+        self.problems.append(item)
+        if item.kind == "frame":
+            n = sum(1 for p in self.problems if p.kind == "frame")
+            if n > _MAX_FRAME_WARNINGS:
+                return
+            if n == _MAX_FRAME_WARNINGS:
+                item = _Problem(item.offset, item.text + " (further bad frames are only counted)", item.stop,
+                                item.kind)
+        log.warning("recording %s %s", self.path, item.text)
+
     def _frames_paced(self) -> Iterator[tuple[Frame, Optional[float]]]:
         wall0 = None
         stamp0 = None
         seq = 0
         loop_index = 0
         stamp_shift = 0
-        errors: list[_Problem] = []
         while True:
             first_stamp = last_stamp = None
             for item in self._frames_once():
                 if isinstance(item, _Problem):
                     if loop_index == 0:
-                        errors.append(item)
-                        self.problems.append(item)
-                        log.warning("recording %s %s", self.path, item.text)
+                        self._report(item)
                     continue
                 frame = item
                 rec_stamp = frame.stamp_ns
@@ -582,12 +832,11 @@ class MCAPReplayDriver(Driver):
                     due = wall0 + (frame.stamp_ns - stamp0) * 1e-9 / self.rate
                 self.frames_read += 1
                 yield frame, due
-            if errors:
-                first = errors[0]
-                more = f" ({len(errors) - 1} further problem(s) after it)" if len(errors) > 1 else ""
-                raise DriverError(
-                    f"recording {self.path} {first.text}{more}; {self.frames_read} intact frame(s) were read"
-                )
+            if loop_index == 0:
+                bad = sum(1 for p in self.problems if p.kind == "frame")
+                if bad > _MAX_FRAME_WARNINGS:
+                    log.warning("recording %s: %d frame(s) in all could not be decoded and were skipped",
+                                self.path, bad)
             if not self.loop or first_stamp is None:
                 return
             stamp_shift += (last_stamp - first_stamp) + self._period_ns
@@ -609,15 +858,21 @@ class MCAPReplayDriver(Driver):
                     begin = r.stamp + offset_ns
                 if r.stamp < begin:
                     continue
-                yield self._make_frame(r)
+                try:
+                    yield self._make_frame(r)
+                except DriverError as exc:
+                    if probe:  # the first frame decides the mode: an unsupported encoding stops here
+                        raise
+                    yield _Problem(r.color.offset, f"frame at stamp {r.stamp} skipped: "
+                                   f"{str(exc).split(': ', 1)[-1]}", False, "frame")
 
         try:
             for item in scanner.scan():
                 if isinstance(item, _Problem):
-                    if item.fatal:
+                    if item.stop:
                         yield from emit(sync.ready(flush=True))
                     yield item
-                    if item.fatal:
+                    if item.stop:
                         return
                     continue
                 sync.add(item)
@@ -630,6 +885,9 @@ class MCAPReplayDriver(Driver):
             if sync.truth_errors and not probe:
                 log.warning("recording %s: %d ground-truth message(s) were not JSON with stamp_ns",
                             self.path, sync.truth_errors)
+            if sync.bad_messages and not probe:
+                log.warning("recording %s: %d message(s) lacked the fields of their role and were skipped",
+                            self.path, sync.bad_messages)
 
     def _make_frame(self, r: _Ready) -> Frame:
         try:

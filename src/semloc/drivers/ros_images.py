@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from semloc.drivers.base import CameraIntrinsics
+from semloc.drivers.base import CameraIntrinsics, DriverError
 
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _JPEG_MAGIC = b"\xff\xd8"
@@ -27,7 +27,7 @@ COMPRESSED_DEPTH_HEADER = 12
 _CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
 
 
-class ImageDecodeError(ValueError):
+class ImageDecodeError(DriverError, ValueError):
     """The message is not a decodable colour/depth image; the text says why."""
 
 

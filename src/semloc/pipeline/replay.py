@@ -26,20 +26,16 @@ class ReplayResult:
 
 
 def frame_count(path: str, topic_prefix: str = "/camera/rgb/image_raw") -> Optional[int]:
-    """Number of colour frames in an MCAP recording, from its summary (None if unknown)."""
-    try:
-        from mcap.reader import make_reader
+    """Number of colour frames in an MCAP recording, from its summary (None if unknown: no summary,
+    a damaged one, or no statistics; the progress bar then has no total)."""
+    from semloc.drivers.mcap_replay import recording_summary
 
-        with open(path, "rb") as fh:
-            summary = make_reader(fh).get_summary()
-        if summary is None or summary.statistics is None:
-            return None
-        counts = summary.statistics.channel_message_counts
-        for cid, ch in summary.channels.items():
-            if ch.topic.startswith(topic_prefix):
-                return int(counts.get(cid, 0))
-    except Exception:  # a damaged summary: the progress bar just has no total
+    summary = recording_summary(path)
+    if summary is None or not summary.message_counts:
         return None
+    for cid, ch in summary.channels.items():
+        if ch.topic.startswith(topic_prefix):
+            return int(summary.message_counts.get(cid, 0)) or None
     return None
 
 
@@ -51,13 +47,20 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     """Replay ``path`` through :class:`Pipeline`; write one record per step to
     ``out`` and the detections as a localize event log to ``events_out``.
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
-    few frames for its figures); ``progress`` wraps the frame iterator."""
+    few frames for its figures); ``progress`` wraps the frame iterator.
+
+    The outputs are written beside their targets and renamed over them only
+    when the replay has succeeded (docs/reliability.md). A damaged or cut
+    recording plays what it holds; ``figures["recording"]`` says what was lost."""
+    from contextlib import ExitStack
+
     from semloc.drivers.mcap_replay import MCAPReplayDriver
+    from semloc.util import atomic_output
 
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir)
     records: list = []
-    outs = [open(p, "w", encoding="utf-8") if p else None for p in (out, events_out)]
     t0 = time.perf_counter()
+    problems: list = []
 
     def emit(res: Optional[FrameResult]):
         if res is None or not res.stepped:
@@ -71,7 +74,9 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
             outs[1].write(json.dumps(event_of(rec, world.scenes), separators=(",", ":")) + "\n")
             outs[1].flush()
 
-    try:
+    with ExitStack() as stack:
+        outs = [stack.enter_context(atomic_output(p, "w", flag=f)) for p, f in ((out, "--out"),
+                                                                                  (events_out, "--events-out"))]
         with MCAPReplayDriver(path, rate=rate) as drv:
             drv.open()
             drv.start()
@@ -86,10 +91,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                 if max_frames and pipe.frames >= max_frames:
                     break
             emit(pipe.flush())
-    finally:
-        for fh in outs:
-            if fh:
-                fh.close()
+            problems = list(drv.problems)
     secs = time.perf_counter() - t0
     fig = run_figures(records)
     fig["scene_accuracy_frames"] = pipe.scene_accuracy()
@@ -97,4 +99,8 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     fig["frames"] = n
     fig["fps"] = n / secs if secs > 0 else None
     fig["dropped_views"] = pipe.segmenter.dropped_views
+    fig["recording"] = {"problems": len(problems), "damaged_chunks": sum(p.kind in ("chunk", "record") for p in problems),
+                        "bad_frames": sum(p.kind == "frame" for p in problems),
+                        "truncated": any(p.kind == "truncated" for p in problems),
+                        "offsets": [p.offset for p in problems if p.kind != "frame"][:100]}
     return ReplayResult(records, fig, n, secs, pipe.localizer.label_names())
