@@ -241,7 +241,8 @@ def test_scene_of_needed_for_unnamed_rooms(tmp_path, capsys):
     assert scenes <= {"office", "kitchen"} and scenes
 
 
-def test_a_crash_leaves_no_file(tmp_path):
+def test_a_crash_leaves_the_old_file_and_a_partial_one(tmp_path):
+    """docs/reliability.md: the old recording is untouched, what was recorded is kept as <out>.partial."""
     out = tmp_path / "crash.mcap"
     out.write_bytes(b"previous")
 
@@ -254,7 +255,8 @@ def test_a_crash_leaves_no_file(tmp_path):
     with pytest.raises(RuntimeError):
         simulate(load_map(UC3M), out, duration=1, seed=0, progress=boom)
     assert out.read_bytes() == b"previous"  # untouched
-    assert os.listdir(tmp_path) == ["crash.mcap"]  # no temp file left
+    assert sorted(os.listdir(tmp_path)) == ["crash.mcap", "crash.mcap.partial"]  # no temp file left
+    assert (tmp_path / "crash.mcap.partial").read_bytes()[:8] == b"\x89MCAP0\r\n"
 
 
 def test_cli_prints_summary_and_help():

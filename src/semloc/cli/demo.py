@@ -114,16 +114,26 @@ def _pipeline_seeds(world, n: int, duration: float, models, width, height, out_d
 
 
 def run(args) -> int:
+    from semloc.drivers import DriverError
     from semloc.perception.model_io import ModelError
     from semloc.pipeline.replay import replay_recording
     from semloc.report import format_summary, write_report
     from semloc.sim.record import simulate
 
+    import math
+
+    from semloc.util import atomic_write, check_output_dir
+
     t_all = time.perf_counter()
+    for flag, v in (("--duration", args.duration), ("--pipeline-duration", args.pipeline_duration)):
+        if not (math.isfinite(v) and 0 < v <= 3600):
+            raise CLIError(f"{flag} {v:g}: must be a number of seconds in (0, 3600]")
+    if args.pipeline_seeds < 0:
+        raise CLIError(f"--pipeline-seeds {args.pipeline_seeds}: must be 0 or more")
     world_path = args.world or default_world()
-    world = load_world(world_path)
     out = args.out
-    os.makedirs(out, exist_ok=True)
+    check_output_dir(out, "--out")  # before any work: a read-only or full disk is refused now
+    world = load_world(world_path)
     width, height = (320, 240) if args.resolution == "qvga" else (640, 480)
     duration = min(args.duration, 30.0) if args.quick else args.duration
 
@@ -139,7 +149,7 @@ def run(args) -> int:
         result = replay_recording(rec_path, world, models_dir=args.models, out=os.path.join(out, "run.jsonl"),
                                   events_out=os.path.join(out, "run.events.jsonl"), on_frame=picker,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
-    except ModelError as exc:
+    except (ModelError, DriverError) as exc:
         raise CLIError(str(exc)) from None
     _stage(f"    {result.frames} frames at {result.figures['fps']:.1f} FPS, {len(result.records)} observation steps")
 
@@ -160,8 +170,7 @@ def run(args) -> int:
     if args.pipeline_seeds:
         _stage(f"3/4 the full pipeline on {args.pipeline_seeds} more seeds ({args.pipeline_duration:.0f} s each)")
         ps = _pipeline_seeds(world, args.pipeline_seeds, args.pipeline_duration, args.models, width, height, out)
-        with open(os.path.join(out, "pipeline-seeds.json"), "w") as fh:
-            json.dump(ps, fh, indent=2)
+        atomic_write(os.path.join(out, "pipeline-seeds.json"), json.dumps(ps, indent=2, default=str))
         exps.append(ps)
 
     _stage(f"4/4 writing the report to {out}/")
@@ -172,8 +181,7 @@ def run(args) -> int:
                          "dropped_views": result.figures["dropped_views"], "labels": result.labels,
                          "recording": {"frames": summ.frames, "megabytes": summ.size_bytes / 1e6,
                                        "seconds": summ.duration}}
-    with open(os.path.join(out, "summary.json"), "w") as fh:
-        json.dump(summary, fh, indent=2, default=str)
+    atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2, default=str))
     if not args.keep_recording and os.path.exists(rec_path):
         os.unlink(rec_path)
 

@@ -35,10 +35,9 @@ def run(args) -> int:
     if args.seeds is not None and args.seeds < 1:
         raise CLIError(f"--seeds {args.seeds}: must be at least 1")
     if args.out:
-        try:
-            os.makedirs(args.out, exist_ok=True)
-        except OSError as exc:
-            raise CLIError(f"--out {args.out}: {exc.strerror}") from None
+        from semloc.util import check_output_dir
+
+        check_output_dir(args.out, "--out")  # before any work: missing parents made, read-only or full refused
     names = NAMES if args.name == "all" else [args.name]
 
     def bar(iterable, desc=None):
@@ -73,5 +72,6 @@ def _write_experiments_page(results, out_dir):
     start, end = page.find("<h2>Summary</h2>"), page.find("<h3>Findings</h3>")
     if start >= 0 and end > start:
         page = page[:start] + page[end:]
-    with open(os.path.join(out_dir, "report.html"), "w", encoding="utf-8") as fh:
-        fh.write(page)
+    from semloc.util import atomic_write
+
+    atomic_write(os.path.join(out_dir, "report.html"), page)

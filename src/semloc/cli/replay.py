@@ -28,15 +28,29 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    import math
+
     from semloc.core import format_figures
     from semloc.drivers import DriverError
     from semloc.perception.model_io import ModelError
     from semloc.pipeline import PipelineConfig, PipelineInputError
     from semloc.pipeline.replay import replay_recording
+    from semloc.util import check_output_file
 
-    world = load_world(args.map, parse_param_overrides(args.param))
-    if not os.path.isfile(args.recording):
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        raise CLIError(f"--rate {args.rate}: must be a number >= 0 (0 = as fast as possible)")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise CLIError(f"--max-frames {args.max_frames}: must be at least 1")
+    for flag, path in (("--out", args.out), ("--events-out", args.events_out)):
+        if path:
+            check_output_file(path, flag)
+    if args.out and args.events_out and os.path.abspath(args.out) == os.path.abspath(args.events_out):
+        raise CLIError(f"--out and --events-out name the same file {args.out}")
+    if os.path.isdir(args.recording):
+        raise CLIError(f"recording {args.recording} is a directory, not an MCAP file")
+    if not os.path.exists(args.recording):
         raise CLIError(f"recording {args.recording} does not exist")
+    world = load_world(args.map, parse_param_overrides(args.param))
     config = PipelineConfig().updated(parse_param_overrides(args.setting, PipelineConfig, "--setting"))
     try:
         result = replay_recording(args.recording, world, models_dir=args.models, semantic=not args.no_semantic,
@@ -52,6 +66,10 @@ def run(args) -> int:
     sa = fig["scene_accuracy_frames"]
     print(f"semloc replay: {result.frames} frames in {result.seconds:.1f} s ({fig['fps']:.1f} FPS), "
           f"{fig['steps']} observation steps, on {args.map}")
+    rec = fig["recording"]
+    if rec["problems"]:
+        print(f"recording damaged: {rec['damaged_chunks']} chunk(s) skipped, {rec['bad_frames']} bad frame(s)"
+              + (", cut short" if rec["truncated"] else "") + " (warnings above); figures over what it holds")
     print(format_figures(fig))
     if sa["frames"]:
         print(f"scene accuracy over {sa['frames']} frames: P0 {100 * sa['p0']:.1f} %, "

@@ -28,27 +28,44 @@ def add_arguments(p):
 
 def load_experiment(path: str) -> dict:
     """An experiment's JSON (from semloc experiment --out) with its PNG beside it."""
+    import re
+
+    from semloc.core.events import EventError, decode_json_line
+
+    if os.path.isdir(path):
+        raise CLIError(f"--experiment {path}: is a directory, not an experiment's JSON")
     try:
-        with open(path, "r", encoding="utf-8") as fh:
-            e = json.load(fh)
+        with open(path, "rb") as fh:
+            data = fh.read((16 << 20) + 1)
     except OSError as exc:
         raise CLIError(f"--experiment {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise CLIError(f"--experiment {path}: invalid JSON: {exc.msg} at line {exc.lineno}") from None
-    if not isinstance(e, dict) or "name" not in e:
+    if len(data) > 16 << 20:
+        raise CLIError(f"--experiment {path}: larger than 16 MiB, not an experiment result")
+    try:
+        e = decode_json_line(data, "experiment", limit=16 << 20)
+    except EventError as exc:
+        raise CLIError(f"--experiment {path}: {str(exc).split(': ', 1)[-1]}") from None
+    if not isinstance(e, dict) or not isinstance(e.get("name"), str):
         raise CLIError(f"--experiment {path}: not an experiment result (no 'name')")
-    png = os.path.join(os.path.dirname(os.path.abspath(path)), e.get("png_file") or f"{e['name']}.png")
-    if os.path.exists(png):
+    if not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", e["name"]) or e["name"].startswith("."):
+        raise CLIError(f"--experiment {path}: experiment name {e['name'][:40]!r} is not a plain name")
+    png_file = e.get("png_file") or f"{e['name']}.png"
+    if not isinstance(png_file, str) or os.path.basename(png_file) != png_file or png_file.startswith("."):
+        raise CLIError(f"--experiment {path}: 'png_file' must be a file name beside it")
+    png = os.path.join(os.path.dirname(os.path.abspath(path)), png_file)
+    if os.path.isfile(png):
         with open(png, "rb") as fh:
-            e["png"] = fh.read()
+            e["png"] = fh.read(32 << 20)
     return e
 
 
 def run(args) -> int:
     from semloc.report import ReportError, format_summary, load_records, write_report
+    from semloc.util import check_output_dir
 
     if args.max_instants < 1:
         raise CLIError(f"--max-instants {args.max_instants}: must be at least 1")
+    check_output_dir(args.out, "--out", create=False)  # before any work: a read-only or full disk
     try:
         records = load_records(args.run)
     except ReportError as exc:

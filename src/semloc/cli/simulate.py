@@ -8,10 +8,13 @@ every frame is rendered as an Asus Xtion would see it (docs/simulate.md).
 from __future__ import annotations
 
 import math
-import os
 
 from semloc.cli import CLIError
 from semloc.cli.common import load_world, progress
+
+
+#: Longest recording simulate makes (a day at 30 Hz would be 2.6 M frames).
+MAX_FRAMES = 10_000_000
 
 
 def _positive(kind):
@@ -51,7 +54,7 @@ def add_arguments(p):
 
 
 def _node_id(world, text):
-    for cand in ([int(text)] if text.lstrip("-").isdigit() else []) + [text]:
+    for cand in ([int(text)] if len(text) < 20 and text.lstrip("-").isdigit() else []) + [text]:
         if cand in world.node_index:
             return world.node_index[cand]
     raise CLIError(f"--start-node {text!r}: no such node in the world (ids: {world.node_ids[0]!r} ... "
@@ -61,7 +64,9 @@ def _node_id(world, text):
 def run(args) -> int:
     from semloc.sim.record import RESOLUTIONS, simulate
     from semloc.sim.render import CLASSES, SCENES, true_scene
+    from semloc.util import check_output_file
 
+    check_output_file(args.out, "--out")  # before any work: a missing or read-only directory, a full disk
     world = load_world(args.world)
     scene_of = {}
     for item in args.scene_of:
@@ -85,26 +90,21 @@ def run(args) -> int:
     unknown = sorted(set(world.objects) - set(CLASSES))
     if unknown:
         raise CLIError(f"{args.world}: object classes {', '.join(unknown)} cannot be rendered")
+    if args.fps > 1000 or args.duration * args.fps > MAX_FRAMES:
+        raise CLIError(f"--duration {args.duration:g} at --fps {args.fps:g}: more than {MAX_FRAMES} frames "
+                       f"(at most {MAX_FRAMES} frames, 1000 Hz)")
     if args.kidnap_at is not None and not (0 <= args.kidnap_at < args.duration):
         raise CLIError(f"--kidnap-at {args.kidnap_at:g}: must be within the recording (0 to {args.duration:g} s)")
     if not 1 <= args.jpeg_quality <= 100:
         raise CLIError(f"--jpeg-quality {args.jpeg_quality}: must be 1-100")
     start = _node_id(world, args.start_node) if args.start_node is not None else None
-    out_dir = os.path.dirname(os.path.abspath(args.out))
-    if os.path.isdir(args.out):
-        raise CLIError(f"--out {args.out}: is a directory")
-    if os.path.exists(out_dir) and not os.access(out_dir, os.W_OK):
-        raise CLIError(f"--out {args.out}: directory {out_dir} is not writable")
     w, h = RESOLUTIONS[args.resolution]
 
     def bar(frames):
         return progress(frames, total=len(frames), desc="simulate", unit="frame")
 
-    try:
-        summary = simulate(world, args.out, duration=args.duration, seed=args.seed, width=w, height=h,
-                           fps=args.fps, raw=args.raw, kidnap_at=args.kidnap_at, start=start, scene_of=scene_of,
-                           jpeg_quality=args.jpeg_quality, progress=bar)
-    except OSError as exc:
-        raise CLIError(f"--out {args.out}: {exc.strerror or exc}") from None
+    summary = simulate(world, args.out, duration=args.duration, seed=args.seed, width=w, height=h,
+                       fps=args.fps, raw=args.raw, kidnap_at=args.kidnap_at, start=start, scene_of=scene_of,
+                       jpeg_quality=args.jpeg_quality, progress=bar)
     print(f"{summary}  [{summary.frames / max(summary.seconds, 1e-9):.0f} frames/s]")
     return 0

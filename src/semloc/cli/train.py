@@ -66,13 +66,19 @@ def _vocabulary(maps):
     return objects, scenes
 
 
+def _check_recording(path: str) -> None:
+    if os.path.isdir(path):
+        raise CLIError(f"recording {path}: is a directory, not an MCAP file")
+    if not os.path.exists(path):
+        raise CLIError(f"recording {path}: no such file")
+
+
 def _frames(path: str, max_frames: int = 0):
     """(color, depth, intrinsics, truth) of every frame of a recording."""
     from semloc.drivers import DriverError
     from semloc.drivers.mcap_replay import MCAPReplayDriver
 
-    if not os.path.isfile(path):
-        raise CLIError(f"recording {path}: no such file")
+    _check_recording(path)
     try:
         with MCAPReplayDriver(path, rate=0) as drv:
             for n, fr in enumerate(drv):
@@ -85,19 +91,9 @@ def _frames(path: str, max_frames: int = 0):
 
 def _count_frames(path: str) -> int | None:
     """Number of colour messages from the MCAP summary (for the progress bar), None when unknown."""
-    try:
-        from mcap.reader import make_reader
+    from semloc.pipeline.replay import frame_count
 
-        with open(path, "rb") as f:
-            s = make_reader(f).get_summary()
-        if s is None or s.statistics is None:
-            return None
-        for cid, ch in s.channels.items():
-            if ch.topic.startswith("/camera/rgb/image_raw"):
-                return int(s.statistics.channel_message_counts.get(cid, 0)) or None
-    except Exception:
-        return None
-    return None
+    return frame_count(path)
 
 
 def _bar(path: str, max_frames: int):
@@ -108,19 +104,36 @@ def _bar(path: str, max_frames: int):
 
 
 def _write_json(path, obj):
+    from semloc.util import OutputError, atomic_write, json_default
+
     if not path:
         return
     try:
-        with open(path, "w", encoding="utf-8") as f:
-            json.dump(obj, f, indent=1)
-    except OSError as exc:
-        raise CLIError(f"--json {path}: {exc.strerror}") from None
+        atomic_write(path, json.dumps(obj, indent=1, default=json_default))
+    except OutputError as exc:
+        raise CLIError(f"--json {exc}") from None
+
+
+def _check_outputs(args, models: bool) -> None:
+    """Refuse outputs that cannot be written before reading any frame (training takes minutes)."""
+    from semloc.util import check_output_dir, check_output_file
+
+    if args.json:
+        check_output_file(args.json, "--json")
+    if models:
+        check_output_dir(args.out, "--out", create=False)
+        for name in ("objects.slm", "scenes.slm", "cooccurrence.slm"):
+            if os.path.isdir(os.path.join(args.out, name)):
+                raise CLIError(f"--out {args.out}: {name} there is a directory")
 
 
 def run_evaluate(args) -> int:
     from semloc.perception import ModelError, Recognizer
     from semloc.perception.training import evaluate_frames, format_figures
 
+    _check_outputs(args, models=False)
+    for path in args.evaluate:
+        _check_recording(path)
     try:
         rec = Recognizer.load(args.models)
         if args.map:
@@ -149,9 +162,14 @@ def run(args) -> int:
         raise CLIError(f"--holdout-every {args.holdout_every}: use 0 (no hold-out) or N >= 2")
     if args.block < 1:
         raise CLIError(f"--block {args.block}: must be at least 1 frame")
+    if args.max_frames < 0:
+        raise CLIError(f"--max-frames {args.max_frames}: must be 0 (all) or more")
+    for v, flag in ((args.min_gt_area, "--min-gt-area"), (args.min_visible, "--min-visible")):
+        if not 0 <= v <= 1:
+            raise CLIError(f"{flag} {v}: must be a fraction in [0, 1]")
     for path in args.recordings:
-        if not os.path.isfile(path):
-            raise CLIError(f"recording {path}: no such file")
+        _check_recording(path)
+    _check_outputs(args, models=True)
     from semloc.perception import ModelError
     from semloc.perception import training as T
 

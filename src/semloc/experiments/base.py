@@ -55,16 +55,14 @@ class ExperimentResult:
 
     def write(self, out_dir: str) -> list[str]:
         """NAME.json and NAME.png into out_dir; returns the paths."""
+        from semloc.util import atomic_write_many
+
         os.makedirs(out_dir, exist_ok=True)
-        paths = [os.path.join(out_dir, f"{self.name}.json")]
-        with open(paths[0], "w", encoding="utf-8") as fh:
-            json.dump(self.to_json(), fh, indent=2, allow_nan=False)
-            fh.write("\n")
+        files = {os.path.join(out_dir, f"{self.name}.json"): json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n"}
         if self.png:
-            paths.append(os.path.join(out_dir, f"{self.name}.png"))
-            with open(paths[1], "wb") as fh:
-                fh.write(self.png)
-        return paths
+            files[os.path.join(out_dir, f"{self.name}.png")] = self.png
+        atomic_write_many(files)  # both on disk before either replaces its old version
+        return list(files)
 
     def text(self) -> str:
         """The table and findings for the terminal."""

@@ -22,50 +22,149 @@ from typing import Any, Iterable, Optional, Sequence
 import numpy as np
 
 from semloc.core.metrics import PAPER, format_figures, run_figures
-from semloc.util import atomic_write, json_default
+from semloc.errors import SemlocError
+from semloc.util import atomic_write_many, json_default
 
 __all__ = ["ReportError", "load_records", "scene_accuracy", "summarize", "findings", "format_summary", "write_report"]
 
 
-class ReportError(ValueError):
+class ReportError(SemlocError, ValueError):
     """Bad input to the report (the message names the file and line or the field)."""
 
 
+#: Longest run record read (bytes): a replay record of a 10 000-node map is ~0.5 MB.
+MAX_RECORD_BYTES = 64 << 20
+
+
 def load_records(path: str) -> list[dict]:
-    """Parse a run's JSON Lines; a bad line raises ReportError naming it."""
+    """Parse a run's JSON Lines (a file, a pipe, ``-`` = stdin); a bad line raises
+    ReportError naming it and the field (docs/reliability.md)."""
+    import sys
+
+    from semloc.core.events import EventError, decode_json_line
+    from semloc.util import bounded_lines
+
+    if path != "-" and os.path.isdir(path):
+        raise ReportError(f"{path}: is a directory, not a run's records")
     try:
-        fh = open(path, "r", encoding="utf-8")
+        fh = sys.stdin.buffer if path == "-" else open(path, "rb")
     except OSError as exc:
         raise ReportError(f"{path}: {exc.strerror}") from None
     out = []
     with fh:
-        for lineno, line in enumerate(fh, start=1):
+        for lineno, line in bounded_lines(fh, MAX_RECORD_BYTES):
             if not line.strip():
                 continue
             try:
-                obj = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise ReportError(f"{path}:{lineno}: invalid JSON: {exc.msg} at column {exc.colno}") from None
+                obj = decode_json_line(line, "record", limit=MAX_RECORD_BYTES)
+            except EventError as exc:
+                raise ReportError(f"{path}:{lineno}: {str(exc).split(': ', 1)[-1]}") from None
             if not isinstance(obj, dict):
                 raise ReportError(f"{path}:{lineno}: a run record is a JSON object")
             out.append(obj)
+            if len(out) == 1:
+                _check_header(obj, f"{path}:{lineno}")
+            _check_record(out[0], obj, f"{path}:{lineno}")
     if not out:
         raise ReportError(f"{path}: no records (an empty run)")
-    check_records(out, path)
     return out
 
 
 def check_records(records: Sequence[dict], where: str = "<records>") -> None:
-    """The fields every figure needs; raises ReportError naming what is missing."""
+    """The fields every figure needs, with their types and lengths; raises ReportError naming what is wrong."""
     if not records:
         raise ReportError(f"{where}: no records")
-    for key in ("node_ids", "supernode_ids", "scenes"):
-        if key not in records[0]:
-            raise ReportError(f"{where}: the first record lacks '{key}' (not the output of semloc localize or replay)")
+    _check_header(records[0], f"{where}: record 1")
     for k, r in enumerate(records):
-        for key in ("supernode", "supernode_g"):
-            if key not in r:
-                raise ReportError(f"{where}: record {k + 1} lacks '{key}'")
+        _check_record(records[0], r, f"{where}: record {k + 1}")
+
+
+def _ok_id(v) -> bool:
+    return isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool) and abs(v) < 2 ** 63)
+
+
+def _ok_number(v) -> bool:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    return abs(v) < 2 ** 63 if isinstance(v, int) else bool(np.isfinite(v))
+
+
+def _check_header(h: dict, where: str) -> None:
+    from semloc.util import short_repr
+
+    if not isinstance(h, dict):
+        raise ReportError(f"{where}: a run record is a JSON object")
+    for key in ("node_ids", "supernode_ids", "scenes"):
+        if key not in h:
+            raise ReportError(f"{where}: the first record lacks '{key}' (not the output of semloc localize or replay)")
+        v = h[key]
+        if not isinstance(v, list) or not v or not all((isinstance(x, str) if key == "scenes" else _ok_id(x))
+                                                       for x in v):
+            raise ReportError(f"{where}: '{key}' must be a non-empty list of "
+                              f"{'names' if key == 'scenes' else 'ids'}, got {short_repr(v)}")
+
+
+_BOOLS = ("kidnap", "lost", "tie_node", "tie_node_g", "tie_supernode", "tie_supernode_g")
+
+
+def _check_record(h: dict, r: dict, where: str) -> None:
+    """One record against the first one's vocabularies: every field the report reads has its type."""
+    from semloc.util import short_repr
+
+    def bad(key, what):
+        raise ReportError(f"{where}: field '{key}' must be {what}, got {short_repr(r.get(key))}")
+
+    def vector(key, n, required=False):
+        v = r.get(key)
+        if v is None:
+            if required:
+                raise ReportError(f"{where}: the record lacks '{key}'")
+            return
+        if not isinstance(v, list) or len(v) != n or not all(_ok_number(x) for x in v):
+            bad(key, f"a list of {n} finite numbers")
+
+    if not isinstance(r, dict):
+        raise ReportError(f"{where}: a run record is a JSON object")
+    vector("supernode", len(h["supernode_ids"]), True)
+    vector("supernode_g", len(h["supernode_ids"]), True)
+    vector("node", len(h["node_ids"]))
+    vector("node_g", len(h["node_ids"]))
+    for key in ("p0",):
+        vector(key, len(h["scenes"]))
+    sc = r.get("scene")
+    if sc is not None and not (isinstance(sc, dict) and all(isinstance(k, str) and _ok_number(x) for k, x in sc.items())):
+        vector("scene", len(h["scenes"]))
+    if r.get("t") is not None and not _ok_number(r["t"]):
+        bad("t", "a finite number of seconds")
+    for key in _BOOLS:
+        if r.get(key) is not None and not isinstance(r[key], bool):
+            bad(key, "true or false")
+    labels = r.get("labels")
+    if labels is not None and not (isinstance(labels, list) and all(x is None or isinstance(x, str) for x in labels)):
+        bad("labels", "a list of scene names or nulls")
+    truth = r.get("truth")
+    if truth is not None:
+        if not isinstance(truth, dict):
+            bad("truth", "an object {node, supernode, scene}")
+        for key in ("node", "supernode"):
+            if truth.get(key) is not None and not _ok_id(truth[key]):
+                raise ReportError(f"{where}: field 'truth.{key}' must be an id, got {short_repr(truth[key])}")
+        if truth.get("scene") is not None and not isinstance(truth["scene"], str):
+            raise ReportError(f"{where}: field 'truth.scene' must be a scene name, got {short_repr(truth['scene'])}")
+    st = r.get("scene_true")
+    if st is not None and not isinstance(st, str):
+        vector("scene_true", len(h["scenes"]))
+    ev = r.get("eval")
+    if ev is not None:
+        if not isinstance(ev, dict) or not all(isinstance(x, bool) or _ok_number(x) or x is None for x in ev.values()):
+            bad("eval", "an object of numbers and booleans")
+        for a, b in (("p_node", "p_node_g"), ("p_supernode", "p_supernode_g")):
+            if (a in ev) != (b in ev) or any(isinstance(ev.get(k), bool) or (k in ev and not _ok_number(ev[k]))
+                                             for k in (a, b)):
+                bad("eval", f"an object with both numbers {a} and {b} or neither")
+    for key in ("assigned", "levels", "detections", "fusion", "frames"):
+        if key in r and not isinstance(r[key], (dict, list, type(None), bool, int, float, str)):
+            bad(key, "JSON")
 
 
 def _argmax_name(v, scenes: Sequence[str]) -> Optional[str]:
@@ -196,10 +295,12 @@ def write_report(records: Sequence[dict], out_dir: str, frames: Optional[Sequenc
     records = list(records)
     check_records(records)
     exps = [_as_dict(e) for e in experiments]
+    from semloc.util import OutputError, check_output_dir
+
     try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as exc:
-        raise ReportError(f"--out {out_dir}: {exc.strerror}") from None
+        check_output_dir(out_dir, "--out")
+    except OutputError as exc:
+        raise ReportError(str(exc)) from None
     summary = summarize(records, exps, title)
 
     images: list[tuple[str, str, bytes, str]] = []  # (section, file, png, caption)
@@ -232,20 +333,23 @@ def write_report(records: Sequence[dict], out_dir: str, frames: Optional[Sequenc
     if not has_nodes:
         summary["findings"].append("The records carry no node distributions: Figs. 7 and 8 are left out.")
 
+    files: dict = {}
     for e in exps:
         png = e.get("png")
         if png:
             fname = f"exp_{e['name']}.png"
-            atomic_write(os.path.join(out_dir, fname), png)
+            files[os.path.join(out_dir, fname)] = png
             e["png_file"] = fname
     for _, fname, png, _ in images:
-        atomic_write(os.path.join(out_dir, fname), png)
+        files[os.path.join(out_dir, fname)] = png
     summary["files"] = ["report.html", "summary.json"] + [f for _, f, _, _ in images] + \
         [e["png_file"] for e in exps if e.get("png_file")]
     html = render_html(summary, images, exps)
-    atomic_write(os.path.join(out_dir, "report.html"), html.encode("utf-8"))
-    atomic_write(os.path.join(out_dir, "summary.json"),
-                 (json.dumps(summary, indent=2, allow_nan=False, default=json_default) + "\n").encode("utf-8"))
+    files[os.path.join(out_dir, "report.html")] = html.encode("utf-8")
+    files[os.path.join(out_dir, "summary.json")] = \
+        (json.dumps(summary, indent=2, allow_nan=False, default=json_default) + "\n").encode("utf-8")
+    # every file on disk before any replaces its old version: a fault half way leaves the old report whole
+    atomic_write_many(files)
     return summary
 
 

@@ -13,8 +13,10 @@ from typing import Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
+from semloc.errors import SemlocError
 
-class BadMessage(ValueError):
+
+class BadMessage(SemlocError, ValueError):
     """An incoming message whose content cannot be used; the text names the field."""
 
 

@@ -33,7 +33,6 @@ import json
 import math
 import os
 import struct
-import tempfile
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -169,7 +168,10 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     ``start``: index of the first node (random if None).  ``progress``: a
     callable taking the frame iterable (e.g. a tqdm factory).  The file is
     written to a temporary name beside ``out`` and renamed at the end, so a
-    failure never leaves a partial file at ``out``.
+    failure never leaves a partial file at ``out``; what was recorded before
+    a failure or an interruption is kept as ``out + ".partial"`` (a cut
+    recording, which the replay driver reads up to its last complete chunk;
+    docs/reliability.md).
     """
     import time
 
@@ -189,62 +191,50 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     cmds = segment_commands(frames, fps)
     cmd_every = max(1, int(round(fps / 10.0)))
 
+    from semloc.util import atomic_output
+
     out = os.fspath(out)
-    d = os.path.dirname(os.path.abspath(out))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".%s." % os.path.basename(out), suffix=".tmp", dir=d)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            writer = Writer(fh)
-            x = y = 0.0
-            last_cmd = None
-            last_h = None
-            it = progress(frames) if progress else frames
-            for k, fr in enumerate(it):
-                ns = T0_NS + int(round(fr.t * 1e9))
-                vx, wz_cmd = cmds[k]
-                # odometry: integrate the motion along the drifting heading
-                h_odo = odo(fr.t, fr.heading)
-                dh = 0.0 if last_h is None else _wrap(fr.heading - last_h) * fps
-                last_h = fr.heading
-                x += vx / fps * math.cos(h_odo)
-                y += vx / fps * math.sin(h_odo)
-                if fr.kidnap:
-                    dh = 0.0
-                od = Odometry()
-                od.header = _header(ns, "odom", k)
-                od.child_frame_id = "base_link"
-                od.pose.pose.position.x, od.pose.pose.position.y = x, y
-                od.pose.pose.orientation.z = math.sin(h_odo / 2)
-                od.pose.pose.orientation.w = math.cos(h_odo / 2)
-                od.twist.twist.linear.x = vx
-                od.twist.twist.angular.z = dh
-                writer.write_message(ODOM, od, log_time=ns, publish_time=ns)
-                if (vx, wz_cmd) != last_cmd or k % cmd_every == 0:
-                    writer.write_message(CMD_VEL, _twist(vx, wz_cmd), log_time=ns, publish_time=ns)
-                    last_cmd = (vx, wz_cmd)
-                rf = rend.render(fr, render_rng)
-                topic, msg = encode_color(rf.color, ns, k, raw, jpeg_quality)
-                writer.write_message(topic, msg, log_time=ns, publish_time=ns)
-                topic, msg = encode_depth(rf.depth, ns, k, raw)
-                writer.write_message(topic, msg, log_time=ns, publish_time=ns)
-                writer.write_message(INFO, camera_info_msg(rend.intr, ns, k), log_time=ns, publish_time=ns)
-                m = int(world.node_supernode[fr.at_node])
-                truth = {"stamp_ns": ns, "node": None if fr.node is None else world.nodes[fr.node].id,
-                         "supernode": world.supernodes[m].id, "scene": scenes[m],
-                         "at_node": world.nodes[fr.at_node].id, "kidnap": bool(fr.kidnap), "objects": rf.objects}
-                writer.write_message(TRUTH, String(data=json.dumps(truth, separators=(",", ":"))), log_time=ns,
-                                     publish_time=ns)
-            writer.finish()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, out)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_output(out, "wb", flag="--out", make_dirs=True) as fh:
+        writer = Writer(fh)
+        x = y = 0.0
+        last_cmd = None
+        last_h = None
+        it = progress(frames) if progress else frames
+        for k, fr in enumerate(it):
+            ns = T0_NS + int(round(fr.t * 1e9))
+            vx, wz_cmd = cmds[k]
+            # odometry: integrate the motion along the drifting heading
+            h_odo = odo(fr.t, fr.heading)
+            dh = 0.0 if last_h is None else _wrap(fr.heading - last_h) * fps
+            last_h = fr.heading
+            x += vx / fps * math.cos(h_odo)
+            y += vx / fps * math.sin(h_odo)
+            if fr.kidnap:
+                dh = 0.0
+            od = Odometry()
+            od.header = _header(ns, "odom", k)
+            od.child_frame_id = "base_link"
+            od.pose.pose.position.x, od.pose.pose.position.y = x, y
+            od.pose.pose.orientation.z = math.sin(h_odo / 2)
+            od.pose.pose.orientation.w = math.cos(h_odo / 2)
+            od.twist.twist.linear.x = vx
+            od.twist.twist.angular.z = dh
+            writer.write_message(ODOM, od, log_time=ns, publish_time=ns)
+            if (vx, wz_cmd) != last_cmd or k % cmd_every == 0:
+                writer.write_message(CMD_VEL, _twist(vx, wz_cmd), log_time=ns, publish_time=ns)
+                last_cmd = (vx, wz_cmd)
+            rf = rend.render(fr, render_rng)
+            topic, msg = encode_color(rf.color, ns, k, raw, jpeg_quality)
+            writer.write_message(topic, msg, log_time=ns, publish_time=ns)
+            topic, msg = encode_depth(rf.depth, ns, k, raw)
+            writer.write_message(topic, msg, log_time=ns, publish_time=ns)
+            writer.write_message(INFO, camera_info_msg(rend.intr, ns, k), log_time=ns, publish_time=ns)
+            m = int(world.node_supernode[fr.at_node])
+            truth = {"stamp_ns": ns, "node": None if fr.node is None else world.nodes[fr.node].id,
+                     "supernode": world.supernodes[m].id, "scene": scenes[m],
+                     "at_node": world.nodes[fr.at_node].id, "kidnap": bool(fr.kidnap), "objects": rf.objects}
+            writer.write_message(TRUTH, String(data=json.dumps(truth, separators=(",", ":"))), log_time=ns,
+                                 publish_time=ns)
+        writer.finish()
     return Summary(out, len(frames), len(frames) / fps, os.path.getsize(out), rend.width, rend.height, fps,
                    not raw, time.perf_counter() - t_start)
