@@ -115,7 +115,10 @@ def main(argv=None) -> int:
     def say(text: str) -> None:
         kept = take_kept_partials()
         note = f" (old output untouched; the partial result is in {', '.join(kept)})" if kept else ""
-        print(f"semloc {args.command}: {' '.join(text.split())}{note}", file=sys.stderr)
+        line = " ".join(text.split())
+        if len(line) > 1200:  # a message quoting a huge input: keep its start and its end
+            line = line[:800] + " ... " + line[-300:]
+        print(f"semloc {args.command}: {line}{note}", file=sys.stderr)
 
     old = _install_signal_handlers()
     handler = _log_handler(args.command)

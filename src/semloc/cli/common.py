@@ -13,17 +13,18 @@ def parse_param_overrides(items, table=None, flag: str = "--param") -> dict:
     """``--param kappa=3 --param feedback=true`` → {"kappa": 3.0, "feedback": True}, each value
     parsed and checked by its parameter table (default :class:`semloc.core.Params`)."""
     from semloc.core.params import ParamError, Params
+    from semloc.util import short_repr
 
     table = table or Params
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise CLIError(f"{flag} {item!r}: expected NAME=VALUE, e.g. {flag} {table.names()[0]}=...")
+            raise CLIError(f"{flag} {short_repr(item)}: expected NAME=VALUE, e.g. {flag} {table.names()[0]}=...")
         k, v = item.split("=", 1)
         try:
             out[k.strip()] = table.parse_text(k.strip(), v.strip())
         except ParamError as exc:
-            raise CLIError(f"{flag} {item!r}: {exc}") from None
+            raise CLIError(f"{flag} {short_repr(item)}: {exc}") from None
     return out
 
 

@@ -76,7 +76,7 @@ class FramePicker:
 
 
 def _pipeline_seeds(world, n: int, duration: float, models, width, height, out_dir) -> dict:
-    """The full pipeline on seeds 1..n: mean ± std of the §10 improvements."""
+    """The full pipeline on seeds 1..n: mean ± std of the §10 improvements (``models``: the Recognizer)."""
     import numpy as np
 
     from semloc.pipeline.replay import replay_recording
@@ -87,7 +87,7 @@ def _pipeline_seeds(world, n: int, duration: float, models, width, height, out_d
         path = os.path.join(out_dir, f".seed{seed}.mcap")
         try:
             simulate(world, path, duration=duration, seed=seed, width=width, height=height)
-            r = replay_recording(path, world, models_dir=models)
+            r = replay_recording(path, world, recognizer=models)
         finally:
             if os.path.exists(path):
                 os.unlink(path)
@@ -130,10 +130,24 @@ def run(args) -> int:
             raise CLIError(f"{flag} {v:g}: must be a number of seconds in (0, 3600]")
     if args.pipeline_seeds < 0:
         raise CLIError(f"--pipeline-seeds {args.pipeline_seeds}: must be 0 or more")
+    names = []
+    if args.experiments != "none":
+        from semloc.experiments import NAMES
+
+        names = NAMES if args.experiments == "all" else [n.strip() for n in args.experiments.split(",") if n.strip()]
+        unknown = [n for n in names if n not in NAMES]
+        if unknown:
+            raise CLIError(f"--experiments: unknown {', '.join(unknown)[:200]}; known: {', '.join(NAMES)}")
     world_path = args.world or default_world()
     out = args.out
     check_output_dir(out, "--out")  # before any work: a read-only or full disk is refused now
     world = load_world(world_path)
+    from semloc.perception import load_recognizer
+
+    try:  # the models too, before minutes of simulation
+        recognizer = load_recognizer(args.models, world=world)
+    except ModelError as exc:
+        raise CLIError(str(exc)) from None
     width, height = (320, 240) if args.resolution == "qvga" else (640, 480)
     duration = min(args.duration, 30.0) if args.quick else args.duration
 
@@ -146,7 +160,7 @@ def run(args) -> int:
     _stage("2/4 replaying it through MCAPReplayDriver, the recognizers and the core")
     picker = FramePicker(world.scenes)
     try:
-        result = replay_recording(rec_path, world, models_dir=args.models, out=os.path.join(out, "run.jsonl"),
+        result = replay_recording(rec_path, world, recognizer=recognizer, out=os.path.join(out, "run.jsonl"),
                                   events_out=os.path.join(out, "run.events.jsonl"), on_frame=picker,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
     except (ModelError, DriverError) as exc:
@@ -154,14 +168,9 @@ def run(args) -> int:
     _stage(f"    {result.frames} frames at {result.figures['fps']:.1f} FPS, {len(result.records)} observation steps")
 
     exps = []
-    names = [] if args.experiments == "none" else None
-    if names is None:
-        from semloc.experiments import NAMES, run_experiment
+    if names:
+        from semloc.experiments import run_experiment
 
-        names = NAMES if args.experiments == "all" else [n.strip() for n in args.experiments.split(",") if n.strip()]
-        unknown = [n for n in names if n not in NAMES]
-        if unknown:
-            raise CLIError(f"--experiments: unknown {', '.join(unknown)}; known: {', '.join(NAMES)}")
         _stage(f"3/4 experiments beyond the paper: {', '.join(names)}")
         for name in names:
             t0 = time.perf_counter()
@@ -169,7 +178,7 @@ def run(args) -> int:
             _stage(f"    {name}: {time.perf_counter() - t0:.1f} s")
     if args.pipeline_seeds:
         _stage(f"3/4 the full pipeline on {args.pipeline_seeds} more seeds ({args.pipeline_duration:.0f} s each)")
-        ps = _pipeline_seeds(world, args.pipeline_seeds, args.pipeline_duration, args.models, width, height, out)
+        ps = _pipeline_seeds(world, args.pipeline_seeds, args.pipeline_duration, recognizer, width, height, out)
         atomic_write(os.path.join(out, "pipeline-seeds.json"), json.dumps(ps, indent=2, default=str))
         exps.append(ps)
 

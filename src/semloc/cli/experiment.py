@@ -31,7 +31,7 @@ def run(args) -> int:
     from semloc.experiments import NAMES, run_experiment
 
     if args.name != "all" and args.name not in NAMES:
-        raise CLIError(f"NAME {args.name!r}: unknown experiment; choose one of {', '.join(NAMES)} or all")
+        raise CLIError(f"NAME {args.name[:60]!r}: unknown experiment; choose one of {', '.join(NAMES)} or all")
     if args.seeds is not None and args.seeds < 1:
         raise CLIError(f"--seeds {args.seeds}: must be at least 1")
     if args.out:

@@ -25,6 +25,10 @@ def add_arguments(p):
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of a table")
 
 
+#: Bad lines --skip-bad reports one by one (the rest are counted).
+MAX_SKIP_REPORTS = 20
+
+
 def _count_lines(path):
     """Lines of a regular file (for the progress bar's total); None for a pipe or
     FIFO, which must not be read twice."""
@@ -43,7 +47,7 @@ def _initial_node(world, initial, map_path):
     for c in cand + [initial]:
         if c in world.node_index:
             return c
-    raise CLIError(f"--initial-node {initial!r}: no such node in {map_path}")
+    raise CLIError(f"--initial-node {initial[:60]!r}: no such node in {map_path}")
 
 
 def run(args) -> int:
@@ -64,7 +68,7 @@ def run(args) -> int:
     total = _count_lines(args.events)
     name = "<stdin>" if args.events == "-" else args.events
 
-    records, bad = [], []
+    records, bad = [], 0
     with atomic_output(args.out, "w", flag="--out") as fh, src:
         out = JsonlWriter(fh)
         for lineno, raw in progress(bounded_lines(src, MAX_LINE_BYTES), total=total, desc="localize"):
@@ -77,25 +81,27 @@ def run(args) -> int:
                 msg = f"{name}:{lineno}: {exc}"
                 if not args.skip_bad:
                     raise CLIError(msg + " (use --skip-bad to skip bad lines)") from None
-                bad.append(msg)
-                print(f"semloc localize: skipped {msg}", file=sys.stderr)
+                bad += 1
+                if bad <= MAX_SKIP_REPORTS:
+                    more = "; further bad lines are only counted" if bad == MAX_SKIP_REPORTS else ""
+                    print(f"semloc localize: skipped {msg}{more}", file=sys.stderr)
                 continue
             extra = {"scene": ev.scene.tolist()} if ev.scene is not None else None  # P(ξ|O), for the report's Fig. 6
             rec = step_record(world, res, ev.t, ev.truth, kidnap=ev.kidnap, header=not records, extra=extra)
             out.write(rec)
             records.append({k: rec[k] for k in rec if k not in ("node", "node_g")})
         if not records:
-            what = f"all {len(bad)} lines were bad" if bad else "it has no event line"
+            what = f"all {bad} lines were bad" if bad else "it has no event line"
             raise CLIError(f"--events {name}: no observation step ({what}); nothing was written")
         if args.save_map:
             save_map(loc.world_with_labels(), args.save_map)
 
     fig = run_figures(records)
-    fig["bad_lines"] = len(bad)
+    fig["bad_lines"] = bad
     if args.json:
         print(json.dumps(fig, indent=2))
     else:
-        print(f"semloc localize: {len(records)} steps on {args.map}" + (f", {len(bad)} bad lines skipped" if bad else ""))
+        print(f"semloc localize: {len(records)} steps on {args.map}" + (f", {bad} bad lines skipped" if bad else ""))
         if fig["steps_with_truth"]:
             print(format_figures(fig))
         labels = loc.label_names()

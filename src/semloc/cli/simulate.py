@@ -22,9 +22,9 @@ def _positive(kind):
         try:
             v = kind(text)
         except ValueError:
-            raise ValueError(f"not a number: {text!r}") from None
+            raise ValueError(f"not a number: {text[:40]!r}") from None
         if not (v > 0) or (isinstance(v, float) and not math.isfinite(v)):
-            raise ValueError(f"must be positive: {text!r}")
+            raise ValueError(f"must be positive: {text[:40]!r}")
         return v
 
     parse.__name__ = kind.__name__
@@ -57,7 +57,7 @@ def _node_id(world, text):
     for cand in ([int(text)] if len(text) < 20 and text.lstrip("-").isdigit() else []) + [text]:
         if cand in world.node_index:
             return world.node_index[cand]
-    raise CLIError(f"--start-node {text!r}: no such node in the world (ids: {world.node_ids[0]!r} ... "
+    raise CLIError(f"--start-node {text[:60]!r}: no such node in the world (ids: {world.node_ids[0]!r} ... "
                    f"{world.node_ids[-1]!r})")
 
 
@@ -71,12 +71,12 @@ def run(args) -> int:
     scene_of = {}
     for item in args.scene_of:
         if "=" not in item:
-            raise CLIError(f"--scene-of {item!r}: expected ID=SCENE, e.g. --scene-of room7=office")
+            raise CLIError(f"--scene-of {item[:60]!r}: expected ID=SCENE, e.g. --scene-of room7=office")
         sid, scene = (x.strip() for x in item.split("=", 1))
         if sid not in {str(s) for s in world.supernode_ids}:
-            raise CLIError(f"--scene-of {item!r}: no supernode {sid!r} in {args.world}")
+            raise CLIError(f"--scene-of {item[:60]!r}: no supernode {sid[:40]!r} in {args.world}")
         if scene not in SCENES:
-            raise CLIError(f"--scene-of {item!r}: unknown scene {scene!r} (known: {', '.join(SCENES)})")
+            raise CLIError(f"--scene-of {item[:60]!r}: unknown scene {scene[:40]!r} (known: {', '.join(SCENES)})")
         key = next(s for s in world.supernode_ids if str(s) == sid)
         scene_of[key] = scene
     for m in range(world.M):

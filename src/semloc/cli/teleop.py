@@ -45,7 +45,7 @@ def _find_robot(session, wanted, wait: float) -> str:
         if not wanted and len(names) > 1:
             raise CLIError(f"several robots found ({', '.join(names)}): choose one with --robot")
         if time.monotonic() >= t_end:
-            what = f"robot {wanted!r}" if wanted else "any robot"
+            what = f"robot {wanted[:64]!r}" if wanted else "any robot"
             raise CLIError(f"no liveliness token from {what} within {wait} s: check --connect and that its bridge runs")
         time.sleep(0.2)
 

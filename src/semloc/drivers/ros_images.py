@@ -14,6 +14,7 @@ reshape for raw images, ``cv2.imdecode`` for JPEG/PNG.
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 
@@ -31,6 +32,55 @@ class ImageDecodeError(DriverError, ValueError):
     """The message is not a decodable colour/depth image; the text says why."""
 
 
+#: Largest image decoded (pixels) and largest side: a message may claim any uint32 size.
+MAX_PIXELS = 1 << 26
+MAX_SIDE = 1 << 15
+
+
+def check_size(width, height, what: str) -> tuple[int, int]:
+    """(width, height) of an image message, refused when empty or beyond MAX_SIDE / MAX_PIXELS."""
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError, OverflowError):
+        raise ImageDecodeError(f"{what}: size {width!r}x{height!r} is not a pair of integers") from None
+    if w <= 0 or h <= 0:
+        raise ImageDecodeError(f"{what}: image is empty ({w}x{h})")
+    if w > MAX_SIDE or h > MAX_SIDE or w * h > MAX_PIXELS:
+        raise ImageDecodeError(f"{what}: image of {w}x{h} pixels is larger than the limit "
+                               f"({MAX_SIDE} a side, {MAX_PIXELS} pixels)")
+    return w, h
+
+
+def encoded_size(data: bytes) -> Optional[tuple[int, int]]:
+    """(width, height) a PNG or JPEG declares in its header, None when it has no readable header."""
+    b = data if isinstance(data, bytes) else bytes(data)
+    if b[:8] == _PNG_MAGIC and len(b) >= 24 and b[12:16] == b"IHDR":
+        return int.from_bytes(b[16:20], "big"), int.from_bytes(b[20:24], "big")
+    if b[:2] == _JPEG_MAGIC:
+        i = 2
+        while i + 9 < len(b):
+            if b[i] != 0xFF:
+                return None
+            marker = b[i + 1]
+            if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+                i += 2
+                continue
+            seg = int.from_bytes(b[i + 2:i + 4], "big")
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # a start of frame
+                return int.from_bytes(b[i + 7:i + 9], "big"), int.from_bytes(b[i + 5:i + 7], "big")
+            if seg < 2:
+                return None
+            i += 2 + seg
+    return None
+
+
+def _check_encoded(data, what: str) -> None:
+    size = encoded_size(data)
+    if size is None:
+        raise ImageDecodeError(f"{what}: not a PNG or JPEG (no image header)")
+    check_size(size[0], size[1], what)
+
+
 def _cv2():
     import cv2  # imported lazily: only compressed images need it
 
@@ -38,7 +88,10 @@ def _cv2():
 
 
 def _rows(data, height: int, step: int, row_bytes: int, what: str) -> np.ndarray:
-    buf = np.frombuffer(data, dtype=np.uint8)
+    try:
+        buf = np.frombuffer(data, dtype=np.uint8)
+    except (TypeError, ValueError):
+        raise ImageDecodeError(f"{what}: image data is not a byte buffer") from None
     if step < row_bytes or buf.size < step * height:
         raise ImageDecodeError(
             f"{what}: {buf.size} data bytes for {height} rows of step {step} (need {max(step, row_bytes) * height})"
@@ -49,7 +102,7 @@ def _rows(data, height: int, step: int, row_bytes: int, what: str) -> np.ndarray
 def decode_color_image(msg) -> np.ndarray:
     """sensor_msgs/Image -> H×W×3 uint8 RGB."""
     enc = msg.encoding
-    h, w = int(msg.height), int(msg.width)
+    w, h = check_size(msg.width, msg.height, f"colour image {enc!r}")
     ch = _CHANNELS.get(enc)
     if ch is None:
         raise ImageDecodeError(f"colour image encoding {enc!r} not supported (use rgb8, bgr8, rgba8, bgra8 or mono8)")
@@ -72,7 +125,7 @@ def decode_color_image(msg) -> np.ndarray:
 def decode_depth_image(msg) -> np.ndarray:
     """sensor_msgs/Image (16UC1 mm or 32FC1 m) -> H×W uint16 mm."""
     enc = msg.encoding
-    h, w = int(msg.height), int(msg.width)
+    w, h = check_size(msg.width, msg.height, f"depth image {enc!r}")
     big = bool(msg.is_bigendian)
     if enc in ("16UC1", "mono16"):
         rows = _rows(msg.data, h, int(msg.step), w * 2, f"depth image {w}x{h} {enc}")
@@ -99,9 +152,13 @@ def decode_compressed_color(msg) -> np.ndarray:
     <coded encoding>"``; the coded pixels are BGR for colour, as cv2 writes them.
     """
     cv2 = _cv2()
-    data = np.frombuffer(msg.data, dtype=np.uint8)
+    try:
+        data = np.frombuffer(msg.data, dtype=np.uint8)
+    except (TypeError, ValueError):
+        raise ImageDecodeError(f"compressed colour image ({msg.format!r}) data is not a byte buffer") from None
     if data.size == 0:
         raise ImageDecodeError(f"compressed colour image ({msg.format!r}) has no data")
+    _check_encoded(msg.data, f"compressed colour image ({msg.format!r})")  # its size before decoding it
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ImageDecodeError(f"compressed colour image ({msg.format!r}) is not a decodable JPEG/PNG")
@@ -126,7 +183,10 @@ def decode_compressed_depth(msg) -> np.ndarray:
     before the PNG) and a bare PNG.  The quantised 32FC1 compressedDepth
     variant is refused (it is lossy).
     """
-    raw = bytes(msg.data) if not isinstance(msg.data, (bytes, bytearray, memoryview)) else msg.data
+    try:
+        raw = bytes(msg.data) if not isinstance(msg.data, (bytes, bytearray, memoryview)) else msg.data
+    except (TypeError, ValueError):
+        raise ImageDecodeError(f"compressed depth image ({msg.format!r}) data is not a byte buffer") from None
     mv = memoryview(raw)
     if bytes(mv[:8]) == _PNG_MAGIC:
         payload = mv
@@ -141,6 +201,7 @@ def decode_compressed_depth(msg) -> np.ndarray:
     if fmt.startswith("32fc1"):
         raise ImageDecodeError(f"compressed depth format {msg.format!r} (quantised 32FC1) not supported; record 16UC1")
     cv2 = _cv2()
+    _check_encoded(bytes(payload), f"compressed depth image ({msg.format!r})")
     img = cv2.imdecode(np.frombuffer(payload, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ImageDecodeError(f"compressed depth image ({msg.format!r}) PNG does not decode")
@@ -180,7 +241,8 @@ def intrinsics_from_camera_info(info, width: int | None = None, height: int | No
     w_info, h_info = int(info.width), int(info.height)
     width = width or w_info
     height = height or h_info
-    if len(K) != 9 or K[0] <= 0 or K[4] <= 0 or w_info <= 0 or h_info <= 0:
+    if (len(K) != 9 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in K) or K[0] <= 0
+            or K[4] <= 0 or w_info <= 0 or h_info <= 0):
         return CameraIntrinsics.xtion(width, height)
     sx, sy = width / w_info, height / h_info
     return CameraIntrinsics(width, height, K[0] * sx, K[4] * sy, K[2] * sx, K[5] * sy)

@@ -62,23 +62,40 @@ def image_to_msg(array: np.ndarray, stamp, frame_id: str, encoding: Optional[str
     return msg
 
 
+#: Largest image converted (pixels) and largest side (a message may claim any uint32 size).
+MAX_PIXELS = 1 << 26
+MAX_SIDE = 1 << 15
+#: Most detections in one DetectionArray, most class names.
+MAX_DETECTIONS = 1000
+MAX_CLASSES = 10000
+
+
 def _buffer(msg, dtype, channels: int) -> np.ndarray:
     itemsize = np.dtype(dtype).itemsize
-    if msg.height == 0 or msg.width == 0:
-        raise BadMessage(f"image is empty ({msg.width}x{msg.height})")
-    row = msg.width * channels * itemsize
-    if msg.step < row:
-        raise BadMessage(f"image step {msg.step} is shorter than a row of {msg.width} {msg.encoding} pixels ({row} bytes)")
-    data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
-    if len(data) < msg.step * msg.height:
-        raise BadMessage(f"image data has {len(data)} bytes, {msg.height} rows of step {msg.step} need {msg.step * msg.height}")
-    flat = np.frombuffer(data, dtype=np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
+    try:
+        width, height, step = int(msg.width), int(msg.height), int(msg.step)
+        data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
+    except (TypeError, ValueError, OverflowError):
+        raise BadMessage(f"image fields width/height/step/data are not numbers and bytes") from None
+    if height <= 0 or width <= 0:
+        raise BadMessage(f"image is empty ({width}x{height})")
+    if width > MAX_SIDE or height > MAX_SIDE or width * height > MAX_PIXELS:
+        raise BadMessage(f"image of {width}x{height} pixels is larger than the limit ({MAX_SIDE} a side, "
+                         f"{MAX_PIXELS} pixels)")
+    row = width * channels * itemsize
+    if step < row:
+        raise BadMessage(f"image step {step} is shorter than a row of {width} {msg.encoding} pixels ({row} bytes)")
+    if len(data) < step * height:
+        raise BadMessage(f"image data has {len(data)} bytes, {height} rows of step {step} need {step * height}")
+    if len(data) > step * height + step:  # more than one row of slack: the size fields and the data disagree
+        raise BadMessage(f"image data has {len(data)} bytes, {height} rows of step {step} are {step * height}")
+    flat = np.frombuffer(data, dtype=np.uint8, count=step * height).reshape(height, step)
     a = flat[:, :row].copy().view(dtype)
     if itemsize > 1:
         big = bool(msg.is_bigendian)
         if big != (np.little_endian is False):
             a = a.byteswap()
-    return a.reshape(msg.height, msg.width, channels) if channels > 1 else a.reshape(msg.height, msg.width)
+    return a.reshape(height, width, channels) if channels > 1 else a.reshape(height, width)
 
 
 def color_from_msg(msg) -> np.ndarray:
@@ -118,10 +135,10 @@ def intrinsics_from_msg(msg):
     from semloc.drivers.base import CameraIntrinsics
 
     K = list(msg.K)
-    if len(K) != 9 or not all(math.isfinite(v) for v in K) or K[0] <= 0 or K[4] <= 0:
-        raise BadMessage(f"camera_info K={K} is not a valid pinhole matrix")
-    if msg.width <= 0 or msg.height <= 0:
-        raise BadMessage(f"camera_info size {msg.width}x{msg.height} is empty")
+    if len(K) != 9 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in K) or K[0] <= 0 or K[4] <= 0:
+        raise BadMessage(f"camera_info K={K[:9]} is not a valid pinhole matrix")
+    if not (0 < msg.width <= MAX_SIDE and 0 < msg.height <= MAX_SIDE):
+        raise BadMessage(f"camera_info size {msg.width}x{msg.height} is empty or too large")
     return CameraIntrinsics(int(msg.width), int(msg.height), float(K[0]), float(K[4]), float(K[2]), float(K[5]))
 
 
@@ -189,6 +206,9 @@ def detections_from_msg(msg, vocabulary: Sequence[str], unknown_class: str = "dr
 
     vocab = list(vocabulary)
     names = list(msg.class_names)
+    if len(msg.detections) > MAX_DETECTIONS or len(names) > MAX_CLASSES:
+        raise BadMessage(f"{len(msg.detections)} detections over {len(names)} class_names: more than the limit "
+                         f"({MAX_DETECTIONS} detections, {MAX_CLASSES} classes)")
     if len(set(names)) != len(names):
         raise BadMessage(f"class_names has duplicates: {names}")
     out = []
