@@ -417,6 +417,7 @@ def test_model_structured_mutations_load_or_are_refused(tmp_path, model_files, d
 
     kind = data.draw(st.sampled_from(["objects", "scenes", "cooccurrence"]))
     head, arrays = decode_model(model_files[kind], kind)
+    path = ()
     if data.draw(st.booleans()):
         path, _ = data.draw(st.sampled_from([p for p in paths_of(head) if p[0] and p[0][0] not in
                                              ("figures", "trained_on", "train_settings", "samples")]))
@@ -438,9 +439,24 @@ def test_model_structured_mutations_load_or_are_refused(tmp_path, model_files, d
     d.mkdir(exist_ok=True)
     for k, blob in model_files.items():
         (d / f"{k}.slm").write_bytes(blob)
-    (d / f"{kind}.slm").write_bytes(encode_model(kind, {k: v for k, v in head.items()}
-                                                 if isinstance(head, dict) else {}, arrays))
+    (d / f"{kind}.slm").write_bytes(_blob(kind, head, arrays, keep_size=path[:1] == ("payload_size",)))
     layer_error_or(Recognizer.load, str(d))
+
+
+def _blob(kind, head, arrays, keep_size=False) -> bytes:
+    """A version-2 file with exactly this header (NaN, inf and wrong types included) and a valid checksum."""
+    import hashlib
+
+    from semloc.perception.model_io import MAGIC, encode_model
+
+    good = encode_model(kind, {}, arrays)
+    payload = good[16 + struct.unpack_from("<I", good, 12)[0]:-32]
+    meta = dict(head) if isinstance(head, dict) else head
+    if isinstance(meta, dict) and not keep_size:
+        meta["payload_size"] = len(payload)
+    hb = json.dumps(meta, allow_nan=True, default=str).encode()
+    body = MAGIC + struct.pack("<I", len(hb)) + hb + payload
+    return body + hashlib.sha256(body).digest()
 
 
 def _zip_bomb_payload(claim: int) -> bytes:

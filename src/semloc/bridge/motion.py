@@ -59,9 +59,9 @@ def load_profile(path=None) -> Profile:
     if not isinstance(data, dict):
         raise ValueError(f"robot profile {path}: expected a mapping of limits")
     fields = Profile.__dataclass_fields__
-    unknown = sorted(map(str, set(data) - set(fields)))
+    unknown = sorted(map(short_repr, set(data) - set(fields)))
     if unknown:
-        raise ValueError(f"robot profile {path}: unknown key(s) {', '.join(unknown)}")
+        raise ValueError(f"robot profile {path}: unknown key(s) {', '.join(unknown)[:300]}")
     kw = {}
     for key, value in data.items():
         if key in ("name", "drive"):

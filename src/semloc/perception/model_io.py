@@ -57,7 +57,11 @@ log = logging.getLogger("semloc.perception")
 _warned_v1: set = set()
 
 
-class ModelError(SemlocError, ValueError):
+class PerceptionError(SemlocError, ValueError):
+    """The perception layer's error type (see :mod:`semloc.errors`): model files, vocabularies, detector backends."""
+
+
+class ModelError(PerceptionError):
     """Not a model file, a wrong format version, a corrupt file, or a vocabulary mismatch."""
 
 
@@ -80,20 +84,26 @@ def write_model(path: str, kind: str, header: dict, arrays: dict) -> None:
     atomic_write(path, encode_model(kind, header, arrays), make_dirs=True)
 
 
-def read_model(path: str, kind: str) -> tuple[dict, dict]:
-    """(header, arrays) of a model file of ``kind``; ModelError on anything wrong."""
+def read_bytes(path: str, what: str = "model file", limit: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of a model file (at most ``limit``: a larger file is refused before it is read whole);
+    ModelError "<what> <path> does not exist / is a directory / is larger than ... / <reason>"."""
     try:
         with open(path, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+            data = f.read(limit + 1)
     except FileNotFoundError:
-        raise ModelError(f"model file {path} does not exist") from None
+        raise ModelError(f"{what} {path} does not exist") from None
     except IsADirectoryError:
-        raise ModelError(f"model file {path} is a directory") from None
+        raise ModelError(f"{what} {path} is a directory") from None
     except OSError as exc:
-        raise ModelError(f"model file {path}: {exc.strerror}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ModelError(f"model file {path} is larger than {MAX_FILE_BYTES >> 20} MiB: not a semloc model")
-    return decode_model(data, kind, path)
+        raise ModelError(f"{what} {path}: {exc.strerror}") from None
+    if len(data) > limit:
+        raise ModelError(f"{what} {path} is larger than {limit >> 20} MiB")
+    return data
+
+
+def read_model(path: str, kind: str) -> tuple[dict, dict]:
+    """(header, arrays) of a model file of ``kind``; ModelError on anything wrong."""
+    return decode_model(read_bytes(path), kind, path)
 
 
 def decode_model(data: bytes, kind: str, path: str = "<model>") -> tuple[dict, dict]:
@@ -152,6 +162,14 @@ def decode_model(data: bytes, kind: str, path: str = "<model>") -> tuple[dict, d
     return header, arrays
 
 
+def check_names(header: dict, key: str, path: str) -> list:
+    """``header[key]`` as a non-empty list of distinct names (vocabularies); ModelError naming the file otherwise."""
+    v = header.get(key)
+    if not isinstance(v, list) or not v or not all(isinstance(c, str) and c for c in v) or len(set(v)) != len(v):
+        raise ModelError(f"model file {path} is corrupt: header '{key}' is not a list of distinct names")
+    return v
+
+
 def _read_arrays(payload: bytes, path: str, offset: int) -> dict:
     """The arrays of an .npz payload, sizes checked from the zip directory and
     each .npy header before anything is inflated or allocated."""
@@ -208,5 +226,5 @@ def _read_arrays(payload: bytes, path: str, offset: int) -> dict:
     return arrays
 
 
-__all__ = ["FORMAT_VERSION", "KINDS", "MAGIC", "MAX_ARRAY_BYTES", "MAX_FILE_BYTES", "ModelError", "decode_model",
-           "encode_model", "read_model", "write_model"]
+__all__ = ["FORMAT_VERSION", "KINDS", "MAGIC", "MAX_ARRAY_BYTES", "MAX_FILE_BYTES", "ModelError", "PerceptionError",
+           "check_names", "decode_model", "encode_model", "read_bytes", "read_model", "write_model"]
