@@ -92,7 +92,11 @@ def cases(b, out):
            [b["garbage"], "--map", mp, "--rate", "nan"], [b["garbage"], "--map", mp, "--rate", "-1"],
            [b["garbage"], "--map", mp, "--max-frames", "0"],
            [b["garbage"], "--map", mp, "--setting", "step_policy=nope"],
-           [b["garbage"], "--map", mp, "--setting", "x"]],
+           [b["garbage"], "--map", mp, "--setting", "x"]]
+        + [[b["garbage"], "--map", mp, flag, f] for flag in ("--class-map", "--detections-in", "--model")
+           for f in (b["missing"], b["dir"], b["garbage"], b["deep"], b["yaml_not_map"])]
+        + [[b["garbage"], "--map", mp, "--detector", "onnx"], [b["garbage"], "--map", mp, "--conf", "nan"],
+           [b["garbage"], "--map", mp, "--input-size", "9" * 400]],
         "report": [[r, "--out", out] for r in (b["missing"], b["dir"], b["garbage"], b["text"], b["empty"],
                                                b["jsonl_not_run"], b["deep"], mp)]
         + [[EVENTS, "--out", out], [b["garbage"], "--out", b["garbage"]],

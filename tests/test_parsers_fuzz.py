@@ -702,3 +702,42 @@ def test_report_records(tmp_path, run_lines, data):
     records = layer_error_or(load_records, str(p))
     if records is not None:
         summarize(records)
+
+
+# ------------------------------------------------------------------ detector inputs (class maps, detections, ONNX)
+@FUZZ
+@given(doc=structures, raw=st.binary(max_size=400), mapping=st.dictionaries(scalars, structures, max_size=4))
+def test_class_map(tmp_path, doc, raw, mapping):
+    from semloc.perception.detectors.classmap import ClassMap
+
+    p = tmp_path / "classes.yaml"
+    for content in (yaml.safe_dump(doc).encode(), raw, yaml.safe_dump({"map": mapping}).encode(),
+                    yaml.safe_dump({"names": doc, "map": {"chair": "chair"}}).encode(), BOMB.encode() + b"map: *b8\n"):
+        p.write_bytes(content)
+        cm = layer_error_or(ClassMap.load, str(p))
+        if cm is not None:
+            layer_error_or(cm.with_names, ["chair", "person"])
+            layer_error_or(cm.for_world, ["chair", "door"])
+
+
+@FUZZ
+@given(lines=st.lists(st.one_of(st.binary(max_size=200), structures.map(lambda o: json.dumps(o).encode()),
+                                st.builds(lambda d, t: json.dumps({"t": t, "detections": d}).encode(),
+                                          st.lists(structures, max_size=3), scalars)), max_size=5))
+def test_frame_detections_file(tmp_path, lines):
+    from semloc.perception.detectors.external import read_frame_detections
+
+    p = tmp_path / "dets.jsonl"
+    p.write_bytes(b"\n".join(lines) + b"\n")
+    layer_error_or(read_frame_detections, str(p))
+
+
+@FUZZ
+@given(data=st.binary(max_size=2000))
+def test_onnx_header(tmp_path, data):
+    from semloc.perception.detectors.onnx import inspect_onnx
+
+    p = tmp_path / "m.onnx"
+    for blob in (data, b"\x08\x07\x3a" + data):  # ir_version 7, then a graph field
+        p.write_bytes(blob)
+        layer_error_or(inspect_onnx, str(p))

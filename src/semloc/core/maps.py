@@ -313,7 +313,7 @@ def _construct_mapping(loader, node, deep=False):
             raise MapError(f"line {key_node.start_mark.line + 1}: a mapping key must be a name or a number, "
                            f"got {kind}") from None
         if key in d:
-            raise MapError(f"line {key_node.start_mark.line + 1}: duplicate key {short_repr(key)}")
+            raise MapError(f"line {key_node.start_mark.line + 1}: {short_repr(key)} appears twice (a duplicate key)")
         d[key] = loader.construct_object(value_node, deep=deep)
     d.line = node.start_mark.line + 1
     return d

@@ -22,6 +22,7 @@ import numpy as np
 
 from semloc.core.params import closest_name
 from semloc.perception.model_io import PerceptionError
+from semloc.util import short_repr
 
 __all__ = ["ClassMap", "ClassMapError", "class_map_path", "load_class_map"]
 
@@ -48,32 +49,17 @@ def class_map_path(name: str) -> str:
 
 
 def _yaml_load(path: str):
-    """YAML with duplicate keys refused (two entries for one label would silently keep the last)."""
-    import yaml
+    """The bounded YAML reader of map files (size, UTF-8, nesting, aliases; duplicate keys refused: two entries
+    for one label would silently keep the last); ClassMapError naming the file and line."""
+    from semloc.core.maps import MapError, load_yaml_document, read_yaml_text
 
-    class Loader(yaml.SafeLoader):
-        pass
-
-    def mapping(loader, node, deep=False):
-        seen = set()
-        for key_node, _ in node.value:
-            key = loader.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise ClassMapError(f"class map {path}, line {key_node.start_mark.line + 1}: "
-                                    f"{key!r} appears twice")
-            seen.add(key)
-        return yaml.SafeLoader.construct_mapping(loader, node, deep)
-
-    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     try:
-        with open(path, encoding="utf-8") as fh:
-            return yaml.load(fh, Loader=Loader)
-    except OSError as exc:
-        raise ClassMapError(f"class map {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f", line {mark.line + 1}" if mark is not None else ""
-        raise ClassMapError(f"class map {path}{where}: not YAML ({getattr(exc, 'problem', exc)})") from None
+        return load_yaml_document(read_yaml_text(path, "class map", limit=4 << 20), f"class map {path}")
+    except MapError as exc:
+        text = str(exc)
+        if text.startswith(f"class map {path}: line "):  # "class map P, line N: ..." as the other messages say
+            text = f"class map {path}, " + text[len(f"class map {path}: "):]
+        raise ClassMapError(text) from None
 
 
 class ClassMap:
@@ -98,20 +84,20 @@ class ClassMap:
         known = ("semloc_class_map", "names", "unknown_classes", "map")
         for k in doc:
             if k not in known:
-                hint = closest_name(str(k), known)
-                raise ClassMapError(f"class map {path}: unknown key {k!r}" + (f" (did you mean {hint!r}?)" if hint else "")
+                hint = closest_name(str(k)[:100], known)
+                raise ClassMapError(f"class map {path}: unknown key {short_repr(k)}" + (f" (did you mean {hint!r}?)" if hint else "")
                                     + f"; known: {', '.join(known)}")
         version = doc.get("semloc_class_map", FORMAT)
         if version != FORMAT:
-            raise ClassMapError(f"class map {path}: format version {version!r} is not supported (this semloc reads "
+            raise ClassMapError(f"class map {path}: format version {short_repr(version)} is not supported (this semloc reads "
                                 f"semloc_class_map: {FORMAT})")
         mapping = doc.get("map")
         if not isinstance(mapping, dict) or not mapping:
             raise ClassMapError(f"class map {path}: 'map' must be a non-empty mapping of detector label: map class")
         for label, target in mapping.items():
             if not isinstance(target, str) or not target:
-                raise ClassMapError(f"class map {path}, map entry {label!r}: the map class must be a name, "
-                                    f"got {target!r}")
+                raise ClassMapError(f"class map {path}, map entry {short_repr(label)}: the map class must be a name, "
+                                    f"got {short_repr(target)}")
         names = doc.get("names")
         if names is not None:
             if isinstance(names, dict):  # Ultralytics' {0: person, 1: bicycle, ...}
@@ -119,12 +105,14 @@ class ClassMap:
             if not isinstance(names, list) or not names or not all(isinstance(n, (str, int)) for n in names):
                 raise ClassMapError(f"class map {path}: 'names' must be the list of the model's labels in output order")
             names = [str(n) for n in names]
-            dup = sorted({n for n in names if names.count(n) > 1})
+            from collections import Counter
+
+            dup = sorted(n for n, c in Counter(names).items() if c > 1)
             if dup:
                 raise ClassMapError(f"class map {path}: 'names' lists {dup[0]!r} twice")
         unknown = doc.get("unknown_classes", "error")
         if unknown not in ("error", "ignore"):
-            raise ClassMapError(f"class map {path}: unknown_classes must be 'error' or 'ignore', got {unknown!r}")
+            raise ClassMapError(f"class map {path}: unknown_classes must be 'error' or 'ignore', got {short_repr(unknown)}")
         return cls(mapping, names, unknown, path)
 
     # ---------------------------------------------------------------- checking
@@ -197,7 +185,7 @@ def _at(seq, i):
 def _names_from_dict(d: dict, what: str) -> list:
     try:
         keys = sorted(int(k) for k in d)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ClassMapError(f"{what}: keys must be label indices 0, 1, ...") from None
     if keys != list(range(len(keys))):
         raise ClassMapError(f"{what}: label indices must be 0..{len(keys) - 1} without gaps")

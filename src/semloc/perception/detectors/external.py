@@ -18,8 +18,8 @@ has a box but no position. The scene model still runs on the images.
 """
 from __future__ import annotations
 
-import json
 import math
+import os
 from typing import Optional, Sequence
 
 import numpy as np
@@ -28,6 +28,7 @@ from semloc.core.detection import Detection
 from semloc.perception.detectors.base import Detector, intrinsics_tuple, position_from_depth
 from semloc.perception.detectors.classmap import ClassMap
 from semloc.perception.model_io import PerceptionError
+from semloc.util import short_repr
 
 __all__ = ["EventsDetector", "ExternalDetector", "TopicDetector", "read_frame_detections"]
 
@@ -133,25 +134,30 @@ class EventsDetector(ExternalDetector):
         return {**super().describe(), "path": self.path, "lines": self.lines, "matched": self.matched}
 
 
+def _num_ok(v, bound: float = 1e15) -> bool:
+    """A finite number (not a bool) of magnitude below ``bound`` (a 400-digit integer is not one)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    return abs(v) < bound if isinstance(v, int) else math.isfinite(v) and abs(v) < bound
+
+
 def _det_from_json(d, where: str) -> Detection:
     if not isinstance(d, dict):
         raise PerceptionError(f"{where}: a detection is an object {{\"class\", \"p\", ...}}")
     cls, p = d.get("class"), d.get("p", 1.0)
     if not isinstance(cls, str) or not cls:
-        raise PerceptionError(f"{where}.class: must be a label name, got {cls!r}")
-    if isinstance(p, bool) or not isinstance(p, (int, float)) or not (0.0 <= p <= 1.0 + 1e-3):
-        raise PerceptionError(f"{where}.p: must be a probability, got {p!r}")
+        raise PerceptionError(f"{where}.class: must be a label name, got {short_repr(cls)}")
+    if not _num_ok(p) or not (0.0 <= p <= 1.0 + 1e-3):
+        raise PerceptionError(f"{where}.p: must be a probability, got {short_repr(p)}")
     probs = d.get("probs")
     if probs is not None and (not isinstance(probs, dict)
-                              or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                                         and v >= 0 for v in probs.values())):
+                              or not all(_num_ok(v) and v >= 0 for v in probs.values())):
         raise PerceptionError(f"{where}.probs: must be an object {{label: probability}}")
     out = {}
     for key, n in (("bbox", 4), ("position", 3)):
         v = d.get(key)
         if v is not None:
-            if (not isinstance(v, list) or len(v) != n
-                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
+            if not isinstance(v, list) or len(v) != n or not all(_num_ok(x) for x in v):
                 raise PerceptionError(f"{where}.{key}: must be a list of {n} finite numbers")
             out[key] = tuple(float(x) for x in v)
     return Detection(cls=cls, p=min(float(p), 1.0), probs=probs, bbox=out.get("bbox"), position=out.get("position"),
@@ -162,19 +168,24 @@ def read_frame_detections(path: str):
     """({stamp_ns: dets}, {seq: dets}, {t in ms: dets}, lines) of a per-frame detections JSONL file."""
     by_stamp, by_seq, by_t = {}, {}, {}
     lines = 0
+    from semloc.core.events import EventError, decode_json_line
+    from semloc.util import bounded_lines
+
+    if os.path.isdir(path):
+        raise PerceptionError(f"detections file {path}: is a directory")
     try:
-        fh = open(path, encoding="utf-8")
+        fh = open(path, "rb")
     except OSError as exc:
         raise PerceptionError(f"detections file {path}: {exc.strerror}") from None
     with fh:
-        for n, line in enumerate(fh, 1):
+        for n, line in bounded_lines(fh, 1 << 22):
             if not line.strip():
                 continue
             where = f"{path}, line {n}"
             try:
-                obj = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise PerceptionError(f"{where}: not JSON ({exc.msg} at column {exc.colno})") from None
+                obj = decode_json_line(line, "line", limit=1 << 22)
+            except EventError as exc:
+                raise PerceptionError(f"{where}: not JSON ({str(exc).split(': ', 1)[-1]})") from None
             if not isinstance(obj, dict) or not isinstance(obj.get("detections", []), list):
                 raise PerceptionError(f"{where}: expected {{\"t\"|\"stamp_ns\"|\"seq\": ..., \"detections\": [...]}}")
             dets = [_det_from_json(d, f"{where}, detections[{k}]") for k, d in enumerate(obj.get("detections") or [])]
@@ -184,8 +195,8 @@ def read_frame_detections(path: str):
                 v = obj.get(key)
                 if v is None:
                     continue
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise PerceptionError(f"{where}.{key}: must be a number, got {v!r}")
+                if not _num_ok(v, 2 ** 63 if key != "t" else 1e12):
+                    raise PerceptionError(f"{where}.{key}: must be a number, got {short_repr(v)}")
                 table[conv(v)] = dets
                 keyed = True
             if not keyed:

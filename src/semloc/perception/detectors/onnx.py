@@ -116,7 +116,7 @@ def _shape(buf, span) -> Optional[list]:
 
 def inspect_onnx(path: str) -> OnnxInfo:
     """Read the input and the metadata of an ONNX file; ModelError when it is not one."""
-    data = memoryview(read_bytes(path, "ONNX model"))
+    data = memoryview(read_bytes(path, "ONNX model", limit=2 << 30))  # protobuf files stop at 2 GiB
     try:
         graph, meta, opsets, ir = None, {}, {}, None
         for fn, wt, v in _fields(data, 0, len(data)):
