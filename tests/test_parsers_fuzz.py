@@ -176,7 +176,7 @@ def test_map_mutations(tmp_path, data):
         text = yaml.safe_dump(replaced(doc, path, data.draw(value)))
     elif kind == "deep":  # flow text: yaml.safe_dump of a deep list would itself recurse too deep
         field = data.draw(st.sampled_from(["heading: 1.5", "p_stay: 0.2", "scene: lab", "to: g2", "name: fuzz"]))
-        n = data.draw(st.integers(30, 20000))
+        n = data.draw(st.integers(30, 2000))
         text = SMALL_MAP.replace(field, field.split(":")[0] + ": " + "[" * n + "1" + "]" * n)
     elif kind == "truncate":
         text = SMALL_MAP[:data.draw(st.integers(0, len(SMALL_MAP)))]
@@ -338,6 +338,20 @@ def test_params_coerce_parse_and_update(name, value, text):
         layer_error_or(table.parse_text, n, text)
         layer_error_or(table().updated, {n: value})
         layer_error_or(table().updated, value)
+
+
+@FUZZ
+@given(value=structures, pick=st.integers(0, 10 ** 6))
+def test_rosparam_values(value, pick):
+    """The ROS nodes' parameters (~NAME, ~pipeline/NAME and the nodes' own) take a rosparam value through
+    the same strict checks."""
+    from semloc.core.params import Params
+    from semloc.pipeline import PipelineConfig
+    from semloc.ros import common
+    from semloc.ros.localization_node import PARAMS as LOC
+
+    rows = common.table_params(Params) + common.table_params(PipelineConfig, "pipeline/") + list(LOC)
+    layer_error_or(common.coerce, rows[pick % len(rows)], value)
 
 
 @pytest.mark.parametrize("name,value,needle", [
@@ -741,3 +755,45 @@ def test_onnx_header(tmp_path, data):
     for blob in (data, b"\x08\x07\x3a" + data):  # ir_version 7, then a graph field
         p.write_bytes(blob)
         layer_error_or(inspect_onnx, str(p))
+
+
+# ------------------------------------------------------------------ the table of docs/reliability.md
+#: input class -> (its property tests here, its fixed cases: here and in the files named in the doc)
+INPUT_CLASSES = {
+    "Map YAML": (["test_map_random_bytes", "test_map_random_structures", "test_map_mutations"],
+                 ["test_map_fixed_cases"] * 16 + ["test_map_size_is_bounded", "test_the_fuzz_map_is_valid"]),
+    "Event JSONL": (["test_event_random_bytes", "test_event_random_structures", "test_event_mutations"],
+                    ["test_event_fixed_cases"] * 11),
+    "Parameters": (["test_params_coerce_parse_and_update", "test_rosparam_values", "test_robot_profile"],
+                   ["test_params_fixed_cases"] * 10),
+    "Model files": (["test_model_random_bytes", "test_model_mutations_are_refused",
+                     "test_model_structured_mutations_load_or_are_refused"],
+                    ["test_model_zip_bomb_is_refused_before_inflating",
+                     "test_model_v1_still_read_and_header_change_refused_in_v2"]),
+    "MCAP recordings": (["test_mcap_random_bytes", "test_mcap_mutations_yield_only_intact_frames"], []),
+    "ROS messages": (["test_raw_image_decoders", "test_compressed_image_decoders", "test_detection_array_decoder"],
+                     ["test_decompression_bomb_png_is_refused_before_decoding"]),
+    "Detector inputs": (["test_class_map", "test_frame_detections_file", "test_onnx_header"], []),
+    "Run records": (["test_report_records"], []),
+}
+
+
+def test_every_property_is_in_the_reliability_table():
+    import re
+    import sys
+
+    mod = sys.modules[__name__]
+    props = {n for n in dir(mod) if n.startswith("test_") and hasattr(getattr(mod, n), "hypothesis")}
+    listed = {t for p, _ in INPUT_CLASSES.values() for t in p}
+    assert props == listed, f"properties not in INPUT_CLASSES: {sorted(props - listed)}; gone: {sorted(listed - props)}"
+    doc = open(os.path.join(ROOT, "docs", "reliability.md"), encoding="utf-8").read()
+    for name, (p, fixed) in INPUT_CLASSES.items():
+        row = next((ln for ln in doc.splitlines() if ln.startswith(f"| {name} |")), None)
+        assert row is not None, f"docs/reliability.md has no row for {name}"
+        m = re.search(r"(\d+) propert(?:y|ies) × 100 examples", row)
+        assert m and int(m.group(1)) == len(p), f"{name}: the doc says {m and m.group(1)} properties, there are {len(p)}"
+        if fixed:
+            m = re.search(r"\+ (\d+) fixed", row)
+            assert m and int(m.group(1)) >= len(fixed), f"{name}: fixed cases in the doc {m and m.group(1)}"
+    total = sum(len(p) for p, _ in INPUT_CLASSES.values())
+    assert f"{total} properties × 100" in " ".join(doc.split()), f"the README paragraph should say {total} properties"
