@@ -133,15 +133,26 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     elif compression == "zstd":
         import zstandard
 
-        parts, got = [], 0
-        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True) as r:
-            while got <= size:
-                b = r.read(min(1 << 20, size + 1 - got))
-                if not b:
-                    break
-                parts.append(b)
-                got += len(b)
-        out = b"".join(parts)
+        try:  # one shot (fast) when the frame's own size claim agrees with the chunk's (bounded) one;
+            fcs = zstandard.frame_content_size(data)  # zstandard would allocate what the frame claims
+        except zstandard.ZstdError as exc:
+            raise ValueError(f"not a zstd frame ({exc})") from None
+        out = None
+        if fcs in (-1, size):
+            try:
+                out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            except zstandard.ZstdError:
+                out = None  # several frames, or damage: the bounded stream below says which
+        if out is None:
+            parts, got = [], 0
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True) as r:
+                while got <= size:
+                    b = r.read(min(1 << 20, size + 1 - got))
+                    if not b:
+                        break
+                    parts.append(b)
+                    got += len(b)
+            out = b"".join(parts)
     elif compression == "lz4":
         import lz4.frame
 
