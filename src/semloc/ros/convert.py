@@ -62,26 +62,23 @@ def image_to_msg(array: np.ndarray, stamp, frame_id: str, encoding: Optional[str
     return msg
 
 
-#: Largest image converted (pixels) and largest side (a message may claim any uint32 size).
-MAX_PIXELS = 1 << 26
-MAX_SIDE = 1 << 15
 #: Most detections in one DetectionArray, most class names.
 MAX_DETECTIONS = 1000
 MAX_CLASSES = 10000
 
 
 def _buffer(msg, dtype, channels: int) -> np.ndarray:
+    from semloc.drivers.ros_images import ImageDecodeError, check_size  # the one size rule (MAX_SIDE, MAX_PIXELS)
+
     itemsize = np.dtype(dtype).itemsize
     try:
-        width, height, step = int(msg.width), int(msg.height), int(msg.step)
+        width, height = check_size(msg.width, msg.height, "image")
+        step = int(msg.step)
         data = msg.data if isinstance(msg.data, (bytes, bytearray)) else bytes(msg.data)
+    except ImageDecodeError as exc:
+        raise BadMessage(str(exc)) from None
     except (TypeError, ValueError, OverflowError):
-        raise BadMessage(f"image fields width/height/step/data are not numbers and bytes") from None
-    if height <= 0 or width <= 0:
-        raise BadMessage(f"image is empty ({width}x{height})")
-    if width > MAX_SIDE or height > MAX_SIDE or width * height > MAX_PIXELS:
-        raise BadMessage(f"image of {width}x{height} pixels is larger than the limit ({MAX_SIDE} a side, "
-                         f"{MAX_PIXELS} pixels)")
+        raise BadMessage("image fields step/data are not a number and bytes") from None
     row = width * channels * itemsize
     if step < row:
         raise BadMessage(f"image step {step} is shorter than a row of {width} {msg.encoding} pixels ({row} bytes)")
@@ -137,6 +134,8 @@ def intrinsics_from_msg(msg):
     K = list(msg.K)
     if len(K) != 9 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in K) or K[0] <= 0 or K[4] <= 0:
         raise BadMessage(f"camera_info K={K[:9]} is not a valid pinhole matrix")
+    from semloc.drivers.ros_images import MAX_SIDE
+
     if not (0 < msg.width <= MAX_SIDE and 0 < msg.height <= MAX_SIDE):
         raise BadMessage(f"camera_info size {msg.width}x{msg.height} is empty or too large")
     return CameraIntrinsics(int(msg.width), int(msg.height), float(K[0]), float(K[4]), float(K[2]), float(K[5]))
