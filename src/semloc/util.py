@@ -197,6 +197,9 @@ def atomic_output(path: Union[str, os.PathLike], mode: str = "w", flag: str = "-
         with open(path, mode, **({} if "b" in mode else {"encoding": encoding})) as fh:
             yield fh
         return
+    if os.path.islink(path):  # replace the file the link points to, not the link
+        path = os.path.realpath(path)
+    keep_mode = os.stat(path).st_mode & 0o7777 if os.path.isfile(path) else None
     try:
         fd, tmp = _tmp_beside(path, make_dirs)
     except OSError as exc:
@@ -207,7 +210,7 @@ def atomic_output(path: Union[str, os.PathLike], mode: str = "w", flag: str = "-
         fh.flush()
         os.fsync(fh.fileno())
         fh.close()
-        os.chmod(tmp, _default_mode())
+        os.chmod(tmp, _default_mode() if keep_mode is None else keep_mode)  # an existing file keeps its mode
         os.replace(tmp, path)
     except BaseException as exc:
         kept = _keep_partial(fh, tmp, path, partial)
