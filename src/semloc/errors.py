@@ -24,7 +24,14 @@ from __future__ import annotations
 
 
 class SemlocError(Exception):
-    """A bad input or a failed operation; the message is one line naming it."""
+    """A bad input or a failed operation; the message is one line naming it.
+
+    ``str()`` keeps it one line even when it quotes an input with line breaks
+    (a YAML key ``"\n"``, a name with a newline): runs of whitespace become one space."""
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return " ".join(text.split()) if ("\n" in text or "\r" in text) else text
 
 
 __all__ = ["SemlocError"]

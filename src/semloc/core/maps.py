@@ -443,7 +443,8 @@ def _check_shapes(doc: dict, source: str) -> None:
 def _check_keys(entry: dict, allowed: set, where: str):
     extra = sorted(set(entry) - allowed, key=str)
     if extra:
-        raise MapError(f"{where}: unknown key(s) {', '.join(map(str, extra))}; allowed: {', '.join(sorted(allowed))}")
+        names = ", ".join(k if isinstance(k, str) and k.isidentifier() else short_repr(k) for k in extra[:10])
+        raise MapError(f"{where}: unknown key(s) {names}; allowed: {', '.join(sorted(allowed))}")
 
 
 def _vocabulary(doc: dict, key: str, source: str) -> list[str]:
