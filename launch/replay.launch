@@ -14,6 +14,7 @@
   <arg name="class_map" default="" doc="class map YAML or a shipped one by name (detector onnx; default coco)"/>
   <arg name="semantic" default="true" doc="fuse scene recognition in (false: plain HMM)"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
+  <arg name="rviz" default="false" doc="start RViz on the map, the posterior and the pose (rviz/semloc.rviz)"/>
 
   <group ns="$(arg robot)">
     <include file="$(find semloc)/launch/include/graph.launch.xml">
@@ -29,6 +30,7 @@
       <arg name="class_map" value="$(arg class_map)"/>
       <arg name="semantic" value="$(arg semantic)"/>
       <arg name="params" value="$(arg params)"/>
+      <arg name="rviz" value="$(arg rviz)"/>
     </include>
   </group>
 </launch>

@@ -7,6 +7,8 @@ has none: rosparam overrides the map, the map overrides docs/model.md.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from semloc.core.params import Params
 from semloc.perception.detectors.base import DetectorConfig
 from semloc.pipeline.segment import PipelineConfig
@@ -15,15 +17,17 @@ from semloc.ros.common import Param, ParamError, table_params
 #: recognition_node's: the map (its vocabulary and order), the models and the detector backend
 #: (``~detector``, ``~model``, ``~class_map``, ... from semloc.perception.detectors.DetectorConfig).
 RECOGNITION_PARAMS = [
-    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required", path=True),
     Param("models", "", str, "directory of trained recognizers (default: the models shipped with semloc); with "
-                             "another ~detector than svm only its scene model is used"),
-] + [q for q in table_params(DetectorConfig, inherit=False) if q.name != "events"]  # events: a file, semloc replay
+                             "another ~detector than svm only its scene model is used", path=True),
+] + [replace(q, path=q.name == "model")  # a file: relative to the caller's directory (class_map may be a name)
+       for q in table_params(DetectorConfig, inherit=False) if q.name != "events"]  # events: a file, semloc replay
 #: localization_node's: the map, the models it checks the map against, and every model parameter (``~NAME``).
 PIPELINE_PARAMS = [
-    Param("map", "", str, "the map file (YAML, docs/map-format.md); required"),
+    Param("map", "", str, "the map file (YAML, docs/map-format.md); required", path=True),
     Param("models", "", str, "if set, check at start that these trained recognizers cover the map's "
-                             "vocabulary (what recognition_node will report); localization itself needs no model"),
+                             "vocabulary (what recognition_node will report); localization itself needs no model",
+          path=True),
     Param("semantic", True, bool, "fuse scene recognition in (docs/model.md §9); false = the plain HMM"),
 ] + table_params(Params)
 
