@@ -43,7 +43,7 @@ from semloc.perception.classifier import LinearProbSVM
 from semloc.perception.detectors.base import check_images, intrinsics_tuple
 from semloc.perception.detectors.svm import BACKGROUND, SvmDetector
 from semloc.perception.features import SceneFeatureSettings, frame_features
-from semloc.perception.model_io import ModelError, read_model
+from semloc.perception.model_io import ModelError, check_names, read_model
 
 FILES = {"objects": "objects.slm", "scenes": "scenes.slm", "cooccurrence": "cooccurrence.slm"}
 STAGES = ("regions", "features", "classifiers")
@@ -139,9 +139,11 @@ class Recognizer:
             detector = SvmDetector.load(d)
         sh, sa = read_model(os.path.join(d, FILES["scenes"]), "scenes")
         ch, ca = read_model(os.path.join(d, FILES["cooccurrence"]), "cooccurrence")
+        for h, name, key in ((sh, "scenes", "classes"), (ch, "cooccurrence", "classes"), (ch, "cooccurrence", "scenes")):
+            check_names(h, key, os.path.join(d, FILES[name]))
         try:
             ssvm = LinearProbSVM.from_arrays(sh["classes"], sa)
-        except (KeyError, ValueError) as exc:
+        except (KeyError, ValueError, IndexError, TypeError) as exc:
             raise ModelError(f"models in {d} are corrupt: {exc}") from None
         count_classes = ch.get("classes")
         if (svm and count_classes != detector.model_classes) or ch.get("scenes") != sh["classes"] \
@@ -150,11 +152,22 @@ class Recognizer:
                              f"{count_classes} × {ch.get('scenes')} differs from the "
                              + (f"object model's {detector.model_classes} and the " if svm else "")
                              + f"scene model's {sh['classes']}")
+        cpath = os.path.join(d, FILES["cooccurrence"])
         if "counts" not in ca:
-            raise ModelError(f"model file {os.path.join(d, FILES['cooccurrence'])} is corrupt: no counts")
-        if svm:
-            return cls(detector.objects_header, detector.object_svm, sh, ssvm, ca["counts"], ch, path=d)
-        return cls.with_detector(detector, sh, ssvm, ca["counts"], count_classes, ch, path=d)
+            raise ModelError(f"model file {cpath} is corrupt: no counts")
+        counts = ca["counts"]
+        if counts.dtype.kind not in "iuf" or (counts < 0).any():
+            raise ModelError(f"model file {cpath}: co-occurrence counts must be non-negative numbers "
+                             f"({int((counts < 0).sum()) if counts.dtype.kind in 'iuf' else 'not numbers'} are not)")
+        try:
+            if svm:
+                return cls(detector.objects_header, detector.object_svm, sh, ssvm, counts, ch, path=d)
+            return cls.with_detector(detector, sh, ssvm, counts, count_classes, ch, path=d)
+        except ModelError:
+            raise
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
+            raise ModelError(f"models in {d} are corrupt: a header setting is invalid "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})") from None
 
     # --------------------------------------------------------- vocabulary
     @property
