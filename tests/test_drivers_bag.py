@@ -112,13 +112,12 @@ def _chunks(data: bytes) -> list[tuple[int, int]]:
     return out
 
 
-def _read_until_error(path):
-    frames = []
-    with pytest.raises(DriverError) as ei:
-        with BagReplayDriver(path, rate=0) as drv:
-            for f in drv:
-                frames.append(f)
-    return frames, str(ei.value)
+def _read_damaged(path):
+    """Every frame the damaged bag holds (a normal end, as for MCAP), and the problems, as one text."""
+    with BagReplayDriver(path, rate=0) as drv:
+        frames = list(drv)
+    assert drv.problems
+    return frames, "; ".join(f"recording {path} {p.text}" for p in drv.problems), drv
 
 
 def _ids(frames):
@@ -134,13 +133,13 @@ def small_chunks(tmp_path):
 
 
 @pytest.mark.parametrize("keep", [0.35, 0.6, 0.9])
-def test_truncated_bag_yields_intact_frames_then_error(tmp_path, small_chunks, keep):
+def test_truncated_bag_yields_its_intact_frames(tmp_path, small_chunks, keep):
     _, data = small_chunks
     cut = int(len(data) * keep)
     bad = tmp_path / "cut.bag"
     bad.write_bytes(data[:cut])
-    frames, msg = _read_until_error(bad)
-    assert str(bad) in msg and "truncated at byte offset" in msg and "intact frame" in msg
+    frames, msg, drv = _read_damaged(bad)
+    assert str(bad) in msg and "truncated at byte offset" in msg and drv.truncated
     offset = int(msg.split("byte offset ")[1].split(" ")[0])
     assert 13 <= offset <= cut
     assert _ids(frames) == list(range(len(frames)))  # consecutive, from the start
@@ -186,8 +185,9 @@ def test_corrupt_chunk_is_skipped_and_reported(tmp_path):
         data[mid + k] ^= 0xFF
     bad = tmp_path / "flipped.bag"
     bad.write_bytes(bytes(data))
-    frames, msg = _read_until_error(bad)
+    frames, msg, drv = _read_damaged(bad)
     assert str(bad) in msg and f"corrupt at byte offset {cpos}" in msg and "bz2" in msg
+    assert drv.damaged_chunks == 1 and not drv.truncated
     ids = _ids(frames)
     assert ids == sorted(ids) and ids[-1] == 29  # reading went on past the damage
     missing = sorted(set(range(30)) - set(ids))
@@ -204,7 +204,7 @@ def test_first_chunk_lost_connections_come_from_the_index(tmp_path):
         data[cpos + clen // 2 + k] ^= 0xFF
     bad = tmp_path / "first.bag"
     bad.write_bytes(bytes(data))
-    frames, msg = _read_until_error(bad)
+    frames, msg, _ = _read_damaged(bad)
     assert f"corrupt at byte offset {cpos}" in msg
     assert _ids(frames)[-1] == 29 and len(frames) >= 20
 

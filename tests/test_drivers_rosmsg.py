@@ -256,7 +256,7 @@ BAD = {
                      r"JPEG data does not decode"),
     "not an image": (lambda: _compressed("jpeg", b"hello world, not a picture"), "color",
                      r"neither a PNG nor a JPEG"),
-    "png bomb header": (lambda: _compressed("png", _bomb()), "color", r"claims 60000x60000 pixels"),
+    "png bomb header": (lambda: _compressed("png", _bomb()), "color", r"60000x60000 pixels is larger than the limit"),
     "8-bit png as depth": (lambda: _compressed("16UC1; compressedDepth png", _CD_HEADER_16 + _enc(".png", GREY)),
                            "depth", r"expected a 16-bit single-channel PNG"),
     "rvl depth": (lambda: _compressed("16UC1; compressedDepth rvl", _CD_HEADER_16 + b"\x00" * 40), "depth",

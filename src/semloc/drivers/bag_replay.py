@@ -23,11 +23,12 @@ same reading in memory instead:
 * no index (the recorder did not close the file): every complete chunk is
   read, with one warning suggesting ``rosbag reindex``; a bag cut right
   after a complete chunk ends normally;
-* cut inside a chunk or a record: the frames before it, then a
-  :class:`DriverError` naming the file and the byte offset;
+* cut inside a chunk or a record: the frames before it, then a normal end
+  (the problem, with the file and the byte offset, is logged and kept in
+  ``problems``, as for MCAP);
 * a chunk that does not decompress, or whose records are garbled, is skipped
-  (reported with its offset at the end, like a corrupt MCAP chunk) and
-  reading goes on; connection records lost with it are recovered from the
+  (reported once with its offset, like a corrupt MCAP chunk) and reading
+  goes on; connection records lost with it are recovered from the
   index section when the bag has one.
 """
 from __future__ import annotations
@@ -332,12 +333,14 @@ class BagReplayDriver(RecordingDriver):
         if not scanner.indexed:
             for item in scanner.scan():
                 present = {c.topic for c in scanner.connections.values()}
-                if isinstance(item, Problem) and item.stop and not present:
-                    raise DriverError(f"recording {self.path} {item.text}")
+                if isinstance(item, Problem):
+                    self._scan_problem = self._scan_problem or item
+                    if item.stop and not present:
+                        raise DriverError(f"recording {self.path} {item.text}")
                 if all(any(p == t or p.endswith(t) for p in present for t in w) for w in want):
                     break
         self._index = scanner
-        return {c.topic for c in scanner.connections.values()}
+        return {c.topic: c.datatype for c in scanner.connections.values()}
 
     def _scan(self, topics: set[str]) -> Iterator[object]:
         return _BagScanner(self.path, topics=topics).scan()

@@ -16,8 +16,10 @@ pairing colour and depth by identical header stamp and attaching camera_info,
 odometry, cmd_vel and ground truth (:class:`Synchronizer`), decoding the
 images (:mod:`semloc.drivers.ros_images`, the one converter), pacing at the
 recorded rate, looping, the start offset, and the rule for damaged files:
-every intact frame is yielded, then one :class:`DriverError` names the file
-and the byte offset of the first problem.
+every intact frame is yielded and the stream ends normally; each problem
+(file, byte offset, kind) is logged once and kept in ``problems``
+(``damaged_chunks``, ``truncated``); a frame that does not decode is skipped
+and counted; only a file with no intact frame at all is a :class:`DriverError`.
 """
 from __future__ import annotations
 
@@ -50,6 +52,16 @@ DEFAULT_TOPICS: dict[str, tuple[str, ...]] = {
     "truth": ("/semloc/ground_truth", "/ground_truth"),
 }
 REQUIRED_ROLES = ("color", "depth", "camera_info")
+#: role -> message types a topic of that role may carry.
+ROLE_SCHEMAS: dict[str, tuple[str, ...]] = {
+    "color": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
+    "depth": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
+    "camera_info": ("sensor_msgs/CameraInfo",),
+    "odom": ("nav_msgs/Odometry",),
+    "cmd_vel": ("geometry_msgs/Twist",),
+    "truth": ("std_msgs/String",),
+}
+_MAX_FRAME_WARNINGS = 5
 #: Complete frames held back waiting for their ground truth / camera_info / odom.
 MAX_LOOKAHEAD = 16
 #: ... and for at most this much of the recording's time (ns) after their stamp.
@@ -130,8 +142,15 @@ class Synchronizer:
         self.unmatched = 0
         self.truth_errors = 0
         self.odom_errors = 0
+        self.bad_messages = 0
 
     def add(self, m: RecordMessage) -> None:
+        try:
+            self._add(m)
+        except (AttributeError, TypeError, ValueError, OverflowError):  # a message without its role's fields
+            self.bad_messages += 1
+
+    def _add(self, m: RecordMessage) -> None:
         role = self.roles.get(m.topic)
         msg = m.decoded
         if role is None:
@@ -146,7 +165,7 @@ class Synchronizer:
             try:
                 d = json.loads(msg.data)
                 st = int(d["stamp_ns"])
-            except (ValueError, KeyError, TypeError, AttributeError):
+            except (ValueError, KeyError, TypeError, AttributeError, OverflowError, RecursionError):
                 self.truth_errors += 1
                 return
             self.truth[st] = d
@@ -350,8 +369,14 @@ class RecordingDriver(Driver):
         if not self.path:
             raise DriverError(f"{type(self).__name__} needs the path of a recording ({self.suffix})")
         if not os.path.isfile(self.path):
+            if os.path.exists(self.path) and not os.path.isdir(self.path):
+                raise DriverError(f"recording {self.path} is not a regular file (a pipe?); replay reads a seekable "
+                                  f"file (copy it to a file first)")
             raise DriverError(f"recording {self.path} does not exist (or is not a file)")
+        self._scan_problem = None
         present = self._topics_in_file()
+        if not isinstance(present, dict):
+            present = dict.fromkeys(present)
         self._topic_candidates = resolve_namespaced(self._topic_candidates, present, self.path)
         chosen: dict[str, Optional[str]] = {}
         missing = []
@@ -361,11 +386,18 @@ class RecordingDriver(Driver):
             if hit is None and role in REQUIRED_ROLES:
                 missing.append(f"{role} ({' or '.join(cands)})")
         if missing:
+            damage = f" (it is damaged: {self._scan_problem.text})" if self._scan_problem is not None else ""
             raise DriverError(
                 f"recording {self.path} lacks required topic(s): {'; '.join(missing)}. "
-                f"Topics in the file: {', '.join(sorted(present)) or 'none'}"
+                f"Topics in the file: {', '.join(sorted(present)) or 'none'}{damage}"
             )
+        for role, topic in chosen.items():
+            schema = present.get(topic) if topic else None
+            if schema is not None and schema not in ROLE_SCHEMAS[role]:
+                raise DriverError(f"recording {self.path}: topic {topic} ({role}) carries {schema!r} messages; "
+                                  f"expected {' or '.join(ROLE_SCHEMAS[role])}")
         self.topics = chosen
+        self.problems = []
         self._probe_first_frame()
         self._is_open = True
         log.info("opened %s %s: %s, topics %s", self.kind, self.path, self._mode, chosen)
@@ -377,7 +409,7 @@ class RecordingDriver(Driver):
         problem = None
         for item in self._frames_once(probe=True):
             if isinstance(item, Problem):
-                problem = item
+                problem = problem or item
                 if item.stop:
                     break
                 continue
@@ -396,7 +428,7 @@ class RecordingDriver(Driver):
         h, w = first.color.shape[:2]
         fps = 30
         if second_stamp is not None and second_stamp > first.stamp_ns:
-            fps = max(1, int(round(1e9 / (second_stamp - first.stamp_ns))))
+            fps = max(1, min(1000, int(round(1e9 / (second_stamp - first.stamp_ns)))))
         self._mode = VideoMode(w, h, fps, "rgb8")
         self._period_ns = int(round(1e9 / fps))
 
@@ -425,9 +457,10 @@ class RecordingDriver(Driver):
     def read(self, timeout: float | None = None) -> Optional[Frame]:
         """The next frame (at its due time when ``rate`` > 0), or None at the end.
 
-        Raises :class:`DriverError` after the last intact frame of a
-        truncated/corrupt file, :class:`DriverTimeout` when the next frame is
-        due later than ``timeout`` seconds (it is kept for the next call).
+        A damaged or cut recording ends after its last intact frame (the
+        problems are in :attr:`problems`). Raises :class:`DriverTimeout` when
+        the next frame is due later than ``timeout`` seconds (it is kept for
+        the next call).
         """
         self._require_open()
         if not self._started:
@@ -458,21 +491,40 @@ class RecordingDriver(Driver):
         time.sleep(delay)
         return True
 
+    @property
+    def damaged_chunks(self) -> int:
+        """Chunks (or records) of the recording that could not be read and were skipped."""
+        return sum(1 for p in self.problems if p.kind in ("chunk", "record"))
+
+    @property
+    def truncated(self) -> bool:
+        """Whether the recording ends short (without its data-end record or index, or inside a record)."""
+        return any(p.kind == "truncated" for p in self.problems)
+
+    def _report(self, item: Problem) -> None:
+        """Log a problem of the first pass once (frames: the first few, then a count at the end)."""
+        self.problems.append(item)
+        if item.kind == "frame":
+            n = sum(1 for p in self.problems if p.kind == "frame")
+            if n > _MAX_FRAME_WARNINGS:
+                return
+            if n == _MAX_FRAME_WARNINGS:
+                item = Problem(item.offset, item.text + " (further bad frames are only counted)", item.stop,
+                               item.kind)
+        log.warning("recording %s %s", self.path, item.text)
+
     def _frames_paced(self) -> Iterator[tuple[Frame, Optional[float]]]:
         wall0 = None
         stamp0 = None
         seq = 0
         loop_index = 0
         stamp_shift = 0
-        errors: list[Problem] = []
         while True:
             first_stamp = last_stamp = None
             for item in self._frames_once(decode=False):
                 if isinstance(item, Problem):
                     if loop_index == 0:
-                        errors.append(item)
-                        self.problems.append(item)
-                        log.warning("recording %s %s", self.path, item.text)
+                        self._report(item)
                     continue
                 rec_stamp = item.stamp
                 first_stamp = rec_stamp if first_stamp is None else first_stamp
@@ -488,7 +540,13 @@ class RecordingDriver(Driver):
                         self.frames_skipped += 1
                         seq += 1
                         continue
-                frame = self._make_frame(item)
+                try:
+                    frame = self._make_frame(item)
+                except DriverError as exc:
+                    if loop_index == 0:
+                        self._report(Problem(item.color.offset, f"frame at stamp {item.stamp} skipped: "
+                                             f"{str(exc).split(': ', 1)[-1]}", False, "frame"))
+                    continue
                 frame.stamp_ns = stamp
                 frame.seq = seq
                 if self.loop:
@@ -497,12 +555,11 @@ class RecordingDriver(Driver):
                 seq += 1
                 self.frames_read += 1
                 yield frame, due
-            if errors:
-                first = errors[0]
-                more = f" ({len(errors) - 1} further problem(s) after it)" if len(errors) > 1 else ""
-                raise DriverError(
-                    f"recording {self.path} {first.text}{more}; {self.frames_read} intact frame(s) were read"
-                )
+            if loop_index == 0:
+                bad = sum(1 for p in self.problems if p.kind == "frame")
+                if bad > _MAX_FRAME_WARNINGS:
+                    log.warning("recording %s: %d frame(s) in all could not be decoded and were skipped",
+                                self.path, bad)
             if not self.loop or first_stamp is None:
                 return
             stamp_shift += (last_stamp - first_stamp) + self._period_ns
@@ -523,7 +580,16 @@ class RecordingDriver(Driver):
                     begin = r.stamp + offset_ns
                 if r.stamp < begin:
                     continue
-                yield self._make_frame(r) if decode else r
+                if not decode:
+                    yield r
+                    continue
+                try:
+                    yield self._make_frame(r)
+                except DriverError as exc:
+                    if probe:  # the first frame decides the mode: an unsupported encoding stops here
+                        raise
+                    yield Problem(r.color.offset, f"frame at stamp {r.stamp} skipped: "
+                                  f"{str(exc).split(': ', 1)[-1]}", False, "frame")
 
         try:
             for item in self._scan(wanted):
@@ -541,7 +607,8 @@ class RecordingDriver(Driver):
             if not probe:
                 for n, what in ((sync.unmatched, "colour/depth message(s) had no partner with the same stamp"),
                                 (sync.truth_errors, "ground-truth message(s) were not JSON with stamp_ns"),
-                                (sync.odom_errors, "odometry message(s) had a non-finite pose or no rotation")):
+                                (sync.odom_errors, "odometry message(s) had a non-finite pose or no rotation"),
+                                (sync.bad_messages, "message(s) lacked the fields of their role and were skipped")):
                     if n:
                         log.warning("recording %s: %d %s", self.path, n, what)
 

@@ -32,8 +32,9 @@ value that cannot mislead.  16-bit depth is passed through as it is.
 
 Every malformed message — a buffer shorter or longer than ``step × height``,
 a ``step`` shorter than a row, an empty image, an unknown encoding, a
-compressed payload that does not decode or decodes to the wrong depth, a
-non-finite camera matrix or quaternion — raises :class:`BadMessage` with one
+compressed payload that does not decode or decodes to the wrong depth, an
+image beyond :data:`MAX_SIDE` / :data:`MAX_PIXELS` (raw, or as a PNG/JPEG
+header claims it), a non-finite camera matrix or quaternion — raises :class:`BadMessage` with one
 line naming the field.  :class:`BadMessage` is a :class:`DriverError` (the
 drivers layer's error) and a ``ValueError``; ``semloc.ros.convert.BadMessage``
 is the same class.
@@ -60,9 +61,10 @@ _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _JPEG_MAGIC = b"\xff\xd8"
 #: image_transport's compressedDepth ConfigHeader: int32 format + float32 depthParam[2].
 COMPRESSED_DEPTH_HEADER = 12
-#: a compressed image claiming more pixels than this is refused before it is decoded (a PNG/JPEG
-#: header costs a few bytes to forge; decoding it would allocate width × height × channels).
-MAX_COMPRESSED_PIXELS = 4096 * 4096
+#: Largest image decoded (pixels) and largest side: a message may claim any uint32 size, and a PNG/JPEG
+#: header costs a few bytes to forge (decoding it would allocate width × height × channels first).
+MAX_PIXELS = 1 << 26
+MAX_SIDE = 1 << 15
 
 #: raw colour encodings: name -> (channels, index of R, G, B in the pixel)
 COLOR_ENCODINGS = {
@@ -105,10 +107,23 @@ def _data_bytes(msg, what: str):
         raise BadMessage(f"{what}: data is not a byte buffer ({type(data).__name__})") from None
 
 
+def check_size(width, height, what: str) -> tuple[int, int]:
+    """(width, height) of an image, refused when empty or beyond MAX_SIDE / MAX_PIXELS (the one size rule)."""
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError, OverflowError):
+        raise BadMessage(f"{what}: size {width!r}x{height!r} is not a pair of integers") from None
+    if w <= 0 or h <= 0:
+        raise BadMessage(f"{what}: image is empty ({w}x{h})")
+    if w > MAX_SIDE or h > MAX_SIDE or w * h > MAX_PIXELS:
+        raise BadMessage(f"{what}: image of {w}x{h} pixels is larger than the limit "
+                         f"({MAX_SIDE} a side, {MAX_PIXELS} pixels)")
+    return w, h
+
+
 def _geometry(msg, what: str) -> tuple[int, int, int]:
     h, w, step = (_int_field(msg, n, what) for n in ("height", "width", "step"))
-    if h <= 0 or w <= 0:
-        raise BadMessage(f"{what}: image is empty ({w}x{h})")
+    check_size(w, h, what)
     return h, w, step
 
 
@@ -183,7 +198,7 @@ def _cv2():
     return cv2
 
 
-def _compressed_size(payload: bytes) -> Optional[tuple[int, int]]:
+def encoded_size(payload: bytes) -> Optional[tuple[int, int]]:
     """(width, height) from a PNG IHDR or a JPEG SOF marker, None when not found."""
     if payload[:8] == _PNG_MAGIC and len(payload) >= 24 and payload[12:16] == b"IHDR":
         return struct.unpack(">II", payload[16:24])
@@ -214,11 +229,10 @@ def _imdecode(payload, what: str) -> np.ndarray:
     raw = bytes(payload)
     if not raw:
         raise BadMessage(f"{what}: no data")
-    size = _compressed_size(raw)
+    size = encoded_size(raw)
     if size is None:
         raise BadMessage(f"{what}: data is neither a PNG nor a JPEG with a readable header")
-    if size[0] * size[1] > MAX_COMPRESSED_PIXELS or size[0] == 0 or size[1] == 0:
-        raise BadMessage(f"{what}: header claims {size[0]}x{size[1]} pixels (at most {MAX_COMPRESSED_PIXELS} are decoded)")
+    check_size(size[0], size[1], what)  # before decoding it
     cv2 = _cv2()
     img = cv2.imdecode(np.frombuffer(raw, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:

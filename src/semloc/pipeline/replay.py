@@ -1,6 +1,6 @@
 """Run the pipeline over a recording: what ``semloc replay`` and the demo do.
 
-    result = replay_recording("rec.mcap", world, out="run.jsonl")   # or "rec.bag"
+    result = replay_recording("rec.mcap", world, out="run.jsonl")
     print(format_figures(result.figures))
 """
 from __future__ import annotations
@@ -26,7 +26,8 @@ class ReplayResult:
 
 
 def frame_count(path: str) -> Optional[int]:
-    """Number of colour frames in a recording (MCAP or bag) from its index, None if unknown."""
+    """Number of colour frames in a recording (MCAP or bag) from its index (None if unknown: no index,
+    a damaged one, or no statistics; the progress bar then has no total)."""
     from semloc.drivers import DriverError, recording_driver
 
     try:
@@ -46,20 +47,27 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                      on_frame: Optional[Callable[[FrameResult, object], None]] = None,
                      progress: Optional[Callable] = None, detector=None,
                      detections_out: Optional[str] = None, start_offset: float = 0.0) -> ReplayResult:
-    """Replay ``path`` (an MCAP recording or a ROS 1 bag) through :class:`Pipeline`; write one record per step
-    to ``out``, the detections as a localize event log to ``events_out`` and every
+    """Replay ``path`` (an MCAP recording or a ROS 1 bag) through :class:`Pipeline`; write one record per step to
+    ``out``, the detections as a localize event log to ``events_out`` and every
     frame's detections to ``detections_out`` (the ``events`` detector's input).
     ``detector``: the detector backend (see :class:`Pipeline`).
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
     few frames for its figures); ``progress`` wraps the frame iterator;
-    ``start_offset``: seconds of the recording to skip."""
+    ``start_offset``: seconds of the recording to skip.
+
+    The outputs are written beside their targets and renamed over them only
+    when the replay has succeeded (docs/reliability.md). A damaged or cut
+    recording plays what it holds; ``figures["recording"]`` says what was lost."""
+    from contextlib import ExitStack
+
     from semloc.drivers import recording_driver
+    from semloc.util import atomic_output
 
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir,
                     detector=detector)
     records: list = []
-    outs = [open(p, "w", encoding="utf-8") if p else None for p in (out, events_out, detections_out)]
     t0 = time.perf_counter()
+    problems: list = []
 
     def emit(res: Optional[FrameResult]):
         if res is None or not res.stepped:
@@ -73,7 +81,9 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
             outs[1].write(json.dumps(event_of(rec, world.scenes), separators=(",", ":")) + "\n")
             outs[1].flush()
 
-    try:
+    with ExitStack() as stack:
+        outs = [stack.enter_context(atomic_output(p, "w", flag=f))
+                for p, f in ((out, "--out"), (events_out, "--events-out"), (detections_out, "--detections-out"))]
         with recording_driver(path, rate=rate, start_offset=start_offset) as drv:
             drv.start()
             frames = iter(drv)
@@ -90,10 +100,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                 if max_frames and pipe.frames >= max_frames:
                     break
             emit(pipe.flush())
-    finally:
-        for fh in outs:
-            if fh:
-                fh.close()
+            problems = list(drv.problems)
     secs = time.perf_counter() - t0
     fig = run_figures(records)
     fig["scene_accuracy_frames"] = pipe.scene_accuracy()
@@ -101,5 +108,9 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     fig["frames"] = n
     fig["fps"] = n / secs if secs > 0 else None
     fig["dropped_views"] = pipe.segmenter.dropped_views
+    fig["recording"] = {"problems": len(problems), "damaged_chunks": sum(p.kind in ("chunk", "record") for p in problems),
+                        "bad_frames": sum(p.kind == "frame" for p in problems),
+                        "truncated": any(p.kind == "truncated" for p in problems),
+                        "offsets": [p.offset for p in problems if p.kind != "frame"][:100]}
     fig["detector"] = pipe.detector.name if pipe.detector is not None else None
     return ReplayResult(records, fig, n, secs, pipe.localizer.label_names())

@@ -51,6 +51,10 @@ depth_from_msg = ros_images.decode_depth
 heading_from_odometry = ros_images.heading_from_odometry
 odometry_pose = ros_images.odometry_pose
 
+#: Most detections in one DetectionArray, most class names.
+MAX_DETECTIONS = 1000
+MAX_CLASSES = 10000
+
 
 def intrinsics_from_msg(msg, width: Optional[int] = None, height: Optional[int] = None):
     """sensor_msgs/CameraInfo -> CameraIntrinsics (see ros_images.intrinsics_from_camera_info)."""
@@ -128,6 +132,9 @@ def detections_from_msg(msg, vocabulary: Sequence[str], unknown_class: str = "dr
 
     vocab = list(vocabulary)
     names = list(msg.class_names)
+    if len(msg.detections) > MAX_DETECTIONS or len(names) > MAX_CLASSES:
+        raise BadMessage(f"{len(msg.detections)} detections over {len(names)} class_names: more than the limit "
+                         f"({MAX_DETECTIONS} detections, {MAX_CLASSES} classes)")
     if len(set(names)) != len(names):
         raise BadMessage(f"class_names has duplicates: {names}")
     out = []

@@ -15,7 +15,7 @@ from semloc.core.detection import Detection
 from semloc.perception.classifier import LinearProbSVM
 from semloc.perception.detectors.base import Detector, check_images, intrinsics_tuple, position_from_depth
 from semloc.perception.features import ObjectFeatureSettings, region_features
-from semloc.perception.model_io import ModelError, read_model
+from semloc.perception.model_io import ModelError, check_names, read_model
 from semloc.perception.regions import RegionSettings, propose_regions
 
 __all__ = ["BACKGROUND", "SvmDetector"]
@@ -48,14 +48,22 @@ class SvmDetector(Detector):
         """``objects.slm`` of ``models_dir``."""
         path = os.path.join(models_dir, "objects.slm")
         oh, oa = read_model(path, "objects")
+        check_names(oh, "classes", path)
         try:
             osvm = LinearProbSVM.from_arrays(oh["classes"], oa)
-        except (KeyError, ValueError) as exc:
+        except (KeyError, ValueError, IndexError, TypeError) as exc:
             raise ModelError(f"models in {models_dir} are corrupt: {exc}") from None
-        fdim = ObjectFeatureSettings.from_json(oh.get("features", {})).dim
-        if osvm.dim != fdim:
-            raise ModelError(f"object model in {models_dir} expects {osvm.dim} features but its settings give {fdim}")
-        return cls(oh, osvm, models_dir)
+        try:  # the header's settings: any value of a wrong type is a corrupt model, never a traceback
+            fdim = ObjectFeatureSettings.from_json(oh.get("features", {})).dim
+            if osvm.dim != fdim:
+                raise ModelError(f"object model in {models_dir} expects {osvm.dim} features but its settings give "
+                                 f"{fdim}")
+            return cls(oh, osvm, models_dir)
+        except ModelError:
+            raise
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as exc:
+            raise ModelError(f"model file {path} is corrupt: a header setting is invalid "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})") from None
 
     # ------------------------------------------------------------ vocabulary
     def missing(self, objects: Sequence[str]) -> list:
