@@ -14,7 +14,7 @@ pytest.importorskip("rosbag")
 
 import mcap_fixtures as mf  # noqa: E402
 from semloc.drivers import BagReplayDriver, DriverError, MCAPReplayDriver, open_driver, recording_driver  # noqa: E402
-from test_drivers_mcap import _check_frame  # noqa: E402
+from test_drivers_mcap import _check_frame, check_one_damaged_run  # noqa: E402
 
 
 def _all(drv):
@@ -188,12 +188,7 @@ def test_corrupt_chunk_is_skipped_and_reported(tmp_path):
     frames, msg, drv = _read_damaged(bad)
     assert str(bad) in msg and f"corrupt at byte offset {cpos}" in msg and "bz2" in msg
     assert drv.damaged_chunks == 1 and not drv.truncated
-    ids = _ids(frames)
-    assert ids == sorted(ids) and ids[-1] == 29  # reading went on past the damage
-    missing = sorted(set(range(30)) - set(ids))
-    assert 1 <= len(missing) <= 8 and missing == list(range(missing[0], missing[-1] + 1))
-    for f, i in zip(frames, ids):
-        _check_frame(f, i)
+    check_one_damaged_run(frames)
 
 
 def test_first_chunk_lost_connections_come_from_the_index(tmp_path):

@@ -20,6 +20,16 @@ def _all(path, **kw):
         return list(drv)
 
 
+def check_one_damaged_run(frames, n=30):
+    """The frames of a recording of ``n`` with one damaged chunk: in order, past the damage, one gap."""
+    ids = [(int(f.depth[-1, -1]) - 500) // 10 for f in frames]
+    assert ids == sorted(ids) and ids[-1] == n - 1  # reading went on past the damage
+    missing = sorted(set(range(n)) - set(ids))
+    assert 1 <= len(missing) <= 8 and missing == list(range(missing[0], missing[-1] + 1))
+    for f, i in zip(frames, ids):
+        _check_frame(f, i)
+
+
 def _check_frame(f: Frame, i: int, w=64, h=48, jpeg=False):
     """Frame f must be recording frame i (pixels, depth, stamp, side channels)."""
     assert f.color.shape == (h, w, 3) and f.color.dtype == np.uint8
@@ -316,12 +326,7 @@ def test_flipped_bytes_skip_the_bad_chunk_and_report_it_once(tmp_path, caplog):
         frames, problems, warnings = _read_all(bad, caplog)
     assert [(p.kind, p.offset) for p in problems] == [("chunk", cpos)]
     assert sum(f"corrupt at byte offset {cpos}" in w for w in warnings) == 1
-    ids = _ids(frames)
-    assert ids == sorted(ids) and ids[-1] == 29  # reading went on past the damage
-    missing = sorted(set(range(30)) - set(ids))
-    assert 1 <= len(missing) <= 8 and missing == list(range(missing[0], missing[-1] + 1))
-    for f, i in zip(frames, ids):
-        _check_frame(f, i)
+    check_one_damaged_run(frames)
 
 
 def test_damaged_first_chunk_the_summary_supplies_the_channels(tmp_path, caplog):

@@ -329,16 +329,8 @@ class BagReplayDriver(RecordingDriver):
                     scanner.read_index(f, size)
         except OSError as exc:
             raise DriverError(f"cannot open recording {self.path}: {exc.strerror or exc}") from None
-        want = [set(c) for r, c in self._topic_candidates.items() if r in ("color", "depth", "camera_info")]
         if not scanner.indexed:
-            for item in scanner.scan():
-                present = {c.topic for c in scanner.connections.values()}
-                if isinstance(item, Problem):
-                    self._scan_problem = self._scan_problem or item
-                    if item.stop and not present:
-                        raise DriverError(f"recording {self.path} {item.text}")
-                if all(any(p == t or p.endswith(t) for p in present for t in w) for w in want):
-                    break
+            self._scan_for_topics(scanner.scan(), lambda: {c.topic for c in scanner.connections.values()})
         self._index = scanner
         return {c.topic: c.datatype for c in scanner.connections.values()}
 

@@ -424,15 +424,7 @@ class MCAPReplayDriver(RecordingDriver):
         if summary is not None and summary.channels:
             return names(summary)
         scanner = _RecordScanner(self.path, topics=set())
-        want = [set(c) for r, c in self._topic_candidates.items() if r in REQUIRED_ROLES]
-        for item in scanner.scan():
-            present = {ch.topic for ch in scanner.channels.values()}
-            if isinstance(item, Problem):
-                self._scan_problem = self._scan_problem or item
-                if item.stop and not present:
-                    raise DriverError(f"recording {self.path} {item.text}")
-            if all(any(p == t or p.endswith(t) for p in present for t in w) for w in want):
-                break
+        self._scan_for_topics(scanner.scan(), lambda: {ch.topic for ch in scanner.channels.values()})
         return names(scanner)
 
     def frame_count(self) -> Optional[int]:

@@ -360,6 +360,19 @@ class RecordingDriver(Driver):
         """Colour messages in the file when its index says so cheaply (progress bars), else None."""
         return None
 
+    def _scan_for_topics(self, items: Iterator[object], present) -> None:
+        """Walk a topic-less scan (``items``) until every required role has a topic among ``present()``
+        (default topics under a namespace count); the first problem is kept for the error that lists them."""
+        want = [set(c) for r, c in self._topic_candidates.items() if r in REQUIRED_ROLES]
+        for item in items:
+            have = present()
+            if isinstance(item, Problem):
+                self._scan_problem = self._scan_problem or item
+                if item.stop and not have:
+                    raise DriverError(f"recording {self.path} {item.text}")
+            if all(any(p == t or p.endswith(t) for p in have for t in w) for w in want):
+                break
+
     # ---- open / modes
     def open(self, device_id: str | None = None) -> None:
         if self._is_open and (device_id is None or os.fspath(device_id) == self.path):
