@@ -5,13 +5,13 @@ time), in the order of the source file, through the same readers the replay
 drivers use, so a damaged source gives what can be read: a skipped chunk or
 a truncated end is reported as a problem (file and byte offset) and the rest
 is converted.  The output is written to a temporary file beside it and
-renamed only when it is complete; an interrupted or failed conversion leaves
-an existing output untouched.
+renamed only when it is complete (:func:`semloc.util.atomic_output`); an
+interrupted or failed conversion leaves an existing output untouched.
 """
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator, Optional
@@ -58,11 +58,48 @@ def _messages(path: str, fmt: str) -> Iterator[object]:
     return _BagScanner(path, topics=None).scan()
 
 
+class _KeepOpen(io.RawIOBase):
+    """The output file for rosbag, whose close() would close it under atomic_output (which renames it)."""
+
+    mode = "w+b"  # rosbag checks that its file is binary
+
+    def __init__(self, fh):
+        super().__init__()
+        self._fh = fh
+
+    def write(self, b):
+        return self._fh.write(b)
+
+    def read(self, n=-1):
+        return self._fh.read(n)
+
+    def seek(self, pos, whence=0):
+        return self._fh.seek(pos, whence)
+
+    def tell(self):
+        return self._fh.tell()
+
+    def readable(self):
+        return True
+
+    def writable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def flush(self):
+        self._fh.flush()
+
+    def close(self):  # rosbag closes its file: only flush ours
+        self._fh.flush()
+
+
 class _BagSink:
     def __init__(self, fh, compression: str):
         import rosbag
 
-        self.bag = rosbag.Bag(fh, "w", compression=compression)
+        self.bag = rosbag.Bag(_KeepOpen(fh), "w", compression=compression)
 
     def write(self, m: RecordMessage) -> None:
         import genpy
@@ -113,35 +150,25 @@ def convert_recording(src: str, dst: str, compression: str = "none",
         raise DriverError(f"output {dst}: directory {d} is not writable")
     summary = ConvertSummary(src, dst, src_fmt, dst_fmt)
     t0 = time.perf_counter()
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(dst)}.", suffix=".tmp", dir=d)
-    try:
-        with os.fdopen(fd, "w+b") as fh:
-            sink = _BagSink(fh, compression) if dst_fmt == "bag" else _MCAPSink(fh)
-            items = _messages(src, src_fmt)
-            if progress is not None:
-                items = progress(items)
-            for item in items:
-                if isinstance(item, Problem):
-                    summary.problems.append(item)
-                    if on_problem is not None:
-                        on_problem(item)
-                    continue
-                sink.write(item)
-                summary.messages += 1
-                summary.topics[item.topic] = summary.topics.get(item.topic, 0) + 1
-            sink.close()
+    from semloc.util import atomic_output
+
+    with atomic_output(dst, "w+b", flag="output") as fh:  # renamed over dst only when complete
+        sink = _BagSink(fh, compression) if dst_fmt == "bag" else _MCAPSink(fh)
+        items = _messages(src, src_fmt)
+        if progress is not None:
+            items = progress(items)
+        for item in items:
+            if isinstance(item, Problem):
+                summary.problems.append(item)
+                if on_problem is not None:
+                    on_problem(item)
+                continue
+            sink.write(item)
+            summary.messages += 1
+            summary.topics[item.topic] = summary.topics.get(item.topic, 0) + 1
         if summary.messages == 0:
             first = summary.problems[0].text if summary.problems else "has no message"
             raise DriverError(f"recording {src} {first}; nothing to convert")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, dst)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+        sink.close()
     summary.seconds = time.perf_counter() - t0
     return summary
