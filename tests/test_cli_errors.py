@@ -84,6 +84,9 @@ def cases(b, out):
            ["--recordings", b["garbage"], "--map", b["garbage"]],
            ["--recordings", b["garbage"], "--holdout-every", "1"], ["--recordings", b["garbage"], "--block", "0"],
            ["--recordings", b["garbage"], "--min-visible", "2"], []],
+        "convert": [[r, out + ".bag"] for r in recs]
+        + [[b["garbage"], out + ".txt"], [b["garbage"], b["no_dir_out"] + ".bag"], [b["garbage"], b["dir"]],
+           [b["garbage"], out + ".bag", "--compression", "zip"]],
         "replay": [[r, "--map", mp] for r in recs]
         + [[b["garbage"], "--map", m] for m in maps]
         + [[b["garbage"], "--map", mp, "--models", b["models"]],
