@@ -67,15 +67,17 @@ def test_localization_node_survives_malformed_detections(ros, localization):
                 time.sleep(0.01)
         _wait(lambda: poses.snapshot(), 20, "a semantic pose from good detections")
         n_before = len(poses.snapshot())
-        # The bad ones: NaN probability, unknown class, a class vector with no class_names.
+        # The bad ones: NaN probability, unknown class, a class vector with no class_names,
+        # all-zero class probabilities (not a distribution).
         for m in (_detections(i, "chair", p=math.nan), _detections(i + 1, "unicorn"),
-                  _detections(i + 2, "chair", probs=[0.9])):
+                  _detections(i + 2, "chair", probs=[0.9]),
+                  _detections(i + 3, "chair", probs=[0.0, 0.0, 0.0], names=["door", "chair", "table"])):
             pub.publish(m)
             time.sleep(0.05)
-        i += 3
+        i += 4
         pub.publish(_detections(i, None))  # empty detections array: a valid "nothing seen" message
         i += 1
-        _wait(lambda: bad.snapshot() and bad.snapshot()[-1][1].data >= 3, 20, "the bad-message counter to reach 3")
+        _wait(lambda: bad.snapshot() and bad.snapshot()[-1][1].data >= 4, 20, "the bad-message counter to reach 4")
         for cls in ["whiteboard", "chair", "table", "monitor"]:
             for _ in range(8):
                 pub.publish(_detections(i, cls))
@@ -84,7 +86,13 @@ def test_localization_node_survives_malformed_detections(ros, localization):
         _wait(lambda: len(poses.snapshot()) > n_before + 10, 20, "semantic poses after the bad messages")
         assert localization.alive(), localization.output()
         assert "/tloc/localization_node" in _nodes(ros)
-        assert bad.snapshot()[-1][1].data == 3  # exactly the three bad ones; the empty array is fine
+        import rospy
+
+        # exactly the four bad ones (the empty array is fine); ~bad_messages also counts what a loaded machine
+        # made the node drop (queue reasons), never less than the bad ones
+        _wait(lambda: rospy.get_param("/tloc/localization_node/stats/dropped/bad_content", 0) >= 4, 10, "stats")
+        assert rospy.get_param("/tloc/localization_node/stats/dropped/bad_content") == 4
+        assert bad.snapshot()[-1][1].data >= 4
         out = localization.output()
         assert "probability" in out and "unicorn" in out  # logged through rosout, naming the field
         for _, d in dists.snapshot():

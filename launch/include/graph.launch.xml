@@ -8,6 +8,7 @@
   <arg name="recording" default="" doc="MCAP file (driver mcap)"/>
   <arg name="rate" default="1.0" doc="replay speed (driver mcap)"/>
   <arg name="loop" default="false" doc="replay in a loop (driver mcap)"/>
+  <arg name="skip_late" default="false" doc="replay like a live camera: drop frames the graph is too slow for (driver mcap)"/>
   <arg name="map" doc="map file"/>
   <arg name="models" default="" doc="trained recognizers' directory (empty: the shipped models)"/>
   <arg name="detector" default="svm" doc="detector backend: svm, onnx or topic (docs/perception.md)"/>
@@ -16,18 +17,22 @@
   <arg name="semantic" default="true" doc="fuse scene recognition in"/>
   <arg name="params" default="" doc="YAML file of model parameters (docs/model.md names) for localization_node"/>
   <arg name="respawn" default="false" doc="restart a node that dies (else a node that dies ends the launch)"/>
+  <arg name="respawn_delay" default="5" doc="seconds between two restarts of the camera node (respawn)"/>
   <arg name="rviz" default="false" doc="start RViz with rviz/semloc.rviz (the map, the posterior, the pose)"/>
   <!-- a node that dies ends the launch when it is not respawned (required) -->
   <arg name="required" value="$(eval not respawn)"/>
 
   <group ns="camera">
     <node pkg="semloc" type="camera_node" name="camera_node" output="screen" respawn="$(arg respawn)"
-          required="$(arg required)">
+          respawn_delay="$(arg respawn_delay)" required="$(arg required)">
+      <!-- a new launch starts counting camera start attempts afresh (a respawned node sees its count) -->
+      <param name="stats/start_attempts" value="0"/>
       <param name="driver" value="$(arg driver)"/>
       <param name="device_id" type="str" value="$(arg device_id)"/>
       <param name="recording" type="str" value="$(arg recording)"/>
       <param name="rate" value="$(arg rate)"/>
       <param name="loop" value="$(arg loop)"/>
+      <param name="skip_late" value="$(arg skip_late)"/>
       <remap from="odom" to="/$(arg robot)/odom"/>
       <remap from="ground_truth" to="/$(arg robot)/ground_truth"/>
     </node>

@@ -1,6 +1,7 @@
-"""``semloc replay``: the full pipeline on an MCAP recording.
+"""``semloc replay``: the full pipeline on a recording (MCAP or ROS 1 bag).
 
     semloc replay rec.mcap --map worlds/uc3m.yaml --out run.jsonl
+    semloc replay run.bag --map worlds/uc3m.yaml      # a rosbag record of the robot
     semloc replay rec.mcap --map worlds/uc3m.yaml --detector onnx --model yolov8n.onnx --class-map coco
 
 Prints the docs/model.md §10 figures against the recording's ground truth.
@@ -58,7 +59,8 @@ def detector_of(args, models_dir=None):
 
 
 def add_arguments(p):
-    p.add_argument("recording", metavar="REC.mcap", help="an MCAP recording (ROS 1 profile), e.g. from `semloc simulate`")
+    p.add_argument("recording", metavar="REC", help="an MCAP recording (ROS 1 profile, e.g. from `semloc simulate`) "
+                                                    "or a ROS 1 bag (rosbag record); the format is read from the file")
     add_map_arguments(p)
     p.add_argument("--models", metavar="DIR", help="trained models (default: the shipped models); with another "
                                                    "detector than svm only its scene model is used")
@@ -71,6 +73,8 @@ def add_arguments(p):
     p.add_argument("--rate", type=float, default=0.0, help="replay speed: 0 = as fast as possible (default), 1 = recorded speed")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE",
                    help="pipeline setting (docs/pipeline.md), e.g. --setting step_policy=frame")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="SECONDS",
+                   help="skip this many seconds after the recording's first frame (default 0)")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
@@ -106,6 +110,7 @@ def run(args) -> int:
         result = replay_recording(args.recording, world, models_dir=args.models, semantic=not args.no_semantic,
                                   config=config, rate=args.rate, out=args.out, events_out=args.events_out,
                                   max_frames=args.max_frames, detector=detector, detections_out=args.detections_out,
+                                  start_offset=args.start_offset,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
     except (ModelError, DriverError, PipelineInputError) as exc:
         raise CLIError(str(exc)) from None

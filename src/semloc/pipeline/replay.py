@@ -25,18 +25,20 @@ class ReplayResult:
     labels: list = field(default_factory=list)
 
 
-def frame_count(path: str, topic_prefix: str = "/camera/rgb/image_raw") -> Optional[int]:
-    """Number of colour frames in an MCAP recording, from its summary (None if unknown: no summary,
+def frame_count(path: str) -> Optional[int]:
+    """Number of colour frames in a recording (MCAP or bag) from its index (None if unknown: no index,
     a damaged one, or no statistics; the progress bar then has no total)."""
-    from semloc.drivers.mcap_replay import recording_summary
+    from semloc.drivers import DriverError, recording_driver
 
-    summary = recording_summary(path)
-    if summary is None or not summary.message_counts:
+    try:
+        drv = recording_driver(path, rate=0)
+        drv.open()
+    except DriverError:
         return None
-    for cid, ch in summary.channels.items():
-        if ch.topic.startswith(topic_prefix):
-            return int(summary.message_counts.get(cid, 0)) or None
-    return None
+    try:
+        return drv.frame_count()
+    finally:
+        drv.close()
 
 
 def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Optional[str] = None,
@@ -44,20 +46,21 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                      out: Optional[str] = None, events_out: Optional[str] = None, max_frames: Optional[int] = None,
                      on_frame: Optional[Callable[[FrameResult, object], None]] = None,
                      progress: Optional[Callable] = None, detector=None,
-                     detections_out: Optional[str] = None) -> ReplayResult:
-    """Replay ``path`` through :class:`Pipeline`; write one record per step to
+                     detections_out: Optional[str] = None, start_offset: float = 0.0) -> ReplayResult:
+    """Replay ``path`` (an MCAP recording or a ROS 1 bag) through :class:`Pipeline`; write one record per step to
     ``out``, the detections as a localize event log to ``events_out`` and every
     frame's detections to ``detections_out`` (the ``events`` detector's input).
     ``detector``: the detector backend (see :class:`Pipeline`).
     ``on_frame(result, frame)`` is called for every frame (the demo keeps a
-    few frames for its figures); ``progress`` wraps the frame iterator.
+    few frames for its figures); ``progress`` wraps the frame iterator;
+    ``start_offset``: seconds of the recording to skip.
 
     The outputs are written beside their targets and renamed over them only
     when the replay has succeeded (docs/reliability.md). A damaged or cut
     recording plays what it holds; ``figures["recording"]`` says what was lost."""
     from contextlib import ExitStack
 
-    from semloc.drivers.mcap_replay import MCAPReplayDriver
+    from semloc.drivers import recording_driver
     from semloc.util import atomic_output
 
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir,
@@ -81,12 +84,11 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     with ExitStack() as stack:
         outs = [stack.enter_context(atomic_output(p, "w", flag=f))
                 for p, f in ((out, "--out"), (events_out, "--events-out"), (detections_out, "--detections-out"))]
-        with MCAPReplayDriver(path, rate=rate) as drv:
-            drv.open()
+        with recording_driver(path, rate=rate, start_offset=start_offset) as drv:
             drv.start()
             frames = iter(drv)
             if progress is not None:
-                frames = progress(frames, total=frame_count(path))
+                frames = progress(frames, total=drv.frame_count())
             for frame in frames:
                 res = pipe.process(frame)
                 if outs[2]:

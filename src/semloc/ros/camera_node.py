@@ -1,4 +1,4 @@
-"""camera_node: a semloc driver (OpenNI2 or MCAP replay) to openni2_camera's topics.
+"""camera_node: a semloc driver (OpenNI2, or the replay of an MCAP recording or a ROS 1 bag) to openni2_camera's topics.
 
 Run it in a ``camera`` namespace (the launch files do) and it publishes what
 openni2_camera users know:
@@ -8,9 +8,17 @@ openni2_camera users know:
     camera/depth/image_raw   sensor_msgs/Image   16UC1, millimetres, registered to rgb
     camera/depth/camera_info sensor_msgs/CameraInfo
 
-and, from a recording that has them, ``odom`` (nav_msgs/Odometry; the heading
-only) and ``ground_truth`` (std_msgs/String, JSON with the image stamp). The
-launch files remap ``odom`` and ``ground_truth`` to the robot's namespace.
+and, from a recording that has them, ``odom`` (nav_msgs/Odometry: the
+recorded heading and position) and ``ground_truth`` (std_msgs/String, JSON
+with the image stamp). The launch files remap ``odom`` and ``ground_truth``
+to the robot's namespace.
+
+Without a camera (no OpenNI2 device, or it was unplugged) the node logs one
+error line saying so and exits with code 3; robot.launch restarts it every
+``respawn_delay`` seconds. A restarted node knows it is a retry (it counts
+its attempts in the parameter ``~stats/start_attempts``, which outlives the
+process on the master) and logs the same failure at debug level only; when
+the camera is back it logs once that it found it.
 """
 from __future__ import annotations
 
@@ -20,19 +28,22 @@ from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface
                                diagnostics_param, fatal, rate_status, read_params)
 
 PARAMS = [
-    Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion) or "mcap" (replay a recording)'),
+    Param("driver", "openni2", str, 'camera source: "openni2" (the Xtion), "mcap" or "bag" (replay a recording: '
+                                    'an MCAP file or a ROS 1 bag, told apart by its content)'),
     Param("device_id", "#1", str, 'OpenNI2 device: "#1" (first device), a URI or a serial number'),
     Param("width", 640, int, "OpenNI2 video mode width"),
     Param("height", 480, int, "OpenNI2 video mode height"),
     Param("fps", 30, int, "OpenNI2 video mode frame rate"),
-    Param("recording", "", str, "MCAP file to replay (driver mcap)", path=True),
+    Param("recording", "", str, "the recording to replay (driver mcap or bag)", path=True),
     Param("rate", 1.0, float, "replay speed (1 = real time, 0 = as fast as possible)"),
     Param("loop", False, bool, "replay the recording again from the start when it ends"),
     Param("start_offset", 0.0, float, "seconds of the recording to skip"),
+    Param("skip_late", False, bool, "replay like a live camera: a frame already a period late (the node is behind) "
+                                    "is dropped, not published late (~stats/skipped_frames)"),
     Param("rgb_frame_id", "camera_rgb_optical_frame", str, "frame_id of the colour images and camera_info"),
     Param("depth_frame_id", "camera_rgb_optical_frame", str, "frame_id of the depth images (registered to rgb)"),
     Param("restamp", True, bool, "stamp messages with the publishing time (false: keep the source's stamps)"),
-    Param("publish_odom", True, bool, "publish the recording's odometry heading on odom"),
+    Param("publish_odom", True, bool, "publish the recording's odometry (heading and position) on odom"),
     Param("odom_frame_id", "odom", str, "frame_id of odom"),
     Param("base_frame_id", "base_link", str, "child_frame_id of odom"),
     Param("publish_odom_tf", True, bool, "broadcast odom → base_link from the odometry it publishes (when nothing "
@@ -48,7 +59,8 @@ INTERFACE = COMMON_INTERFACE + [
     Iface("pub", "camera/rgb/camera_info", "sensor_msgs/CameraInfo", "colour intrinsics"),
     Iface("pub", "camera/depth/image_raw", "sensor_msgs/Image", "depth, 16UC1 mm, registered to rgb"),
     Iface("pub", "camera/depth/camera_info", "sensor_msgs/CameraInfo", "depth intrinsics"),
-    Iface("pub", "odom", "nav_msgs/Odometry", "the recording's odometry (heading)", "~publish_odom, a recording"),
+    Iface("pub", "odom", "nav_msgs/Odometry", "the recording's odometry (heading and position)",
+          "~publish_odom, a recording"),
     Iface("pub", "ground_truth", "std_msgs/String", "a labelled recording's truth (JSON with the image stamp)",
           "~publish_truth, a recording"),
     Iface("pub", "/tf", "tf2_msgs/TFMessage", "odom → base_link", "~publish_odom_tf, a recording"),
@@ -61,11 +73,16 @@ def driver_spec(p: dict) -> tuple[str, dict]:
     """(open_driver spec, keyword arguments) from the node's parameters."""
     if p["driver"] == "openni2":
         return f"openni2://{p['device_id']}", {}
-    if p["driver"] == "mcap":
+    if p["driver"] in ("mcap", "bag"):
         if not p["recording"]:
-            raise ParamError("parameter ~recording is required with ~driver mcap (the MCAP file to replay)")
-        return f"mcap://{p['recording']}", {"rate": p["rate"], "loop": p["loop"], "start_offset": p["start_offset"]}
-    raise ParamError(f'parameter ~driver={p["driver"]!r} must be "openni2" or "mcap"')
+            raise ParamError(f"parameter ~recording is required with ~driver {p['driver']} (the recording to replay)")
+        from semloc.drivers.recording import recording_format
+
+        # the file's content decides (an MCAP file or a ROS 1 bag), whichever of the two ~driver names
+        scheme = recording_format(p["recording"]) or p["driver"]
+        return f"{scheme}://{p['recording']}", {"rate": p["rate"], "loop": p["loop"],
+                                                "start_offset": p["start_offset"], "skip_late": p["skip_late"]}
+    raise ParamError(f'parameter ~driver={p["driver"]!r} must be "openni2", "mcap" or "bag"')
 
 
 def _video_mode(driver, p):
@@ -99,6 +116,7 @@ class CameraNode:
         self.pub_depth_info = rospy.Publisher("depth/camera_info", CameraInfo, queue_size=2)
         self.pub_odom = rospy.Publisher("odom", Odometry, queue_size=10) if p["publish_odom"] else None
         self.pub_truth = rospy.Publisher("ground_truth", String, queue_size=10) if p["publish_truth"] else None
+        self.exit_code = 0
         self.tf_pub = None
         if p["publish_odom"] and p["publish_odom_tf"]:
             import tf2_ros
@@ -137,7 +155,8 @@ class CameraNode:
             return
         # Odometry and truth first: a consumer of the image finds them already there.
         if self.pub_odom is not None and frame.odom_heading is not None:
-            odom = convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"])
+            odom = convert.odometry_msg(frame.odom_heading, stamp, p["odom_frame_id"], p["base_frame_id"],
+                                        xy=getattr(frame, "odom_xy", None))
             if self.tf_pub is not None:
                 self.tf_pub.sendTransform(convert.odometry_transform_msg(odom))
             self.pub_odom.publish(odom)
@@ -149,6 +168,12 @@ class CameraNode:
         self.pub_rgb.publish(rgb)
         self.frames += 1
         self.meter.tick()
+        if self.frames % 30 == 0:
+            try:
+                rospy.set_param("~stats/frames", self.frames)
+                rospy.set_param("~stats/skipped_frames", int(getattr(self.driver, "frames_skipped", 0)))
+            except Exception:  # the master is gone at shutdown
+                pass
 
     def spin(self) -> int:
         import rospy
@@ -167,8 +192,10 @@ class CameraNode:
                 continue  # no frame due within 0.5 s: check for shutdown and wait again
             except DriverError as exc:
                 if self.p["driver"] == "openni2":
-                    rospy.logerr(f"camera_node: {exc}")
-                    rospy.signal_shutdown(str(exc))  # robot.launch respawns the node
+                    rospy.logerr(f"camera_node: the camera stopped: {exc}; exiting (robot.launch restarts the node)")
+                    _set_attempts(1)  # the restarted node is a retry: it logs at debug level
+                    self.exit_code = NO_CAMERA
+                    rospy.signal_shutdown(str(exc))
                     break
                 rospy.logerr(f"camera_node: {exc}; no more frames")
                 frame = None
@@ -183,7 +210,30 @@ class CameraNode:
                 ended = True
                 continue
             self.publish(frame)
+        return self.exit_code
+
+
+#: exit code of a camera_node that found no camera (2: a configuration error)
+NO_CAMERA = 3
+
+
+def _attempts() -> int:
+    import rospy
+
+    try:
+        n = rospy.get_param("~stats/start_attempts", 0)
+    except Exception:
         return 0
+    return n if isinstance(n, int) and not isinstance(n, bool) and n >= 0 else 0
+
+
+def _set_attempts(n: int) -> None:
+    import rospy
+
+    try:
+        rospy.set_param("~stats/start_attempts", int(n))
+    except Exception:  # the master is gone: nothing to remember
+        pass
 
 
 def main(argv=None) -> int:
@@ -202,11 +252,26 @@ def main(argv=None) -> int:
         spec, kw = driver_spec(p)
     except ParamError as exc:
         return fatal(f"camera_node: {exc}")
+    attempts = _attempts()
     try:
         driver = open_driver(spec, **kw)  # made and opened
         driver.start(_video_mode(driver, p))
-    except (DriverError, ParamError, OSError, ValueError) as exc:
+    except ParamError as exc:
         return fatal(f"camera_node: cannot start {spec}: {exc}")
+    except (DriverError, OSError, ValueError) as exc:
+        if p["driver"] != "openni2":
+            return fatal(f"camera_node: cannot start {spec}: {exc}")
+        # No camera: say so once; a restarted node (robot.launch respawns it) is a retry and says it at debug.
+        _set_attempts(attempts + 1)
+        if attempts == 0:
+            rospy.logerr(f"camera_node: no camera: cannot start {spec}: {exc}. robot.launch retries every "
+                         f"respawn_delay seconds; the retries are logged at debug level")
+        else:
+            rospy.logdebug(f"camera_node: still no camera (attempt {attempts + 1}): {exc}")
+        return NO_CAMERA
+    if attempts:
+        rospy.loginfo(f"camera_node: found the camera {spec} after {attempts + 1} attempts")
+        _set_attempts(0)
     rospy.on_shutdown(driver.close)
     rospy.loginfo(f"camera_node: streaming {spec} on {rospy.resolve_name('rgb/image_raw')}")
     try:
