@@ -421,7 +421,7 @@ class SemanticLocalizer:
     def _assign(self, P_S: np.ndarray, scene: np.ndarray) -> Optional[tuple[int, int]]:
         """docs/model.md §8: buffer log P(ξ|O) for the unlabelled MAP supernode while
         P(S_m*) ≥ τ_a; after n_a vectors label it with the argmax of their sum."""
-        m = int(np.argmax(P_S))
+        m, _ = map_estimate(P_S, self.params.tie_tol)  # the MAP supernode of §6 (first of the tied states)
         if self._labels[m] >= 0 or P_S[m] < self.params.tau_assign:
             self._clear_buffers()
             return None
