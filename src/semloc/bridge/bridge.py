@@ -96,8 +96,26 @@ def map_info(world) -> dict:
         info["node_supernode"] = sup
     labels = getattr(world, "preset_labels", None)
     labels = labels() if callable(labels) else labels
-    if labels is not None:
-        info["labels"] = [None if x is None else str(x) for x in labels]
+    if labels is not None:  # scene indices (WorldMap.preset_labels) or names
+        scenes = info["scenes"]
+        info["labels"] = [None if x is None else scenes[x] if isinstance(x, (int, np.integer)) and 0 <= x < len(scenes)
+                          else str(x) for x in labels]
+    # what the monitor draws: each node's class and, for a map with a layout (format 2), positions and extents
+    nodes = getattr(world, "nodes", None)
+    if nodes is not None and all(hasattr(n, "object") for n in nodes):
+        info["node_objects"] = [str(n.object) for n in nodes]
+    positions = getattr(world, "positions", None)
+    positions = positions() if callable(positions) else positions
+    if positions is not None:
+        info["positions"] = [[round(float(x), 4) for x in row[:2]] for row in np.asarray(positions)]
+        info["frame"] = str(getattr(world, "frame", "map"))
+    extents = getattr(world, "extents", None)
+    extents = extents() if callable(extents) else extents
+    if extents is not None:
+        info["extents"] = [[round(float(x), 4) for x in row] for row in np.asarray(extents)]
+    edges = getattr(world, "edges", None)
+    if edges and all(hasattr(e, "a") and hasattr(e, "b") for e in edges):
+        info["edges"] = [[str(e.a), str(e.b)] for e in edges]
     for attr in ("path", "map_path", "source"):
         if getattr(world, attr, None):
             info["map_file"] = str(getattr(world, attr))

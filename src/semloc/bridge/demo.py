@@ -1,6 +1,7 @@
 """A stand-in robot for trying ``semloc monitor`` and ``semloc teleop`` without a robot.
 
     python -m semloc.bridge.demo --listen tcp/127.0.0.1:7447 [--map worlds/uc3m.yaml]
+    python -m semloc.bridge.demo --connect tcp/ROUTER:7447 --robot mobe2   # through a router
 
 It runs the real filter (:class:`semloc.pipeline.Pipeline` over
 :mod:`semloc.core`) on a synthetic event stream (:mod:`semloc.sim.events`:
@@ -49,30 +50,40 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m semloc.bridge.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
                     help="Zenoh endpoint to listen on (default tcp/127.0.0.1:7447)")
+    ap.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                    help="Zenoh router (or peer) to connect to (repeatable); with --connect and no --listen "
+                         "the robot listens on nothing")
     ap.add_argument("--config", metavar="FILE.json5", help="Zenoh config (e.g. firmware_config/zenoh/robot.json5)")
     ap.add_argument("--robot", default="mobe", help="robot name (default mobe)")
     ap.add_argument("--map", default=None, metavar="MAP.yaml", help="the map to localize in (default: worlds/uc3m.yaml)")
     ap.add_argument("--rate", type=float, default=10.0, help="steps per second (default 10)")
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (default: run until Ctrl-C)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first synthetic walk (default 0)")
     args = ap.parse_args(argv)
     from .bridge import Bridge
     from .session import make_config
 
     if not args.rate > 0:
         ap.error(f"--rate {args.rate}: must be positive")
-    listen = args.listen if args.listen is not None else (None if args.config else ["tcp/127.0.0.1:7447"])
+    if args.listen is not None:
+        listen = args.listen
+    elif args.config:
+        listen = None
+    else:
+        listen = [] if args.connect else ["tcp/127.0.0.1:7447"]
     try:
         world = load_map(args.map) if args.map else default_world()
-        cfg = make_config(args.config, listen=listen)
+        cfg = make_config(args.config, listen=listen, connect=args.connect)
         bridge = Bridge(args.robot, config=cfg, world=world,
                         on_cmd_vel=lambda v, w: print(f"cmd_vel linear_x={v:+.3f} angular_z={w:+.3f}", flush=True))
     except ValueError as exc:  # a bad map, config or endpoint: one line, no traceback
         print(f"semloc.bridge.demo: {exc}", file=sys.stderr)
         return 2
-    print(f"demo robot {args.robot!r} publishing on {listen or args.config}", file=sys.stderr, flush=True)
+    where = ", ".join([*(listen or []), *(f"-> {e}" for e in args.connect or [])]) or args.config
+    print(f"demo robot {args.robot!r} publishing on {where}", file=sys.stderr, flush=True)
     t_end = time.monotonic() + args.duration if args.duration > 0 else None
     try:
-        for res in synthetic_steps(world, dt=1.0 / args.rate):
+        for res in synthetic_steps(world, seed=args.seed, dt=1.0 / args.rate):
             bridge.publish_result(res)
             bridge.publish_status(rates={"pipeline": args.rate})
             if t_end is not None and time.monotonic() >= t_end:

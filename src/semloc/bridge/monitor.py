@@ -18,6 +18,7 @@ what this does and does not stop.
 from __future__ import annotations
 
 import collections
+import fnmatch
 import threading
 import time
 from typing import Dict, Optional
@@ -25,7 +26,20 @@ from typing import Dict, Optional
 import numpy as np
 
 from . import wire
-from .session import ALL_ALIVE, PREFIX, Keys, robot_of
+from .session import ALL_ALIVE, PREFIX, Keys, check_robot_name, robot_of
+
+GLOB_CHARS = set("*?[")
+
+
+def check_robot_pattern(pattern: str) -> str:
+    """A robot name, or a shell glob over names (``mobe*``, ``mobe?``, ``mobe[12]``)."""
+    if not isinstance(pattern, str) or not pattern:
+        raise ValueError("robot pattern: empty")
+    if not GLOB_CHARS & set(pattern):
+        return check_robot_name(pattern)
+    if "/" in pattern or len(pattern) > 64:
+        raise ValueError(f"robot pattern {pattern!r}: a glob over one name (no '/', at most 64 characters)")
+    return pattern
 
 TOPICS = {"pose": wire.POSE, "supernodes": wire.SUPERNODES, "nodes": wire.NODES, "nodes_g": wire.NODES,
           "scene": wire.SCENE, "status": wire.STATUS}
@@ -55,21 +69,31 @@ class RobotView:
         self._pending_pg: Dict[float, float] = {}
         self._pending_p: Dict[float, float] = {}
         self.since = time.monotonic()
-        self.events = collections.deque(maxlen=50)
+        self.events = collections.deque(maxlen=50)  # (wall time, "online" | "offline")
+        self.online_since: Optional[float] = None
+        self.offline_since: Optional[float] = None
+        self.comebacks = 0  # times it came back online after going offline
 
 
 class MonitorClient:
-    def __init__(self, session, robot: Optional[str] = None, history: int = 300):
+    """``robot``: one name, or a glob over names (``"mobe*"``) — robots that do not match are
+    not shown. ``recorder``: a :class:`semloc.bridge.record.FleetRecorder` that gets every
+    sample shown, every map and every online/offline change (``semloc monitor --record``)."""
+
+    def __init__(self, session, robot: Optional[str] = None, history: int = 300, recorder=None):
         self.session = session
         self.only = robot
         if robot is not None:
-            Keys(robot)  # validates the name
+            check_robot_pattern(robot)
+        self.glob = robot is not None and bool(GLOB_CHARS & set(robot))
         self.history = history
+        self.recorder = recorder
         self.robots: Dict[str, RobotView] = {}
         self._lock = threading.RLock()
         self._stop = threading.Event()
-        alive_key = Keys(robot).alive if robot else ALL_ALIVE
-        data_key = f"{PREFIX}/{robot}/*" if robot else f"{PREFIX}/*/*"
+        exact = robot is not None and not self.glob
+        alive_key = Keys(robot).alive if exact else ALL_ALIVE
+        data_key = f"{PREFIX}/{robot}/*" if exact else f"{PREFIX}/*/*"
         self._sub = session.declare_subscriber(data_key, self._on_sample)
         self._live = session.liveliness().declare_subscriber(alive_key, self._on_alive, history=True)
         self._worker = threading.Thread(target=self._fetch_maps, name="monitor-maps", daemon=True)
@@ -93,6 +117,10 @@ class MonitorClient:
         self.close()
 
     # ------------------------------------------------------------ intake
+    def wanted(self, name: str) -> bool:
+        """Whether robot ``name`` passes the ``robot`` filter (a name or a glob)."""
+        return self.only is None or (fnmatch.fnmatchcase(name, self.only) if self.glob else name == self.only)
+
     def _robot(self, name: str) -> RobotView:
         with self._lock:
             r = self.robots.get(name)
@@ -102,25 +130,33 @@ class MonitorClient:
 
     def _on_alive(self, sample):
         name = robot_of(sample.key_expr)
-        if name is None:
+        if name is None or not self.wanted(name):
             return
         import zenoh
 
         r = self._robot(name)
+        now = time.time()
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
+                if r.ever_alive and not r.alive:
+                    r.comebacks += 1
                 r.alive = r.ever_alive = True
-                r.map = r.zid = None  # a (re)started bridge: a new session, maybe a new map
-                r.events.append((time.time(), "alive"))
+                r.map = r.zid = None  # a (re)started bridge or a link back: ask who the robot is again
+                r.online_since, r.offline_since = now, None
+                r.events.append((now, "online"))
             else:
                 r.alive = False
-                r.events.append((time.time(), "gone"))
+                r.offline_since = now
+                r.events.append((now, "offline"))
+            online = r.alive
+        if self.recorder is not None:
+            self.recorder.add_alive(name, online)
 
     def _on_sample(self, sample):
         key = str(sample.key_expr)
         name = robot_of(key)
         topic = key.rsplit("/", 1)[-1]
-        if name is None or topic not in TOPICS:
+        if name is None or topic not in TOPICS or not self.wanted(name):
             return
         r = self._robot(name)
         if not self._trusted(r, sample, topic):
@@ -153,6 +189,10 @@ class MonitorClient:
             elif topic == "supernodes":
                 sc = r.latest.get("scene")
                 r.sup_hist.append((msg.stamp, msg.p, msg.p_g, None if sc is None else sc.p))
+            m = r.map or {}
+        if self.recorder is not None:
+            ids = m.get("supernode_ids") if topic == "supernodes" else m.get("node_ids")
+            self.recorder.add_message(name, topic, msg, ids if topic != "pose" else None)
 
     def _trusted(self, r: RobotView, sample, topic: str) -> bool:
         """Whether ``sample`` comes from the robot's own session (else ignored and counted)."""
@@ -211,6 +251,8 @@ class MonitorClient:
                 (r.zid, r.map), = answers.items()
                 r.map_error = None
                 r.waiting = False
+                if self.recorder is not None:
+                    self.recorder.add_map(name, r.map)
                 return r.map
             if len(answers) > 1:
                 self._foreign(r, f"{len(answers)} sessions answer as robot {name!r}")
@@ -270,6 +312,11 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
     snap = {
         "name": r.name,
         "alive": r.alive,
+        "online": r.alive,
+        "online_since": r.online_since,
+        "offline_since": r.offline_since,
+        "comebacks": r.comebacks,
+        "events": [[round(t, 3), e] for t, e in list(r.events)[-10:]],
         "map_loaded": r.map is not None,
         "map_error": r.map_error,
         "zid": r.zid,
@@ -291,6 +338,8 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
         "status": None if status is None else dict(status.data, lost=status.lost),
         "labels": m.get("labels"),
         "scenes": m.get("scenes") or (scene.names if scene is not None else []),
+        "layout": _layout(m),
+        "node_full": None,
     }
     if pose is not None:
         snap["pose"] = {"stamp": pose.stamp, "seq": pose.seq, "node": pose.node, "supernode": pose.supernode,
@@ -317,8 +366,11 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
             if nodes_g is not None:
                 pick |= set(nodes_g.index[: max_nodes // 2].tolist())
             idx = sorted(pick, key=lambda i: -full[i])[:max_nodes]
+        objects, rooms = m.get("node_objects"), m.get("node_supernode")
         snap["nodes"] = {
             "ids": [ids[i] for i in idx],
+            "classes": [objects[i] for i in idx] if objects and len(objects) == n else None,
+            "rooms": [rooms[i] for i in idx] if rooms and len(rooms) == n else None,
             "p": [round(float(full[i]), 5) for i in idx],
             "p_g": None if full_g is None else [round(float(full_g[i]), 5) for i in idx],
             "rest": round(float(nodes.rest), 5),
@@ -326,7 +378,34 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
             "map_g": None if nodes_g is None else ids[int(nodes_g.index[0])],
             "n": n,
         }
+        if n <= MAX_MAP_NODES:  # every node, for the map view (the rest of a sparse message spread evenly)
+            snap["node_full"] = {"p": np.round(full, 5).tolist(),
+                                 "p_g": None if full_g is None else np.round(full_g, 5).tolist()}
     return snap
+
+
+#: nodes up to which the snapshot carries the whole posterior (the web page's map view)
+MAX_MAP_NODES = 5000
+
+
+def _layout(m: dict) -> Optional[dict]:
+    """What the map view needs from the map reply: node ids, classes, rooms, and positions
+    (map format 2) or None to let the page lay the nodes out by room."""
+    ids = m.get("node_ids")
+    if not ids or len(ids) > MAX_MAP_NODES:
+        return None
+    n = len(ids)
+
+    def per_node(key):
+        v = m.get(key)
+        return v if isinstance(v, list) and len(v) == n else None
+
+    sup_ids = m.get("supernode_ids") or []
+    ext = m.get("extents")
+    return {"node_ids": ids, "node_objects": per_node("node_objects"), "node_supernode": per_node("node_supernode"),
+            "positions": per_node("positions"), "frame": m.get("frame"), "supernode_ids": sup_ids,
+            "extents": ext if isinstance(ext, list) and len(ext) == len(sup_ids) else None,
+            "edges": m.get("edges") if isinstance(m.get("edges"), list) else None}
 
 
 def _link_state(r: RobotView, age) -> str:

@@ -60,6 +60,16 @@ def robot_of(key: str) -> Optional[str]:
     return parts[1] if len(parts) >= 3 and parts[0] == PREFIX else None
 
 
+#: how a session without a config file reaches the routers given by ``connect``: it retries every
+#: 0.25 s, backing off to 1 s, for ever; a robot (peer or router) opens even when none answers yet,
+#: a client (monitor, teleop) fails at once if none answers at start (docs/bridge.md, "Faults")
+CONNECT_RETRY = {
+    "connect/exit_on_failure": False,
+    "connect/timeout_ms": -1,
+    "connect/retry": {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2},
+}
+
+
 def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Sequence[str]] = None,
                 connect: Optional[Sequence[str]] = None, multicast: Optional[bool] = None,
                 user: Optional[str] = None, password: Optional[str] = None, dictionary_file=None,
@@ -96,6 +106,10 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
         cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if connect is not None:
         cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if path is None:  # routers come and go: retry often (the shipped files say the same)
+            for key, value in CONNECT_RETRY.items():
+                if key != "connect/exit_on_failure" or (mode or "peer") != "client":
+                    cfg.insert_json5(key, json.dumps(value))
     if user is not None or password is not None or dictionary_file is not None:
         auth = {}
         if user is not None:

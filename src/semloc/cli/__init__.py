@@ -21,6 +21,7 @@ COMMANDS = {
     "experiment": ("semloc.cli.experiment", "experiments beyond the paper (kidnap, levels, noise, ...)"),
     "monitor": ("semloc.cli.monitor", "live monitor of robots over Zenoh (terminal and web page)"),
     "teleop": ("semloc.cli.teleop", "keyboard teleoperation over Zenoh"),
+    "router": ("semloc.cli.router", "a Zenoh router that robots, monitors and teleops meet at"),
 }
 
 

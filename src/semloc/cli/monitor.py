@@ -23,7 +23,9 @@ def add_connection_arguments(p):
     """Zenoh flags shared by ``monitor`` and ``teleop``."""
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint of the robot or of a router, e.g. tcp/192.168.1.20:7447 (repeatable)")
-    p.add_argument("--robot", metavar="NAME", help="only this robot (default: every robot found)")
+    p.add_argument("--robot", metavar="NAME",
+                   help="only this robot, or the robots matching a glob such as 'mobe*' (monitor; default: every "
+                        "robot found)")
     p.add_argument("--config", metavar="FILE.json5",
                    help="Zenoh config file, e.g. firmware_config/zenoh/laptop.json5 (TLS, user/password)")
     p.add_argument("--mode", choices=["peer", "client"],
@@ -65,6 +67,10 @@ def add_arguments(p):
     p.add_argument("--duration", type=float, default=0.0, metavar="S",
                    help="exit after S seconds (default 0: until Ctrl-C)")
     p.add_argument("--history", type=int, default=300, metavar="N", help="samples kept for the plots (default 300)")
+    p.add_argument("--record", metavar="FLEET.mcap",
+                   help="record every robot's pose, posteriors, scene, status, map and online/offline changes "
+                        "as MCAP (docs/bridge.md, Fleet recordings); written beside the target and renamed when "
+                        "the monitor ends (Ctrl-C and SIGTERM included)")
 
 
 # ---------------------------------------------------------------- web
@@ -113,88 +119,157 @@ def _bar(p: float, width: int) -> str:
     return ("█" * n + frac).ljust(width)
 
 
-def render_text(snap: dict, width: int = 100, max_rows: int = 12) -> str:
-    lines = []
+def _state(r: dict) -> str:
+    return "ONLINE" if r["online"] else ("OFFLINE" if r["link"] == "gone" else r["link"])
+
+
+def fleet_table(snap: dict) -> list:
+    """One line per robot: the fleet at a glance."""
+    rows = [f"{'robot':<14} {'state':<8} {'room':<14} {'scene':<12} {'node':<10} {'P(s^G)':>6} {'age s':>6} "
+            f"{'pose Hz':>7} {'back':>4}"]
+    for r in snap["robots"]:
+        pose, sc = r["pose"] or {}, r["scene"] or {}
+        age = "-" if r["age"] is None else f"{r['age']:.1f}"
+        rows.append(f"{r['name'][:14]:<14} {_state(r):<8} {str(pose.get('supernode', '-'))[:14]:<14} "
+                    f"{str(pose.get('scene_label') or sc.get('best') or '-')[:12]:<12} {str(pose.get('node', '-'))[:10]:<10} "
+                    f"{pose.get('p_node', 0):6.2f} {age:>6} {r['rates'].get('pose', 0):7.1f} {r['comebacks']:>4}")
+    return rows
+
+
+def robot_block(r: dict, width: int, max_rows: int = 8) -> list:
+    """One robot's detail view as lines of at most ``width`` characters."""
+    pose, sc = r["pose"] or {}, r["scene"] or {}
+    bw = max(6, (width - 16) // 2 - 5)
+    lines = [f"== {r['name']}  {_state(r)}  age {r['age'] if r['age'] is not None else '-'} s"
+             f"{'  LOST' if pose.get('lost') else ''}{'  TIE' if pose.get('tie') else ''}",
+             f" room {pose.get('supernode', '-')}  scene {pose.get('scene_label') or sc.get('best', '-')}",
+             f" node {pose.get('node', '-')} p={pose.get('p_node', 0):.2f} P(S*)={pose.get('p_supernode', 0):.2f}"
+             f" H={pose.get('entropy', 0):.2f}"]
+    sup = r["supernodes"]
+    if sup:
+        lines.append(f" {'room':<14} {'P(S)':<{bw + 5}} P(S^G)")
+        for i, p, pg in zip(sup["ids"], sup["p"], sup["p_g"]):
+            lines.append(f" {str(i)[:14]:<14} {_bar(p, bw)}{p:5.2f} {_bar(pg, bw)}{pg:5.2f}")
+    nodes = r["nodes"]
+    if nodes:
+        order = sorted(range(len(nodes["ids"])), key=lambda k: -(nodes["p_g"] or nodes["p"])[k])[:max_rows]
+        lines.append(f" {'node (class)':<14} {'P(s)':<{bw + 5}} P(s^G)  top {len(order)}/{nodes['n']}")
+        for k in order:
+            p = nodes["p"][k]
+            pg = nodes["p_g"][k] if nodes["p_g"] else p
+            label = str(nodes["ids"][k]) + (f" {nodes['classes'][k]}" if nodes.get("classes") else "")
+            lines.append(f" {label[:14]:<14} {_bar(p, bw)}{p:5.2f} {_bar(pg, bw)}{pg:5.2f}")
+    hist = r["history"]
+    if hist:
+        n = max(1, width - 14)
+        lines.append(" MAP P(s^G) " + "".join(" ▁▂▃▄▅▆▇█"[min(8, int(e[2] * 8.999))] for e in hist[-n:]))
+    st = r["status"] or {}
+    rates = " ".join(f"{t}={v:g}" for t, v in r["rates"].items() if v)
+    lines.append(f" rx Hz {rates or '-'}")
+    lines.append(f" gaps {sum(r['gaps'].values())}  rejected {sum(r['rejected'].values())}  "
+                 f"not from the robot {r['ignored'].get('foreign', 0)}")
+    if st.get("rates"):
+        lines.append(" pipeline " + " ".join(f"{k}={v:g}" for k, v in st["rates"].items()))
+    if r.get("map_error"):
+        lines.append(f" map: {r['map_error']}")
+    if st.get("last_error"):
+        lines.append(f" last error: {st['last_error']}")
+    tele = st.get("teleop") or {}
+    if tele:
+        lines.append(f" teleop driver {tele.get('driver') or '-'}  cmd_vel {tele.get('cmd_vel')}")
+    return [ln[:width] for ln in lines]
+
+
+def render_text(snap: dict, width: int = 100, max_rows: int = 8, column: int = 56) -> str:
+    """The terminal view: the fleet table, then the robots' detail views side by side
+    (as many columns of at least ``column`` characters as ``width`` holds)."""
     if not snap["robots"]:
         return "semloc monitor: waiting for robots (liveliness semloc/*/alive)...\n"
-    bw = max(10, (width - 30) // 2)
-    for r in snap["robots"]:
-        pose = r["pose"] or {}
-        sc = r["scene"] or {}
-        lines.append(f"== {r['name']}  link {r['link']}  age {r['age'] if r['age'] is not None else '-'} s"
-                     f"  {'LOST ' if pose.get('lost') else ''}{'TIE ' if pose.get('tie') else ''}")
-        lines.append(f"   room {pose.get('supernode', '-')}   scene {pose.get('scene_label') or sc.get('best', '-')}"
-                     f"   node {pose.get('node', '-')} (p={pose.get('p_node', 0):.2f})   "
-                     f"P(S*)={pose.get('p_supernode', 0):.2f}   H={pose.get('entropy', 0):.2f}")
-        sup = r["supernodes"]
-        if sup:
-            lines.append(f"   {'supernode':<14} {'P(S)':<{bw}} P(S^G)")
-            for i, p, pg in zip(sup["ids"], sup["p"], sup["p_g"]):
-                lines.append(f"   {str(i)[:14]:<14} {_bar(p, bw - 6)}{p:5.2f} {_bar(pg, bw - 6)}{pg:5.2f}")
-        nodes = r["nodes"]
-        if nodes:
-            order = sorted(range(len(nodes["ids"])), key=lambda k: -(nodes["p_g"] or nodes["p"])[k])[:max_rows]
-            lines.append(f"   {'node':<14} {'P(s)':<{bw}} P(s^G)   (top {len(order)} of {nodes['n']})")
-            for k in order:
-                p = nodes["p"][k]
-                pg = nodes["p_g"][k] if nodes["p_g"] else p
-                lines.append(f"   {str(nodes['ids'][k])[:14]:<14} {_bar(p, bw - 6)}{p:5.2f} {_bar(pg, bw - 6)}{pg:5.2f}")
-        hist = r["history"]
-        if hist:
-            spark = "".join(" ▁▂▃▄▅▆▇█"[min(8, int(e[2] * 8.999))] for e in hist[-(width - 30):])
-            lines.append(f"   MAP node P(s^G) over time  {spark}")
-        st = r["status"] or {}
-        rates = " ".join(f"{t}={v:g}" for t, v in r["rates"].items() if v)
-        lines.append(f"   rx Hz: {rates or '-'}   gaps {sum(r['gaps'].values())}   rejected "
-                     f"{sum(r['rejected'].values())}   not from the robot {r['ignored'].get('foreign', 0)}"
-                     f"   pipeline {st.get('rates', {})}")
-        if r.get("map_error"):
-            lines.append(f"   map: {r['map_error']}")
-        if st.get("last_error"):
-            lines.append(f"   last error: {st['last_error']}")
-        tele = st.get("teleop") or {}
-        if tele:
-            lines.append(f"   teleop driver {tele.get('driver') or '-'}  cmd_vel {tele.get('cmd_vel')}")
-    return "\n".join(lines) + "\n"
+    lines = [ln[:width] for ln in fleet_table(snap)] + [""]
+    ncol = max(1, min(len(snap["robots"]), width // column))
+    colw = width // ncol
+    robots = snap["robots"]
+    for start in range(0, len(robots), ncol):
+        blocks = [robot_block(r, colw - 2, max_rows) for r in robots[start:start + ncol]]
+        for row in range(max(len(b) for b in blocks)):
+            lines.append("".join((b[row] if row < len(b) else "").ljust(colw) for b in blocks).rstrip())
+        lines.append("")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- run
 def run(args) -> int:
-    from semloc.bridge.monitor import MonitorClient
+    import signal
 
-    if args.no_web and args.no_terminal:
-        raise CLIError("--no-web and --no-terminal together leave nothing to show")
+    from semloc.bridge.monitor import MonitorClient, check_robot_pattern
+
+    if args.no_web and args.no_terminal and not args.record:
+        raise CLIError("--no-web and --no-terminal together leave nothing to show (add --record FILE to record)")
     if not (0 <= args.web_port <= 65535):
         raise CLIError(f"--web-port {args.web_port}: not a port number")
     if args.interval <= 0:
         raise CLIError(f"--interval {args.interval}: must be positive")
     if args.robot is not None:
-        from semloc.bridge.session import check_robot_name
-
         try:
-            check_robot_name(args.robot)
+            check_robot_pattern(args.robot)
         except ValueError as exc:
             raise CLIError(f"--robot: {exc}") from None
+    if args.record:
+        from semloc.util import check_output_file
+
+        check_output_file(args.record, "--record")
     session = open_from_args(args, "the monitor")
-    monitor = MonitorClient(session, robot=args.robot, history=args.history)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())  # SIGTERM ends it like Ctrl-C: file finished
+    try:
+        if args.record:
+            from semloc.bridge.record import FleetRecorder
+            from semloc.util import atomic_output
+
+            with atomic_output(args.record, "wb", flag="--record") as fh:
+                recorder = FleetRecorder(fh)
+                try:
+                    _monitor(args, session, stop, recorder)
+                finally:
+                    recorder.close()  # a finished, readable MCAP on every way out (Ctrl-C, SIGTERM, an error)
+                    st = recorder.stats()
+                print(f"semloc monitor: recorded {st['messages']} messages to {args.record}"
+                      + (f" ({st['dropped']} dropped: the disk was too slow)" if st["dropped"] else ""),
+                      file=sys.stderr, flush=True)
+        else:
+            _monitor(args, session, stop, None)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        session.close()
+    return 0
+
+
+def _monitor(args, session, stop, recorder) -> None:
+    from semloc.bridge.monitor import MonitorClient
+
+    monitor = MonitorClient(session, robot=args.robot, history=args.history, recorder=recorder)
     httpd = None
     try:
         if not args.no_web:
             httpd = serve_web(monitor, args.web_host, args.web_port)
             host, port = httpd.server_address[:2]
             print(f"semloc monitor: web page on http://{host}:{port}/", file=sys.stderr, flush=True)
+        if recorder is not None:
+            print(f"semloc monitor: recording to {args.record}", file=sys.stderr, flush=True)
         tty = sys.stdout.isatty()
         t_end = time.monotonic() + args.duration if args.duration > 0 else None
-        while t_end is None or time.monotonic() < t_end:
-            if not args.no_terminal:
-                text = render_text(monitor.snapshot(), width=shutil.get_terminal_size((100, 40)).columns)
-                sys.stdout.write(("\x1b[H\x1b[2J" + text) if tty else text)
-                sys.stdout.flush()
-            time.sleep(args.interval if t_end is None else max(0.0, min(args.interval, t_end - time.monotonic())))
+        try:
+            while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
+                if not args.no_terminal:
+                    text = render_text(monitor.snapshot(), width=shutil.get_terminal_size((100, 40)).columns)
+                    sys.stdout.write(("\x1b[H\x1b[2J" + text) if tty else text)
+                    sys.stdout.flush()
+                wait = args.interval if t_end is None else max(0.0, min(args.interval, t_end - time.monotonic()))
+                stop.wait(wait)
+        except KeyboardInterrupt:  # Ctrl-C is how a monitor ends: not an error, the recording is kept
+            pass
     finally:
         if httpd is not None:
             httpd.shutdown()
             httpd.server_close()
         monitor.close()
-        session.close()
-    return 0

@@ -89,6 +89,13 @@ def run(args) -> int:
 
     from semloc.bridge.wire import check_driver_name
 
+    if args.robot is not None:
+        from semloc.bridge.session import check_robot_name
+
+        try:
+            check_robot_name(args.robot)
+        except ValueError as exc:
+            raise CLIError(f"--robot: {exc} (teleop drives one robot: no glob)") from None
     try:
         profile = load_profile(args.profile)
         if args.name is not None:
