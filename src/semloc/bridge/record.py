@@ -25,6 +25,8 @@ import time
 from collections import Counter, defaultdict
 from typing import IO, Dict, List, Optional
 
+from semloc.errors import SemlocError
+
 from . import wire
 from .session import PREFIX, robot_of
 
@@ -206,7 +208,7 @@ class FleetRecorder:
 
 
 # ---------------------------------------------------------------- reading
-class RecordingError(ValueError):
+class RecordingError(SemlocError, ValueError):
     """A fleet recording that cannot be read (the message names the file)."""
 
 
@@ -321,3 +323,52 @@ def fleet_records(path: str, robot: Optional[str] = None) -> List[dict]:
         raise RecordingError(f"{path}: robot {robot!r} has no complete step (supernodes with both node "
                              "posteriors) in this recording")
     return records
+
+
+# ---------------------------------------------------------------- the output file
+def open_recording(path: str, flag: str = "--record"):
+    """A context manager giving the binary file to record into: a temporary file beside
+    ``path``, renamed over it when the block ends normally; on an exception the old ``path`` is
+    untouched and what was written is kept as ``path + ".partial"`` (semloc.util.atomic_output)."""
+    try:
+        from semloc.util import atomic_output
+    except ImportError:  # semloc.util without streamed outputs (before issue #10's outputs land)
+        return _atomic_output_fallback(path)
+    return atomic_output(path, "wb", flag=flag)
+
+
+def check_recording_path(path: str, flag: str = "--record") -> None:
+    """Refuse, before any work, a recording that cannot be written (missing or read-only directory)."""
+    try:
+        from semloc.util import check_output_file
+    except ImportError:
+        import os
+
+        d = os.path.dirname(os.path.abspath(path))
+        if os.path.isdir(path) or not os.path.isdir(d) or not os.access(d, os.W_OK):
+            raise RecordingError(f"{flag} {path}: cannot write there (a directory, or a missing or "
+                                 "read-only directory)") from None
+        return
+    check_output_file(path, flag)
+
+
+def _atomic_output_fallback(path: str):
+    import contextlib
+    import os
+    import tempfile
+
+    @contextlib.contextmanager
+    def cm():
+        d = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+        fh = os.fdopen(fd, "wb")
+        try:
+            yield fh
+            fh.close()
+            os.replace(tmp, path)
+        except BaseException:
+            fh.close()
+            os.replace(tmp, path + ".partial")
+            raise
+
+    return cm()

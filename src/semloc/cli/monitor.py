@@ -201,7 +201,7 @@ def render_text(snap: dict, width: int = 100, max_rows: int = 8, column: int = 5
 def run(args) -> int:
     import signal
 
-    from semloc.bridge.monitor import MonitorClient, check_robot_pattern
+    from semloc.bridge.monitor import check_robot_pattern
 
     if args.no_web and args.no_terminal and not args.record:
         raise CLIError("--no-web and --no-terminal together leave nothing to show (add --record FILE to record)")
@@ -215,18 +215,20 @@ def run(args) -> int:
         except ValueError as exc:
             raise CLIError(f"--robot: {exc}") from None
     if args.record:
-        from semloc.util import check_output_file
+        from semloc.bridge.record import RecordingError, check_recording_path
 
-        check_output_file(args.record, "--record")
+        try:
+            check_recording_path(args.record)
+        except RecordingError as exc:
+            raise CLIError(str(exc)) from None
     session = open_from_args(args, "the monitor")
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())  # SIGTERM ends it like Ctrl-C: file finished
     try:
         if args.record:
-            from semloc.bridge.record import FleetRecorder
-            from semloc.util import atomic_output
+            from semloc.bridge.record import FleetRecorder, open_recording
 
-            with atomic_output(args.record, "wb", flag="--record") as fh:
+            with open_recording(args.record) as fh:
                 recorder = FleetRecorder(fh)
                 try:
                     _monitor(args, session, stop, recorder)

@@ -2,6 +2,7 @@
 
     semloc localize --map worlds/uc3m.yaml --events worlds/uc3m.events.jsonl --out run.jsonl
     semloc report run.jsonl --out report/
+    semloc report fleet.mcap --robot mobe --out report/     # a `semloc monitor --record` recording
 
 Works on the output of ``semloc localize`` and of ``semloc replay``; the
 perception-only parts (scene accuracy of P0 and P(ξ|O)) appear when the
@@ -16,7 +17,11 @@ from semloc.cli import CLIError
 
 
 def add_arguments(p):
-    p.add_argument("run", metavar="RUN.jsonl", help="a run's records (semloc localize --out or semloc replay output)")
+    p.add_argument("run", metavar="RUN.jsonl|FLEET.mcap",
+                   help="a run's records (semloc localize --out or semloc replay output), or a fleet recording "
+                        "of semloc monitor --record (MCAP; choose the robot with --robot)")
+    p.add_argument("--robot", metavar="NAME",
+                   help="the robot to report on from a fleet recording (default: its only robot)")
     p.add_argument("--out", required=True, metavar="DIR", help="directory to write report.html, the PNGs and summary.json into")
     p.add_argument("--title", help="the report's title (default: the run file's name)")
     p.add_argument("--experiment", action="append", metavar="NAME.json",
@@ -44,19 +49,40 @@ def load_experiment(path: str) -> dict:
     return e
 
 
+def _is_mcap(path: str) -> bool:
+    """Whether ``path`` starts with the MCAP magic (a fleet recording) rather than JSON Lines."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == b"\x89MCAP0\r\n"
+    except OSError:
+        return False  # load_records names the error
+
+
 def run(args) -> int:
     from semloc.report import ReportError, format_summary, load_records, write_report
 
     if args.max_instants < 1:
         raise CLIError(f"--max-instants {args.max_instants}: must be at least 1")
-    try:
-        records = load_records(args.run)
-    except ReportError as exc:
-        raise CLIError(str(exc)) from None
+    if _is_mcap(args.run):
+        from semloc.bridge.record import RecordingError, fleet_records
+
+        try:
+            records = fleet_records(args.run, args.robot)
+        except RecordingError as exc:
+            raise CLIError(str(exc)) from None
+        default_title = f"semloc report: {records[0]['robot']} in {os.path.basename(args.run)}"
+    else:
+        if args.robot is not None:
+            raise CLIError(f"--robot {args.robot}: only for a fleet recording (MCAP); {args.run} is a run's JSON Lines")
+        try:
+            records = load_records(args.run)
+        except ReportError as exc:
+            raise CLIError(str(exc)) from None
+        default_title = f"semloc report: {os.path.basename(args.run)}"
     exps = [load_experiment(p) for p in args.experiment or []]
     try:
         summary = write_report(records, args.out, experiments=exps,
-                               title=args.title or f"semloc report: {os.path.basename(args.run)}",
+                               title=args.title or default_title,
                                max_instants=args.max_instants)
     except ReportError as exc:
         raise CLIError(str(exc)) from None
