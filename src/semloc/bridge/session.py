@@ -127,14 +127,19 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
 
 
 def auth_configured(cfg) -> bool:
-    """Whether user/password authentication is set in this config (a dictionary of accepted users)."""
+    """Whether only authenticated sessions can reach a session of this config: it accepts logins
+    from a dictionary of users, or it is a client that logs in to its router(s) (its only links;
+    the router authenticates everyone else and enforces the access control, docs/bridge.md)."""
     import zenoh
 
     try:
         usrpwd = json.loads(cfg.get_json("transport/auth/usrpwd"))
+        mode = json.loads(cfg.get_json("mode"))
     except zenoh.ZError:  # no such section in this zenoh version's schema
         return False
-    return bool(isinstance(usrpwd, dict) and usrpwd.get("dictionary_file"))
+    if not isinstance(usrpwd, dict):
+        return False
+    return bool(usrpwd.get("dictionary_file") or (mode == "client" and usrpwd.get("user")))
 
 
 def open_session(cfg, what: str = "zenoh"):
