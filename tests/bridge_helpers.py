@@ -94,3 +94,25 @@ def secure_laptop_config(endpoint: str, ca, user: str, password: str, mode=None)
         "transport/auth/usrpwd/user": user,
         "transport/auth/usrpwd/password": password,
     })
+
+
+def layout_map(directory: Path) -> Path:
+    """worlds/uc3m.yaml with a layout (map format 2): the three rooms side by side, 6 m x 5 m each,
+    every node on a grid inside its room. For the monitor's map view."""
+    import yaml
+
+    from semloc.data import world_path
+
+    doc = yaml.safe_load(Path(world_path("uc3m")).read_text())
+    doc["semloc_map"] = 2
+    rooms = [s["id"] for s in doc["supernodes"]]
+    for k, s in enumerate(doc["supernodes"]):
+        s["extent"] = [7.0 * k, 0.0, 7.0 * k + 6.0, 5.0]
+    seen = {r: 0 for r in rooms}
+    for n in doc["nodes"]:
+        k, j = rooms.index(n["supernode"]), seen[n["supernode"]]
+        seen[n["supernode"]] += 1
+        n["position"] = [7.0 * k + 1.0 + 1.3 * (j % 4), 1.0 + 1.4 * (j // 4)]
+    path = Path(directory) / "uc3m-layout.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
