@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=10.0, help="steps per second (default 10)")
     ap.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (default: run until Ctrl-C)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first synthetic walk (default 0)")
+    ap.add_argument("--timestamping", action="store_true",
+                    help="stamp every sample with this session's clock (Zenoh timestamping), for latency measurements")
     args = ap.parse_args(argv)
     from .bridge import Bridge
     from .session import make_config
@@ -73,7 +75,8 @@ def main(argv=None) -> int:
         listen = [] if args.connect else ["tcp/127.0.0.1:7447"]
     try:
         world = load_map(args.map) if args.map else default_world()
-        cfg = make_config(args.config, listen=listen, connect=args.connect)
+        cfg = make_config(args.config, listen=listen, connect=args.connect,
+                          overrides={"timestamping/enabled": True} if args.timestamping else None)
         bridge = Bridge(args.robot, config=cfg, world=world,
                         on_cmd_vel=lambda v, w: print(f"cmd_vel linear_x={v:+.3f} angular_z={w:+.3f}", flush=True))
     except ValueError as exc:  # a bad map, config or endpoint: one line, no traceback
@@ -82,13 +85,17 @@ def main(argv=None) -> int:
     where = ", ".join([*(listen or []), *(f"-> {e}" for e in args.connect or [])]) or args.config
     print(f"demo robot {args.robot!r} publishing on {where}", file=sys.stderr, flush=True)
     t_end = time.monotonic() + args.duration if args.duration > 0 else None
+    period = 1.0 / args.rate
+    nxt = time.monotonic()
     try:
-        for res in synthetic_steps(world, seed=args.seed, dt=1.0 / args.rate):
+        for res in synthetic_steps(world, seed=args.seed, dt=period):
             bridge.publish_result(res)
             bridge.publish_status(rates={"pipeline": args.rate})
-            if t_end is not None and time.monotonic() >= t_end:
+            now = time.monotonic()
+            if t_end is not None and now >= t_end:
                 break
-            time.sleep(1.0 / args.rate)
+            nxt = max(nxt + period, now)  # hold the rate; a late step is not made up for later
+            time.sleep(nxt - now)
     except KeyboardInterrupt:
         pass
     finally:

@@ -26,6 +26,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from . import wire
+from .errors import SessionError
 from .session import ALL_ALIVE, PREFIX, Keys, check_robot_name, robot_of
 
 GLOB_CHARS = set("*?[")
@@ -34,11 +35,11 @@ GLOB_CHARS = set("*?[")
 def check_robot_pattern(pattern: str) -> str:
     """A robot name, or a shell glob over names (``mobe*``, ``mobe?``, ``mobe[12]``)."""
     if not isinstance(pattern, str) or not pattern:
-        raise ValueError("robot pattern: empty")
+        raise SessionError("robot pattern: empty")
     if not GLOB_CHARS & set(pattern):
         return check_robot_name(pattern)
     if "/" in pattern or len(pattern) > 64:
-        raise ValueError(f"robot pattern {pattern!r}: a glob over one name (no '/', at most 64 characters)")
+        raise SessionError(f"robot pattern {pattern!r}: a glob over one name (no '/', at most 64 characters)")
     return pattern
 
 TOPICS = {"pose": wire.POSE, "supernodes": wire.SUPERNODES, "nodes": wire.NODES, "nodes_g": wire.NODES,

@@ -25,9 +25,8 @@ import time
 from collections import Counter, defaultdict
 from typing import IO, Dict, List, Optional
 
-from semloc.errors import SemlocError
-
 from . import wire
+from .errors import BridgeError
 from .session import PREFIX, robot_of
 
 log = logging.getLogger("semloc.bridge.record")
@@ -208,7 +207,7 @@ class FleetRecorder:
 
 
 # ---------------------------------------------------------------- reading
-class RecordingError(SemlocError, ValueError):
+class RecordingError(BridgeError, ValueError):
     """A fleet recording that cannot be read (the message names the file)."""
 
 
