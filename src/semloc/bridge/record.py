@@ -207,6 +207,10 @@ class FleetRecorder:
 
 
 # ---------------------------------------------------------------- reading
+#: the largest MCAP record a fleet recording is read with (a chunk is 256 KiB; a larger length is damage)
+MAX_RECORD = 64 << 20
+
+
 class RecordingError(BridgeError, ValueError):
     """A fleet recording that cannot be read (the message names the file)."""
 
@@ -229,7 +233,7 @@ def read_fleet(path: str) -> Dict[str, Dict[str, List[tuple]]]:
     n = 0
     with fh:
         try:
-            for rec in StreamReader(fh, skip_magic=False).records:
+            for rec in StreamReader(fh, skip_magic=False, record_size_limit=MAX_RECORD).records:
                 if isinstance(rec, Channel):
                     channels[rec.id] = rec.topic
                 elif isinstance(rec, Message):
@@ -247,9 +251,10 @@ def read_fleet(path: str) -> Dict[str, Dict[str, List[tuple]]]:
         except (McapError, EOFError, ValueError) as exc:
             if isinstance(exc, RecordingError):
                 raise
+            why = str(exc) or ("it ends early" if isinstance(exc, EOFError) else type(exc).__name__)
             if n == 0:
-                raise RecordingError(f"{path}: not a readable MCAP file ({exc})") from None
-            log.warning("%s: the recording ends early after %d messages (%s)", path, n, exc)
+                raise RecordingError(f"{path}: not a readable MCAP file ({why}) at byte {fh.tell()}") from None
+            log.warning("%s: the recording ends early after %d messages at byte %d (%s)", path, n, fh.tell(), why)
     return {r: dict(t) for r, t in out.items()}
 
 

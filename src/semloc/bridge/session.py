@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
 PREFIX = "semloc"
+_ENDPOINT_RE = re.compile(r"^[a-z0-9]+/[^/\s]+")
 _ROBOT_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
@@ -104,10 +105,16 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
         cfg.insert_json5("mode", json.dumps(mode))
     if multicast is not None:
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
-    if listen is not None:
-        cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    for key, endpoints in (("listen", listen), ("connect", connect)):
+        if endpoints is None:
+            continue
+        try:
+            cfg.insert_json5(f"{key}/endpoints", json.dumps(list(endpoints)))
+        except zenoh.ZError:
+            bad = next((e for e in endpoints if not _ENDPOINT_RE.match(str(e))), ", ".join(map(str, endpoints)))
+            raise SessionError(f"{key} endpoint {bad!r}: not a Zenoh endpoint (use PROTOCOL/ADDRESS:PORT, "
+                               "e.g. tcp/127.0.0.1:7447)") from None
     if connect is not None:
-        cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
         if path is None:  # routers come and go: retry often (the shipped files say the same)
             for key, value in CONNECT_RETRY.items():
                 if key != "connect/exit_on_failure" or (mode or "peer") != "client":
