@@ -117,7 +117,7 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
     if connect is not None:
         if path is None:  # routers come and go: retry often (the shipped files say the same)
             for key, value in CONNECT_RETRY.items():
-                if key != "connect/exit_on_failure" or (mode or "peer") != "client":
+                if key == "connect/retry" or (mode or "peer") != "client":
                     cfg.insert_json5(key, json.dumps(value))
     if user is not None or password is not None or dictionary_file is not None:
         auth = {}
