@@ -147,3 +147,25 @@ def deadman_in_time(after_last_cmd: float, deadman: float, watchdog_gap: float) 
     """The deadman acted after its timeout and at the first watchdog tick past it (10 ms apart on an
     idle machine; a starved thread ticks later, and bridge.watchdog_gap() says by how much)."""
     return deadman < after_last_cmd <= deadman + max(watchdog_gap, 0.01) + 0.02
+
+
+def layout_map(directory: Path) -> Path:
+    """worlds/uc3m.yaml with a layout (map format 2): the three rooms side by side, 6 m x 5 m each,
+    every node on a grid inside its room. For the monitor's map view."""
+    import yaml
+
+    from semloc.data import world_path
+
+    doc = yaml.safe_load(Path(world_path("uc3m")).read_text())
+    doc["semloc_map"] = 2
+    rooms = [s["id"] for s in doc["supernodes"]]
+    for k, s in enumerate(doc["supernodes"]):
+        s["extent"] = [7.0 * k, 0.0, 7.0 * k + 6.0, 5.0]
+    seen = {r: 0 for r in rooms}
+    for n in doc["nodes"]:
+        k, j = rooms.index(n["supernode"]), seen[n["supernode"]]
+        seen[n["supernode"]] += 1
+        n["position"] = [7.0 * k + 1.0 + 1.3 * (j % 4), 1.0 + 1.4 * (j // 4)]
+    path = Path(directory) / "uc3m-layout.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
 PREFIX = "semloc"
+_ENDPOINT_RE = re.compile(r"^[a-z0-9]+/[^/\s]+")
 _ROBOT_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
@@ -62,6 +63,16 @@ def robot_of(key: str) -> Optional[str]:
     return parts[1] if len(parts) >= 3 and parts[0] == PREFIX else None
 
 
+#: how a session without a config file reaches the routers given by ``connect``: it retries every
+#: 0.25 s, backing off to 1 s, for ever; a robot (peer or router) opens even when none answers yet,
+#: a client (monitor, teleop) fails at once if none answers at start (docs/bridge.md, "Faults")
+CONNECT_RETRY = {
+    "connect/exit_on_failure": False,
+    "connect/timeout_ms": -1,
+    "connect/retry": {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2},
+}
+
+
 def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Sequence[str]] = None,
                 connect: Optional[Sequence[str]] = None, multicast: Optional[bool] = None,
                 user: Optional[str] = None, password: Optional[str] = None, dictionary_file=None,
@@ -94,10 +105,20 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
         cfg.insert_json5("mode", json.dumps(mode))
     if multicast is not None:
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
-    if listen is not None:
-        cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    for key, endpoints in (("listen", listen), ("connect", connect)):
+        if endpoints is None:
+            continue
+        try:
+            cfg.insert_json5(f"{key}/endpoints", json.dumps(list(endpoints)))
+        except zenoh.ZError:
+            bad = next((e for e in endpoints if not _ENDPOINT_RE.match(str(e))), ", ".join(map(str, endpoints)))
+            raise SessionError(f"{key} endpoint {bad!r}: not a Zenoh endpoint (use PROTOCOL/ADDRESS:PORT, "
+                               "e.g. tcp/127.0.0.1:7447)") from None
     if connect is not None:
-        cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if path is None:  # routers come and go: retry often (the shipped files say the same)
+            for key, value in CONNECT_RETRY.items():
+                if key == "connect/retry" or (mode or "peer") != "client":
+                    cfg.insert_json5(key, json.dumps(value))
     if user is not None or password is not None or dictionary_file is not None:
         auth = {}
         if user is not None:
@@ -115,14 +136,19 @@ def make_config(path=None, *, mode: Optional[str] = None, listen: Optional[Seque
 
 
 def auth_configured(cfg) -> bool:
-    """Whether user/password authentication is set in this config (a dictionary of accepted users)."""
+    """Whether only authenticated sessions can reach a session of this config: it accepts logins
+    from a dictionary of users, or it is a client that logs in to its router(s) (its only links;
+    the router authenticates everyone else and enforces the access control, docs/bridge.md)."""
     import zenoh
 
     try:
         usrpwd = json.loads(cfg.get_json("transport/auth/usrpwd"))
+        mode = json.loads(cfg.get_json("mode"))
     except zenoh.ZError:  # no such section in this zenoh version's schema
         return False
-    return bool(isinstance(usrpwd, dict) and usrpwd.get("dictionary_file"))
+    if not isinstance(usrpwd, dict):
+        return False
+    return bool(usrpwd.get("dictionary_file") or (mode == "client" and usrpwd.get("user")))
 
 
 def open_session(cfg, what: str = "zenoh"):
