@@ -23,6 +23,14 @@ from semloc.core import load_map  # noqa: E402
 from semloc.util import free_port  # noqa: E402
 
 UC3M = default_world()
+
+
+def without_layout(world):
+    """The same map with no positions or extents (the monitor then draws a schematic layout)."""
+    from dataclasses import replace
+
+    return replace(world, nodes=[replace(n, position=None) for n in world.nodes],
+                   supernodes=[replace(s, extent=None) for s in world.supernodes])
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 pytestmark = [pytest.mark.zenoh, pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(not shutil.which(CHROMIUM), reason="chromium is not installed")]
@@ -41,11 +49,12 @@ def chromium(tmp_path, url, *extra):
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("web")
-    world = load_map(layout_map(tmp))  # mobe: a map with positions; mobe2: the bundled map (none)
+    world = load_map(layout_map(tmp))  # mobe: a map with positions; mobe2: the bundled map without them
+    plain = without_layout(UC3M)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     bridges = [Bridge("mobe", config=make_config(listen=[endpoint]), world=world),
-               Bridge("mobe2", config=make_config(connect=[endpoint], listen=[]), world=UC3M)]
+               Bridge("mobe2", config=make_config(connect=[endpoint], listen=[]), world=plain)]
     stop = threading.Event()
 
     def publish(bridge, w, seed):
@@ -57,7 +66,7 @@ def live(tmp_path_factory):
             time.sleep(0.05)
 
     threads = [threading.Thread(target=publish, args=(b, w, k), daemon=True)
-               for k, (b, w) in enumerate(zip(bridges, [world, UC3M]))]
+               for k, (b, w) in enumerate(zip(bridges, [world, plain]))]
     for th in threads:
         th.start()
     web = free_port()
