@@ -54,7 +54,7 @@ catkin: $(WS)/.stamp
 $(WS)/.stamp: package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg srv/*.srv nodes/* cfg/*.cfg) src/semloc/core/params.py src/semloc/pipeline/segment.py
 	@mkdir -p $(WS)/src && ln -sfn ../.. $(WS)/src/semloc
 	source /etc/catkin/profile.d/1.ros_distro.sh 2>/dev/null; \
-	catkin_make -C $(WS) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCATKIN_ENABLE_TESTING=OFF > $(WS)/catkin_make.log 2>&1 \
+	catkin_make -C $(WS) --force-cmake -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCATKIN_ENABLE_TESTING=OFF > $(WS)/catkin_make.log 2>&1 \
 	  || { tail -40 $(WS)/catkin_make.log; exit 1; }
 	@echo "catkin: built ($(WS)/devel)"
 	@touch $@
