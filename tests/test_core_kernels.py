@@ -77,3 +77,20 @@ def test_results_a_caller_keeps_are_never_overwritten(uc3m_path):
     for r, (p, pg) in zip(kept, copies):
         np.testing.assert_array_equal(r.node, p)
         np.testing.assert_array_equal(r.node_g, pg)
+
+
+@pytest.mark.parametrize("kappa", [0.0, 0.3, 2.0, 10.0, 60.0])
+def test_the_guc_kernel_is_exp_within_1e_13(kappa):
+    """kernels.guc_pass's exp in plain arithmetic against numpy's exp over the whole range of
+    Δθ − β, and NaN where an edge has no β (docs/model.md §3)."""
+    rng = np.random.default_rng(3)
+    beta = np.concatenate([rng.uniform(-np.pi, np.pi, 20000), [0.0, np.pi, -np.pi, np.nan]])
+    kcos, ksin = kappa * np.cos(beta), np.where(np.isnan(beta), 0.0, kappa * np.sin(beta))
+    for delta in (0.0, 1.0, np.pi, -2.5):
+        g = np.empty_like(beta)
+        kernels.guc_pass(kcos, ksin, np.cos(delta), np.sin(delta), kappa, kernels.squarings(kappa), g)
+        ref = np.exp(kcos * np.cos(delta) + ksin * np.sin(delta) - kappa)
+        ok = ~np.isnan(beta)
+        assert np.isnan(g[~ok]).all()
+        np.testing.assert_allclose(g[ok], ref[ok], rtol=1e-13, atol=1e-300)
+        assert (g[ok] <= 1.0 + 1e-15).all() and (g[ok] >= 0.0).all()

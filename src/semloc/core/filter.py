@@ -352,8 +352,8 @@ class SemanticLocalizer:
             kcos, ksin = tr.kernel_factors(prm.kappa)
             if g is None:
                 g = self._g = np.empty_like(tr.a)
-            kernels.guc_arg_pass(kcos, ksin, math.cos(delta), math.sin(delta), float(prm.kappa), g)
-            np.exp(g, out=g)  # numpy's exp is vectorized; NaN (no β) stays NaN
+            kernels.guc_pass(kcos, ksin, math.cos(delta), math.sin(delta), float(prm.kappa),
+                             kernels.squarings(float(prm.kappa)), g)  # NaN (no β) stays NaN
         g_stay = float(guc(delta, 0.0, prm.kappa, prm.eps_guc)) if use_guc else 1.0  # β_jj = 0
         use_lik = table is not None
         out = self._node_array()

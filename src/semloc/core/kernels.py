@@ -3,9 +3,9 @@
 The numpy formulation of Eq. 1 (:func:`semloc.core.model.predict` and the
 steps after it) makes about a dozen passes over the 2E transition entries
 and the N nodes; at 10^6 nodes these passes, not the arithmetic, are what a
-step costs. The three loops here compute the same quantities in three
-passes over the entries (the GUC's exponent; numpy's vectorized exp; the
-sparse product with the stay term and the likelihood) and two over the nodes (normalization, kidnap
+step costs. The three loops here compute the same quantities in two
+passes over the entries (the GUC's kernel, with an exp in plain arithmetic
+that vectorizes; the sparse product with the stay term and the likelihood) and two over the nodes (normalization, kidnap
 mixing, abstraction to level 1 and the node MAP; propagation and its MAP) —
 with :mod:`numba`, imported only when a map of at least :data:`MIN_NODES`
 nodes is filtered. Without numba, or with ``SEMLOC_NO_JIT=1``,
@@ -18,11 +18,12 @@ row i lists the predecessors j of i).
 """
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
 
-__all__ = ["MIN_NODES", "available", "eq1_pass", "finish_pass", "guc_arg_pass", "load"]
+__all__ = ["MIN_NODES", "available", "eq1_pass", "finish_pass", "guc_pass", "load", "squarings"]
 
 #: below this many nodes a step costs microseconds either way and the numpy formulation is
 #: used by default, so that small maps never pay for importing numba (about half a second)
@@ -54,8 +55,13 @@ def eq1_pass(*args):
     return load().eq1_pass(*args)
 
 
-def guc_arg_pass(*args):
-    return load().guc_arg_pass(*args)
+def guc_pass(*args):
+    return load().guc_pass(*args)
+
+
+def squarings(kappa: float) -> int:
+    """m such that the GUC exponent's range [−2κ, 0] divided by 2^m lies in [−1/4, 0] (:func:`guc_pass`)."""
+    return max(0, math.ceil(math.log2(max(2.0 * kappa, 1e-300) / 0.25)))
 
 
 def finish_pass(*args):
@@ -67,12 +73,25 @@ def _define():
 
     from numba import njit
 
-    @njit(cache=True, nogil=True)
-    def guc_arg_pass(kcos, ksin, c, s, kappa, x):  # pragma: no cover - compiled
-        """x[e] = κ·cos β·cos Δθ + κ·sin β·sin Δθ − κ = κ·(cos(Δθ − β) − 1) per entry (NaN where no β):
-        the exponent of the GUC (docs/model.md §3); numpy's vectorized exp follows in place."""
-        for e in range(x.shape[0]):
-            x[e] = kcos[e] * c + ksin[e] * s - kappa
+    @njit(cache=True, nogil=True, fastmath={"contract", "nsz"}, error_model="numpy", boundscheck=False)
+    def guc_pass(kcos, ksin, c, s, kappa, m, g):  # pragma: no cover - compiled
+        """g[e] = exp(κ·cos β·cos Δθ + κ·sin β·sin Δθ − κ) = exp(κ·(cos(Δθ − β) − 1)) per entry, the
+        GUC's kernel (docs/model.md §3); NaN where the edge has no β (``kcos`` NaN: GUC = 1).
+
+        The argument x lies in [−2κ, 0]. exp(x) = (exp(x / 2^m))^(2^m) with x / 2^m in [−1/4, 0]
+        (``m`` = :func:`squarings` (κ)): a degree-12 Taylor polynomial (truncation < 1e-17 there),
+        then m squarings, each doubling the relative error: within 3e-15 of libm's exp for the
+        default κ = 2 (m = 4). Plain arithmetic, so the loop vectorizes; libm's scalar exp (or
+        numpy's, which has no SIMD float64 exp without AVX-512) cost as much as the rest of a step."""
+        sc = 1.0 / (1 << m)
+        for e in range(g.shape[0]):
+            r = (kcos[e] * c + ksin[e] * s - kappa) * sc
+            p = 1.0 + r * (1.0 + r * (1.0 / 2 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120 + r * (
+                1.0 / 720 + r * (1.0 / 5040 + r * (1.0 / 40320 + r * (1.0 / 362880 + r * (
+                    1.0 / 3628800 + r * (1.0 / 39916800 + r * (1.0 / 479001600))))))))))))
+            for _ in range(m):
+                p = p * p
+            g[e] = p
 
     @njit(cache=True, nogil=True)
     def eq1_pass(indptr, indices, a, g, use_guc, eps_g, stay, g_stay, prior, lik_table, node_class, use_lik,
@@ -141,4 +160,4 @@ def _define():
                     secondg = u
         return k, best, second, kg, bestg, secondg
 
-    return SimpleNamespace(eq1_pass=eq1_pass, guc_arg_pass=guc_arg_pass, finish_pass=finish_pass)
+    return SimpleNamespace(eq1_pass=eq1_pass, guc_pass=guc_pass, finish_pass=finish_pass)
