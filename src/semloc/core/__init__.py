@@ -15,6 +15,7 @@ docs/model.md                         here
 §10 run figures                  :mod:`semloc.core.metrics`
 §13 external evidence            ``SemanticLocalizer.step(level_evidence=...)``, ``check_evidence``
 §15 metric pose, pose → prior    :func:`semloc.core.pose.metric_pose`, ``position_prior``
+§17 camera geometry             :mod:`semloc.core.geometry` (backproject, camera_to_world, ...)
 ===============================  ===========================================
 """
 from semloc.core.detection import SUM_TOL, Detection, ProbabilityError, check_distribution, check_probability
