@@ -50,6 +50,7 @@ def test_topics_types_and_stamps(recording):
         "/odom": "nav_msgs/Odometry",
         "/cmd_vel": "geometry_msgs/Twist",
         "/semloc/ground_truth": "std_msgs/String",
+        "/semloc/room_mark": "semloc/RoomMark",  # --marks rooms (the default)
     }
     by = {}
     for t, _, lt, d in msgs:
@@ -98,7 +99,8 @@ def test_ground_truth_and_odometry(recording):
     _, msgs = read_all(recording)
     truths = [json.loads(d.data) for t, _, _, d in msgs if t == "/semloc/ground_truth"]
     odom = [d for t, _, _, d in msgs if t == "/odom"]
-    assert set(truths[0]) == {"stamp_ns", "node", "supernode", "scene", "at_node", "kidnap", "objects"}
+    assert set(truths[0]) == {"stamp_ns", "node", "supernode", "scene", "at_node", "kidnap", "objects", "pose",
+                              "odom_to_map", "door"}
     scenes = {"laboratory", "garage", "classroom"}
     in_view = 0
     for tr in truths:
@@ -111,6 +113,7 @@ def test_ground_truth_and_odometry(recording):
             nodes = [o["node"] for o in tr["objects"]]
             assert tr["node"] in nodes
             for o in tr["objects"]:
+                assert len(o["position"]) == 3
                 x, y, w, h = o["bbox"]
                 assert o["class"] == world.nodes[world.node_index[o["node"]]].object
                 assert x >= 0 and y >= 0 and w > 0 and h > 0 and x + w <= 320 and y + h <= 240
@@ -122,22 +125,25 @@ def test_ground_truth_and_odometry(recording):
 
 
 def test_odometry_drifts_from_the_true_heading(tmp_path):
-    """Over a long walk the odometry heading departs from the node headings."""
+    """The odometry yaw is the true yaw in the odom frame (which starts at the true start pose, ground truth
+    odom_to_map) plus a drift: close to the truth, not equal to it, and departing further over time."""
     world = load_map(UC3M)
     out = tmp_path / "r.mcap"
-    simulate(world, out, duration=20, seed=2, width=80, height=60, fps=10)
+    simulate(world, out, duration=30, seed=2, width=80, height=60, fps=10)
     _, msgs = read_all(out)
     truths = [json.loads(d.data) for t, _, _, d in msgs if t == "/semloc/ground_truth"]
     odom = [d for t, _, _, d in msgs if t == "/odom"]
+    o = odom[0].pose.pose
+    assert (o.position.x, o.position.y, o.orientation.z) == (0.0, 0.0, pytest.approx(0.0, abs=0.03))
+    assert truths[0]["odom_to_map"] == truths[0]["pose"]  # odom frame = the start pose
     err = []
     for tr, od in zip(truths, odom):
-        if tr["node"] is not None:
-            h = world.nodes[world.node_index[tr["node"]]].heading
-            yaw = 2 * math.atan2(od.pose.pose.orientation.z, od.pose.pose.orientation.w)
-            err.append(math.remainder(yaw - h, 2 * math.pi))
+        yaw = 2 * math.atan2(od.pose.pose.orientation.z, od.pose.pose.orientation.w)
+        err.append(math.remainder(yaw + tr["odom_to_map"][2] - tr["pose"][2], 2 * math.pi))
     err = np.abs(err)
-    assert np.median(err) < 0.3  # close to the truth...
+    assert np.median(err) < 0.2  # close to the truth...
     assert err.max() > 0.005  # ...but not equal to it
+    assert np.mean(err[-50:]) > np.mean(err[:50])  # the bias walks away
 
 
 def test_same_seed_same_bytes(recording, tmp_path):
@@ -191,7 +197,7 @@ def test_replay_driver_reads_it(recording):
 
 def test_kidnap_and_start_node(tmp_path):
     out = tmp_path / "k.mcap"
-    assert semloc_main(["simulate", "--world", UC3M, "--duration", "8", "--fps", "5", "--seed", "3",
+    assert semloc_main(["simulate", "--world", UC3M, "--duration", "12", "--fps", "5", "--seed", "3",
                         "--kidnap-at", "3", "--start-node", "9", "--out", str(out)]) == 0
     _, msgs = read_all(out)
     truths = [json.loads(d.data) for t, _, _, d in msgs if t == "/semloc/ground_truth"]

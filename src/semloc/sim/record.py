@@ -39,7 +39,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from semloc.sim.render import Renderer, true_scene  # noqa: F401  (true_scene re-exported)
-from semloc.sim.walk import OdometryDrift, frame_schedule, teleop_walk
+from semloc.sim.walk import teleop_walk
 
 T0_NS = 1_700_000_000_000_000_000  # recordings start at a fixed wall time: same seed, same bytes
 COLOR_RAW = "/camera/rgb/image_raw"
@@ -47,10 +47,9 @@ COLOR_JPEG = "/camera/rgb/image_raw/compressed"
 DEPTH_RAW = "/camera/depth/image_raw"
 DEPTH_CD = "/camera/depth/image_raw/compressedDepth"
 INFO = "/camera/rgb/camera_info"
-ODOM, CMD_VEL, TRUTH = "/odom", "/cmd_vel", "/semloc/ground_truth"
+ODOM, CMD_VEL, TRUTH, ROOM_MARK = "/odom", "/cmd_vel", "/semloc/ground_truth", "/semloc/room_mark"
 OPTICAL_FRAME = "camera_rgb_optical_frame"
 RESOLUTIONS = {"qvga": (320, 240), "vga": (640, 480)}
-TRANSIT_SPEED = 0.25  # m/s forward while turning between nodes
 COMPRESSED_DEPTH_HEADER = struct.pack("<iff", 0, 0.0, 0.0)  # image_transport ConfigHeader: PNG, no quantisation
 
 
@@ -132,63 +131,58 @@ def _twist(vx: float, wz: float):
     return t
 
 
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
+MARKS = ("none", "rooms", "scenes")
+GEOMETRIC_VIEW_S = (2.0, 3.6)  # s per view of a geometric walk (it approaches 0.8-1.6 m at ~0.6 m/s)
 
 
-def segment_commands(frames, fps: float) -> list[tuple[float, float]]:
-    """The teleop command (linear m/s, angular rad/s) of each frame: constant
-    over a segment — forward at the approach speed while viewing, turning at
-    the rate that reaches the next heading during a transit."""
-    by_seg: dict[int, list[int]] = {}
-    for k, fr in enumerate(frames):
-        by_seg.setdefault(fr.segment, []).append(k)
-    out: list[tuple[float, float]] = [(0.0, 0.0)] * len(frames)
-    for seg, idx in by_seg.items():
-        a, b = frames[idx[0]], frames[idx[-1]]
-        dur = max(len(idx) / fps, 1.0 / fps)
-        if a.node is not None:  # view: approach
-            vx = max(0.0, (a.distance - b.distance) / max(dur - 1.0 / fps, 1.0 / fps))
-            wz = 0.0
-        else:  # transit: turn (and roll on)
-            nxt = frames[idx[-1] + 1].heading if idx[-1] + 1 < len(frames) else b.heading
-            prev = frames[idx[0] - 1].heading if idx[0] > 0 else a.heading
-            vx, wz = TRANSIT_SPEED, _wrap(nxt - prev) / dur
-        for k in idx:
-            out[k] = (round(vx, 6), round(wz, 6))
-    return out
+def room_mark_msg(ns: int, seq: int, room: str, scene: str):
+    from semloc.msg import RoomMark
+
+    return RoomMark(header=_header(ns, "map", seq), room=room, scene=scene)
 
 
 def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int = 320, height: int = 240,
              fps: float = 30.0, raw: bool = False, kidnap_at: Optional[float] = None, start: Optional[int] = None,
              scene_of: Optional[dict] = None, jpeg_quality: int = 80, progress: Optional[Callable] = None,
-             renderer: Optional[Renderer] = None) -> Summary:
+             renderer: Optional[Renderer] = None, marks: str = "rooms") -> Summary:
     """Render a walk of ``duration`` s over ``world`` into the MCAP file ``out``.
 
-    ``start``: index of the first node (random if None).  ``progress``: a
-    callable taking the frame iterable (e.g. a tqdm factory).  The file is
-    written to a temporary name beside ``out`` and renamed at the end, so a
-    failure never leaves a partial file at ``out``; what was recorded before
-    a failure or an interruption is kept as ``out + ".partial"`` (a cut
-    recording, which the replay driver reads up to its last complete chunk;
-    docs/reliability.md).
+    The walk is driven in the world's layout (:mod:`semloc.sim.motion`; a map
+    without positions is laid out by :func:`semloc.sim.layout.auto_layout`):
+    images, ``/odom`` and the ground truth's ``pose`` agree with it.
+    ``start``: index of the first node (random if None).  ``marks``: the
+    ``/semloc/room_mark`` messages a teleoperator would record on entering a
+    room — ``"rooms"`` (room = supernode id, scene ""), ``"scenes"`` (also its
+    true scene) or ``"none"``.  ``progress``: a callable taking the frame
+    iterable (e.g. a tqdm factory).  The file is written to a temporary name
+    beside ``out`` and renamed at the end, so a failure never leaves a partial
+    file at ``out``; what was recorded before a failure or an interruption is
+    kept as ``out + ".partial"`` (a cut recording, which the replay driver
+    reads up to its last complete chunk; docs/reliability.md).
     """
     import time
 
     from mcap_ros1.writer import Writer
-    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Odometry as OdometryMsg
     from std_msgs.msg import String
 
+    from semloc.sim.layout import Layout
+    from semloc.sim.motion import Odometry, geometric_schedule, transit_estimate
+
+    if marks not in MARKS:
+        raise ValueError(f"marks {marks!r}: expected one of {', '.join(MARKS)}")
     t_start = time.perf_counter()
+    lay = renderer.layout if renderer is not None else Layout.from_world(world)
     walk_rng = np.random.default_rng([seed, 1])
-    segs = teleop_walk(world, duration, walk_rng, start=start, kidnap_at=kidnap_at)
-    frames = frame_schedule(segs, fps, walk_rng)
-    frames = frames[:max(1, int(round(duration * fps)))]
-    odo = OdometryDrift(np.random.default_rng([seed, 2]))
+    n_frames = max(1, int(round(duration * fps)))
+    # the walk is planned with estimated transit times and a margin; the frames are cut at ``duration``
+    segs = teleop_walk(world, duration + 30.0, walk_rng, start=start, kidnap_at=kidnap_at, view_s=GEOMETRIC_VIEW_S,
+                       transit_time=transit_estimate(lay))
+    frames = geometric_schedule(world, lay, segs, fps, walk_rng, n_frames=n_frames)
+    odo = Odometry(np.random.default_rng([seed, 2]))
     render_rng = np.random.default_rng([seed, 4])
-    rend = renderer or Renderer(world, width, height, seed=seed, scene_of=scene_of)
+    rend = renderer or Renderer(world, width, height, seed=seed, scene_of=scene_of, layout=lay)
     scenes = [true_scene(world, m, scene_of) for m in range(world.M)]
-    cmds = segment_commands(frames, fps)
     cmd_every = max(1, int(round(fps / 10.0)))
 
     from semloc.util import atomic_output
@@ -196,43 +190,44 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     out = os.fspath(out)
     with atomic_output(out, "wb", flag="--out", make_dirs=True) as fh:
         writer = Writer(fh)
-        x = y = 0.0
         last_cmd = None
-        last_h = None
+        last_room = None
+        n_marks = 0
         it = progress(frames) if progress else frames
         for k, fr in enumerate(it):
             ns = T0_NS + int(round(fr.t * 1e9))
-            vx, wz_cmd = cmds[k]
-            # odometry: integrate the motion along the drifting heading
-            h_odo = odo(fr.t, fr.heading)
-            dh = 0.0 if last_h is None else _wrap(fr.heading - last_h) * fps
-            last_h = fr.heading
-            x += vx / fps * math.cos(h_odo)
-            y += vx / fps * math.sin(h_odo)
-            if fr.kidnap:
-                dh = 0.0
-            od = Odometry()
+            vx, wz_cmd = fr.cmd
+            x, y, h_odo, v_odo, w_odo = odo.step(fr.t, fr.pose, fr.carried)
+            od = OdometryMsg()
             od.header = _header(ns, "odom", k)
             od.child_frame_id = "base_link"
             od.pose.pose.position.x, od.pose.pose.position.y = x, y
             od.pose.pose.orientation.z = math.sin(h_odo / 2)
             od.pose.pose.orientation.w = math.cos(h_odo / 2)
-            od.twist.twist.linear.x = vx
-            od.twist.twist.angular.z = dh
+            od.twist.twist.linear.x = v_odo
+            od.twist.twist.angular.z = w_odo
             writer.write_message(ODOM, od, log_time=ns, publish_time=ns)
             if (vx, wz_cmd) != last_cmd or k % cmd_every == 0:
                 writer.write_message(CMD_VEL, _twist(vx, wz_cmd), log_time=ns, publish_time=ns)
                 last_cmd = (vx, wz_cmd)
+            m = int(fr.room)
+            if marks != "none" and m != last_room:
+                msg = room_mark_msg(ns, n_marks, str(world.supernodes[m].id), scenes[m] if marks == "scenes" else "")
+                writer.write_message(ROOM_MARK, msg, log_time=ns, publish_time=ns)
+                n_marks += 1
+            last_room = m
             rf = rend.render(fr, render_rng)
             topic, msg = encode_color(rf.color, ns, k, raw, jpeg_quality)
             writer.write_message(topic, msg, log_time=ns, publish_time=ns)
             topic, msg = encode_depth(rf.depth, ns, k, raw)
             writer.write_message(topic, msg, log_time=ns, publish_time=ns)
             writer.write_message(INFO, camera_info_msg(rend.intr, ns, k), log_time=ns, publish_time=ns)
-            m = int(world.node_supernode[fr.at_node])
             truth = {"stamp_ns": ns, "node": None if fr.node is None else world.nodes[fr.node].id,
                      "supernode": world.supernodes[m].id, "scene": scenes[m],
-                     "at_node": world.nodes[fr.at_node].id, "kidnap": bool(fr.kidnap), "objects": rf.objects}
+                     "at_node": world.nodes[fr.at_node].id, "kidnap": bool(fr.kidnap), "objects": rf.objects,
+                     "pose": [round(v, 4) for v in fr.pose],
+                     "odom_to_map": [round(float(v), 4) for v in odo.origin],
+                     "door": None if fr.door is None else world.nodes[fr.door].id}
             writer.write_message(TRUTH, String(data=json.dumps(truth, separators=(",", ":"))), log_time=ns,
                                  publish_time=ns)
         writer.finish()

@@ -208,6 +208,17 @@ class _Sprite:
     _fill: Optional[float] = None
 
     @property
+    def mid_depth(self) -> float:
+        """Median depth offset of the sprite's dull surface (m behind its front plane), cached: a geometric frame puts
+        this depth at the node's map position, so the object's depth back-projects to it."""
+        if getattr(self, "_mid", None) is None:
+            m = self.mask >= 128
+            dull = m & (self.mat != MAT_SHINY)  # what the depth camera reads (shiny parts mostly read nothing)
+            d = self.doff[dull if dull.sum() > 0.2 * m.sum() else m]
+            self._mid = float(np.median(d)) if d.size else 0.0
+        return self._mid
+
+    @property
     def fill(self) -> float:
         """Fraction of the sprite's bounding rectangle its mask covers (cached)."""
         if self._fill is None:
@@ -977,6 +988,7 @@ class _Placed:
     u_left: float  # image column of its left edge
     cls: Optional[str]  # None for clutter occluders
     node: object = None
+    position: Optional[list] = None  # map-frame [x, y, z] of its front centre (geometric frames)
 
 
 class Renderer:
@@ -991,8 +1003,9 @@ class Renderer:
     """
 
     def __init__(self, world=None, width: int = 320, height: int = 240, seed: int = 0,
-                 scene_of: Optional[dict] = None, cam_h: float = CAMERA_HEIGHT):
+                 scene_of: Optional[dict] = None, cam_h: float = CAMERA_HEIGHT, layout=None):
         self.world = world
+        self._layout = layout
         self.width, self.height, self.seed = int(width), int(height), int(seed)
         self.intr = CameraIntrinsics.xtion(self.width, self.height)
         self.cam_h = cam_h
@@ -1039,8 +1052,22 @@ class Renderer:
             self._sprites[i] = sp
         return sp
 
+    @property
+    def layout(self):
+        """The world's :class:`semloc.sim.layout.Layout` (built on first use)."""
+        if self._layout is None:
+            from semloc.sim.layout import Layout
+
+            self._layout = Layout.from_world(self.world)
+        return self._layout
+
     # -- frames of a walk
     def render(self, truth, rng: np.random.Generator) -> RenderedFrame:
+        """A frame of a walk. A geometric frame (``truth.pose`` set, :mod:`semloc.sim.motion`) is drawn from the
+        true camera pose; a graph-only frame places the viewed object at ``truth.distance``, entering and leaving
+        the view by ``truth.visibility``."""
+        if truth.pose is not None:
+            return self._render_pose(truth, rng)
         w = self.world
         m = int(w.node_supernode[truth.at_node])
         pano = self.panorama(m)
@@ -1064,6 +1091,48 @@ class Renderer:
                 placed.append(self._place(occ, max(0.6, truth.distance * zf), frac, oside, 0.0, None))
         gain = pano.light[0] * (1.0 + 0.015 * float(rng.standard_normal()))
         return self._compose(pano, truth.heading, placed, rng, gain, pano.light[1], pano.scene)
+
+    #: range (m, along the optical axis) in which the room's other objects are drawn beside the viewed one
+    OTHERS_Z = (0.8, 4.2)
+
+    def _render_pose(self, truth, rng: np.random.Generator) -> RenderedFrame:
+        """The frame seen from the true pose (docs/model.md §17): during a view, the viewed node and the room's
+        other nodes in the field of view (within OTHERS_Z) are drawn at their true depth and column
+        (u = cx + fx·X/Z of their front centre), standing on the floor; transits show the room only."""
+        from semloc.core.geometry import CameraMount, world_to_camera
+
+        w = self.world
+        m = int(truth.room) if truth.room is not None else int(w.node_supernode[truth.at_node])
+        pano = self.panorama(m)
+        placed: list[_Placed] = []
+        if truth.node is not None:
+            lay = self.layout
+            i = int(truth.node)
+            st = self._segment_state(truth.segment, i)
+            mount = CameraMount(z=self.cam_h)
+            others = [int(j) for j in np.flatnonzero(lay.node_room == int(lay.node_room[i])) if j != i]
+            Z_main = None
+            for j in [i] + others:
+                sp = self.node_sprite(j)
+                pw = [float(lay.positions[j][0]), float(lay.positions[j][1]), sp.h_m / 2]
+                X, _, Z = (float(v) for v in world_to_camera(pw, truth.pose, mount))
+                # the front plane is nearer than the node by the median depth of the surface
+                X, Z = X * (Z - sp.mid_depth) / max(Z, 1e-6), Z - sp.mid_depth
+                if Z < 0.3 or (j != i and not self.OTHERS_Z[0] <= Z <= self.OTHERS_Z[1]):
+                    continue
+                u_c = self.intr.cx + self.intr.fx * X / Z
+                half = sp.w_m * self.intr.fx / Z / 2
+                if u_c + half < 0 or u_c - half > self.width:
+                    continue
+                placed.append(_Placed(sp, Z, u_c - half, w.nodes[j].object, w.nodes[j].id,
+                                      [round(v, 4) for v in pw]))
+                if j == i:
+                    Z_main = Z
+            if st["occluder"] is not None and Z_main is not None:
+                occ, zf, frac, oside = st["occluder"]
+                placed.append(self._place(occ, max(0.6, Z_main * zf), frac, oside, 0.0, None))
+        gain = pano.light[0] * (1.0 + 0.015 * float(rng.standard_normal()))
+        return self._compose(pano, float(truth.pose[2]), placed, rng, gain, pano.light[1], pano.scene)
 
     def _segment_state(self, seg: int, i: int) -> dict:
         st = self._seg.get(seg)
@@ -1200,9 +1269,11 @@ class Renderer:
             bx0, by0 = int(xs.min()), int(ys.min())
             # visible: the fraction of the object's (unoccluded, uncropped) pixels that are in the image
             visible = min(1.0, len(xs) / max(full_px[k], 1.0))
-            objects.append({"class": p.cls, "node": p.node,
-                            "bbox": [bx0, by0, int(xs.max()) - bx0 + 1, int(ys.max()) - by0 + 1],
-                            "visible": round(visible, 3)})
+            ob = {"class": p.cls, "node": p.node, "bbox": [bx0, by0, int(xs.max()) - bx0 + 1, int(ys.max()) - by0 + 1],
+                  "visible": round(visible, 3)}
+            if p.position is not None:
+                ob["position"] = p.position
+            objects.append(ob)
         # lighting: gain, colour cast, a gradient across the image, vignetting, sensor noise
         grad = 1.0 + float(rng.uniform(-0.12, 0.12)) * self._xs
         light = (gain * self._vignette * grad[None, :])[:, :, None] * np.asarray(cast, np.float32)[None, None, :]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -45,11 +45,15 @@ def node_heading(world: WorldMap, i: int, rng: np.random.Generator) -> float:
 
 def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, start: Optional[int] = None,
                 view_s=(1.2, 2.4), transit_s=(0.5, 1.3), kidnap_at: Optional[float] = None,
-                backtrack: float = 0.15) -> list[Segment]:
+                backtrack: float = 0.15, transit_time: Optional[Callable[[int, int], float]] = None) -> list[Segment]:
     """A walk of about ``duration`` seconds. Each view lasts U(view_s) s, each
-    transit U(transit_s) s; the next node is a neighbour, rarely the one just
-    left (``backtrack``); a kidnap (at ``kidnap_at`` s) moves the robot to a
-    random node of another supernode."""
+    transit U(transit_s) s (or ``transit_time(i, j)`` s when given: the time a
+    drive from node i to node j takes, :func:`semloc.sim.motion.transit_estimate`);
+    the next node is a neighbour, rarely the one just left (``backtrack``); a
+    kidnap (at ``kidnap_at`` s) moves the robot to a random node of another
+    supernode: at the end of the first view after ``kidnap_at``, or, with
+    ``transit_time``, at the end of the view nearest to it (instead of a transit
+    it would fall in the first half of)."""
     nb = neighbours(world)
     i = int(rng.integers(world.N)) if start is None else start
     prev = None
@@ -65,7 +69,8 @@ def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, star
         t += d
         if t >= duration:
             break
-        if kidnap_at is not None and t >= kidnap_at and not any(s.kidnap for s in segs):
+        pending = kidnap_at is not None and not any(s.kidnap for s in segs)
+        if pending and transit_time is None and t >= kidnap_at:
             here = world.node_supernode[i]
             others = np.flatnonzero(world.node_supernode != here)
             if len(others):
@@ -77,7 +82,13 @@ def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, star
         if prev is not None and len(options) > 1 and rng.random() > backtrack:
             options = [o for o in options if o != prev] or options
         j = int(rng.choice(options))
-        d = float(rng.uniform(*transit_s))
+        d = float(rng.uniform(*transit_s)) if transit_time is None else float(transit_time(i, j))
+        if pending and transit_time is not None and t + d / 2 >= kidnap_at:
+            # long (timed) transits: the kidnap replaces the transit it would fall in the first half of
+            others = np.flatnonzero(world.node_supernode != world.node_supernode[i])
+            if len(others):
+                i, prev, kidnapped = int(rng.choice(others)), None, True
+                continue
         segs.append(Segment("transit", i, d, node_heading(world, j, rng), next_node=j))
         t += d
         prev, i = i, j
@@ -94,6 +105,12 @@ class FrameTruth:
     distance: float  # metres to the object
     kidnap: bool
     segment: int
+    # geometric walks (semloc.sim.motion.geometric_schedule) only; None / defaults for graph-only frames
+    pose: Optional[tuple] = None  # true (x, y, yaw) of base_link in the map frame
+    room: Optional[int] = None  # index of the room (supernode) the robot is in
+    carried: bool = False  # moved without wheel motion since the previous frame (kidnap, lift)
+    cmd: tuple = (0.0, 0.0)  # teleop command (linear m/s, angular rad/s) in force at this frame
+    door: Optional[int] = None  # node index of the door whose doorway the robot is driving through
 
 
 def frame_schedule(segs: list[Segment], fps: float, rng: np.random.Generator) -> list[FrameTruth]:
