@@ -360,6 +360,14 @@ class RecordingDriver(Driver):
         """Colour messages in the file when its index says so cheaply (progress bars), else None."""
         return None
 
+    def messages(self, topics: Optional[set[str]] = None) -> Iterator[object]:
+        """The decoded messages of ``topics`` (None: every topic) in file order, as :class:`RecordMessage`,
+        and the :class:`Problem` items met on the way; the driver need not be open (room marks use this:
+        :mod:`semloc.drivers.marks`)."""
+        if not self.path:
+            raise DriverError(f"{type(self).__name__} needs the path of a recording ({self.suffix})")
+        return self._scan(None if topics is None else set(topics))
+
     def _scan_for_topics(self, items: Iterator[object], present) -> None:
         """Walk a topic-less scan (``items``) until every required role has a topic among ``present()``
         (default topics under a namespace count); the first problem is kept for the error that lists them."""
