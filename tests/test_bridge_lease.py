@@ -47,6 +47,9 @@ class Driver:
     def cmd(self, v, w, release=False, secret=None):
         return wire.decode(wire.encode_cmd_vel(self._seq(), 0.0, secret or self.secret, v, w, release))
 
+    def mark(self, room, scene=None, secret=None):
+        return wire.decode(wire.encode_mark(self._seq(), 0.0, secret or self.secret, room, scene))
+
 
 def take(robot, driver):
     out = robot.lease.claim(driver.claim())
@@ -92,6 +95,28 @@ def test_only_the_holders_proof_moves_the_robot():
     raw = bytearray(wire.encode_cmd_vel(a._seq(), 0.0, a.secret, 0.1, 0.0))
     raw[16:20] = wire.CMD_BODY.pack(0.5, 0.0)[:4]
     assert r.lease.command(wire.decode(bytes(raw))) == "bad_proof"
+
+
+def test_only_the_holder_marks_rooms_and_a_mark_moves_nothing():
+    r, a, b = Robot(), Driver(), Driver("bob")
+    assert r.lease.mark(a.mark("lab", secret=b"k" * 16)) == "no_lease"
+    take(r, a)
+    assert r.lease.command(a.cmd(0.05, 0.0)) == "accepted"
+    n = len(r.out)
+    early = a.mark("lab", "laboratory")  # made before the next command, delivered after it (lower priority)
+    assert r.lease.command(a.cmd(0.05, 0.0)) == "accepted"
+    assert r.lease.mark(early) == "accepted"  # marks keep their own seq: an overtaken mark still counts
+    assert r.lease.status()["mark"] == ["lab", "laboratory"] and r.lease.counts["marks"] == 1
+    assert r.lease.mark(early) == "replayed"  # but the same mark twice does not
+    for guess in (bytes(16), r.lease.holder_name.encode()[:16].ljust(16, b"\0")):
+        assert r.lease.mark(b.mark("garage", secret=guess)) == "bad_proof"
+    assert r.lease.status()["mark"] == ["lab", "laboratory"] and len(r.out) == n + 1  # no output from a mark
+    # a mark renews the lease like a command
+    r.clock.advance(0.9 * r.lease.lease_timeout)
+    assert r.lease.mark(a.mark("")) == "accepted"
+    r.clock.advance(0.9 * r.lease.lease_timeout)
+    r.lease.tick()
+    assert r.lease.holder_name is not None and r.lease.status()["mark"] == ["", None]
 
 
 def test_no_command_without_a_lease():

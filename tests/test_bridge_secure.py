@@ -113,6 +113,45 @@ def test_the_viewer_cannot_command_under_any_key_expression_even_with_a_leaked_s
         v.close()
 
 
+MARK_KEYS = [KEYS.mark, "semloc/mobe/*", "semloc/**", "**", "semloc/mobe/mar$*", "semloc/*/mark"]
+
+
+def test_only_the_driver_marks_rooms_the_viewer_cannot_even_with_a_leaked_secret(secure):
+    op, v = session(secure, "operator"), session(secure, "viewer")
+    b = secure.bridge
+    marks = []
+    b.on_mark = lambda room, scene: marks.append((room, scene))
+    try:
+        driver = TeleopClient(op, "mobe", name="operator1")
+        driver.claim()
+        secret = driver.secret
+        rejected, bad = dict(b.decoder.rejected), b.cmd["bad_proof"]
+        seq = 20_000
+        for key in MARK_KEYS:
+            for _ in range(5):
+                seq += 1
+                v.put(key, wire.encode_mark(seq, 0.0, secret, "FAKE"), congestion_control=BLOCK)
+        # the operator's own wider spellings do not pass the robot's access control either
+        for key in MARK_KEYS[1:]:
+            op.put(key, wire.encode_mark(driver._next_seq(), 0.0, secret, "FAKE"), congestion_control=BLOCK)
+        time.sleep(0.5)
+        assert marks == [] and dict(b.decoder.rejected) == rejected  # dropped by Zenoh, before the bridge
+        # an operator that is not the driver: its mark reaches the bridge and fails the proof
+        op2 = session(secure, "operator")
+        op2.put(KEYS.mark, wire.encode_mark(1, 0.0, bytes(16), "FAKE"), congestion_control=BLOCK)
+        assert wait_for(lambda: b.cmd["bad_proof"] == bad + 1)
+        op2.close()
+        driver.mark("lab", "laboratory")  # the driver's mark arrives
+        assert wait_for(lambda: marks == [("lab", "laboratory")])
+        assert b.holder == driver.public_name
+        driver.close()
+        assert wait_for(lambda: b.holder is None)
+    finally:
+        b.on_mark = None
+        op.close()
+        v.close()
+
+
 def test_the_viewer_cannot_claim_under_any_key_expression(secure):
     v = session(secure, "viewer")
     b = secure.bridge

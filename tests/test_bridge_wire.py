@@ -64,6 +64,7 @@ def test_every_message_type_round_trips():
         (wire.encode_nodes_full(6, 2.0, [0.5, 0.5], [0.25, 0.75]), wire.NodesFull),
         (wire.encode_claim(7, 2.0, "alice@laptop", SECRET, release=True), wire.Claim),
         (wire.encode_claim_reply(8, 2.0, True, SECRET, "alice@laptop#01234567", "granted"), wire.ClaimReply),
+        (wire.encode_mark(9, 2.0, SECRET, "lab", "laboratory"), wire.Mark),
     ]
     for payload, cls in cases:
         assert isinstance(wire.decode(payload), cls)
@@ -100,6 +101,37 @@ def test_teleop_layouts_are_as_documented():
     refused = wire.encode_claim_reply(0, 0.0, False, None, "bob#0badf00d", "robot is driven by bob#0badf00d")
     assert refused[16:32] == bytes(16) and refused[32] == 12 and refused[33:45] == b"bob#0badf00d"
     assert wire.decode(refused).secret is None
+
+
+def test_mark_layout_is_as_documented():
+    """docs/bridge.md: MARK (11) = header, str8 room, str8 scene, MAC of the bytes before it."""
+    import hashlib
+    import hmac
+
+    m = wire.encode_mark(12, 3.5, SECRET, "lab", "laboratory")
+    assert struct.unpack_from("<BBHId", m) == (2, wire.MARK, 0, 12, 3.5)
+    assert m[16:20] == b"\x03lab" and m[20:31] == b"\x0alaboratory" and len(m) == 31 + 16
+    assert m[31:] == hmac.new(SECRET, m[:31], hashlib.sha256).digest()[:16]
+    msg = wire.decode(m)
+    assert isinstance(msg, wire.Mark) and (msg.room, msg.scene, msg.seq) == ("lab", "laboratory", 12)
+    assert msg.proves(SECRET) and not msg.proves(bytes(16))
+    end = wire.decode(wire.encode_mark(13, 0.0, SECRET, ""))  # the end of the current room: 16 + 2 + 16 bytes
+    assert (end.room, end.scene) == ("", None) and len(wire.encode_mark(13, 0.0, SECRET, "")) == 34
+    assert wire.decode(wire.encode_mark(14, 0.0, SECRET, " kitchen ", "")).room == "kitchen"  # trimmed, no scene
+    # a mark is not a command: the MAC covers the type, so a mark's bytes relabelled CMD_VEL do not prove
+    tampered = bytearray(m)
+    tampered[17] ^= 1  # "lab" -> "mab"
+    assert not wire.decode(bytes(tampered)).proves(SECRET)
+    for room, scene in (("a" * 65, None), ("a\nb", None), ("lab", "x\x7f"), ("", "laboratory")):
+        with pytest.raises(ValueError):
+            wire.encode_mark(1, 0.0, SECRET, room, scene)
+    body = wire.encode_mark(1, 0.0, SECRET, "ab")
+    for bad, why in ((body[:16] + b"\x02a\n" + body[19:], "control"),
+                     (body[:16] + b"\x02 a" + body[19:], "blanks"),
+                     (body[:16] + b"\x00\x03lab" + body[-16:], "has no scene"),
+                     (body[:-1], "short"), (body + b"x", "long")):
+        with pytest.raises(wire.WireError, match=why):
+            wire.decode(bad)
 
 
 def test_public_names_reveal_nothing_of_the_secret():

@@ -368,19 +368,54 @@ def test_commands_and_claims_count_only_on_their_exact_keys(robot):
         for key in HOSTILE_KEYS:
             for _ in range(3):
                 s.put(key, wire.encode_cmd_vel(t._next_seq(), 0.0, t.secret, 0.3, 0.0), congestion_control=BLOCK)
-        assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS))
+        # each of the bridge's subscribers a stray put reaches (cmd_vel, and mark for the wider spellings) counts it
+        reached = sum(1 + zenoh.KeyExpr(key).intersects(zenoh.KeyExpr(Keys("mobe").mark)) for key in HOSTILE_KEYS)
+        assert reached == len(HOSTILE_KEYS) + 4
+        assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * reached)
         for key in ("semloc/mobe/teleop/*", "semloc/**", "semloc/mobe/teleop/cl$*"):
             replies = list(s.get(key, payload=wire.encode_claim(t._next_seq(), 0.0, "mallory", None, release=True),
                                  timeout=1.0))
             errs = [r.err.payload.to_bytes().decode() for r in replies if r.err is not None]
             assert any("claims are accepted on semloc/mobe/teleop/claim only" in e for e in errs), errs
-        assert robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS) + 3
+        assert robot.decoder.rejected["key"] == 3 * reached + 3
         assert robot.outputs.moves() == n and robot.holder == t.public_name  # nothing moved, lease kept
         t.send(0.05, 0.0)  # the exact key still works
         assert wait_for(lambda: robot.outputs.moves() == n + 1)
         t.close()
     finally:
         s.close()
+
+
+def test_the_drivers_room_mark_arrives_and_only_on_its_exact_key(robot):
+    """A MARK proving the lease on exactly semloc/mobe/mark reaches on_mark; other spellings are rejected
+    and counted, a mark without the secret is refused (bad_proof), and a mark moves nothing."""
+    marks = []
+    robot.on_mark = lambda room, scene: marks.append((room, scene))
+    s, s2 = laptop(robot.endpoint), laptop(robot.endpoint)
+    try:
+        t = TeleopClient(s, "mobe", name="alice")
+        t.claim()
+        t.mark("lab", "laboratory")
+        assert wait_for(lambda: marks == [("lab", "laboratory")])
+        t.mark("")  # the end of the room
+        assert wait_for(lambda: marks[-1:] == [("", None)])
+        assert robot.status()["teleop"]["mark"] == ["", None] and robot.cmd["marks"] == 2
+        key_before = robot.decoder.rejected["key"]
+        for key in ["semloc/mobe/mar$*", "semloc/*/mark", "semloc/mobe/m$*k"]:  # reach the mark subscriber only
+            s.put(key, wire.encode_mark(t._next_seq(), 0.0, t.secret, "garage"), congestion_control=BLOCK)
+        assert wait_for(lambda: robot.decoder.rejected["key"] - key_before == 3)
+        bad = robot.cmd["bad_proof"]
+        s2.put(Keys("mobe").mark, wire.encode_mark(10**6, 0.0, bytes(16), "garage"), congestion_control=BLOCK)
+        assert wait_for(lambda: robot.cmd["bad_proof"] == bad + 1)
+        time.sleep(0.2)
+        assert marks == [("lab", "laboratory"), ("", None)] and robot.outputs.moves() == 0
+        t.close()
+        with pytest.raises(TeleopRefused, match="claim"):
+            t.mark("lab")  # no lease any more
+    finally:
+        robot.on_mark = None
+        s.close()
+        s2.close()
 
 
 def test_a_version_1_teleop_is_told_to_upgrade(robot):
@@ -436,14 +471,23 @@ def test_teleop_cli_drives_from_piped_keys(robot):
     cmd = [PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "mobe"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        marks = []
+        robot.on_mark = lambda room, scene: marks.append((room, scene))
         p.stdin.write("ww")
         p.stdin.flush()
         assert wait_for(lambda: robot.last_output[0] == pytest.approx(0.2), timeout=6)
+        # m, a line (room/scene), Enter: a mark; Esc cancels one; the robot keeps driving meanwhile
+        p.stdin.write("mlab/laboratory\nmgarx\x7fage\nmnope\x1bm\n")
+        p.stdin.flush()
+        assert wait_for(lambda: len(marks) == 3, timeout=6)
+        assert marks == [("lab", "laboratory"), ("garage", None), ("", None)]
+        assert robot.last_output[0] == pytest.approx(0.2)
         p.stdin.write("q")
         p.stdin.flush()
         assert p.wait(10) == 0
         assert robot.last_output == (0.0, 0.0) and robot.stop_events[-1][1] == "release"
     finally:
+        robot.on_mark = None
         if p.poll() is None:
             p.kill()
     bad = subprocess.run([PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "nosuch",

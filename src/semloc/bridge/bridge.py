@@ -5,8 +5,8 @@ the map and the full node posterior on request, holds the ``alive``
 liveliness token, and turns teleop commands into ``on_cmd_vel(linear_x,
 angular_z)`` calls through :class:`~semloc.bridge.lease.TeleopLease` (the
 lease, clamping, deadman and zero-hold; this module only wires it to Zenoh
-and a watchdog thread). Commands and claims are taken only on exactly
-``semloc/<robot>/cmd_vel`` and ``semloc/<robot>/teleop/claim``: a sample or
+and a watchdog thread). Commands, room marks and claims are taken only on exactly
+``semloc/<robot>/cmd_vel``, ``semloc/<robot>/mark`` and ``semloc/<robot>/teleop/claim``: a sample or
 query whose key expression merely intersects them (``semloc/**``, ...) is
 rejected and counted (``rejected["key"]``). Every sample carries Zenoh
 source info naming this session, which monitors check (docs/bridge.md).
@@ -41,6 +41,8 @@ def qos(topic: str) -> dict:
     P, CC = zenoh.Priority, zenoh.CongestionControl
     table = {
         "cmd_vel": dict(priority=P.REAL_TIME, congestion_control=CC.DROP, express=True),
+        # a room mark is rare and must not be lost to a queue: it waits rather than being dropped
+        "mark": dict(priority=P.INTERACTIVE_HIGH, congestion_control=CC.BLOCK, express=True),
         "pose": dict(priority=P.INTERACTIVE_HIGH, congestion_control=CC.DROP, express=True),
         "supernodes": dict(priority=P.DATA, congestion_control=CC.DROP),
         "nodes": dict(priority=P.DATA, congestion_control=CC.DROP),
@@ -137,6 +139,9 @@ class Bridge:
     profile: a :class:`Profile` or a YAML path (default firmware_config/robot/mobe.yaml).
     on_cmd_vel: ``f(linear_x, angular_z)``, called for every clamped command
         and for every deadman/release stop; must be quick.
+    on_mark: ``f(room, scene)`` for every room mark the lease holder sends (MARK on exactly
+        ``semloc/<robot>/mark``, proving the lease; ``room`` "" ends the current room, ``scene``
+        None = to be learned); must be quick. The ROS node publishes it as ``semloc/RoomMark``.
     rates: per-topic rate limits in messages/s, merged over :data:`DEFAULT_RATES`.
     top_k: nodes sent in the compact node posterior.
     deadman_timeout: seconds without a command before zero velocity
@@ -154,7 +159,8 @@ class Bridge:
                  on_cmd_vel: Optional[Callable[[float, float], None]] = None, rates: Optional[Dict[str, float]] = None,
                  top_k: int = 32, deadman_timeout: Optional[float] = None, lease_timeout: Optional[float] = None,
                  hold_hz: float = 5.0, status_hz: float = 1.0, require_auth: Optional[bool] = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 on_mark: Optional[Callable[[str, Optional[str]], None]] = None):
         import zenoh
 
         self._zenoh = zenoh
@@ -165,6 +171,7 @@ class Bridge:
         self.status_hz = float(status_hz)
         self.top_k = int(top_k)
         self.on_cmd_vel = on_cmd_vel
+        self.on_mark = on_mark
         self._map = map_info(world)
         unknown = set(rates or {}) - set(DEFAULT_RATES)
         if unknown:
@@ -212,6 +219,7 @@ class Bridge:
             s.declare_queryable(self.keys.posterior, self._on_posterior_query),
             s.declare_queryable(self.keys.claim, self._on_claim_query),
             s.declare_subscriber(self.keys.cmd_vel, self._on_cmd_sample),
+            s.declare_subscriber(self.keys.mark, self._on_mark_sample),
             s.liveliness().declare_subscriber(self.keys.drivers, self._on_driver_liveliness, history=True),
         ]
         self._stop = threading.Event()
@@ -500,6 +508,27 @@ class Bridge:
             self.decoder.reject("auth", "cmd_vel without authentication")
             return
         self.lease.command(msg)
+
+    def _on_mark_sample(self, sample):
+        key = str(sample.key_expr)
+        if key != self.keys.mark:
+            self.decoder.reject("key", f"mark on {key!r}")
+            return
+        msg = self.decoder(sample.payload.to_bytes(), expect=wire.MARK)
+        if msg is None:
+            return
+        if not self._cmd_allowed():
+            self.decoder.reject("auth", "mark without authentication")
+            return
+        if self.lease.mark(msg) != "accepted":
+            return
+        log.info("robot %s: room mark %r (scene %r) from %s", self.robot, msg.room, msg.scene, self.holder)
+        cb = self.on_mark
+        if cb is not None:
+            try:
+                cb(msg.room, msg.scene)
+            except Exception as exc:  # the robot's own callback: logged and counted, never raised into Zenoh
+                self._note_error("on_mark", exc)
 
     def _on_driver_liveliness(self, sample):
         if sample.kind == self._zenoh.SampleKind.DELETE:

@@ -47,6 +47,7 @@ class Holder:
     since: float
     last_seen: float  # last accepted command, claim or renewal
     last_seq: int  # commands and proofs must come with a higher seq (no replays)
+    last_mark_seq: int = -1  # marks likewise, on their own (they travel at another priority and may be overtaken)
 
     @property
     def public(self) -> str:
@@ -91,6 +92,7 @@ class TeleopLease:
         self.last_output: Tuple[float, float] = (0.0, 0.0)
         self.stop_events: List[Tuple[float, str]] = []  # (clock time, reason), newest last
         self._last_zero = 0.0
+        self.last_mark: Optional[Tuple[str, Optional[str]]] = None  # (room, scene) of the last accepted MARK
 
     # ------------------------------------------------------------ requests
     def claim(self, msg: wire.Claim) -> ClaimOutcome:
@@ -146,6 +148,25 @@ class TeleopLease:
             self._emit(v, w)
             return "accepted"
 
+    def mark(self, msg: wire.Mark) -> str:
+        """A MARK (room mark, docs/mapping.md): taken only from the holder, proving the secret with a new
+        seq, like a command; it moves nothing but keeps the lease. Returns ``accepted`` or the refusal
+        counted (``no_lease``, ``bad_proof``, ``replayed``); the caller publishes an accepted mark."""
+        with self._lock:
+            now = self.clock()
+            self._expire(now)
+            h = self.holder
+            if h is None:
+                self.counts["no_lease"] += 1
+                return "no_lease"
+            refused = self._refusal(msg, h, "last_mark_seq")
+            if refused:
+                return refused
+            h.last_seen = now
+            self.counts["marks"] += 1
+            self.last_mark = (msg.room, msg.scene)
+            return "accepted"
+
     def driver_gone(self, token: str) -> bool:
         """The liveliness token ``semloc/<robot>/teleop/drivers/<token>`` went: if it is the
         holder's, stop and free the lease ("link_drop")."""
@@ -184,18 +205,20 @@ class TeleopLease:
         """The ``teleop`` part of the bridge status (no secret in it)."""
         with self._lock:
             return {"driver": self.holder_name, "active": self.active, "stopped": self.stopped,
-                    "cmd_vel": list(self.last_output), "counts": dict(self.counts)}
+                    "cmd_vel": list(self.last_output), "counts": dict(self.counts),
+                    "mark": None if self.last_mark is None else list(self.last_mark)}
 
     # ------------------------------------------------------------ internals
-    def _refusal(self, msg, h: Holder) -> Optional[str]:
+    def _refusal(self, msg, h: Holder, seq_field: str = "last_seq") -> Optional[str]:
         """None if ``msg`` proves the holder's secret with a new seq (which it then uses up),
-        else the reason, counted."""
+        else the reason, counted. Marks keep their own last seq (``seq_field``): the MAC covers the
+        message type, so a mark cannot be replayed as a command or a claim."""
         if not msg.proves(h.secret):
             reason = "bad_proof"
-        elif msg.seq <= h.last_seq:
+        elif msg.seq <= getattr(h, seq_field):
             reason = "replayed"
         else:
-            h.last_seq = msg.seq
+            setattr(h, seq_field, msg.seq)
             return None
         self.counts[reason] += 1
         return reason

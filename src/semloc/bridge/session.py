@@ -46,6 +46,7 @@ class Keys:
     map = property(lambda s: f"{s.base}/map")
     posterior = property(lambda s: f"{s.base}/posterior")
     cmd_vel = property(lambda s: f"{s.base}/cmd_vel")
+    mark = property(lambda s: f"{s.base}/mark")
     claim = property(lambda s: f"{s.base}/teleop/claim")
     drivers = property(lambda s: f"{s.base}/teleop/drivers/*")
 

@@ -11,6 +11,9 @@ velocities:
     a / d   turn left / right (one angular step)
     space   stop (targets to zero)
     q       quit (release the robot)
+
+:meth:`TeleopClient.mark` sends a room mark ("this is the kitchen", docs/mapping.md) under the
+same lease: only the driver marks.
 """
 from __future__ import annotations
 
@@ -78,6 +81,8 @@ class TeleopClient:
         self._thread: Optional[threading.Thread] = None
         self._token = None
         self._pub = session.declare_publisher(self.keys.cmd_vel, **qos("cmd_vel"))
+        self._mark_pub = session.declare_publisher(self.keys.mark, **qos("mark"))
+        self.marks_sent = 0
 
     @property
     def public_name(self) -> Optional[str]:
@@ -148,6 +153,16 @@ class TeleopClient:
         self._pub.put(wire.encode_cmd_vel(self._next_seq(), time.time(), self.secret, v, w, release))
         self.sent += 1
         return v, w
+
+    def mark(self, room: str, scene: Optional[str] = None) -> None:
+        """Send a room mark under our lease: from now on the robot is in ``room`` (its scene ``scene``,
+        None to learn it); ``room`` "" ends the current room. ValueError for a bad name (over 64
+        characters, control characters), TeleopRefused without a lease."""
+        if self.secret is None:
+            raise TeleopRefused(f"no lease on robot {self.robot!r}: claim() first")
+        payload = wire.encode_mark(self._next_seq(), time.time(), self.secret, room, scene)
+        self._mark_pub.put(payload)
+        self.marks_sent += 1
 
     def set_target(self, v: float, w: float):
         p = self.profile
@@ -223,10 +238,11 @@ class TeleopClient:
                     log.debug("teleop: release not sent (%s)", exc)
         self.secret = None
         self._drop_token()
-        try:
-            self._pub.undeclare()
-        except self._zenoh.ZError as exc:
-            log.debug("teleop: publisher already undeclared (%s)", exc)
+        for pub in (self._pub, self._mark_pub):
+            try:
+                pub.undeclare()
+            except self._zenoh.ZError as exc:
+                log.debug("teleop: publisher already undeclared (%s)", exc)
 
     def _drop_token(self):
         if self._token is not None:

@@ -65,10 +65,14 @@ NODES_FULL = 7
 MAP = 8
 CLAIM = 9
 CLAIM_REPLY = 10
+MARK = 11
 TYPE_NAMES = {
     POSE: "pose", SUPERNODES: "supernodes", NODES: "nodes", SCENE: "scene", STATUS: "status",
     CMD_VEL: "cmd_vel", NODES_FULL: "nodes_full", MAP: "map", CLAIM: "claim", CLAIM_REPLY: "claim_reply",
+    MARK: "mark",
 }
+#: a room or scene name of a MARK: 0-64 characters, no control characters (empty room: end the current one)
+MARK_NAME_MAX = 64
 
 # flags
 F_TIE = 1 << 0  # POSE
@@ -235,6 +239,22 @@ class Claim:
 
 
 @dataclass
+class Mark:
+    """A room mark from the driver (docs/mapping.md "Room marks"): ``room`` "" ends the current room,
+    ``scene`` None leaves the label to be learned."""
+
+    seq: int
+    stamp: float
+    room: str
+    scene: Optional[str]
+    mac: bytes  # HMAC-SHA256(secret, signed)[:16]
+    signed: bytes  # header, room and scene
+
+    def proves(self, secret: bytes) -> bool:
+        return hmac.compare_digest(self.mac, lease_mac(secret, self.signed))
+
+
+@dataclass
 class ClaimReply:
     seq: int
     stamp: float
@@ -375,6 +395,23 @@ def encode_claim(seq, stamp, name: str, secret: Optional[bytes] = None, release:
     (``release``) a release of the lease."""
     signed = _header(CLAIM, F_RELEASE if release else 0, seq, stamp) + _str8(check_driver_name(name))
     return signed + (NO_PROOF if secret is None else lease_mac(secret, signed))
+
+
+def check_mark_name(name: str, what: str = "room") -> str:
+    """A room or scene name of a mark: at most 64 characters, no control characters ("" allowed)."""
+    if not isinstance(name, str) or len(name) > MARK_NAME_MAX or any(ord(c) < 32 or ord(c) == 127 for c in name):
+        raise ValueError(f"{what} name {str(name)[:40]!r}: use at most {MARK_NAME_MAX} characters, no control "
+                         f"characters")
+    return name
+
+
+def encode_mark(seq, stamp, secret: bytes, room: str, scene: Optional[str] = None) -> bytes:
+    """A room mark under the lease ``secret``: header, ``str8 room``, ``str8 scene`` ("" = none), MAC of them."""
+    room, scene = check_mark_name(room.strip()), check_mark_name((scene or "").strip(), "scene")
+    if not room and scene:
+        raise ValueError("a mark that ends the current room (empty room) has no scene")
+    signed = _header(MARK, 0, seq, stamp) + _str8(room) + _str8(scene)
+    return signed + lease_mac(secret, signed)
 
 
 def encode_claim_reply(seq, stamp, granted: bool, secret: Optional[bytes], holder: Optional[str],
@@ -542,6 +579,21 @@ def decode(buf, expect: Optional[int] = None):
         if not DRIVER_NAME_RE.match(name):
             raise WireError("value", f"driver name {name[:40]!r} is not 1-32 letters, digits, '_', '.', '@' or '-'")
         out = Claim(h.seq, h.stamp, name, bool(h.flags & F_RELEASE), proof, buf[:signed_end])
+    elif h.type == MARK:
+        room, scene = r.str8(), r.str8()
+        signed_end = r.pos
+        mac = r.take(MAC_SIZE)
+        r.end()
+        for what, name in (("room", room), ("scene", scene)):
+            try:
+                check_mark_name(name, what)
+            except ValueError as exc:
+                raise WireError("value", str(exc)) from None
+            if name != name.strip():
+                raise WireError("value", f"{what} name {name[:40]!r} has leading or trailing blanks")
+        if not room and scene:
+            raise WireError("value", "a mark that ends the current room (empty room) has no scene")
+        out = Mark(h.seq, h.stamp, room, scene or None, mac, buf[:signed_end])
     else:  # CLAIM_REPLY
         secret = r.take(SECRET_SIZE)
         holder = r.str8()
@@ -588,4 +640,4 @@ class Decoder:
 def _type_name(msg) -> str:
     return {Pose: "pose", Supernodes: "supernodes", Nodes: "nodes", Scene: "scene", Status: "status",
             CmdVel: "cmd_vel", NodesFull: "nodes_full", dict: "map", Claim: "claim",
-            ClaimReply: "claim_reply"}.get(type(msg), "?")
+            ClaimReply: "claim_reply", Mark: "mark"}.get(type(msg), "?")

@@ -3,7 +3,10 @@
     semloc teleop --connect tcp/ROBOT:7447 --robot mobe
 
 Keys (one per step, no Enter needed in a terminal): w/s faster forward/back,
-a/d turn left/right, space stop, q quit. Commands go to
+a/d turn left/right, space stop, q quit, m mark the room: type ``room`` or
+``room/scene`` and Enter (an empty line ends the current room, Esc cancels;
+the robot keeps its speed meanwhile); the mark goes to ``semloc/<robot>/mark``
+under the lease (docs/mapping.md "Room marks"). Commands go to
 ``semloc/<robot>/cmd_vel`` at --rate Hz, clamped to the robot profile; the
 robot's bridge stops it when they stop arriving (deadman) and accepts one
 driver at a time: the claim reply gives this process the lease secret that
@@ -83,6 +86,47 @@ def _keys(stream):
             yield ch
 
 
+class MarkPrompt:
+    """The line typed after ``m``: characters until Enter, Backspace edits, Esc cancels.
+
+    :meth:`feed` returns None while typing, else ``("mark", room, scene)`` (room "" = end the current
+    room; scene None = to be learned) or ``("cancel", "", None)``."""
+
+    def __init__(self):
+        self.active = False
+        self.text = ""
+
+    def start(self) -> None:
+        self.active, self.text = True, ""
+
+    def feed(self, ch: str):
+        if ch in ("\r", "\n"):
+            self.active = False
+            room, _, scene = self.text.partition("/")
+            return "mark", room.strip(), (scene.strip() or None)
+        if ch == "\x1b" or ch in ("\x03", "\x04"):
+            self.active = False
+            return "cancel", "", None
+        if ch in ("\x7f", "\b"):
+            self.text = self.text[:-1]
+        elif ch.isprintable():
+            self.text += ch
+        return None
+
+
+def _send_mark(client, room: str, scene) -> str:
+    """Send one mark; the line to show (a bad name or a lost lease is shown, never fatal)."""
+    from semloc.bridge.teleop import TeleopRefused
+
+    try:
+        client.mark(room, scene)
+    except (ValueError, TeleopRefused) as exc:
+        return f"mark not sent: {exc}"
+    if not room:
+        return "mark sent: the current room ends here"
+    return f"mark sent: room {room!r}" + (f", scene {scene!r}" if scene else " (scene to be learned)")
+
+
 def run(args) -> int:
     from semloc.bridge.motion import load_profile
     from semloc.bridge.teleop import TeleopClient, TeleopRefused
@@ -116,9 +160,26 @@ def run(args) -> int:
         except TeleopRefused as exc:
             raise CLIError(str(exc)) from None
         print(f"driving {robot!r} as {client.public_name} ({profile.name}: |v|<={profile.max_linear} m/s, "
-              f"|w|<={profile.max_angular} rad/s) - w/s speed, a/d turn, space stop, q quit", file=sys.stderr, flush=True)
+              f"|w|<={profile.max_angular} rad/s) - w/s speed, a/d turn, space stop, m mark the room, q quit",
+              file=sys.stderr, flush=True)
         shown = None
+        prompt = MarkPrompt()
         for k in _keys(sys.stdin):
+            if k is not None and prompt.active:
+                done = prompt.feed(k)
+                if done is None:
+                    print(f"\rroom[/scene]: {prompt.text}\x1b[K", end="", file=sys.stderr, flush=True)
+                    continue
+                what, room, scene = done
+                line = _send_mark(client, room, scene) if what == "mark" else "mark cancelled"
+                print(f"\r{line}\x1b[K", file=sys.stderr, flush=True)
+                shown = None
+                continue
+            if k in ("m", "M"):
+                prompt.start()
+                print("\rroom[/scene] (Enter: send, empty: end the room, Esc: cancel): \x1b[K", end="",
+                      file=sys.stderr, flush=True)
+                continue
             if k is not None and not client.key(k):
                 break
             now = (round(client.limiter.v, 3), round(client.limiter.w, 3), client.target)
