@@ -110,9 +110,19 @@ def test_the_operator_drives_and_the_viewer_cannot_command_or_claim_through_the_
         for key in CLAIM_KEYS:
             for rep in v.get(key, payload=wire.encode_claim(1, 0.0, "viewer"), timeout=0.5):
                 granted += rep.ok is not None
+        marks = []
+        b.on_mark = lambda room, scene: marks.append((room, scene))
+        for key in ["semloc/mobe/mark", "semloc/mobe/*", "semloc/**", "semloc/*/mark"]:  # room marks likewise
+            for _ in range(5):
+                seq += 1
+                v.put(key, wire.encode_mark(seq, 0.0, driver.secret, "FAKE"))
         time.sleep(0.4)
         assert out.moves() == n and b.cmd["accepted"] == accepted  # 0 of 60 reached the robot
         assert granted == 0 and b.holder == driver.public_name
+        assert marks == [] and not b.cmd["marks"]
+        driver.mark("lab", "laboratory")  # the operator's marks pass the router
+        assert wait_for(lambda: marks == [("lab", "laboratory")])
+        b.on_mark = None
         with pytest.raises(TeleopRefused, match="no bridge for robot 'mobe' answered"):
             TeleopClient(v, "mobe", name="viewer").claim(timeout=0.5)
         driver.close()
