@@ -3,7 +3,10 @@
      with bridge:=true, the Zenoh bridge. Every node and topic lives in the
      robot's namespace (/$(arg robot)/...).
        roslaunch semloc robot.launch
-       roslaunch semloc robot.launch robot:=mobe2 map:=/etc/semloc/map.yaml device_id:=#1 bridge:=true -->
+       roslaunch semloc robot.launch robot:=mobe2 map:=/etc/semloc/map.yaml device_id:=#1 bridge:=true
+       roslaunch semloc robot.launch bridge:=true record:=tour    # a tour for map building: ./tour_<date>.bag
+     record:= runs rosbag record on the camera, odometry, cmd_vel and /semloc/room_mark (the room marks
+     of docs/mapping.md), which is what `semloc map build` reads. -->
 <launch>
   <arg name="robot" default="mobe" doc="the robot's name, used as the namespace of every node and topic"/>
   <arg name="map" default="$(find semloc)/worlds/uc3m.yaml" doc="map file (YAML)"/>
@@ -19,6 +22,9 @@
   <arg name="bridge" default="false" doc="start the Zenoh bridge (semloc.bridge)"/>
   <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5"
        doc="Zenoh configuration of the bridge (default: listen on tcp/0.0.0.0:7447; robot-secure.json5 for TLS and users)"/>
+
+  <arg name="record" default="" doc="record a tour with rosbag: the bag's path prefix (rosbag record -o; a relative one is taken from the directory roslaunch runs in); empty: no recording"/>
+  <arg name="_record" value="$(eval arg('record') if arg('record').startswith('/') else env('PWD') + '/' + arg('record'))"/>
 
   <group ns="$(arg robot)">
     <include file="$(find semloc)/launch/include/graph.launch.xml">
@@ -43,5 +49,10 @@
       <param name="map" type="str" value="$(arg map)"/>
       <param name="base_profile" type="str" value="$(find semloc)/firmware_config/robot/mobe.yaml"/>
     </node>
+
+    <!-- the tour: raw images (the camera node publishes raw), intrinsics, odometry, commands and room marks -->
+    <node if="$(eval arg('record') != '')" pkg="rosbag" type="record" name="record_tour" output="screen"
+          args="-o $(arg _record) camera/rgb/image_raw camera/depth/image_raw camera/rgb/camera_info odom cmd_vel
+                /semloc/room_mark"/>
   </group>
 </launch>

@@ -218,15 +218,16 @@ def test_replay_launch_localizes_in_the_true_room(ros, recording):
 # ------------------------------------------------------------- zenoh_bridge
 @pytest.mark.zenoh
 def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
-    """zenoh_bridge next to localization_node: poses reach a Zenoh client, and a
-    teleop command comes back on cmd_vel clamped to MOB-E's limits."""
+    """zenoh_bridge next to localization_node: poses reach a Zenoh client, a teleop command comes
+    back on cmd_vel clamped to MOB-E's limits, and the driver's room mark on /semloc/room_mark."""
     import rospy
     from geometry_msgs.msg import Twist
 
     from semloc.bridge import TeleopClient, make_config, wire
     from semloc.bridge.motion import load_profile
     from semloc.bridge.session import open_session
-    from semloc.msg import DetectionArray
+    from semloc.msg import DetectionArray, RoomMark
+    from semloc.srv import MarkRoom
 
     port = free_port()
     log = open(os.path.join(ros["tmp"], "zenoh_bridge.log"), "w")
@@ -234,6 +235,7 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
                              f"_listen:=tcp/127.0.0.1:{port}"], env=ros["env"], stdout=log, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, start_new_session=True)
     cmd = Collector("/tloc/cmd_vel", Twist)
+    marks = Collector("/semloc/room_mark", RoomMark)
     pub = rospy.Publisher("/tloc/detections", DetectionArray, queue_size=200)
     session = None
     poses = []
@@ -263,11 +265,23 @@ def test_zenoh_bridge_node_carries_pose_out_and_teleop_in(ros, localization):
             time.sleep(0.05)
         _wait(lambda: any(m.linear.x > 0 for _, m in cmd.snapshot()), 10, "cmd_vel from the bridge")
         assert max(m.linear.x for _, m in cmd.snapshot()) <= limit + 1e-9
+        # the driver's room mark comes out on /semloc/room_mark, stamped on arrival; ~mark_room does the same
+        t0 = rospy.Time.now()
+        teleop.mark("lab", "laboratory")
+        _wait(lambda: marks.snapshot(), 10, "the room mark on /semloc/room_mark")
+        m = marks.snapshot()[-1][1]
+        assert (m.room, m.scene) == ("lab", "laboratory") and m.header.stamp >= t0
+        mark_room = rospy.ServiceProxy("/tloc/zenoh_bridge/mark_room", MarkRoom)
+        assert mark_room(room="garage", scene="").success
+        assert not mark_room(room="", scene="garage").success  # an end of room has no scene
+        _wait(lambda: len(marks.snapshot()) == 2, 10, "the service's mark")
+        assert (marks.snapshot()[-1][1].room, marks.snapshot()[-1][1].scene) == ("garage", "")
         sub.undeclare()
     finally:
         if session is not None:
             session.close()
         cmd.close()
+        marks.close()
         pub.unregister()
         stop_process_group(node)
         log.close()

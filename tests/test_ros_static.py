@@ -300,6 +300,19 @@ def test_robot_launch_arguments_and_bridge():
     bridge = next(n for n in cfg.nodes if n.type == "zenoh_bridge")
     profile = cfg.params["/mobe/zenoh_bridge/base_profile"].value
     assert bridge.namespace == "/mobe/" and os.path.isfile(profile)
+    assert not any(n.type == "record" for n in cfg.nodes)
+
+
+def test_robot_launch_records_a_tour_with_its_room_marks(monkeypatch, tmp_path):
+    monkeypatch.setenv("PWD", str(tmp_path))
+    cfg = _launch_config(os.path.join(ROOT, "launch", "robot.launch"), "record:=tour", "robot:=r3")
+    rec = next(n for n in cfg.nodes if n.type == "record")
+    args = rec.args.split()
+    assert rec.package == "rosbag" and rec.namespace == "/r3/"
+    assert args[args.index("-o") + 1] == str(tmp_path / "tour")  # relative: from the caller's directory
+    # relative topics resolve in the robot's namespace; the marks are global (docs/mapping.md)
+    assert {"camera/rgb/image_raw", "camera/depth/image_raw", "camera/rgb/camera_info", "odom",
+            "/semloc/room_mark"} <= set(args)
 
 
 def test_localization_launch_remaps_your_detector():

@@ -4,7 +4,10 @@ Subscribes localization_node's outputs (``semantic_pose``, the four
 ``*_distribution*`` topics, ``scene``), groups them by stamp and hands each
 complete step to ``Bridge.publish_result``; teleop commands that the bridge
 accepts (already clamped to the base profile, deadman included) go out on
-``cmd_vel`` (geometry_msgs/Twist). All the Zenoh logic lives in
+``cmd_vel`` (geometry_msgs/Twist). A room mark of the driver (wire MARK, docs/mapping.md "Room
+marks") is published as ``semloc/RoomMark`` on ``/semloc/room_mark``, stamped on arrival, and the
+``~mark_room`` service (semloc/MarkRoom) publishes one the same way (for a tour recorded without
+the mapping node, whose ``mark_room`` does the same). All the Zenoh logic lives in
 :mod:`semloc.bridge`; this node only converts.
 """
 from __future__ import annotations
@@ -15,6 +18,7 @@ import threading
 
 from semloc.ros.common import (Diagnostics, Iface, Param, ParamError, RateMeter, diagnostics_param, fatal, rate_status,
                                read_params)
+from semloc.ros.room_marks import RoomMarkPublisher
 
 PARAMS = [
     Param("robot", "", str, "robot name, the Zenoh key chunk semloc/<robot>/... (default: the node's namespace)"),
@@ -37,6 +41,9 @@ INTERFACE = [
     Iface("sub", "supernode_distribution_semantic", "semloc/Distribution", "P(S^G)"),
     Iface("sub", "scene", "semloc/SceneEstimate", "the scene estimate of the step's image"),
     Iface("pub", "cmd_vel", "geometry_msgs/Twist", "teleop from Zenoh, clamped to the base profile"),
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the teleop driver's (MARK over Zenoh) and "
+          "~mark_room's, stamped on arrival (docs/mapping.md)"),
+    Iface("srv", "~mark_room", "semloc/MarkRoom", "mark the room the robot is in now: published on /semloc/room_mark"),
 ]
 
 _PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
@@ -54,7 +61,8 @@ class ZenohBridgeNode:
         self.steps = collections.OrderedDict()  # stamp_ns -> {part: msg}
         self.scenes = collections.OrderedDict()
         self.pub_cmd = rospy.Publisher("cmd_vel", Twist, queue_size=5)
-        self.bridge = bridge_factory(self.on_cmd_vel)
+        self.marks = RoomMarkPublisher()
+        self.bridge = bridge_factory(self.on_cmd_vel, self.marks.publish)
         self.meter = RateMeter()
         self.failures = 0
         self.diag = Diagnostics(f"zenoh robot {p.get('robot') or ''}".strip())
@@ -66,6 +74,7 @@ class ZenohBridgeNode:
 
     def diag_bridge(self, stat):
         stat.add("publish failures", str(self.failures))
+        stat.add("room marks", str(self.marks.count))
         rate_status(stat, self.meter, "steps to Zenoh")
         if self.failures:
             stat.summary(Diagnostics.WARN, f"{self.failures} Zenoh publications failed")
@@ -139,7 +148,7 @@ def main(argv=None) -> int:
     except (ParamError, ValueError, OSError) as exc:
         return fatal(f"zenoh_bridge: {exc}")
 
-    def factory(on_cmd_vel):
+    def factory(on_cmd_vel, on_mark):
         from semloc.bridge import Bridge
 
         from semloc.bridge import make_config
@@ -148,7 +157,8 @@ def main(argv=None) -> int:
             return [e.strip() for e in text.split(",") if e.strip()] or None
 
         config = make_config(p["config"] or None, listen=endpoints(p["listen"]), connect=endpoints(p["connect"]))
-        return Bridge(robot, config=config, world=world, profile=p["base_profile"] or None, on_cmd_vel=on_cmd_vel)
+        return Bridge(robot, config=config, world=world, profile=p["base_profile"] or None, on_cmd_vel=on_cmd_vel,
+                      on_mark=on_mark)
 
     try:
         node = ZenohBridgeNode(p, factory)
