@@ -1,0 +1,495 @@
+"""Incremental map building from views of a tour (docs/model.md §17, docs/mapping.md).
+
+    b = MapBuilder(objects, scenes)
+    for frame ...:                                    # or b.add_view(View(...)) with views made elsewhere
+        b.add_frame(t, detections, pose=(x, y, yaw))  # pose: odometry of the frame
+    b.add_mark(mark)                                  # semloc.drivers.marks.RoomMark (optional)
+    world = b.world()                                 # the map so far (semloc.core.WorldMap)
+
+A *view* is what the pipeline's segmentation makes an observation step of
+(semloc.pipeline.segment): a run of frames whose top detection has one class.
+Its position is the median of the odometry-frame positions of that class's
+detections in its frames (§17 "Locate"). Views are associated into
+*instances* (nodes): same class, nearest within a gate that grows with the
+distance driven since the instance was last seen (odometry drift), and the
+sequence of instances visited gives the edges, their bearings and the rooms.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Optional, Sequence
+
+import numpy as np
+
+from semloc.core.maps import Edge, Node, Supernode, WorldMap
+from semloc.core.model import wrap_angle
+from semloc.core.params import ParamTable, param
+from semloc.errors import SemlocError
+from semloc.pipeline.segment import FrameObs, PipelineConfig, ViewSegmenter, circular_mean
+
+__all__ = ["MapBuilder", "MappingConfig", "MappingError", "View", "locate"]
+
+
+class MappingError(SemlocError, ValueError):
+    """A tour or an input that cannot make a map; the message names it."""
+
+
+@dataclass(frozen=True)
+class MappingConfig(ParamTable):
+    """How views become a map (docs/model.md §17). CLI: ``semloc map build --setting NAME=VALUE``."""
+
+    _what = "mapping setting"
+
+    gate: float = param(1.0, "a view joins an instance of its class within this distance (m) ...", "§17",
+                        low=0.0, high=100.0)
+    drift_gate: float = param(0.05, "... plus this much per metre driven since the instance was last seen "
+                                    "(odometry drift)", "§17", low=0.0, high=10.0)
+    max_gate: float = param(3.0, "the gate never grows beyond this (m)", "§17", low=0.0, high=100.0)
+    min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§17",
+                            low=1)
+    max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§17",
+                             low=0.1, high=100.0)
+    correct_drift: bool = param(True, "on a re-observation of an instance seen far back, shift later positions "
+                                      "by the measured offset (translation only)", "§17")
+    correct_after: float = param(5.0, "a re-observation corrects drift only when the robot drove at least this "
+                                      "far (m) since the instance was last seen", "§17", low=0.0, high=1e6)
+    correct_gain: float = param(0.5, "fraction of the measured offset applied per correction", "§17",
+                                low=0.0, high=1.0)
+    camera_x: float = param(0.0, "camera position on the robot, forward of base_link (m), when the geometry "
+                                 "module gives none", "§17", low=-10.0, high=10.0)
+    camera_y: float = param(0.0, "camera position, left of base_link (m)", "§17", low=-10.0, high=10.0)
+    camera_yaw: float = param(0.0, "camera yaw on the robot (rad, 0 = looking forward)", "§17",
+                              low=-math.pi, high=math.pi)
+    register_gate: float = param(1.0, "a later tour's instance is an inlier of a registration within this (m)",
+                                 "§17", low=0.01, high=100.0)
+
+
+@dataclass
+class View:
+    """One view (observation step) of a tour, located. ``position``: (x, y) in the odometry frame (None:
+    no depth); ``heading``: robot yaw (rad) over the view; ``travelled``: odometry distance (m) driven before
+    the view ended; ``tour``: which recording."""
+
+    cls: str
+    t_start: float
+    t_end: float
+    position: Optional[tuple]
+    heading: Optional[float]
+    n_frames: int
+    travelled: float = 0.0
+    tour: int = 0
+
+
+def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
+    """docs/model.md §17: a detection's optical-frame point (x right, y down, z forward, m) to (x, y) in the
+    odometry frame, given the robot's odometry ``pose`` (x, y, yaw). ``mount``: a
+    semloc.core.geometry CameraMount when available (its ``optical_to_base``), else the config's."""
+    if position is None or pose is None:
+        return None
+    px, py, pz = position
+    if not (0.0 < pz <= cfg.max_range):
+        return None
+    if mount is not None:
+        from semloc.core.geometry import base_to_world, optical_to_base
+
+        b = optical_to_base(np.array(position, dtype=float), mount)
+        w = base_to_world(np.array(b, dtype=float), pose)
+        return float(w[0]), float(w[1])
+    # optical -> base (yaw only): forward = z, left = -x
+    c, s = math.cos(cfg.camera_yaw), math.sin(cfg.camera_yaw)
+    bx = cfg.camera_x + c * pz - s * (-px)
+    by = cfg.camera_y + s * pz + c * (-px)
+    x, y, th = pose
+    ct, st = math.cos(th), math.sin(th)
+    return float(x + ct * bx - st * by), float(y + st * bx + ct * by)
+
+
+@dataclass
+class _Instance:
+    cls: str
+    positions: list = field(default_factory=list)  # corrected positions of its views
+    headings: list = field(default_factory=list)
+    frames: int = 0
+    views: int = 0
+    last_travelled: float = 0.0
+    first_t: float = 0.0
+    tours: set = field(default_factory=set)
+
+    @property
+    def position(self) -> Optional[tuple]:
+        if not self.positions:
+            return None
+        a = np.array(self.positions)
+        return float(np.median(a[:, 0])), float(np.median(a[:, 1]))
+
+
+@dataclass
+class _Visit:
+    inst: int
+    heading: Optional[float]
+    t: float
+    tour: int
+    room: Optional[str] = None
+    scene: Optional[str] = None
+
+
+class MapBuilder:
+    """Builds a map from views, incrementally (the ROS mapping node calls it while the robot drives;
+    ``semloc map build`` calls it per recording). ``objects``/``scenes``: the vocabularies of the map made;
+    ``door`` (if in ``objects``) makes door nodes, which split rooms without marks."""
+
+    def __init__(self, objects: Sequence[str], scenes: Sequence[str], config: Optional[MappingConfig] = None,
+                 pipeline: PipelineConfig = PipelineConfig(), mount=None, door_class: str = "door"):
+        if not objects:
+            raise MappingError("no object classes: give --objects or a --template map")
+        if not scenes:
+            raise MappingError("no scene names: give --scenes or a --template map")
+        self.objects, self.scenes = list(objects), list(scenes)
+        self.cfg = config or MappingConfig()
+        self.mount = mount
+        self.door_class = door_class
+        self.segmenter = ViewSegmenter(pipeline, self.objects)
+        self.instances: list[_Instance] = []
+        self.visits: list[_Visit] = []
+        self.views: list[View] = []
+        self.marks: list = []
+        self.tour = 0
+        self.correction = np.zeros(2)
+        self.travelled = 0.0
+        self._last_xy: Optional[tuple] = None
+        self._frame_pos: dict = {}  # seq -> {cls: [xy]} of the open view's frames
+        self._frame_pose: dict = {}  # seq -> pose
+        self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
+                       "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "corrections": 0}
+
+    # ------------------------------------------------------------------ input
+    def add_mark(self, mark) -> None:
+        """A room mark (``RoomMark``: t_start, t_end, room, scene); views are given the mark at their time."""
+        if mark.scene is not None and mark.scene not in self.scenes:
+            raise MappingError(f"room mark {mark.room!r} at {mark.t_start:g} s names scene {mark.scene!r}, "
+                               f"which is not one of the map's scenes ({', '.join(self.scenes)})")
+        self.marks.append(mark)
+        self.marks.sort(key=lambda m: m.t_start)
+
+    def new_tour(self) -> None:
+        """The next views come from another recording (another odometry frame): see :meth:`merge`."""
+        self.flush()
+        self.tour += 1
+        self.correction = np.zeros(2)
+        self._last_xy = None
+
+    def add_frame(self, t: float, detections, pose: Optional[tuple], seq: int = -1) -> list[View]:
+        """One frame: its detections (semloc.core.Detection, the map's vocabulary, ``position`` in the
+        optical frame) and the odometry pose (x, y, yaw) of its stamp. Returns the views it completed."""
+        self.counts["frames"] += 1
+        if pose is None:
+            self.counts["frames_no_pose"] += 1
+        else:
+            xy = (float(pose[0]), float(pose[1]))
+            if self._last_xy is not None:
+                self.travelled += math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
+            self._last_xy = xy
+        dets = [d for d in detections if d.cls in self.segmenter.objects]
+        if dets:
+            self.counts["frames_with_detections"] += 1
+        seq = self.counts["frames"] if seq is None or seq < 0 else int(seq)
+        located: dict = {}
+        for d in dets:
+            xy = locate(d.position, pose, self.cfg, self.mount)
+            if xy is None:
+                self.counts["detections_unlocated"] += 1
+                continue
+            self.counts["detections_located"] += 1
+            located.setdefault(d.cls, []).append(xy)
+        self._frame_pos[seq] = located
+        self._frame_pose[seq] = pose
+        fo = FrameObs(float(t), seq, dets, None, None, None if pose is None else float(pose[2]), None)
+        return self._views(self.segmenter.add(fo))
+
+    def flush(self) -> list[View]:
+        """End of the stream: the open view is closed."""
+        return self._views(self.segmenter.flush())
+
+    def _views(self, obs_list) -> list[View]:
+        out = []
+        for obs in obs_list:
+            pts = [xy for s in range(obs.seq_first, obs.seq_last + 1)
+                   for xy in self._frame_pos.get(s, {}).get(obs.cls, [])]
+            pos = None
+            if pts:
+                a = np.array(pts)
+                pos = (float(np.median(a[:, 0])), float(np.median(a[:, 1])))
+            v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour)
+            self.add_view(v)
+            out.append(v)
+        if obs_list:  # frames before the last closed view are no longer needed
+            last = obs_list[-1].seq_last
+            for s in [s for s in self._frame_pos if s <= last]:
+                self._frame_pos.pop(s, None)
+                self._frame_pose.pop(s, None)
+        if len(self._frame_pos) > 4096:  # a long run without views: keep the recent frames only
+            for s in sorted(self._frame_pos)[:-1024]:
+                self._frame_pos.pop(s, None)
+                self._frame_pose.pop(s, None)
+        return out
+
+    def add_view(self, v: View) -> Optional[int]:
+        """Associate one located view (§17 "Associate"); returns its instance index (None: not located)."""
+        self.views.append(v)
+        self.counts["views"] += 1
+        if v.cls not in self.segmenter.objects:
+            raise MappingError(f"view of class {v.cls!r}, which is not one of the map's objects "
+                               f"({', '.join(self.objects)})")
+        if v.position is None:
+            self.counts["views_unlocated"] += 1
+            return None
+        pos = np.array(v.position, dtype=float) + self.correction
+        k = self._associate(v.cls, pos, v.travelled, v.tour)
+        if k is None:
+            self.instances.append(_Instance(v.cls, first_t=v.t_start))
+            k = len(self.instances) - 1
+        else:
+            inst = self.instances[k]
+            gap = v.travelled - inst.last_travelled
+            if (self.cfg.correct_drift and gap >= self.cfg.correct_after and inst.tours == {v.tour}
+                    and inst.frames >= self.cfg.min_frames and v.n_frames >= self.cfg.min_frames):
+                # a confident re-observation (both the instance and this view are well seen)
+                offset = np.array(inst.position) - pos
+                self.correction = self.correction + self.cfg.correct_gain * offset
+                pos = pos + self.cfg.correct_gain * offset
+                self.counts["corrections"] += 1
+        inst = self.instances[k]
+        inst.positions.append((float(pos[0]), float(pos[1])))
+        if v.heading is not None:
+            inst.headings.append(float(v.heading))
+        inst.frames += v.n_frames
+        inst.views += 1
+        inst.last_travelled = v.travelled
+        inst.tours.add(v.tour)
+        mark = self.mark_at(0.5 * (v.t_start + v.t_end))
+        self.visits.append(_Visit(k, v.heading, v.t_end, v.tour, None if mark is None else mark.room,
+                                  None if mark is None else mark.scene))
+        return k
+
+    def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int) -> Optional[int]:
+        best, best_d = None, math.inf
+        for k, inst in enumerate(self.instances):
+            if inst.cls != cls or inst.position is None:
+                continue
+            # the gate grows with the distance driven since last seen, for established instances only (a
+            # few-frame instance is likely a false detection: it must not collect the noise of a whole tour)
+            est = inst.frames >= self.cfg.min_frames
+            gap = max(0.0, travelled - inst.last_travelled) if (tour in inst.tours and est) else 0.0
+            g = min(self.cfg.gate + self.cfg.drift_gate * gap, self.cfg.max_gate)
+            d = float(np.hypot(*(np.array(inst.position) - pos)))
+            if d <= g and d < best_d:
+                best, best_d = k, d
+        return best
+
+    def mark_at(self, t: float):
+        """The room mark holding at time ``t`` (marks hold until their end or the next mark)."""
+        cur = None
+        for m in self.marks:
+            if m.t_start <= t:
+                cur = m
+            else:
+                break
+        if cur is None or (cur.t_end is not None and t >= cur.t_end) or not cur.room:
+            return None
+        return cur
+
+    # ----------------------------------------------------------- several tours
+    def merge(self, other: "MapBuilder") -> dict:
+        """Register ``other`` (a later tour, its own odometry frame) onto this map (class-consistent rigid
+        registration, §17 "Several tours") and merge its instances and visits. Returns the registration."""
+        from semloc.mapping.register import register_points
+
+        other.flush()
+        mine = self._kept()
+        theirs = other._kept()
+        a = [(self.instances[k].cls, self.instances[k].position) for k in mine]
+        b = [(other.instances[k].cls, other.instances[k].position) for k in theirs]
+        reg = register_points(b, a, self.cfg.register_gate)
+        R, t = reg["R"], reg["t"]
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        tour = max([v.tour for v in self.visits] + [self.tour]) + 1
+        remap: dict = {}
+        for k, inst in enumerate(other.instances):
+            pts = [tuple(R @ np.array(p) + t) for p in inst.positions]
+            hs = [float(wrap_angle(h + yaw)) for h in inst.headings]
+            med = np.median(np.array(pts), axis=0) if pts else None
+            j = self._associate(inst.cls, med, 0.0, tour) if med is not None else None
+            if j is None:
+                self.instances.append(_Instance(inst.cls, first_t=inst.first_t))
+                j = len(self.instances) - 1
+            tgt = self.instances[j]
+            tgt.positions += pts
+            tgt.headings += hs
+            tgt.frames += inst.frames
+            tgt.views += inst.views
+            tgt.tours.add(tour)
+            remap[k] = j
+        for vis in other.visits:
+            self.visits.append(replace(vis, inst=remap[vis.inst], tour=tour,
+                                       heading=None if vis.heading is None else float(wrap_angle(vis.heading + yaw))))
+        for key, n in other.counts.items():
+            self.counts[key] = self.counts.get(key, 0) + n
+        self.views += other.views
+        self.tour = tour
+        reg["yaw"] = yaw
+        return reg
+
+    # ------------------------------------------------------------------ output
+    def _kept(self) -> list[int]:
+        return [k for k, inst in enumerate(self.instances)
+                if inst.frames >= self.cfg.min_frames and inst.position is not None]
+
+    def _sequences(self, kept: set) -> list[list[_Visit]]:
+        """Per tour, the visits of kept instances with repeats of one instance collapsed."""
+        tours: dict = {}
+        for vis in self.visits:
+            if vis.inst not in kept:
+                continue
+            seq = tours.setdefault(vis.tour, [])
+            if seq and seq[-1].inst == vis.inst:
+                seq[-1] = replace(seq[-1], t=vis.t, heading=seq[-1].heading if vis.heading is None else vis.heading,
+                                  room=seq[-1].room or vis.room, scene=seq[-1].scene or vis.scene)
+                continue
+            seq.append(vis)
+        return [tours[k] for k in sorted(tours)]
+
+    def world(self, name: Optional[str] = None) -> WorldMap:
+        """The map so far (format 2: positions in the frame ``odom`` of the first tour). MappingError when no
+        instance has been seen yet."""
+        kept = self._kept()
+        if not kept:
+            raise MappingError(f"no object was located: {self._why_empty()}")
+        ids = {k: n for n, k in enumerate(kept)}
+        seqs = self._sequences(set(kept))
+        # edges: consecutive instances of a tour, measured heading change a -> b
+        turns: dict = {}
+        for seq in seqs:
+            for u, w in zip(seq, seq[1:]):
+                a, b = ids[u.inst], ids[w.inst]
+                d = None if (u.heading is None or w.heading is None) else float(wrap_angle(w.heading - u.heading))
+                turns.setdefault((a, b), []).append(d)
+        pairs = sorted({tuple(sorted(p)) for p in turns})
+        edges = []
+        for a, b in pairs:
+            fwd = [d for d in turns.get((a, b), []) if d is not None]
+            back = [d for d in turns.get((b, a), []) if d is not None]
+            bearing, bearing_back = circular_mean(fwd), circular_mean(back)
+            if bearing is None and bearing_back is not None:
+                bearing = -bearing_back  # one direction driven: the way back turns the other way
+            elif bearing_back is None and bearing is not None:
+                bearing_back = -bearing
+            edges.append(Edge(a, b, _r(bearing), _r(bearing_back)))
+        rooms, scene_of = self._rooms(kept, ids, seqs, pairs)
+        nodes = []
+        for k in kept:
+            inst = self.instances[k]
+            kind = "door" if inst.cls == self.door_class else "object"
+            nodes.append(Node(ids[k], rooms[ids[k]], inst.cls, kind, _r(circular_mean(inst.headings)), None,
+                              tuple(round(c, 3) for c in inst.position)))
+        # a door that joins nothing (seen only at the end of a tour, or inside one room) is an ordinary node
+        room_of = {n.id: n.supernode for n in nodes}
+        joins = {n.id for n in nodes if n.kind == "door"
+                 and any(room_of[e.a] != room_of[e.b] for e in edges if n.id in (e.a, e.b))}
+        nodes = [replace(n, kind="object") if n.kind == "door" and n.id not in joins else n for n in nodes]
+        order = []
+        for n in nodes:
+            if n.supernode not in order:
+                order.append(n.supernode)
+        sups = [Supernode(r, scene_of.get(r)) for r in order]
+        return WorldMap(list(self.objects), list(self.scenes), sups, nodes, edges, name=name, frame="odom")
+
+    def _rooms(self, kept, ids, seqs, pairs) -> tuple[dict, dict]:
+        """Room of every node (§17 "Rooms"): the majority mark of its visits when marks are given, else the
+        connected components of the edges between non-door nodes; a door belongs to the room it was first
+        approached from."""
+        n = len(kept)
+        is_door = [self.instances[k].cls == self.door_class for k in kept]
+        marked: dict = {}
+        scene_of: dict = {}
+        for seq in seqs:
+            for vis in seq:
+                if vis.room:
+                    marked.setdefault(ids[vis.inst], []).append(vis.room)
+                    if vis.scene and vis.room not in scene_of:
+                        scene_of[vis.room] = vis.scene
+        parent = list(range(n))
+
+        def find(i):
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        for a, b in pairs:
+            if not is_door[a] and not is_door[b] and not (a in marked and b in marked):
+                parent[find(a)] = find(b)
+        # doors: the room of the node visited just before the door's first visit (else just after)
+        door_room: dict = {}
+        for seq in seqs:
+            for j, vis in enumerate(seq):
+                d = ids[vis.inst]
+                if not is_door[d] or d in door_room:
+                    continue
+                before = [ids[v.inst] for v in seq[:j] if not is_door[ids[v.inst]]]
+                after = [ids[v.inst] for v in seq[j + 1:] if not is_door[ids[v.inst]]]
+                if before:
+                    door_room[d] = before[-1]
+                elif after:
+                    door_room[d] = after[0]
+        comp_name: dict = {}
+        rooms: dict = {}
+        for i in range(n):
+            if i in marked:
+                votes = marked[i]
+                rooms[i] = max(dict.fromkeys(votes), key=votes.count)
+        for i in range(n):
+            if i in rooms:
+                continue
+            src = door_room.get(i, i) if is_door[i] else i
+            if src in rooms:
+                rooms[i] = rooms[src]
+                continue
+            r = find(src)
+            if r not in comp_name:
+                comp_name[r] = f"room{len(comp_name)}"
+            rooms[i] = comp_name[r]
+        return rooms, scene_of
+
+    def _why_empty(self) -> str:
+        c = self.counts
+        if c["frames"] == 0:
+            return "the tour has no frames"
+        if c["frames_no_pose"] == c["frames"]:
+            return f"none of its {c['frames']} frames has odometry (/odom)"
+        if c["frames_with_detections"] == 0:
+            return f"no detection in its {c['frames']} frames (is the detector right for this tour?)"
+        if c["detections_located"] == 0:
+            return (f"{c['detections_unlocated']} detection(s) but none with a depth position within "
+                    f"{self.cfg.max_range:g} m")
+        return f"{len(self.instances)} candidate object(s), each seen in fewer than {self.cfg.min_frames} frames"
+
+    def summary(self) -> dict:
+        """What was found: counts of frames and views, and of the map's nodes per class, rooms, edges, doors."""
+        out = dict(self.counts)
+        try:
+            w = self.world()
+        except MappingError:
+            out.update(nodes=0, per_class={}, rooms=0, edges=0, doors=0, instances_dropped=len(self.instances))
+            return out
+        per: dict = {}
+        for nd in w.nodes:
+            per[nd.object] = per.get(nd.object, 0) + 1
+        out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
+                   doors=sum(nd.kind == "door" for nd in w.nodes),
+                   instances_dropped=len(self.instances) - w.N, tours=len({v.tour for v in self.visits}))
+        return out
+
+
+def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
+    return None if x is None else round(float(x), nd)

@@ -1,0 +1,154 @@
+"""MapBuilder on synthetic views (association, drift, edges, rooms, several tours) and map compare."""
+import math
+
+import numpy as np
+import pytest
+
+from semloc.core import load_map
+from semloc.core.maps import save_map
+from semloc.core.model import wrap_angle
+from semloc.mapping import MapBuilder, MappingConfig, MappingError, View
+from semloc.mapping.compare import compare_maps
+from semloc.mapping.register import register_points
+
+UC3M = "worlds/uc3m.yaml"
+
+
+def _walk(world, rng, steps=200, start=0):
+    """A random walk over the edges that covers every edge (an edge not yet driven is preferred)."""
+    nb = {i: [] for i in range(world.N)}
+    for e in world.edges:
+        a, b = world.node_index[e.a], world.node_index[e.b]
+        nb[a].append(b)
+        nb[b].append(a)
+    driven = set()
+    i, out = start, [start]
+    for _ in range(steps):
+        fresh = [j for j in nb[i] if frozenset((i, j)) not in driven]
+        j = int(rng.choice(fresh if fresh else nb[i]))
+        driven.add(frozenset((i, j)))
+        out.append(j)
+        i = j
+        if len(driven) == len(world.edges):
+            break
+    return out
+
+
+def synthetic_views(world, rng, walk, noise=0.1, drift_per_m=0.0, yaw=0.3, shift=(2.0, -1.0), tour=0,
+                    heading_noise=0.05):
+    """Views of the walk's nodes in an odometry frame rotated by ``yaw`` and shifted, with position noise and
+    a drift that grows with the distance driven."""
+    P = world.positions()
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    travelled, t, views = 0.0, 0.0, []
+    drift = np.zeros(2)
+    prev = None
+    dvec = np.array([1.0, 0.5]) / np.hypot(1.0, 0.5)
+    for i in walk:
+        if prev is not None:
+            step = float(np.hypot(*(P[i] - P[prev])))
+            travelled += step
+            drift = drift + drift_per_m * step * dvec
+        n = world.nodes[i]
+        pos = R @ P[i] + np.array(shift) + drift + rng.normal(0, noise, 2)
+        h = float(wrap_angle(n.heading + yaw + rng.normal(0, heading_noise)))
+        views.append(View(n.object, t, t + 2.0, (float(pos[0]), float(pos[1])), h, 20, travelled, tour))
+        t += 3.0
+        prev = i
+    return views
+
+
+def build(world, views, cfg=None):
+    b = MapBuilder(world.objects, world.scenes, cfg)
+    for v in views:
+        b.add_view(v)
+    return b
+
+
+def test_synthetic_tour_gives_the_true_graph():
+    world = load_map(UC3M)
+    rng = np.random.default_rng(200)
+    views = synthetic_views(world, rng, _walk(world, rng))
+    built = build(world, views).world()
+    r = compare_maps(built, world)
+    assert r["node_precision"] == 1.0 and r["node_recall"] == 1.0, r
+    assert r["edge_recall"] == 1.0 and r["edge_spurious"] == 0.0, r
+    assert r["all_rooms_right"], r["rooms"]
+    assert r["bearing_error_mean"] < 0.15
+    # rooms split at doors: three rooms, two doors each joining two rooms
+    assert built.M == 3 and sum(n.kind == "door" for n in built.nodes) == 2
+    assert len(built.supernode_edges()) == 2
+
+
+def test_spurious_and_weak_views_are_dropped_and_revisits_merged():
+    world = load_map(UC3M)
+    rng = np.random.default_rng(201)
+    views = synthetic_views(world, rng, _walk(world, rng))
+    # a few 2-frame false views between real ones (detector noise): no node, no edge through them
+    noisy = []
+    for k, v in enumerate(views):
+        noisy.append(v)
+        if k % 7 == 3:
+            a = rng.uniform(-math.pi, math.pi)  # somewhere 1.5 m off, never twice at one place
+            noisy.append(View("bicycle", v.t_end, v.t_end + 0.2, (v.position[0] + 1.5 * math.cos(a),
+                                                                   v.position[1] + 1.5 * math.sin(a)),
+                              v.heading, 2, v.travelled, 0))
+    b = build(world, noisy)
+    r = compare_maps(b.world(), world)
+    assert r["node_precision"] == 1.0 and r["node_recall"] == 1.0
+    assert r["edge_spurious"] == 0.0
+    assert b.summary()["instances_dropped"] > 0
+    assert len(views) > world.N  # the walk revisits nodes: they were merged
+
+
+def test_drift_gate_keeps_revisits_together():
+    world = load_map(UC3M)
+    rng = np.random.default_rng(202)
+    walk = _walk(world, rng)
+    views = synthetic_views(world, rng, walk, drift_per_m=0.02)
+    stiff = compare_maps(build(world, views, MappingConfig(drift_gate=0.0, correct_drift=False, gate=0.5)).world(),
+                         world)
+    ok = compare_maps(build(world, views).world(), world)
+    assert ok["node_precision"] >= 0.95 and ok["node_recall"] >= 0.95, ok
+    assert ok["node_precision"] > stiff["node_precision"]  # without the gate, revisits become duplicates
+
+
+def test_two_tours_are_registered_then_merged():
+    world = load_map(UC3M)
+    rng = np.random.default_rng(203)
+    a = build(world, synthetic_views(world, rng, _walk(world, rng, steps=12, start=0)))
+    b = build(world, synthetic_views(world, rng, _walk(world, rng, start=14), yaw=-1.2, shift=(-4.0, 7.0)))
+    reg = a.merge(b)
+    assert reg["inliers"] >= 5
+    r = compare_maps(a.world(), world)
+    assert r["node_precision"] == 1.0 and r["node_recall"] == 1.0, r
+    assert r["edge_recall"] == 1.0
+
+
+def test_no_views_is_a_clear_error():
+    world = load_map(UC3M)
+    b = MapBuilder(world.objects, world.scenes)
+    with pytest.raises(MappingError, match="no frames"):
+        b.world()
+    assert b.summary()["nodes"] == 0
+
+
+def test_saved_map_loads_back(tmp_path):
+    world = load_map(UC3M)
+    rng = np.random.default_rng(204)
+    built = build(world, synthetic_views(world, rng, _walk(world, rng))).world()
+    save_map(built, tmp_path / "m.yaml")
+    again = load_map(tmp_path / "m.yaml")
+    assert again.N == built.N and again.frame == "odom" and again.has_positions
+    assert compare_maps(again, world)["node_recall"] == 1.0
+
+
+def test_register_points_recovers_a_rigid_motion():
+    rng = np.random.default_rng(205)
+    pts = [("abc"[k % 3], tuple(rng.uniform(-5, 5, 2))) for k in range(12)]
+    c, s = math.cos(2.0), math.sin(2.0)
+    R = np.array([[c, -s], [s, c]])
+    moved = [(cl, tuple(R @ np.array(p) + [3, -2])) for cl, p in pts]
+    reg = register_points(pts, moved, 0.2)
+    assert reg["inliers"] == 12 and np.allclose(reg["R"], R, atol=1e-6)
