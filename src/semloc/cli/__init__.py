@@ -24,6 +24,7 @@ COMMANDS = {
     "monitor": ("semloc.cli.monitor", "live monitor of robots over Zenoh (terminal and web page)"),
     "teleop": ("semloc.cli.teleop", "keyboard teleoperation over Zenoh"),
     "router": ("semloc.cli.router", "a Zenoh router that robots, monitors and teleops meet at"),
+    "map": ("semloc.cli.map", "build a map from a teleoperated tour, draw it, compare it with the true one"),
 }
 
 

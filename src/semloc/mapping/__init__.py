@@ -1,4 +1,4 @@
-"""Maps from a teleoperated tour (docs/mapping.md, docs/model.md §17): above the pipeline, below the adapters.
+"""Maps from a teleoperated tour (docs/mapping.md, docs/model.md §16): above the pipeline, below the adapters.
 
 * :class:`MapBuilder` — views (or frames with detections and odometry) in, a :class:`semloc.core.WorldMap` out,
   incrementally (the ROS mapping node) or per recording (``semloc map build``);

@@ -1,4 +1,4 @@
-"""Incremental map building from views of a tour (docs/model.md §17, docs/mapping.md).
+"""Incremental map building from views of a tour (docs/model.md §16, docs/mapping.md).
 
     b = MapBuilder(objects, scenes)
     for frame ...:                                    # or b.add_view(View(...)) with views made elsewhere
@@ -9,7 +9,7 @@
 A *view* is what the pipeline's segmentation makes an observation step of
 (semloc.pipeline.segment): a run of frames whose top detection has one class.
 Its position is the median of the odometry-frame positions of that class's
-detections in its frames (§17 "Locate"). Views are associated into
+detections in its frames (§16 "Locate"). Views are associated into
 *instances* (nodes): same class, nearest within a gate that grows with the
 distance driven since the instance was last seen (odometry drift), and the
 sequence of instances visited gives the edges, their bearings and the rooms.
@@ -37,32 +37,32 @@ class MappingError(SemlocError, ValueError):
 
 @dataclass(frozen=True)
 class MappingConfig(ParamTable):
-    """How views become a map (docs/model.md §17). CLI: ``semloc map build --setting NAME=VALUE``."""
+    """How views become a map (docs/model.md §16). CLI: ``semloc map build --setting NAME=VALUE``."""
 
     _what = "mapping setting"
 
-    gate: float = param(1.0, "a view joins an instance of its class within this distance (m) ...", "§17",
+    gate: float = param(1.0, "a view joins an instance of its class within this distance (m) ...", "§16",
                         low=0.0, high=100.0)
     drift_gate: float = param(0.05, "... plus this much per metre driven since the instance was last seen "
-                                    "(odometry drift)", "§17", low=0.0, high=10.0)
-    max_gate: float = param(3.0, "the gate never grows beyond this (m)", "§17", low=0.0, high=100.0)
-    min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§17",
+                                    "(odometry drift)", "§16", low=0.0, high=10.0)
+    max_gate: float = param(3.0, "the gate never grows beyond this (m)", "§16", low=0.0, high=100.0)
+    min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§16",
                             low=1)
-    max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§17",
+    max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§16",
                              low=0.1, high=100.0)
     correct_drift: bool = param(True, "on a re-observation of an instance seen far back, shift later positions "
-                                      "by the measured offset (translation only)", "§17")
+                                      "by the measured offset (translation only)", "§16")
     correct_after: float = param(5.0, "a re-observation corrects drift only when the robot drove at least this "
-                                      "far (m) since the instance was last seen", "§17", low=0.0, high=1e6)
-    correct_gain: float = param(0.5, "fraction of the measured offset applied per correction", "§17",
+                                      "far (m) since the instance was last seen", "§16", low=0.0, high=1e6)
+    correct_gain: float = param(0.5, "fraction of the measured offset applied per correction", "§16",
                                 low=0.0, high=1.0)
     camera_x: float = param(0.0, "camera position on the robot, forward of base_link (m), when the geometry "
-                                 "module gives none", "§17", low=-10.0, high=10.0)
-    camera_y: float = param(0.0, "camera position, left of base_link (m)", "§17", low=-10.0, high=10.0)
-    camera_yaw: float = param(0.0, "camera yaw on the robot (rad, 0 = looking forward)", "§17",
+                                 "module gives none", "§16", low=-10.0, high=10.0)
+    camera_y: float = param(0.0, "camera position, left of base_link (m)", "§16", low=-10.0, high=10.0)
+    camera_yaw: float = param(0.0, "camera yaw on the robot (rad, 0 = looking forward)", "§16",
                               low=-math.pi, high=math.pi)
     register_gate: float = param(1.0, "a later tour's instance is an inlier of a registration within this (m)",
-                                 "§17", low=0.01, high=100.0)
+                                 "§16", low=0.01, high=100.0)
 
 
 @dataclass
@@ -82,7 +82,7 @@ class View:
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
-    """docs/model.md §17: a detection's optical-frame point (x right, y down, z forward, m) to (x, y) in the
+    """docs/model.md §16: a detection's optical-frame point (x right, y down, z forward, m) to (x, y) in the
     odometry frame, given the robot's odometry ``pose`` (x, y, yaw). ``mount``: a
     semloc.core.geometry CameraMount when available (its ``optical_to_base``), else the config's."""
     if position is None or pose is None:
@@ -235,7 +235,7 @@ class MapBuilder:
         return out
 
     def add_view(self, v: View) -> Optional[int]:
-        """Associate one located view (§17 "Associate"); returns its instance index (None: not located)."""
+        """Associate one located view (§16 "Associate"); returns its instance index (None: not located)."""
         self.views.append(v)
         self.counts["views"] += 1
         if v.cls not in self.segmenter.objects:
@@ -288,21 +288,16 @@ class MapBuilder:
         return best
 
     def mark_at(self, t: float):
-        """The room mark holding at time ``t`` (marks hold until their end or the next mark)."""
-        cur = None
-        for m in self.marks:
-            if m.t_start <= t:
-                cur = m
-            else:
-                break
-        if cur is None or (cur.t_end is not None and t >= cur.t_end) or not cur.room:
-            return None
-        return cur
+        """The room mark holding at time ``t`` (semloc.drivers.marks.mark_at), None outside marks."""
+        from semloc.drivers.marks import mark_at
+
+        m = mark_at(self.marks, t)
+        return m if m is not None and m.room else None
 
     # ----------------------------------------------------------- several tours
     def merge(self, other: "MapBuilder") -> dict:
         """Register ``other`` (a later tour, its own odometry frame) onto this map (class-consistent rigid
-        registration, §17 "Several tours") and merge its instances and visits. Returns the registration."""
+        registration, §16 "Several tours") and merge its instances and visits. Returns the registration."""
         from semloc.mapping.register import register_points
 
         other.flush()
@@ -405,7 +400,7 @@ class MapBuilder:
         return WorldMap(list(self.objects), list(self.scenes), sups, nodes, edges, name=name, frame="odom")
 
     def _rooms(self, kept, ids, seqs, pairs) -> tuple[dict, dict]:
-        """Room of every node (§17 "Rooms"): the majority mark of its visits when marks are given, else the
+        """Room of every node (§16 "Rooms"): the majority mark of its visits when marks are given, else the
         connected components of the edges between non-door nodes; a door belongs to the room it was first
         approached from."""
         n = len(kept)

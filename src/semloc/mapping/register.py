@@ -1,4 +1,4 @@
-"""Class-consistent rigid registration of two labelled point sets in the plane (docs/model.md §17).
+"""Class-consistent rigid registration of two labelled point sets in the plane (docs/model.md §16).
 
 Used to put a later tour's instances onto the map so far (``MapBuilder.merge``) and to align a built map
 with the true one before they are compared (``semloc map compare``): one code for both.

@@ -1,0 +1,242 @@
+"""The map-building evaluation of docs/mapping.md "Figures" (``semloc map evaluate``, ``make evaluate-mapping``).
+
+    python -m semloc.mapping.evaluate --out-dir eval-mapping          # held-out seeds 300-319
+    python -m semloc.mapping.evaluate --seeds 200-204 --worlds uc3m   # development (tuning) seeds
+
+For every world and seed: simulate a tour (default drift and detector noise), build its map with the
+shipped svm detector, compare it with the true map (:func:`semloc.mapping.compare.compare_maps`), then
+localize another recording of the same world (the next seed's tour) on the built map and on the true map,
+with semantics on; node identity goes through the comparison's matching, rooms through the majority of
+their matched nodes. Seeds policy (docs/mapping.md): tune on 200-299, report 300-319 only.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from semloc.core.maps import WorldMap, load_map, save_map
+from semloc.mapping.builder import MappingConfig
+
+WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
+DURATION = {"uc3m": 240.0, "floor0": 900.0}  # s: long enough for a walk to drive (nearly) every edge
+HELD_OUT = list(range(300, 320))
+
+
+def floor_world(world: WorldMap, floor) -> WorldMap:
+    """The rooms of one floor of ``world`` as a map of their own (edges leaving the floor dropped; a door
+    left joining nothing becomes an ordinary node)."""
+    from dataclasses import replace
+
+    sups = [s for s in world.supernodes if s.parent == floor]
+    if not sups:
+        raise ValueError(f"no supernode has parent {floor!r}")
+    keep = {s.id for s in sups}
+    nodes = [n for n in world.nodes if n.supernode in keep]
+    ids = {n.id for n in nodes}
+    edges = [e for e in world.edges if e.a in ids and e.b in ids]
+    sup_of = {n.id: n.supernode for n in nodes}
+    joins = {x for e in edges if sup_of[e.a] != sup_of[e.b] for x in (e.a, e.b)}
+    nodes = [replace(n, kind="object") if n.kind == "door" and n.id not in joins else n for n in nodes]
+    return WorldMap(list(world.objects), list(world.scenes), [replace(s, parent=None) for s in sups], nodes, edges,
+                    params=world.params, name=f"{world.name or 'world'}-{floor}", frame=world.frame)
+
+
+def truth_world(key: str, root: str = ".") -> WorldMap:
+    path, floor = WORLDS[key]
+    w = load_map(os.path.join(root, path))
+    return floor_world(w, floor) if floor else w
+
+
+def simulate_tour(world: WorldMap, out: str, seed: int, duration: float, fps: float) -> str:
+    from semloc.sim.record import simulate
+
+    if not os.path.exists(out):
+        simulate(world, out, duration=duration, seed=seed, fps=fps)
+    return out
+
+
+def _majority_node(truths: list):
+    ids = [t.get("node") for t in truths if t and t.get("node") is not None]
+    if not ids:
+        return None
+    return max(dict.fromkeys(ids), key=ids.count)
+
+
+def _majority(truths: list, key: str):
+    vals = [t.get(key) for t in truths if t and t.get(key) is not None]
+    return max(dict.fromkeys(vals), key=vals.count) if vals else None
+
+
+def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_map: Optional[dict] = None,
+             models_dir: Optional[str] = None) -> dict:
+    """MAP accuracy (semantics on, docs/model.md §10) of replaying ``path`` on ``world``, the recording's truth
+    (true map ids) compared through ``node_map`` {world node id (str): true node id} and ``room_map`` {world
+    supernode id (str): true supernode id}; identity when None. A step's truth is the majority of its frames'."""
+    from semloc.drivers import recording_driver
+    from semloc.pipeline import Pipeline
+
+    pipe = Pipeline(world, models_dir=models_dir)
+    truth_of: dict = {}
+    node_ok = sup_ok = n_node = n_sup = 0
+
+    def score(res):
+        nonlocal node_ok, sup_ok, n_node, n_sup
+        if res is None or not res.stepped:
+            return
+        obs = res.observation
+        ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
+        tn, tm = _majority_node(ts), _majority(ts, "supernode")
+        nid, sid = res.pose.node_id, res.pose.supernode_id
+        got_n = node_map.get(str(nid)) if node_map is not None else nid
+        got_m = room_map.get(str(sid)) if room_map is not None else sid
+        if tn is not None:
+            n_node += 1
+            node_ok += str(got_n) == str(tn)
+        if tm is not None:
+            n_sup += 1
+            sup_ok += str(got_m) == str(tm)
+
+    with recording_driver(path, rate=0) as drv:
+        drv.start()
+        for frame in drv:
+            truth_of[frame.seq] = frame.truth
+            frame.truth = None  # the built map's ids are not the truth's
+            score(pipe.process(frame))
+        score(pipe.flush())
+    return {"steps": pipe.steps, "node_accuracy": node_ok / n_node if n_node else None,
+            "supernode_accuracy": sup_ok / n_sup if n_sup else None}
+
+
+def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
+                 config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".") -> dict:
+    from semloc.mapping.compare import compare_maps
+    from semloc.mapping.tour import build_map
+
+    truth = truth_world(key, root)
+    dur = duration or DURATION[key]
+    os.makedirs(work, exist_ok=True)
+    tp = os.path.join(work, f"{key}-truth.yaml")
+    save_map(truth, tp)
+    tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}.mcap"), seed, dur, fps)
+    t0 = time.perf_counter()
+    built, summary = build_map([tour], truth.objects, truth.scenes, config=config, name=f"{key}-{seed}")
+    secs = time.perf_counter() - t0
+    save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
+    r = compare_maps(built, truth)
+    out = {"world": key, "seed": seed, "build_s": secs, "frames": summary["frames"],
+           **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
+                                "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
+                                "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}
+    if localization:
+        rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
+        on_truth = localize(rec, truth)
+        on_built = localize(rec, built, r["match"], r["room_match"])
+        out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built)
+    return out
+
+
+def parse_seeds(text: str) -> list:
+    out = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-")
+            out += list(range(int(a), int(b) + 1))
+        elif part.strip():
+            out.append(int(part))
+    return out
+
+
+def add_arguments(p):
+    p.add_argument("--worlds", default="uc3m,floor0", help="worlds: uc3m, floor0 (building.yaml's floor 0)")
+    p.add_argument("--seeds", default="300-319", help="tour seeds (default: the held-out 300-319); each is "
+                                                       "localized on by the next one's recording")
+    p.add_argument("--fps", type=float, default=10.0, help="simulated frame rate (default 10)")
+    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 240, floor0 900)")
+    p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
+    p.add_argument("--no-localization", action="store_true", help="only build and compare")
+    p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
+
+
+def summarize(rows: Sequence[dict]) -> dict:
+    """Mean, min and max over seeds of every figure, per world."""
+    out: dict = {}
+    for key in sorted({r["world"] for r in rows}):
+        rs = [r for r in rows if r["world"] == key]
+        fig: dict = {"seeds": [r["seed"] for r in rs]}
+        for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
+                     "position_error_mean"):
+            v = [r[name] for r in rs if r.get(name) is not None]
+            fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
+        fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
+        for lv in ("node_accuracy", "supernode_accuracy"):
+            d = [100 * (r["loc_built"][lv] - r["loc_truth"][lv]) for r in rs
+                 if "loc_built" in r and r["loc_built"][lv] is not None and r["loc_truth"][lv] is not None]
+            t = [100 * r["loc_truth"][lv] for r in rs if "loc_truth" in r and r["loc_truth"][lv] is not None]
+            b = [100 * r["loc_built"][lv] for r in rs if "loc_built" in r and r["loc_built"][lv] is not None]
+            fig[lv] = ({"truth_mean": float(np.mean(t)), "built_mean": float(np.mean(b)),
+                        "diff_mean_pp": float(np.mean(d)), "diff_min_pp": float(np.min(d)),
+                        "diff_max_pp": float(np.max(d))} if d else None)
+        out[key] = fig
+    return out
+
+
+def format_summary(s: dict) -> str:
+    lines = ["| world | seeds | node precision | node recall | all rooms right | edge recall | spurious edges | "
+             "node MAP: true map → built (pp) | supernode MAP: true map → built (pp) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+
+    def mm(f, pct=False):
+        if f is None:
+            return "—"
+        k = 100 if pct else 1
+        return f"{k * f['mean']:.3f} [{k * f['min']:.3f}, {k * f['max']:.3f}]"
+
+    def loc(f):
+        if f is None:
+            return "—"
+        return (f"{f['truth_mean']:.1f} → {f['built_mean']:.1f} ({f['diff_mean_pp']:+.1f}; "
+                f"[{f['diff_min_pp']:+.1f}, {f['diff_max_pp']:+.1f}])")
+
+    for key, f in s.items():
+        seeds = f["seeds"]
+        lines.append(f"| {key} | {seeds[0]}–{seeds[-1]} ({len(seeds)}) | {mm(f['node_precision'])} | "
+                     f"{mm(f['node_recall'])} | {f['all_rooms_right']}/{len(seeds)} | {mm(f['edge_recall'])} | "
+                     f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from semloc.cli.common import parse_param_overrides
+
+    seeds = parse_seeds(args.seeds)
+    cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
+    rows = []
+    os.makedirs(args.out_dir, exist_ok=True)
+    for key in [w.strip() for w in args.worlds.split(",") if w.strip()]:
+        for k, s in enumerate(seeds):
+            nxt = seeds[(k + 1) % len(seeds)]
+            r = evaluate_one(key, s, nxt, args.out_dir, args.fps, args.duration, cfg,
+                             localization=not args.no_localization)
+            rows.append(r)
+            print(json.dumps(r, default=str), file=sys.stderr, flush=True)
+    summary = summarize(rows)
+    with open(os.path.join(args.out_dir, "results.json"), "w") as fh:
+        json.dump({"rows": rows, "summary": summary, "config": cfg.as_dict()}, fh, indent=1, default=str)
+    print(format_summary(summary))
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m semloc.mapping.evaluate", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
