@@ -315,6 +315,32 @@ def test_robot_launch_records_a_tour_with_its_room_marks(monkeypatch, tmp_path):
             "/semloc/room_mark"} <= set(args)
 
 
+def test_mapping_launch_graph_and_the_map_so_far_to_the_bridge(monkeypatch, tmp_path):
+    path = os.path.join(ROOT, "launch", "mapping.launch")
+    cfg = _launch_config(path, "robot:=m1")
+    assert {(n.namespace, n.type) for n in cfg.nodes} == {("/m1/camera/", "camera_node"), ("/m1/", "recognition_node"),
+                                                          ("/m1/", "mapping_node")}  # no localization_node
+    p = cfg.params
+    assert p["/m1/camera/camera_node/driver"].value == "openni2"
+    assert p["/m1/mapping_node/template"].value == p["/m1/recognition_node/map"].value
+    assert p["/m1/mapping_node/template"].value.endswith("worlds/uc3m.yaml")
+    cfg = _launch_config(path, "recording:=/data/tour.mcap", "bridge:=true", "out:=/tmp/b.yaml")
+    assert cfg.params["/mobe/camera/camera_node/driver"].value == "mcap"
+    assert cfg.params["/mobe/mapping_node/map_out"].value == "/tmp/b.yaml"
+    bridge = next(n for n in cfg.nodes if n.type == "zenoh_bridge")
+    assert ["built_map", "mapping_node/map"] in bridge.remap_args
+
+
+def test_mapping_parameters_are_derived_from_the_tables():
+    from semloc.mapping import MappingConfig
+    from semloc.ros.mapping_node import PARAMS
+
+    by_name = {p.name: p for p in PARAMS}
+    for row in MappingConfig.spec():
+        p = by_name["mapping/" + row.name]
+        assert p.type is row.type and p.table is MappingConfig and p.default == row.default
+
+
 def test_localization_launch_remaps_your_detector():
     cfg = _launch_config(os.path.join(ROOT, "launch", "localization.launch"), "detections:=/yolo/dets")
     (node,) = cfg.nodes
@@ -322,7 +348,7 @@ def test_localization_launch_remaps_your_detector():
 
 
 def test_node_executables_call_their_module():
-    for name in ("camera_node", "recognition_node", "localization_node", "zenoh_bridge"):
+    for name in ("camera_node", "recognition_node", "localization_node", "zenoh_bridge", "mapping_node"):
         path = os.path.join(ROOT, "nodes", name)
         text = open(path).read()
         assert os.access(path, os.X_OK) and text.startswith("#!/usr/bin/env python3")
@@ -348,10 +374,11 @@ def test_bootstrap_reexecutes_with_the_venv(tmp_path):
 
 # ------------------------------------------------------- parameters and docs
 def _node_params():
-    from semloc.ros import camera_node, localization_node, recognition_node, zenoh_bridge
+    from semloc.ros import camera_node, localization_node, mapping_node, recognition_node, zenoh_bridge
 
     return {"camera_node": camera_node.PARAMS, "recognition_node": recognition_node.PARAMS,
-            "localization_node": localization_node.PARAMS, "zenoh_bridge": zenoh_bridge.PARAMS}
+            "localization_node": localization_node.PARAMS, "zenoh_bridge": zenoh_bridge.PARAMS,
+            "mapping_node": mapping_node.PARAMS}
 
 
 def test_every_model_parameter_is_a_node_parameter():

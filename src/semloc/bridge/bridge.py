@@ -173,6 +173,7 @@ class Bridge:
         self.on_cmd_vel = on_cmd_vel
         self.on_mark = on_mark
         self._map = map_info(world)
+        self.map_version = 0  # +1 at every set_map: in the status and the map reply, monitors fetch a new map
         unknown = set(rates or {}) - set(DEFAULT_RATES)
         if unknown:
             raise ValueError(f"rate limits for unknown topic(s): {', '.join(sorted(unknown))}")
@@ -382,6 +383,21 @@ class Bridge:
         self._lost = bool(pose.lost)
         return out
 
+    def set_map(self, world) -> int:
+        """Serve another map from now on (the map being built, in mapping mode: docs/mapping.md "Mapping
+        live"): ``map_version`` goes up by one, in the status (sent at once) and in the map reply, so that
+        monitors fetch the new map and redraw it. Returns the new version."""
+        info = map_info(world)
+        with self._lock:
+            self._map = info
+            self.map_version += 1
+            version = self.map_version
+        try:
+            self._send_status()
+        except (ValueError, TypeError) as exc:
+            self._note_error("status", exc)
+        return version
+
     def _learn_ids(self, key: str, ids, n: int):
         known = self._map.get(key)
         if known is None:
@@ -411,6 +427,7 @@ class Bridge:
                 "rejected": dict(self.decoder.rejected),
                 "auth": self.authenticated,
                 "watchdog_gap_ms": round(self.watchdog_gap() * 1e3, 1),
+                "map_version": self.map_version,
             }
             st.update({k: v for k, v in self._user_status.items() if k not in ("rates", "last_error")})
         st["teleop"] = self.lease.status()
@@ -426,8 +443,10 @@ class Bridge:
     # ------------------------------------------------------------ queries
     def _on_map_query(self, query):
         try:
-            data = dict(self._map, robot=self.robot, zid=self.zid, wire_version=wire.VERSION, top_k=self.top_k,
-                        profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout)
+            with self._lock:
+                current, version = self._map, self.map_version
+            data = dict(current, robot=self.robot, zid=self.zid, wire_version=wire.VERSION, top_k=self.top_k,
+                        profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout, map_version=version)
             query.reply(self.keys.map, wire.encode_map(0, self._last_stamp, data))
         except (self._zenoh.ZError, ValueError) as exc:  # a querier gone, or a map that is not JSON
             self._note_error("map query", exc)

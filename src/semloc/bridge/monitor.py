@@ -54,6 +54,7 @@ class RobotView:
         self.map: Optional[dict] = None
         self.map_error: Optional[str] = None
         self.zid: Optional[str] = None  # the robot's Zenoh session, from its map reply
+        self.map_asked = 0.0  # monotonic time of the last map query for a newer map_version
         self.waiting = False  # samples arrived before the robot's session was known
         self.ignored = collections.Counter()  # samples not from the robot's session: unverified, foreign
         self.last_foreign: Optional[str] = None
@@ -216,10 +217,22 @@ class MonitorClient:
 
     def _fetch_maps(self):
         while not self._stop.wait(0.2):
+            now = time.monotonic()
             with self._lock:
-                todo = [r for r in self.robots.values() if r.map is None and (r.alive or r.waiting)]
+                todo = [r for r in self.robots.values() if (r.map is None and (r.alive or r.waiting))
+                        or (self._map_outdated(r) and now - r.map_asked >= 1.0)]
             for r in todo:
+                r.map_asked = now
                 self.fetch_map(r.name)
+
+    @staticmethod
+    def _map_outdated(r: "RobotView") -> bool:
+        """The robot's status names a newer map than the one shown (a map being built: Bridge.set_map)."""
+        st = r.latest.get("status")
+        if r.map is None or st is None or not r.alive:
+            return False
+        want = st.data.get("map_version")
+        return isinstance(want, int) and want != r.map.get("map_version", 0)
 
     def fetch_map(self, name: str, timeout: float = 1.0) -> Optional[dict]:
         """Ask robot ``name`` for its map; the session that answers becomes the one trusted
@@ -321,6 +334,7 @@ def _robot_snapshot(r: RobotView, now: float, max_nodes: int, max_hist: int) -> 
         "events": [[round(t, 3), e] for t, e in list(r.events)[-10:]],
         "map_loaded": r.map is not None,
         "map_error": r.map_error,
+        "map_version": m.get("map_version"),
         "zid": r.zid,
         "n_nodes": len(node_ids) or (nodes.n if nodes is not None else 0),
         "age": age,

@@ -157,6 +157,8 @@ function render(s){document.getElementById("clock").textContent=new Date(s.time*
     const st=r.status||{},tele=st.teleop||{};
     q(".health").innerHTML=ratesTable(r)+`<div>age ${fmt(r.age,2)} s · rejected: ${Object.entries(r.rejected||{}).map(([k,v])=>esc(k)+" "+v).join(", ")||"none"}
      · not from the robot: ${(r.ignored||{}).foreign||0} · driver: ${esc(tele.driver)} · cmd_vel: ${esc((tele.cmd_vel||[]).map(x=>fmt(x,2)).join(", "))}
+     ${tele.mark?`· room mark: <span class="room-mark">${esc(tele.mark[0]||"(none)")}${tele.mark[1]?" ("+esc(tele.mark[1])+")":""}</span>`:""}
+     ${r.map_version?`· map version <span class="map-version">${r.map_version}</span> (${(r.layout||{node_ids:[]}).node_ids.length} nodes)`:""}
      ${r.map_error?`· <span class="err">map: ${esc(r.map_error)}</span>`:""}${st.last_error?`· <span class="err">last error: ${esc(st.last_error)}</span>`:""}</div>`;}}
 async function tick(){try{const res=await fetch("/api/state",{cache:"no-store"});render(await res.json());}
   catch(e){document.getElementById("clock").textContent="monitor not reachable: "+e;}}

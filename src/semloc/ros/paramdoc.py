@@ -17,7 +17,7 @@ import os
 import re
 import sys
 
-NODES = ("camera_node", "recognition_node", "localization_node", "zenoh_bridge")
+NODES = ("camera_node", "recognition_node", "localization_node", "zenoh_bridge", "mapping_node")
 
 
 def node_params() -> dict:

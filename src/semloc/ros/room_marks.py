@@ -8,15 +8,18 @@ import threading
 
 class RoomMarkPublisher:
     """Publishes room marks (``semloc/RoomMark``) on :data:`MARK_TOPIC`, stamped now, and serves
-    ``semloc/MarkRoom`` at ``service`` (the mapping node shares it): a bad name is refused in the reply."""
+    ``semloc/MarkRoom`` at ``service`` (the mapping node shares it): a bad name is refused in the reply.
+    ``check(room, scene)``: raises ValueError for a mark the node cannot use (the mapping node: a scene
+    outside its vocabulary), refused in the reply too."""
 
-    def __init__(self, service: str = "~mark_room"):
+    def __init__(self, service: str = "~mark_room", check=None):
         import rospy
 
         from semloc.drivers.marks import MARK_TOPIC
         from semloc.msg import RoomMark
         from semloc.srv import MarkRoom
 
+        self.check = check
         self.count = 0
         self.last: "tuple | None" = None
         self._lock = threading.Lock()
@@ -33,6 +36,8 @@ class RoomMarkPublisher:
         room, scene = check_mark_name((room or "").strip()), check_mark_name((scene or "").strip(), "scene")
         if not room and scene:
             raise ValueError("a mark that ends the current room (empty room) has no scene")
+        if self.check is not None:
+            self.check(room, scene or None)
         msg = RoomMark(room=room, scene=scene)
         msg.header.stamp = rospy.Time.now()
         with self._lock:

@@ -44,6 +44,8 @@ INTERFACE = [
     Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the teleop driver's (MARK over Zenoh) and "
           "~mark_room's, stamped on arrival (docs/mapping.md)"),
     Iface("srv", "~mark_room", "semloc/MarkRoom", "mark the room the robot is in now: published on /semloc/room_mark"),
+    Iface("sub", "built_map", "std_msgs/String", "a map being built (mapping_node's ~map, YAML): served on "
+          "semloc/<robot>/map from then on, a new map_version each time (mapping.launch remaps it)"),
 ]
 
 _PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
@@ -54,6 +56,7 @@ class ZenohBridgeNode:
     def __init__(self, p: dict, bridge_factory):
         import rospy
         from geometry_msgs.msg import Twist
+        from std_msgs.msg import String
 
         from semloc.msg import Distribution, SceneEstimate, SemanticPose
 
@@ -65,21 +68,39 @@ class ZenohBridgeNode:
         self.bridge = bridge_factory(self.on_cmd_vel, self.marks.publish)
         self.meter = RateMeter()
         self.failures = 0
+        self.maps_served = 0
         self.diag = Diagnostics(f"zenoh robot {p.get('robot') or ''}".strip())
         self.diag.add("zenoh bridge", self.diag_bridge)
         self.subs = [rospy.Subscriber("semantic_pose", SemanticPose, self.on_part, callback_args="pose", queue_size=20),
-                     rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20)]
+                     rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20),
+                     rospy.Subscriber("built_map", String, self.on_built_map, queue_size=2)]
         for part, (topic, _) in _PARTS.items():
             self.subs.append(rospy.Subscriber(topic, Distribution, self.on_part, callback_args=part, queue_size=20))
 
     def diag_bridge(self, stat):
         stat.add("publish failures", str(self.failures))
         stat.add("room marks", str(self.marks.count))
+        stat.add("maps being built served", str(self.maps_served))
         rate_status(stat, self.meter, "steps to Zenoh")
         if self.failures:
             stat.summary(Diagnostics.WARN, f"{self.failures} Zenoh publications failed")
         elif self.meter.total == 0:
             stat.summary(Diagnostics.OK, "waiting for localization_node's steps")
+
+    def on_built_map(self, msg):
+        """The map being built: parsed like a map file (a bad one is logged, the old map kept) and served."""
+        import rospy
+
+        from semloc.core.maps import MapError, load_yaml_document, parse_map
+
+        try:
+            world = parse_map(load_yaml_document(msg.data, "built_map"), source="built_map")
+        except MapError as exc:
+            rospy.logwarn_throttle(5.0, f"zenoh_bridge: the map being built is not a map: {exc}")
+            return
+        version = self.bridge.set_map(world)
+        self.maps_served += 1
+        rospy.logdebug(f"zenoh_bridge: serving the map being built ({world.N} nodes), version {version}")
 
     def on_cmd_vel(self, v: float, w: float):
         from geometry_msgs.msg import Twist

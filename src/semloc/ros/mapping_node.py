@@ -1,0 +1,318 @@
+"""mapping_node: build the map while the robot is driven (docs/mapping.md "Mapping live").
+
+Subscribes
+
+    detections        semloc/DetectionArray   recognition_node's (with 3-D positions from depth)
+    odom              nav_msgs/Odometry       the pose (x, y, yaw) of each frame
+    /semloc/room_mark semloc/RoomMark         room marks (semloc teleop's m key through zenoh_bridge,
+                                              ``~mark_room``, rostopic pub)
+
+and feeds every detections message, with the odometry pose of its stamp, to
+:class:`semloc.mapping.MapBuilder` (docs/model.md §16: views located from depth
+and odometry, associated into nodes; edges, bearings and rooms). Every
+``~publish_period`` seconds, when it changed, the map so far is published
+latched on ``~map`` (std_msgs/String, the map file's YAML: what zenoh_bridge
+serves to ``semloc monitor``) and ``~markers`` (RViz). ``save_map``
+(semloc/SaveMap) writes it atomically (the view still open included);
+``~mark_room`` (semloc/MarkRoom) marks the room. Nothing here computes the map:
+that is :mod:`semloc.mapping`; the parameters of the builder (``~mapping/NAME``)
+and of the view segmentation (``~pipeline/NAME``) come from their tables.
+"""
+from __future__ import annotations
+
+import bisect
+import collections
+import copy
+import sys
+import threading
+
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
+                               diagnostics_param, fatal, rate_status, read_params, table_params)
+from semloc.ros.pipeline_setup import CONFIG_PARAMS, config_of
+from semloc.ros.room_marks import RoomMarkPublisher
+
+try:  # the builder's settings table (semloc.mapping, above the pipeline)
+    from semloc.mapping.builder import MappingConfig
+except ImportError:  # pragma: no cover - a checkout without semloc.mapping
+    MappingConfig = None
+
+PARAMS = [
+    Param("template", "", str, "a map file whose object classes and scene names the built map uses (required; "
+                               "recognition_node reads the same file for its vocabulary)", path=True),
+    Param("map_out", "", str, "where save_map writes when its request has no path", path=True),
+    Param("name", "", str, "the built map's name (default: none)"),
+    Param("door_class", "door", str, "the object class of doors (door nodes split rooms where no mark is given)"),
+    Param("publish_period", 1.0, float, "seconds between two publications of the map so far (~map, ~markers), "
+                                        "when it changed"),
+    Param("odom_max_age", 0.5, float, "a frame takes the odometry nearest its stamp within this (s); "
+                                      "none that near: the frame has no pose and locates nothing"),
+    diagnostics_param(),
+] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
+  + CONFIG_PARAMS
+
+INTERFACE = COMMON_INTERFACE + [
+    Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
+    Iface("sub", "odom", "nav_msgs/Odometry", "the robot's pose for each frame (x, y, yaw)"),
+    Iface("sub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the room of the views from its stamp on"),
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the marks of ~mark_room, stamped now"),
+    Iface("pub", "~map", "std_msgs/String", "the map so far, as the map file's YAML (latched; zenoh_bridge "
+          "serves it to semloc monitor)"),
+    Iface("pub", "~markers", "visualization_msgs/MarkerArray", "the map so far for RViz (latched)"),
+    Iface("srv", "save_map", "semloc/SaveMap", "write the map so far (atomically)"),
+    Iface("srv", "~mark_room", "semloc/MarkRoom", "mark the room the robot is in now (published on "
+          "/semloc/room_mark; a scene outside the template's is refused)"),
+]
+
+
+def mapping_config_of(p: dict):
+    """The builder's settings from ``~mapping/NAME``."""
+    return MappingConfig().updated({k: p["mapping/" + k] for k in MappingConfig.names()
+                                    if p.get("mapping/" + k) is not None})
+
+
+class MappingNode:
+    def __init__(self, p: dict, objects, scenes):
+        import rospy
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
+
+        from semloc.drivers.marks import MARK_TOPIC
+        from semloc.mapping import MapBuilder
+        from semloc.mapping.tour import default_mount
+        from semloc.msg import DetectionArray, RoomMark
+        from semloc.srv import SaveMap
+
+        for name in ("publish_period", "odom_max_age"):
+            if not p[name] > 0:
+                raise ParamError(f"parameter ~{name}={p[name]!r} must be > 0")
+        self.p = p
+        self.objects, self.scenes = list(objects), list(scenes)
+        self.builder = MapBuilder(self.objects, self.scenes, mapping_config_of(p), pipeline=config_of(p),
+                                  mount=default_mount(), door_class=p["door_class"])
+        self.lock = threading.RLock()  # the builder: callbacks vs the publishing timer and the services
+        self.bad = BadMessages()
+        self.odom = collections.deque(maxlen=2000)  # (stamp_ns, (x, y, yaw)), stamp order
+        self.odom_lock = threading.Lock()
+        self.frames = RateMeter()
+        self.marks_seen = 0
+        self.changed = False
+        self.published_views = -1
+        self.last_world = None
+        self.last_error = None
+        self.saved = None
+        self.pub_map = rospy.Publisher("~map", String, queue_size=1, latch=True)
+        self.pub_markers = rospy.Publisher("~markers", MarkerArray, queue_size=1, latch=True)
+        self.marks = RoomMarkPublisher("~mark_room", check=self.check_mark)
+        self.sub_det = rospy.Subscriber("detections", DetectionArray, self.on_detections, queue_size=100)
+        self.sub_odom = rospy.Subscriber("odom", Odometry, self.on_odom, queue_size=200)
+        self.sub_mark = rospy.Subscriber(MARK_TOPIC, RoomMark, self.on_mark, queue_size=50)
+        self.srv_save = rospy.Service("save_map", SaveMap, self.on_save)
+        self.diag = Diagnostics(f"semloc mapping {p['name'] or ''}".strip())
+        self.diag.add("mapping", self.diag_mapping)
+        self.timer = rospy.Timer(rospy.Duration(p["publish_period"]), self.publish_map)
+
+    # ------------------------------------------------------------ inputs
+    def on_odom(self, msg):
+        from semloc.ros import convert
+
+        self.bad.watch(self.sub_odom.name, msg)
+        try:
+            pose = convert.odometry_pose(msg)
+            stamp = convert.stamp_to_ns(msg.header.stamp)
+        except convert.BadMessage as exc:
+            self.bad.drop(self.sub_odom.name, exc)
+            return
+        with self.odom_lock:
+            if self.odom and stamp < self.odom[-1][0]:
+                self.odom.clear()  # time went back (a replay restarted): the old poses are another run's
+            self.odom.append((stamp, (pose.x, pose.y, pose.heading)))
+
+    def pose_at(self, stamp_ns: int):
+        """The odometry pose nearest ``stamp_ns`` within ~odom_max_age, else None."""
+        limit = int(self.p["odom_max_age"] * 1e9)
+        with self.odom_lock:
+            if not self.odom:
+                return None
+            stamps = [s for s, _ in self.odom]
+            i = bisect.bisect_left(stamps, stamp_ns)
+            near = [k for k in (i - 1, i) if 0 <= k < len(stamps)]
+            k = min(near, key=lambda k: abs(stamps[k] - stamp_ns))
+            return self.odom[k][1] if abs(stamps[k] - stamp_ns) <= limit else None
+
+    def on_detections(self, msg):
+        from semloc.mapping import MappingError
+        from semloc.ros import convert
+
+        topic = self.sub_det.name
+        self.bad.watch(topic, msg)
+        try:
+            dets = convert.detections_from_msg(msg, self.objects, "ignore")
+            stamp = convert.stamp_to_ns(msg.header.stamp)
+        except convert.BadMessage as exc:
+            self.bad.drop(topic, exc)
+            return
+        pose = self.pose_at(stamp)
+        try:
+            with self.lock:
+                views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq))
+                if views:
+                    self.changed = True
+        except MappingError as exc:
+            self.last_error = str(exc)
+            self.bad.drop(topic, exc)
+            return
+        self.frames.tick()
+
+    def check_mark(self, room: str, scene) -> None:
+        """~mark_room refuses a scene outside the template's vocabulary (ValueError, shown in the reply)."""
+        if scene and scene not in self.scenes:
+            raise ValueError(f"scene {scene!r} is not one of the map's scenes ({', '.join(self.scenes)})")
+
+    def on_mark(self, msg):
+        import rospy
+
+        from semloc.drivers.marks import RoomMark
+        from semloc.mapping import MappingError
+
+        stamp = msg.header.stamp if (msg.header.stamp.secs or msg.header.stamp.nsecs) else rospy.Time.now()
+        room, scene = str(msg.room).strip(), str(msg.scene).strip() or None
+        mark = RoomMark(stamp.to_sec(), None, room, None if not room else scene, f"{self.sub_mark.name}")
+        try:
+            with self.lock:
+                self.builder.add_mark(mark)
+                self.changed = True
+        except MappingError as exc:
+            self.bad.drop(self.sub_mark.name, exc)
+            return
+        self.marks_seen += 1
+        rospy.loginfo(f"mapping_node: room {room!r} from {mark.t_start:.3f} s" if room else
+                      f"mapping_node: no room from {mark.t_start:.3f} s")
+
+    # ------------------------------------------------------------ outputs
+    def world(self, include_open: bool = False):
+        """The map so far (None while nothing has been located); ``include_open``: with the view still open."""
+        from semloc.mapping import MappingError
+
+        with self.lock:
+            b = self.builder
+            if include_open:
+                b = copy.deepcopy(b)
+                b.flush()
+            try:
+                return b.world(self.p["name"] or None)
+            except MappingError as exc:
+                self.last_error = str(exc)
+                return None
+
+    def publish_map(self, _event=None) -> None:
+        import rospy
+        from std_msgs.msg import String
+
+        from semloc.core.maps import dump_map
+        from semloc.core.pose import room_outlines
+        from semloc.ros.markers import graph_markers
+
+        with self.lock:
+            if not self.changed:
+                return
+            self.changed = False
+        world = self.world()
+        if world is None:
+            return
+        self.last_world = world
+        try:
+            self.pub_map.publish(String(data=dump_map(world)))
+            outlines = room_outlines(world)
+            if outlines is not None:
+                import numpy as np
+
+                self.pub_markers.publish(graph_markers(world, outlines, np.zeros(world.N), np.zeros(world.M),
+                                                       [s.scene for s in world.supernodes], world.frame,
+                                                       rospy.Time.now()))
+        except Exception as exc:  # shutting down (publishers closed), never the builder's state
+            rospy.logdebug(f"mapping_node: map not published: {exc}")
+
+    def on_save(self, req):
+        import rospy
+
+        from semloc.core import save_map
+        from semloc.ros.common import resolve_path
+        from semloc.srv import SaveMapResponse
+
+        path = resolve_path(req.path) if req.path else self.p["map_out"]
+        if not path:
+            return SaveMapResponse(success=False, message="no path: give one in the request or set ~map_out",
+                                   path="")
+        world = self.world(include_open=True)
+        if world is None:
+            return SaveMapResponse(success=False, message=f"no map yet: {self.last_error}", path=path)
+        try:
+            save_map(world, path)
+        except (OSError, ValueError) as exc:
+            return SaveMapResponse(success=False, message=f"cannot save the map to {path!r}: {exc}", path=path)
+        rooms = {s.id: s.scene for s in world.supernodes}
+        text = f"{world.N} nodes, {len(world.edges)} edges, rooms {rooms}"
+        self.saved = (path, text)
+        rospy.loginfo(f"mapping_node: saved the map to {path}: {text}")
+        return SaveMapResponse(success=True, message=text, path=path)
+
+    def diag_mapping(self, stat):
+        with self.lock:
+            s = dict(self.builder.counts)
+            instances = len(self.builder.instances)
+        for k in ("frames", "frames_no_pose", "views", "views_unlocated", "detections_located"):
+            stat.add(k.replace("_", " "), str(s.get(k, 0)))
+        stat.add("instances", str(instances))
+        stat.add("room marks", str(self.marks_seen))
+        w = self.last_world
+        stat.add("nodes", str(0 if w is None else w.N))
+        stat.add("rooms", str(0 if w is None else w.M))
+        stat.add("bad messages", str(self.bad.total))
+        if self.saved:
+            stat.add("saved", f"{self.saved[0]}: {self.saved[1]}")
+        rate_status(stat, self.frames, "frames")
+        if s.get("frames") and s.get("frames_no_pose") == s.get("frames"):
+            stat.summary(Diagnostics.WARN, "no odometry for any frame: nothing can be located (is odom published?)")
+        elif self.frames.total == 0:
+            stat.summary(Diagnostics.OK, "waiting for detections")
+
+    def close(self):
+        self.timer.shutdown()
+        self.bad.close()
+        self.diag.close()
+
+
+def main(argv=None) -> int:
+    import rospy
+
+    rospy.init_node("mapping_node", argv=argv)
+    try:
+        if MappingConfig is None:
+            raise ParamError("semloc.mapping is not installed: this semloc cannot build maps")
+        p = read_params(PARAMS)
+        if not p["template"]:
+            raise ParamError("parameter ~template is required (a map file giving the object classes and scenes, "
+                             "e.g. worlds/<name>.yaml)")
+        from semloc.core import MapError
+        from semloc.mapping import MappingError
+        from semloc.mapping.tour import vocabulary
+
+        try:
+            objects, scenes = vocabulary(template=p["template"])
+        except FileNotFoundError:
+            raise ParamError(f"parameter ~template={p['template']!r}: no such file") from None
+        except (MapError, MappingError) as exc:
+            raise ParamError(f"parameter ~template={p['template']!r}: {exc}") from None
+        node = MappingNode(p, objects, scenes)
+    except (ParamError, ValueError, OSError) as exc:
+        return fatal(f"mapping_node: {exc}")
+    rospy.loginfo(f"mapping_node: building a map of {len(objects)} classes and {len(scenes)} scenes from "
+                  f"{rospy.resolve_name('detections')} and {rospy.resolve_name('odom')}")
+    rospy.spin()
+    node.close()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
