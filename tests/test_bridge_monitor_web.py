@@ -145,3 +145,40 @@ def test_web_monitor_shows_two_robots_side_by_side_with_labels_map_and_rates(liv
         assert count((0x9f, 0xd8, 0x9f), region=half) > 200  # light green: without semantics
     assert count((0x2b, 0x5d, 0x8f)) > 50  # the scene posterior bars
     assert count((0x1f, 0x3b, 0x2c)) > 10000  # the header bar
+
+
+def test_the_page_redraws_a_map_being_built_when_the_robot_serves_a_new_one(tmp_path):
+    """Mapping live (docs/mapping.md): a robot serving the map so far (Bridge.set_map) and no posterior yet;
+    the page draws the map it has, and after the robot serves a bigger one, the new one."""
+    def built(n):
+        ids = [str(i) for i in range(n)]
+        return {"node_ids": ids, "supernode_ids": ["lab"], "scenes": list(UC3M.scenes),
+                "node_supernode": ["lab"] * n, "node_objects": ["chair"] * n,
+                "positions": [[float(i), 0.5 * (i % 2)] for i in range(n)],
+                "edges": [[a, b] for a, b in zip(ids, ids[1:])], "frame": "odom"}
+
+    port, web = free_port(), free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    bridge = Bridge("mapper", config=make_config(listen=[endpoint]), world=built(3), status_hz=5.0)
+    mon = subprocess.Popen([sys.executable, "-m", "semloc", "monitor", "--connect", endpoint, "--web-port", str(web),
+                            "--no-terminal", "--duration", "60"], stderr=subprocess.PIPE, text=True)
+    url = f"http://127.0.0.1:{web}/"
+
+    def marks():
+        dom = re.sub(r"<script>.*?</script>", "", chromium(tmp_path, url, "--dump-dom").stdout, flags=re.S)
+        return dom, sorted(re.findall(r'<circle class="node-mark" data-node="([^"]+)"', dom), key=int)
+
+    try:
+        assert url in mon.stderr.readline()
+        time.sleep(1.5)
+        dom, nodes = marks()
+        assert nodes == ["0", "1", "2"] and "map version" not in dom
+        bridge.set_map(built(6))
+        time.sleep(2.0)  # the status names version 1, the monitor asks for the map again
+        dom, nodes = marks()
+        assert nodes == [str(i) for i in range(6)]
+        assert re.search(r'map version <span class="map-version">1</span> \(6 nodes\)', dom)
+    finally:
+        mon.terminate()
+        mon.wait(10)
+        bridge.close()

@@ -418,6 +418,36 @@ def test_the_drivers_room_mark_arrives_and_only_on_its_exact_key(robot):
         s2.close()
 
 
+def built(n):
+    """The map info of a map being built with ``n`` nodes in a row (what mapping mode serves)."""
+    ids = [str(i) for i in range(n)]
+    return {"node_ids": ids, "supernode_ids": ["lab"], "scenes": list(UC3M.scenes), "node_supernode": ["lab"] * n,
+            "node_objects": ["chair"] * n, "positions": [[float(i), 0.5 * i] for i in range(n)],
+            "edges": [[a, b] for a, b in zip(ids, ids[1:])], "frame": "odom"}
+
+
+def test_a_map_being_built_is_served_and_the_monitor_fetches_each_new_version(robot):
+    """Bridge.set_map (mapping live): the status names the new map_version at once, the monitor asks the
+    robot's own session for the map again, and its snapshot (what the web page draws) is the new map."""
+    s = laptop(robot.endpoint)
+    mon = MonitorClient(s)
+    try:
+        assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].map is not None)
+        snap = mon.snapshot()["robots"][0]
+        assert snap["layout"]["node_ids"] == NODE_IDS and snap["map_version"] == 0
+        for n, version in ((3, 1), (5, 2)):
+            assert robot.set_map(built(n)) == version and robot.status()["map_version"] == version
+            assert wait_for(lambda: (mon.snapshot()["robots"][0]["layout"] or {}).get("node_ids") == built(n)["node_ids"],
+                            timeout=5)
+            snap = mon.snapshot()["robots"][0]
+            assert snap["map_version"] == version and snap["zid"] == robot.zid
+            assert snap["layout"]["positions"] == built(n)["positions"] and snap["layout"]["edges"] == built(n)["edges"]
+        assert not snap["ignored"].get("foreign")
+    finally:
+        mon.close()
+        s.close()
+
+
 def test_a_version_1_teleop_is_told_to_upgrade(robot):
     s = laptop(robot.endpoint)
     try:
