@@ -176,7 +176,11 @@ def robot_block(r: dict, width: int, max_rows: int = 8) -> list:
         lines.append(f" last error: {st['last_error']}")
     tele = st.get("teleop") or {}
     if tele:
-        lines.append(f" teleop driver {tele.get('driver') or '-'}  cmd_vel {tele.get('cmd_vel')}")
+        mark = tele.get("mark")
+        room = f"  room mark {mark[0] or '(none)'}" + (f" ({mark[1]})" if mark[1] else "") if mark else ""
+        lines.append(f" teleop driver {tele.get('driver') or '-'}  cmd_vel {tele.get('cmd_vel')}{room}")
+    if r.get("map_version"):
+        lines.append(f" map version {r['map_version']}: {len((r.get('layout') or {}).get('node_ids') or [])} nodes")
     return [ln[:width] for ln in lines]
 
 
