@@ -515,31 +515,29 @@ class Bridge:
             except Exception as exc:  # the robot's own callback: whatever it raises is logged and counted
                 self._note_error("on_cmd_vel", exc)
 
-    def _on_cmd_sample(self, sample):
+    def _inbound(self, sample, what: str, exact_key: str, mtype: int):
+        """The decoded teleop message of ``sample`` when it came on exactly ``exact_key``, decodes as
+        ``mtype`` and the session may command; else None, counted (``key``, the format's reason, ``auth``)."""
         key = str(sample.key_expr)
-        if key != self.keys.cmd_vel:
-            self.decoder.reject("key", f"cmd_vel on {key!r}")
-            return
-        msg = self.decoder(sample.payload.to_bytes(), expect=wire.CMD_VEL)
+        if key != exact_key:
+            self.decoder.reject("key", f"{what} on {key!r}")
+            return None
+        msg = self.decoder(sample.payload.to_bytes(), expect=mtype)
         if msg is None:
-            return
+            return None
         if not self._cmd_allowed():
-            self.decoder.reject("auth", "cmd_vel without authentication")
-            return
-        self.lease.command(msg)
+            self.decoder.reject("auth", f"{what} without authentication")
+            return None
+        return msg
+
+    def _on_cmd_sample(self, sample):
+        msg = self._inbound(sample, "cmd_vel", self.keys.cmd_vel, wire.CMD_VEL)
+        if msg is not None:
+            self.lease.command(msg)
 
     def _on_mark_sample(self, sample):
-        key = str(sample.key_expr)
-        if key != self.keys.mark:
-            self.decoder.reject("key", f"mark on {key!r}")
-            return
-        msg = self.decoder(sample.payload.to_bytes(), expect=wire.MARK)
-        if msg is None:
-            return
-        if not self._cmd_allowed():
-            self.decoder.reject("auth", "mark without authentication")
-            return
-        if self.lease.mark(msg) != "accepted":
+        msg = self._inbound(sample, "mark", self.keys.mark, wire.MARK)
+        if msg is None or self.lease.mark(msg) != "accepted":
             return
         log.info("robot %s: room mark %r (scene %r) from %s", self.robot, msg.room, msg.scene, self.holder)
         cb = self.on_mark

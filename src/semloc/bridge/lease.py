@@ -125,13 +125,7 @@ class TeleopLease:
         """A CMD_VEL: emitted (clamped) only with the holder's proof. Returns what was done:
         ``accepted``, ``released``, or the refusal counted (``no_lease``, ``bad_proof``, ``replayed``)."""
         with self._lock:
-            now = self.clock()
-            self._expire(now)
-            h = self.holder
-            if h is None:
-                self.counts["no_lease"] += 1
-                return "no_lease"
-            refused = self._refusal(msg, h)
+            now, h, refused = self._from_holder(msg)
             if refused:
                 return refused
             if msg.release:
@@ -153,13 +147,7 @@ class TeleopLease:
         seq, like a command; it moves nothing but keeps the lease. Returns ``accepted`` or the refusal
         counted (``no_lease``, ``bad_proof``, ``replayed``); the caller publishes an accepted mark."""
         with self._lock:
-            now = self.clock()
-            self._expire(now)
-            h = self.holder
-            if h is None:
-                self.counts["no_lease"] += 1
-                return "no_lease"
-            refused = self._refusal(msg, h, "last_mark_seq")
+            now, h, refused = self._from_holder(msg, "last_mark_seq")
             if refused:
                 return refused
             h.last_seen = now
@@ -209,6 +197,17 @@ class TeleopLease:
                     "mark": None if self.last_mark is None else list(self.last_mark)}
 
     # ------------------------------------------------------------ internals
+    def _from_holder(self, msg, seq_field: str = "last_seq") -> tuple:
+        """(now, holder, None) when ``msg`` proves the current lease (see :meth:`_refusal`), else
+        (now, holder or None, the reason counted: ``no_lease``, ``bad_proof``, ``replayed``)."""
+        now = self.clock()
+        self._expire(now)
+        h = self.holder
+        if h is None:
+            self.counts["no_lease"] += 1
+            return now, None, "no_lease"
+        return now, h, self._refusal(msg, h, seq_field)
+
     def _refusal(self, msg, h: Holder, seq_field: str = "last_seq") -> Optional[str]:
         """None if ``msg`` proves the holder's secret with a new seq (which it then uses up),
         else the reason, counted. Marks keep their own last seq (``seq_field``): the MAC covers the
