@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import mcap_fixtures as mf
 from semloc.drivers import DriverError
 from semloc.drivers.marks import (MARK_TOPIC, MarkError, RoomMark, check_marks, load_marks_yaml, mark_at,
-                                  marks_from_messages, read_marks, recording_start)
+                                  mark_events, marks_from_messages, read_marks, recording_start)
 from test_parsers_fuzz import FUZZ, layer_error_or, structures
 
 SCENES = ["laboratory", "garage", "classroom"]
@@ -170,6 +170,9 @@ def test_mark_at_and_the_message_rules():
     assert mark_at(marks, 100.0).scene is None
     assert mark_at([], 1.0) is None
     assert marks_from_messages([(1.0, "", "")], "rec") == []
+    # and back: the messages a replay publishes make the same intervals
+    assert marks_from_messages(mark_events(marks), "rec") == marks
+    assert mark_events(marks)[1:3] == [(3.0, "lab", "laboratory"), (6.0, "", "")]
 
 
 def test_check_marks_names_the_unknown_scene_and_the_known_ones():

@@ -1,7 +1,8 @@
 """Mapping live on a real roscore: mapping.launch replays a short simulated tour (camera_node →
-recognition_node → mapping_node), a room mark comes in through ~mark_room (over /semloc/room_mark, as the
-teleop's marks do through zenoh_bridge), the map so far appears latched on ~map, and save_map writes a map
-that loads; the node advertises exactly its documented interface."""
+recognition_node → mapping_node) with room marks recorded in it (camera_node replays them on
+/semloc/room_mark, as the teleop's marks come through zenoh_bridge), ~mark_room refuses an unknown scene,
+the map so far appears latched on ~map, and save_map writes a map that loads, split into the marked rooms;
+the node advertises exactly its documented interface."""
 from __future__ import annotations
 
 import os
@@ -17,14 +18,41 @@ pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (
 pytest.importorskip("semloc.mapping")
 
 
+#: the room marks recorded in the tour: seconds from its start, room, scene
+MARKS = [(0.0, "lab", "laboratory"), (10.0, "hall", "")]
+
+
 @pytest.fixture(scope="module")
 def tour(tmp_path_factory):
-    """A user's directory with a 20 s simulated tour of uc3m (the demo seed: a plumbing test, no figures)."""
+    """A user's directory with a 20 s simulated tour of uc3m (the demo seed: a plumbing test, no figures),
+    rewritten with room marks on /semloc/room_mark (as rosbag record of a teleoperated tour has them)."""
+    import genpy
+    from mcap_ros1.reader import read_ros1_messages
+    from mcap_ros1.writer import Writer
+
+    from semloc.drivers.marks import MARK_TOPIC
+    from semloc.msg import RoomMark
+
     d = tmp_path_factory.mktemp("tour")
     semloc = os.path.join(os.path.dirname(sys.executable), "semloc")
     out = subprocess.run([semloc, "simulate", "--world", UC3M, "--seed", "7", "--duration", "20", "--fps", "10",
-                          "--out", str(d / "tour.mcap")], capture_output=True, text=True, timeout=300)
+                          "--out", str(d / "sim.mcap")], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
+    with open(d / "sim.mcap", "rb") as src, open(d / "tour.mcap", "wb") as dst:
+        w = Writer(dst)
+        pending, t0 = list(MARKS), None
+        for m in read_ros1_messages(src):
+            t0 = m.log_time_ns if t0 is None else t0
+            if m.channel.topic == MARK_TOPIC:
+                continue  # a simulator that records marks of its own: these are the test's
+            while pending and t0 + int(pending[0][0] * 1e9) <= m.log_time_ns:
+                t, room, scene = pending.pop(0)
+                ns = t0 + int(t * 1e9)
+                mark = RoomMark(room=room, scene=scene)
+                mark.header.stamp = genpy.Time(ns // 10**9, ns % 10**9)
+                w.write_message(MARK_TOPIC, mark, log_time=ns)
+            w.write_message(m.channel.topic, m.ros_msg, log_time=m.log_time_ns)
+        w.finish()
     return d
 
 
@@ -50,13 +78,11 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         mark = rospy.ServiceProxy("/tmap/mapping_node/mark_room", MarkRoom)
         bad = mark(room="lab", scene="kitchen")
         assert not bad.success and "laboratory" in bad.message  # names the known scenes
-        ok = mark(room="lab", scene="laboratory")
-        assert ok.success, ok.message
-        _wait(lambda: marks.snapshot(), 10, "the mark on /semloc/room_mark")
-        assert (marks.snapshot()[-1][1].room, marks.snapshot()[-1][1].scene) == ("lab", "laboratory")
 
         _wait(lambda: "end of recording" in launch.output() or not launch.alive(), 90, "the end of the tour", 0.5)
         assert launch.alive(), launch.output()[-3000:]
+        # the recorded marks were replayed with the frames they precede
+        assert [(m.room, m.scene) for _, m in marks.snapshot()] == [(room, scene) for _, room, scene in MARKS]
         _wait(lambda: maps.snapshot(), 10, "the map so far on ~map")
         so_far = parse_map(load_yaml_document(maps.snapshot()[-1][1].data, "~map"), source="~map")
         assert so_far.N >= 3 and so_far.positions() is not None
@@ -68,7 +94,9 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         built = load_map(res.path)
         assert built.N >= so_far.N and set(built.objects) == set(load_map(UC3M).objects)
         rooms = {s.id: s.scene for s in built.supernodes}
-        assert rooms.get("lab") == "laboratory", rooms  # the views after the mark are in the marked room
+        assert rooms == {"lab": "laboratory", "hall": None}, rooms  # split by the marks, not by doors
+        n_lab = sum(n.supernode == "lab" for n in built.nodes)
+        assert 0 < n_lab < built.N
         assert f"{built.N} nodes" in res.message
         res = rospy.ServiceProxy("/tmap/save_map", SaveMap)(path="/nonexistent-dir/x.yaml")
         assert not res.success and "cannot save the map" in res.message

@@ -248,6 +248,20 @@ def marks_from_messages(events: Iterable[tuple[float, str, str]], source: str) -
     return [m for m in marks if m.t_end is None or m.t_end > m.t_start]
 
 
+def mark_events(marks: Sequence[RoomMark]) -> list[tuple[float, str, str]]:
+    """The (stamp s, room, scene) messages that make ``marks`` (the inverse of :func:`marks_from_messages`):
+    one per mark, and an empty room where a mark ends without the next one starting there. What a
+    replay publishes on :data:`MARK_TOPIC` (camera_node)."""
+    out: list[tuple[float, str, str]] = []
+    ordered = sorted(marks, key=lambda m: m.t_start)
+    for k, m in enumerate(ordered):
+        out.append((m.t_start, m.room, m.scene or ""))
+        nxt = ordered[k + 1].t_start if k + 1 < len(ordered) else None
+        if m.t_end is not None and m.t_end != nxt:
+            out.append((m.t_end, "", ""))
+    return out
+
+
 def read_marks(recording_path: str | os.PathLike, topic: str = MARK_TOPIC) -> list[RoomMark]:
     """The room marks recorded on ``topic`` of an MCAP or ROS 1 bag recording (none: ``[]``).
 
@@ -300,4 +314,4 @@ def check_marks(marks: Sequence[RoomMark], scenes: Sequence[str]) -> None:
 
 
 __all__ = ["MARK_TOPIC", "MARK_TYPE", "MARKS_VERSION", "MarkError", "RoomMark", "check_marks", "load_marks_yaml",
-           "mark_at", "marks_from_messages", "read_marks", "recording_start"]
+           "mark_at", "mark_events", "marks_from_messages", "read_marks", "recording_start"]

@@ -9,8 +9,10 @@ openni2_camera users know:
     camera/depth/camera_info sensor_msgs/CameraInfo
 
 and, from a recording that has them, ``odom`` (nav_msgs/Odometry: the
-recorded heading and position) and ``ground_truth`` (std_msgs/String, JSON
-with the image stamp). The launch files remap ``odom`` and ``ground_truth``
+recorded heading and position), ``ground_truth`` (std_msgs/String, JSON
+with the image stamp) and the room marks on ``/semloc/room_mark``
+(semloc/RoomMark, docs/mapping.md), each with the first frame at or after
+it and that frame's stamp. The launch files remap ``odom`` and ``ground_truth``
 to the robot's namespace.
 
 Without a camera (no OpenNI2 device, or it was unplugged) the node logs one
@@ -49,6 +51,8 @@ PARAMS = [
     Param("publish_odom_tf", True, bool, "broadcast odom → base_link from the odometry it publishes (when nothing "
                                          "else in the graph does)"),
     Param("publish_truth", True, bool, "publish a labelled recording's ground truth on ground_truth"),
+    Param("publish_marks", True, bool, "publish a recording's room marks on /semloc/room_mark, each with the first "
+                                       "frame at or after it (stamped like that frame)"),
     Param("exit_at_end", False, bool, "shut the node down at the end of the recording (default: stay up, idle)"),
     diagnostics_param(),
 ]
@@ -63,6 +67,8 @@ INTERFACE = COMMON_INTERFACE + [
           "~publish_odom, a recording"),
     Iface("pub", "ground_truth", "std_msgs/String", "a labelled recording's truth (JSON with the image stamp)",
           "~publish_truth, a recording"),
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the recording's room marks, with the frames they precede",
+          "~publish_marks, a recording"),
     Iface("pub", "/tf", "tf2_msgs/TFMessage", "odom → base_link", "~publish_odom_tf, a recording"),
     Iface("tf", "odom → base_link", "~odom_frame_id → ~base_frame_id", "the odometry as a transform",
           "~publish_odom_tf, a recording"),
@@ -117,6 +123,17 @@ class CameraNode:
         self.pub_odom = rospy.Publisher("odom", Odometry, queue_size=10) if p["publish_odom"] else None
         self.pub_truth = rospy.Publisher("ground_truth", String, queue_size=10) if p["publish_truth"] else None
         self.exit_code = 0
+        self.pub_mark, self.mark_events, self.mark_next = None, [], 0
+        if p["driver"] != "openni2" and p["publish_marks"]:
+            from semloc.drivers.marks import MARK_TOPIC, MarkError, mark_events, read_marks
+            from semloc.msg import RoomMark
+
+            self.pub_mark = rospy.Publisher(MARK_TOPIC, RoomMark, queue_size=20)
+            try:
+                self.mark_events = [(int(round(t * 1e9)), room, scene)
+                                    for t, room, scene in mark_events(read_marks(p["recording"]))]
+            except MarkError as exc:
+                rospy.logwarn(f"camera_node: the recording's room marks are not replayed: {exc}")
         self.tf_pub = None
         if p["publish_odom"] and p["publish_odom_tf"]:
             import tf2_ros
@@ -162,6 +179,8 @@ class CameraNode:
             self.pub_odom.publish(odom)
         if self.pub_truth is not None and frame.truth:
             self.pub_truth.publish(convert.truth_msg(frame.truth, stamp))
+        if self.mark_events:
+            self._publish_marks(frame, stamp)
         self.pub_rgb_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["rgb_frame_id"]))
         self.pub_depth_info.publish(convert.camera_info_msg(frame.intrinsics, stamp, p["depth_frame_id"]))
         self.pub_depth.publish(depth)
@@ -174,6 +193,21 @@ class CameraNode:
                 rospy.set_param("~stats/skipped_frames", int(getattr(self.driver, "frames_skipped", 0)))
             except Exception:  # the master is gone at shutdown
                 pass
+
+    def _publish_marks(self, frame, stamp) -> None:
+        """The recorded marks due by this frame (recorded stamps), stamped like it (or as recorded)."""
+        from semloc.msg import RoomMark
+        from semloc.ros import convert
+
+        rec = int(frame.extras.get("recorded_stamp_ns", frame.stamp_ns))
+        if self.mark_next and rec < self.mark_events[self.mark_next - 1][0]:
+            self.mark_next = 0  # the replay looped: the tour's marks again
+        while self.mark_next < len(self.mark_events) and self.mark_events[self.mark_next][0] <= rec:
+            t_ns, room, scene = self.mark_events[self.mark_next]
+            msg = RoomMark(room=room, scene=scene)
+            msg.header.stamp = stamp if self.p["restamp"] else convert.stamp_from_ns(t_ns)
+            self.pub_mark.publish(msg)
+            self.mark_next += 1
 
     def spin(self) -> int:
         import rospy
