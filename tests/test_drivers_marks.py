@@ -1,6 +1,7 @@
 """Room marks (semloc.drivers.marks): the YAML of intervals (a total parser, one-line MarkErrors naming the
 file and entry), marks recorded in real MCAP files (mcap_ros1 writer, semloc/RoomMark) and real ROS 1 bags
-(Debian's rosbag API), mark_at and check_marks."""
+(Debian's rosbag API), mark_at and check_marks. The marks YAML's property tests are in tests/test_parsers_fuzz.py
+(docs/reliability.md, "Room marks YAML")."""
 from __future__ import annotations
 
 import logging
@@ -9,14 +10,10 @@ import os
 import genpy
 import pytest
 import yaml
-from hypothesis import given
-from hypothesis import strategies as st
-
 import mcap_fixtures as mf
 from semloc.drivers import DriverError
 from semloc.drivers.marks import (MARK_TOPIC, MarkError, RoomMark, check_marks, load_marks_yaml, mark_at,
                                   mark_events, marks_from_messages, read_marks, recording_start)
-from test_parsers_fuzz import FUZZ, layer_error_or, structures
 
 SCENES = ["laboratory", "garage", "classroom"]
 
@@ -126,34 +123,6 @@ def test_unreadable_marks_files(tmp_path):
         load_marks_yaml(p)
     with pytest.raises(MarkError, match=r"t0 must be a finite number"):
         load_marks_yaml(write(tmp_path, EXAMPLE), t0=float("nan"))
-
-
-@FUZZ
-@given(structures)
-def test_marks_parser_is_total_on_random_structures(tmp_path_factory, doc):
-    p = tmp_path_factory.mktemp("m") / "marks.yaml"
-    p.write_text(yaml.safe_dump({"version": 1, "marks": doc}))
-    layer_error_or(load_marks_yaml, p)
-    p.write_text(yaml.safe_dump(doc))
-    layer_error_or(load_marks_yaml, p)
-
-
-@FUZZ
-@given(st.lists(st.fixed_dictionaries({"start": st.floats(-1, 50), "room": st.sampled_from(["a", "b", ""])},
-                                      optional={"end": st.one_of(st.none(), st.floats(-1, 60)),
-                                                "scene": st.sampled_from(["garage", "x", None, 3])}),
-                max_size=5))
-def test_marks_that_load_are_sorted_disjoint_intervals(tmp_path_factory, entries):
-    p = tmp_path_factory.mktemp("m") / "marks.yaml"
-    p.write_text(yaml.safe_dump({"version": 1, "marks": entries}))
-    marks = layer_error_or(load_marks_yaml, p)
-    if marks is None:
-        return
-    assert len(marks) == len(entries)
-    for a, b in zip(marks, marks[1:]):
-        assert a.t_end is not None and a.t_start < a.t_end <= b.t_start
-    for m in marks:
-        assert mark_at(marks, m.t_start) is m
 
 
 # ------------------------------------------------------------------ mark_at / check_marks / message intervals

@@ -757,6 +757,49 @@ def test_onnx_header(tmp_path, data):
         layer_error_or(inspect_onnx, str(p))
 
 
+# ------------------------------------------------------------------ room marks YAML (semloc.drivers.marks)
+@FUZZ
+@given(st.binary(max_size=400))
+def test_marks_random_bytes(tmp_path_factory, data):
+    from semloc.drivers.marks import load_marks_yaml
+
+    p = tmp_path_factory.mktemp("m") / "marks.yaml"
+    p.write_bytes(data)
+    layer_error_or(load_marks_yaml, p)
+
+
+@FUZZ
+@given(structures)
+def test_marks_random_structures(tmp_path_factory, doc):
+    from semloc.drivers.marks import load_marks_yaml
+
+    p = tmp_path_factory.mktemp("m") / "marks.yaml"
+    for d in ({"version": 1, "marks": doc}, doc, {"version": 1, "marks": [doc]}):
+        p.write_text(yaml.safe_dump(d))
+        layer_error_or(load_marks_yaml, p)
+
+
+@FUZZ
+@given(st.lists(st.fixed_dictionaries({"start": st.one_of(st.floats(-1, 50), huge_ints),
+                                       "room": st.sampled_from(["a", "b", "", 3])},
+                                      optional={"end": st.one_of(st.none(), st.floats(-1, 60)),
+                                                "scene": st.sampled_from(["garage", "x", None, 3])}),
+                max_size=5))
+def test_marks_that_load_are_sorted_disjoint_intervals(tmp_path_factory, entries):
+    from semloc.drivers.marks import load_marks_yaml, mark_at
+
+    p = tmp_path_factory.mktemp("m") / "marks.yaml"
+    p.write_text(yaml.safe_dump({"version": 1, "marks": entries}))
+    marks = layer_error_or(load_marks_yaml, p)
+    if marks is None:
+        return
+    assert len(marks) == len(entries)
+    for a, b in zip(marks, marks[1:]):
+        assert a.t_end is not None and a.t_start < a.t_end <= b.t_start
+    for m in marks:
+        assert mark_at(marks, m.t_start) is m and m.room
+
+
 # ------------------------------------------------------------------ the table of docs/reliability.md
 #: input class -> (its property tests here, its fixed cases: here and in the files named in the doc)
 INPUT_CLASSES = {
@@ -775,6 +818,8 @@ INPUT_CLASSES = {
                      ["test_decompression_bomb_png_is_refused_before_decoding"]),
     "Detector inputs": (["test_class_map", "test_frame_detections_file", "test_onnx_header"], []),
     "Run records": (["test_report_records"], []),
+    "Room marks YAML": (["test_marks_random_bytes", "test_marks_random_structures",
+                         "test_marks_that_load_are_sorted_disjoint_intervals"], []),
 }
 
 
