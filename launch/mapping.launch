@@ -21,6 +21,7 @@
   <arg name="settings" default="" doc="YAML file of mapping settings (mapping/NAME, pipeline/NAME) for mapping_node"/>
   <arg name="bridge" default="false" doc="start the Zenoh bridge: semloc teleop drives and marks rooms, semloc monitor shows the map so far"/>
   <arg name="bridge_config" default="$(find semloc)/firmware_config/zenoh/robot.json5" doc="Zenoh configuration of the bridge"/>
+  <arg name="bridge_listen" default="" doc="Zenoh endpoints the bridge listens on instead of the configuration's (e.g. tcp/127.0.0.1:7447)"/>
   <arg name="_driver" value="$(eval 'openni2' if arg('recording') == '' else 'mcap')"/>
 
   <group ns="$(arg robot)">
@@ -54,6 +55,7 @@
     <node if="$(arg bridge)" pkg="semloc" type="zenoh_bridge" name="zenoh_bridge" output="screen" respawn="true">
       <param name="robot" type="str" value="$(arg robot)"/>
       <param name="config" type="str" value="$(arg bridge_config)"/>
+      <param name="listen" type="str" value="$(arg bridge_listen)"/>
       <param name="base_profile" type="str" value="$(find semloc)/firmware_config/robot/mobe.yaml"/>
       <!-- the map so far, served on semloc/<robot>/map (the monitor redraws it when it changes) -->
       <remap from="built_map" to="mapping_node/map"/>

@@ -217,7 +217,7 @@ def _odom(t_ns):
     return od
 
 
-def test_marks_recorded_in_a_ros1_bag(tmp_path):
+def test_marks_recorded_in_a_ros1_bag(tmp_path, caplog):
     pytest.importorskip("rosbag")
     pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
     import rosbag
@@ -232,8 +232,12 @@ def test_marks_recorded_in_a_ros1_bag(tmp_path):
         # a mark published without a stamp (rostopic pub) counts at its record time
         t = mf.stamp_of(12)
         bag.write(MARK_TOPIC, _mark_msg(0, "classroom"), genpy.Time(t // 10**9, t % 10**9))
-    marks = read_marks(path)
+        t2 = mf.stamp_of(14)  # a room name with a control character: skipped, said once
+        bag.write(MARK_TOPIC, _mark_msg(t2, "class\nroom"), genpy.Time(t2 // 10**9, t2 % 10**9))
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        marks = read_marks(path)
     assert _rows(marks) == _expected() + [(pytest.approx(t * 1e-9), None, "classroom", None)]
+    assert sum("control character; skipped" in r.getMessage() for r in caplog.records) == 1
     assert recording_start(path) == pytest.approx(mf.stamp_of(0) * 1e-9)
 
 

@@ -2,7 +2,9 @@
 recognition_node → mapping_node) with room marks recorded in it (camera_node replays them on
 /semloc/room_mark, as the teleop's marks come through zenoh_bridge), ~mark_room refuses an unknown scene,
 the map so far appears latched on ~map, and save_map writes a map that loads, split into the marked rooms;
-the node advertises exactly its documented interface."""
+with bridge:=true the map so far reaches a Zenoh monitor and a teleop's room mark comes back through
+zenoh_bridge to the mapping node (which serves a new map version); mapping_node advertises exactly its
+documented interface (zenoh_bridge's is checked in test_ros_graph.py, without mapping.launch's remap)."""
 from __future__ import annotations
 
 import os
@@ -62,15 +64,21 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
 
     from semloc.core import load_map
     from semloc.core.maps import load_yaml_document, parse_map
-    from semloc.msg import RoomMark
+    from semloc.msg import DetectionArray, RoomMark
     from semloc.ros import mapping_node
+    from semloc.bridge import MonitorClient, TeleopClient, make_config
+    from semloc.bridge.session import open_session
     from semloc.srv import MarkRoom, SaveMap
+    from semloc.util import free_port
 
     before = set(_node_procs(ros["uri"]))
     maps = Collector("/tmap/mapping_node/map", String)
     marks = Collector("/semloc/room_mark", RoomMark)
+    dets = Collector("/tmap/detections", DetectionArray)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     launch = Launch(ros["env"], ros["tmp"], "semloc", "mapping.launch", "robot:=tmap", "recording:=tour.mcap",
-                    "out:=built.yaml", "publish_period:=0.5", cwd=tour)
+                    "out:=built.yaml", "publish_period:=0.5", "bridge:=true", f"bridge_listen:={endpoint}", cwd=tour)
+    session = mon = None
     try:
         _wait(lambda: "/tmap/mapping_node" in _nodes(ros) or not launch.alive(), 60, "mapping_node")
         assert launch.alive(), launch.output()[-3000:]
@@ -84,8 +92,39 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         # the recorded marks were replayed with the frames they precede
         assert [(m.room, m.scene) for _, m in marks.snapshot()] == [(room, scene) for _, room, scene in MARKS]
         _wait(lambda: maps.snapshot(), 10, "the map so far on ~map")
+        # the last frames' detections may still be on their way (recognition lags on a busy machine): the map
+        # is final once no detection came for 2 s and ~map had the time to follow
+        _wait(lambda: dets.snapshot() and rospy.get_time() - dets.snapshot()[-1][0] > 2.0, 30,
+              "the last detections of the tour", 0.2)
+        rospy.sleep(1.0)
         so_far = parse_map(load_yaml_document(maps.snapshot()[-1][1].data, "~map"), source="~map")
         assert so_far.N >= 3 and so_far.positions() is not None
+
+        # the bridge serves the map so far; a teleop's mark goes the whole way round
+        session = open_session(make_config(mode="client", connect=[endpoint]), "test laptop")
+        mon = MonitorClient(session)
+        ids = [str(i) for i in so_far.node_ids]
+
+        def served():
+            r = next(iter(mon.snapshot()["robots"]), None)
+            return r if r and (r["layout"] or {}).get("node_ids") == ids and r["map_version"] else None
+
+        try:
+            first = _wait(served, 20, "the map so far at the monitor")
+        except AssertionError:
+            r = next(iter(mon.snapshot()["robots"]), {})
+            raise AssertionError(f"the monitor has map version {r.get('map_version')} with "
+                                 f"{(r.get('layout') or {}).get('node_ids')}, error {r.get('map_error')}; "
+                                 f"~map has {ids}") from None
+        assert first["zid"] is not None and not first["ignored"].get("foreign")
+        assert first["layout"]["positions"] == [list(p) for p in so_far.positions().round(4).tolist()]
+        teleop = TeleopClient(session, "tmap", name="mapper")
+        teleop.claim()
+        teleop.mark("hall", "")  # after the tour's last view: it changes no room, but the map is sent again
+        _wait(lambda: len(marks.snapshot()) == len(MARKS) + 1, 10, "the teleop's mark on /semloc/room_mark")
+        assert (marks.snapshot()[-1][1].room, marks.snapshot()[-1][1].scene) == ("hall", "")
+        _wait(lambda: ((served() or {}).get("map_version") or 0) > first["map_version"], 10, "a new map version")
+        teleop.close()
 
         rospy.wait_for_service("/tmap/save_map", timeout=10)
         res = rospy.ServiceProxy("/tmap/save_map", SaveMap)(path="")
@@ -105,6 +144,11 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
     finally:
         maps.close()
         marks.close()
+        dets.close()
+        if mon is not None:
+            mon.close()
+        if session is not None:
+            session.close()
         launch.stop()
     left = set(_node_procs(ros["uri"])) - before
     assert not left, f"processes of mapping.launch survived: {_describe(left)}"

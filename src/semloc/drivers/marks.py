@@ -266,22 +266,24 @@ def read_marks(recording_path: str | os.PathLike, topic: str = MARK_TOPIC) -> li
     """The room marks recorded on ``topic`` of an MCAP or ROS 1 bag recording (none: ``[]``).
 
     Times are the messages' header stamps (a zero stamp: the time the message was recorded). A message
-    on the topic that is not a RoomMark (no string room/scene, no header stamp) is skipped with a warning;
-    a file that is not a recording is a MarkError."""
+    on the topic that is not a RoomMark (no string room/scene, no header stamp) or names a room with a
+    control character is skipped with a warning; a file that is not a recording is a MarkError."""
     drv = _driver(recording_path)
     events, bad = [], 0
     for m in _messages(drv, {topic}):
         try:
-            events.append(_mark_fields(m))
+            t, room, scene = _mark_fields(m)
         except (AttributeError, TypeError, ValueError, OverflowError):
             bad += 1
+            continue
+        if any(ord(c) < 32 for c in room + scene):
+            log.warning("recording %s: the mark at %.3f s on %s names room %s / scene %s with a control "
+                        "character; skipped", drv.path, t, topic, short_repr(room), short_repr(scene))
+            continue
+        events.append((t, room, scene))
     if bad:
         log.warning("recording %s: %d message(s) on %s are not %s (room, scene, header) and were skipped",
                     drv.path, bad, topic, MARK_TYPE)
-    for t, room, _ in events:
-        if any(ord(c) < 32 for c in room):
-            raise MarkError(f"recording {drv.path}: the mark at {t:.3f} s on {topic} names room {short_repr(room)} "
-                            f"with a control character")
     return marks_from_messages(events, f"{drv.path} {topic}")
 
 

@@ -128,7 +128,7 @@ class CameraNode:
             from semloc.drivers.marks import MARK_TOPIC, MarkError, mark_events, read_marks
             from semloc.msg import RoomMark
 
-            self.pub_mark = rospy.Publisher(MARK_TOPIC, RoomMark, queue_size=20)
+            self.pub_mark = rospy.Publisher(MARK_TOPIC, RoomMark, queue_size=20, latch=True)  # late subscribers: the mark in force
             try:
                 self.mark_events = [(int(round(t * 1e9)), room, scene)
                                     for t, room, scene in mark_events(read_marks(p["recording"]))]

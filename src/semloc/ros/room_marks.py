@@ -23,7 +23,7 @@ class RoomMarkPublisher:
         self.count = 0
         self.last: "tuple | None" = None
         self._lock = threading.Lock()
-        self.pub = rospy.Publisher(MARK_TOPIC, RoomMark, queue_size=20)
+        self.pub = rospy.Publisher(MARK_TOPIC, RoomMark, queue_size=20, latch=True)  # a late subscriber: the mark in force
         self.srv = rospy.Service(service, MarkRoom, self.on_service) if service else None
 
     def publish(self, room: str, scene=None) -> "object":
