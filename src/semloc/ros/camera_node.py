@@ -67,7 +67,7 @@ INTERFACE = COMMON_INTERFACE + [
           "~publish_odom, a recording"),
     Iface("pub", "ground_truth", "std_msgs/String", "a labelled recording's truth (JSON with the image stamp)",
           "~publish_truth, a recording"),
-    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the recording's room marks, with the frames they precede",
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the recording's room marks, with the frames they precede (latched)",
           "~publish_marks, a recording"),
     Iface("pub", "/tf", "tf2_msgs/TFMessage", "odom → base_link", "~publish_odom_tf, a recording"),
     Iface("tf", "odom → base_link", "~odom_frame_id → ~base_frame_id", "the odometry as a transform",

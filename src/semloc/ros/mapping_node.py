@@ -54,7 +54,7 @@ INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
     Iface("sub", "odom", "nav_msgs/Odometry", "the robot's pose for each frame (x, y, yaw)"),
     Iface("sub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the room of the views from its stamp on"),
-    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the marks of ~mark_room, stamped now"),
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the marks of ~mark_room, stamped now (latched)"),
     Iface("pub", "~map", "std_msgs/String", "the map so far, as the map file's YAML (latched; zenoh_bridge "
           "serves it to semloc monitor)"),
     Iface("pub", "~markers", "visualization_msgs/MarkerArray", "the map so far for RViz (latched)"),

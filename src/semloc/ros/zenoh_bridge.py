@@ -42,7 +42,7 @@ INTERFACE = [
     Iface("sub", "scene", "semloc/SceneEstimate", "the scene estimate of the step's image"),
     Iface("pub", "cmd_vel", "geometry_msgs/Twist", "teleop from Zenoh, clamped to the base profile"),
     Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the teleop driver's (MARK over Zenoh) and "
-          "~mark_room's, stamped on arrival (docs/mapping.md)"),
+          "~mark_room's, stamped on arrival (latched: the mark in force; docs/mapping.md)"),
     Iface("srv", "~mark_room", "semloc/MarkRoom", "mark the room the robot is in now: published on /semloc/room_mark"),
     Iface("sub", "built_map", "std_msgs/String", "a map being built (mapping_node's ~map, YAML): served on "
           "semloc/<robot>/map from then on, a new map_version each time (mapping.launch remaps it)"),
