@@ -310,7 +310,8 @@ class MapBuilder:
         yaw = math.atan2(R[1, 0], R[0, 0])
         tour = max([v.tour for v in self.visits] + [self.tour]) + 1
         remap: dict = {}
-        for k, inst in enumerate(other.instances):
+        for k in theirs:  # its own weak candidates stay out (each tour filters its noise first)
+            inst = other.instances[k]
             pts = [tuple(R @ np.array(p) + t) for p in inst.positions]
             hs = [float(wrap_angle(h + yaw)) for h in inst.headings]
             med = np.median(np.array(pts), axis=0) if pts else None
@@ -326,6 +327,8 @@ class MapBuilder:
             tgt.tours.add(tour)
             remap[k] = j
         for vis in other.visits:
+            if vis.inst not in remap:
+                continue
             self.visits.append(replace(vis, inst=remap[vis.inst], tour=tour,
                                        heading=None if vis.heading is None else float(wrap_angle(vis.heading + yaw))))
         for key, n in other.counts.items():

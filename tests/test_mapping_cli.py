@@ -1,0 +1,184 @@
+"""semloc map build|show|compare on real (short) simulated recordings: MCAP and ROS 1 bag, two recordings,
+room marks, the errors of a tour that cannot make a map, and build -> save -> load -> localize."""
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+import mcap_fixtures as mf
+from semloc.core import load_map
+
+UC3M = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "worlds", "uc3m.yaml")
+
+
+def run(cmd, *args, check=True):
+    p = subprocess.run([*cmd, *map(str, args)], capture_output=True, text=True, timeout=600)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def copy_without(src, dst, drop):
+    """The recording ``src`` with the messages of the topics ``drop`` left out (bytes copied as they are)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as fi, open(dst, "wb") as fo:
+        w = Writer(fo)
+        w.start(profile="ros1", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, msg in make_reader(fi).iter_messages():
+            if channel.topic in drop:
+                continue
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                          schemas[schema.id], channel.metadata)
+            w.add_message(channels[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+        w.finish()
+    return dst
+
+
+@pytest.fixture(scope="module")
+def tour(tmp_path_factory, semloc_cmd_m):
+    d = tmp_path_factory.mktemp("tour")
+    path = d / "tour.mcap"
+    run(semloc_cmd_m, "simulate", "--world", UC3M, "--duration", 40, "--fps", 10, "--seed", 201, "--out", path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def semloc_cmd_m():
+    import sys
+
+    exe = os.path.join(os.path.dirname(sys.executable), "semloc")
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "semloc"]
+
+
+@pytest.fixture(scope="module")
+def built(tour, semloc_cmd_m, tmp_path_factory):
+    out = tmp_path_factory.mktemp("built") / "built.yaml"
+    p = run(semloc_cmd_m, "map", "build", tour, "--out", out, "--template", UC3M, "--json")
+    return out, json.loads(p.stdout)
+
+
+def test_build_summary_and_map(built):
+    out, summary = built
+    w = load_map(out)
+    assert w.has_positions and w.frame == "odom" and w.N == summary["nodes"] > 3
+    assert sum(summary["per_class"].values()) == w.N
+    assert summary["frames"] == 400 and summary["frames_no_pose"] == 0
+    assert set(w.objects) == set(load_map(UC3M).objects)
+    assert all(s.scene is None for s in w.supernodes)  # no marks: labels are learned on the first visit
+
+
+def test_show_and_compare(built, semloc_cmd_m, tmp_path):
+    out, _ = built
+    png = tmp_path / "m.png"
+    p = run(semloc_cmd_m, "map", "show", out, "--out", png, "--truth", UC3M)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "drawn" in p.stdout
+    r = json.loads(run(semloc_cmd_m, "map", "compare", out, UC3M, "--json").stdout)
+    assert r["built_nodes"] == load_map(out).N and r["true_nodes"] == 20
+    # the map compared with itself is perfect (the same code as the evaluation)
+    s = json.loads(run(semloc_cmd_m, "map", "compare", out, out, "--json").stdout)
+    assert s["node_precision"] == s["node_recall"] == s["edge_recall"] == 1.0 and s["edge_spurious"] == 0.0
+    assert s["all_rooms_right"]
+
+
+def test_bag_tour_gives_the_same_map(tour, built, semloc_cmd_m, tmp_path):
+    pytest.importorskip("rosbag")
+    bag = tmp_path / "tour.bag"
+    run(semloc_cmd_m, "convert", tour, bag)
+    out = tmp_path / "from_bag.yaml"
+    run(semloc_cmd_m, "map", "build", bag, "--out", out, "--template", UC3M)
+    a, b = load_map(out), load_map(built[0])
+    assert [(n.object, n.position) for n in a.nodes] == [(n.object, n.position) for n in b.nodes]
+    assert [(e.a, e.b) for e in a.edges] == [(e.a, e.b) for e in b.edges]
+
+
+def test_two_recordings_are_registered_and_merged(tour, built, semloc_cmd_m, tmp_path):
+    out = tmp_path / "two.yaml"
+    p = run(semloc_cmd_m, "map", "build", tour, tour, "--out", out, "--template", UC3M, "--json")
+    s = json.loads(p.stdout)
+    one = load_map(built[0])
+    reg = s["tours"][1]["registration"]
+    assert reg["inliers"] == one.N and reg["rms"] < 1e-6  # the same tour twice: the identity, all agree
+    assert load_map(out).N == one.N  # ... and every instance merged with its twin
+
+
+def test_marks_name_rooms_and_scenes(tour, semloc_cmd_m, tmp_path):
+    marks = tmp_path / "marks.yaml"
+    marks.write_text("version: 1\nmarks:\n  - {start: 0.0, room: lab, scene: laboratory}\n")
+    out = tmp_path / "marked.yaml"
+    run(semloc_cmd_m, "map", "build", tour, "--out", out, "--template", UC3M, "--marks", marks)
+    w = load_map(out)
+    assert "lab" in w.supernode_ids
+    assert w.supernodes[w.find_supernode("lab")].scene == "laboratory"
+
+
+def test_marks_naming_an_unknown_scene_are_refused(tour, semloc_cmd_m, tmp_path):
+    marks = tmp_path / "marks.yaml"
+    marks.write_text("version: 1\nmarks:\n  - {start: 0.0, room: attic, scene: attic}\n")
+    out = tmp_path / "x.yaml"
+    p = run(semloc_cmd_m, "map", "build", tour, "--out", out, "--template", UC3M, "--marks", marks, check=False)
+    assert p.returncode == 2 and "attic" in p.stderr and "laboratory" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_tour_without_odometry_is_a_clear_error(tour, semloc_cmd_m, tmp_path):
+    bad = copy_without(tour, tmp_path / "noodom.mcap", {"/odom"})
+    p = run(semloc_cmd_m, "map", "build", bad, "--out", tmp_path / "x.yaml", "--template", UC3M, check=False)
+    assert p.returncode == 2 and "odometry" in p.stderr and "noodom.mcap" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_tour_without_camera_info_is_a_clear_error(tour, semloc_cmd_m, tmp_path):
+    bad = copy_without(tour, tmp_path / "noinfo.mcap", {mf.INFO})
+    p = run(semloc_cmd_m, "map", "build", bad, "--out", tmp_path / "x.yaml", "--template", UC3M, check=False)
+    assert p.returncode == 2 and "camera_info" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def detections(tour, semloc_cmd_m, tmp_path_factory):
+    """The tour's per-frame detections (semloc replay --detections-out): the input of --detector events."""
+    path = tmp_path_factory.mktemp("dets") / "dets.jsonl"
+    run(semloc_cmd_m, "replay", tour, "--map", UC3M, "--detections-out", path)
+    return path
+
+
+def test_recorded_detections_give_the_svm_map(tour, built, detections, semloc_cmd_m, tmp_path):
+    out = tmp_path / "events.yaml"
+    run(semloc_cmd_m, "map", "build", tour, "--out", out, "--template", UC3M, "--detector", "events",
+        "--detections-in", detections)
+    a, b = load_map(out), load_map(built[0])
+    assert [n.object for n in a.nodes] == [n.object for n in b.nodes]
+    assert np.allclose(a.positions(), b.positions(), atol=0.005)  # the file keeps positions to 0.1 mm
+
+
+def test_tour_without_detections_is_a_clear_error(tour, detections, semloc_cmd_m, tmp_path):
+    empty = tmp_path / "none.jsonl"
+    with open(detections) as fi, open(empty, "w") as fo:
+        for line in fi:
+            rec = json.loads(line)
+            rec["detections"] = []
+            fo.write(json.dumps(rec) + "\n")
+    p = run(semloc_cmd_m, "map", "build", tour, "--out", tmp_path / "x.yaml", "--template", UC3M,
+            "--detector", "events", "--detections-in", empty, check=False)
+    assert p.returncode == 2 and "no detection" in p.stderr and "tour.mcap" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_build_save_load_localize_round_trip(built, tour):
+    from semloc.mapping.compare import compare_maps
+    from semloc.mapping.evaluate import localize
+
+    world = load_map(built[0])
+    truth = load_map(UC3M)
+    r = compare_maps(world, truth)
+    res = localize(str(tour), world, r["match"], r["room_match"])
+    assert res["steps"] > 5
+    assert res["supernode_accuracy"] is not None and res["node_accuracy"] is not None
