@@ -61,6 +61,12 @@ class MappingConfig(ParamTable):
     camera_y: float = param(0.0, "camera position, left of base_link (m)", "§16", low=-10.0, high=10.0)
     camera_yaw: float = param(0.0, "camera yaw on the robot (rad, 0 = looking forward)", "§16",
                               low=-math.pi, high=math.pi)
+    stop_m: float = param(0.6, "views one after the other within this distance (m) are one stop in front of "
+                               "one object (its class: the one seen in most frames)", "§16", low=0.0, high=10.0)
+    stop_gap_s: float = param(1.5, "... and at most this far apart in time (s)", "§16", low=0.0, high=3600.0)
+    min_visit_s: float = param(0.6, "a shorter stop is a glimpse (a neighbour seen while facing another "
+                                    "object): it supports its object but is no step of the tour's sequence (edges)",
+                               "§16", low=0.0, high=3600.0)
     register_gate: float = param(1.0, "a later tour's instance is an inlier of a registration within this (m)",
                                  "§16", low=0.01, high=100.0)
 
@@ -132,6 +138,7 @@ class _Visit:
     tour: int
     room: Optional[str] = None
     scene: Optional[str] = None
+    seconds: float = math.inf  # how long the stop lasted
 
 
 class MapBuilder:
@@ -160,8 +167,10 @@ class MapBuilder:
         self._last_xy: Optional[tuple] = None
         self._frame_pos: dict = {}  # seq -> {cls: [xy]} of the open view's frames
         self._frame_pose: dict = {}  # seq -> pose
+        self._stop: list = []  # the views of the current stop
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
-                       "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "corrections": 0}
+                       "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
+                       "corrections": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -208,8 +217,10 @@ class MapBuilder:
         return self._views(self.segmenter.add(fo))
 
     def flush(self) -> list[View]:
-        """End of the stream: the open view is closed."""
-        return self._views(self.segmenter.flush())
+        """End of the stream: the open view and stop are closed."""
+        out = self._views(self.segmenter.flush())
+        self._close_stop()
+        return out
 
     def _views(self, obs_list) -> list[View]:
         out = []
@@ -234,8 +245,11 @@ class MapBuilder:
                 self._frame_pose.pop(s, None)
         return out
 
-    def add_view(self, v: View) -> Optional[int]:
-        """Associate one located view (§16 "Associate"); returns its instance index (None: not located)."""
+    def add_view(self, v: View) -> None:
+        """One located view (§16 "Stops"): views one after the other at one place (within ``stop_m``, at most
+        ``stop_gap_s`` apart) are one *stop* in front of one object, whose class is the one seen in most of
+        their frames (a few frames of another class there are a misclassification); a stop is associated
+        when the next one begins (or at :meth:`flush` / :meth:`world`)."""
         self.views.append(v)
         self.counts["views"] += 1
         if v.cls not in self.segmenter.objects:
@@ -243,7 +257,34 @@ class MapBuilder:
                                f"({', '.join(self.objects)})")
         if v.position is None:
             self.counts["views_unlocated"] += 1
+            return
+        p = self._stop
+        if (p and p[-1].tour == v.tour and v.t_start - p[-1].t_end <= self.cfg.stop_gap_s
+                and math.hypot(v.position[0] - p[-1].position[0], v.position[1] - p[-1].position[1])
+                <= self.cfg.stop_m):
+            p.append(v)
+            return
+        self._close_stop()
+        self._stop = [v]
+
+    def _close_stop(self) -> Optional[int]:
+        views, self._stop = self._stop, []
+        if not views:
             return None
+        frames: dict = {}
+        for v in views:
+            frames[v.cls] = frames.get(v.cls, 0) + v.n_frames
+        cls = max(frames, key=lambda c: frames[c])  # first on a tie
+        mine = [v for v in views if v.cls == cls]
+        a = np.array([v.position for v in mine])
+        if len(views) > len(mine):
+            self.counts["views_relabelled"] += len(views) - len(mine)
+        v = View(cls, views[0].t_start, views[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),
+                 circular_mean([x.heading for x in views]), frames[cls], views[-1].travelled, views[-1].tour)
+        return self._associate_view(v)
+
+    def _associate_view(self, v: View) -> int:
+        """Associate one stop (§16 "Associate"); returns its instance index."""
         pos = np.array(v.position, dtype=float) + self.correction
         k = self._associate(v.cls, pos, v.travelled, v.tour)
         if k is None:
@@ -269,7 +310,7 @@ class MapBuilder:
         inst.tours.add(v.tour)
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
         self.visits.append(_Visit(k, v.heading, v.t_end, v.tour, None if mark is None else mark.room,
-                                  None if mark is None else mark.scene))
+                                  None if mark is None else mark.scene, v.t_end - v.t_start))
         return k
 
     def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int) -> Optional[int]:
@@ -301,6 +342,7 @@ class MapBuilder:
         from semloc.mapping.register import register_points
 
         other.flush()
+        self._close_stop()
         mine = self._kept()
         theirs = other._kept()
         a = [(self.instances[k].cls, self.instances[k].position) for k in mine]
@@ -340,15 +382,32 @@ class MapBuilder:
 
     # ------------------------------------------------------------------ output
     def _kept(self) -> list[int]:
-        return [k for k, inst in enumerate(self.instances)
+        """Instances in the map: seen in at least ``min_frames`` frames, and not at the place of an instance of
+        another class seen in more frames (two objects do not stand within ``stop_m`` of each other: the
+        weaker is a misclassification of the stronger; its visits go to the stronger, see _sequences)."""
+        cand = [k for k, inst in enumerate(self.instances)
                 if inst.frames >= self.cfg.min_frames and inst.position is not None]
+        self._alias = {}
+        for k in sorted(cand, key=lambda k: -self.instances[k].frames):
+            if k in self._alias:
+                continue
+            pk = np.array(self.instances[k].position)
+            for j in cand:
+                if j != k and j not in self._alias and self.instances[j].frames <= self.instances[k].frames \
+                        and self.instances[j].cls != self.instances[k].cls \
+                        and float(np.hypot(*(np.array(self.instances[j].position) - pk))) <= self.cfg.stop_m:
+                    self._alias[j] = k
+        return [k for k in cand if k not in self._alias]
 
     def _sequences(self, kept: set) -> list[list[_Visit]]:
         """Per tour, the visits of kept instances with repeats of one instance collapsed."""
         tours: dict = {}
+        alias = getattr(self, "_alias", {})
         for vis in self.visits:
-            if vis.inst not in kept:
-                continue
+            if vis.inst in alias:
+                vis = replace(vis, inst=alias[vis.inst])
+            if vis.inst not in kept or vis.seconds < self.cfg.min_visit_s:
+                continue  # a glimpse of a neighbour while facing another object is not a visit
             seq = tours.setdefault(vis.tour, [])
             if seq and seq[-1].inst == vis.inst:
                 seq[-1] = replace(seq[-1], t=vis.t, heading=seq[-1].heading if vis.heading is None else vis.heading,
@@ -360,6 +419,7 @@ class MapBuilder:
     def world(self, name: Optional[str] = None) -> WorldMap:
         """The map so far (format 2: positions in the frame ``odom`` of the first tour). MappingError when no
         instance has been seen yet."""
+        self._close_stop()
         kept = self._kept()
         if not kept:
             raise MappingError(f"no object was located: {self._why_empty()}")

@@ -105,6 +105,7 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
                 continue
         spurious += 1
     found = len(mapped)
+    found_edges = sorted([sorted((truth.node_ids[x] for x in k), key=str) for k in mapped], key=str)
     out = {
         "built_nodes": built.N, "true_nodes": truth.N, "matched": n_match,
         "node_precision": n_match / built.N if built.N else 0.0,
@@ -120,6 +121,7 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
         "alignment": {"yaw": float(math.atan2(R[1, 0], R[0, 0])), "t": [float(t[0]), float(t[1])],
                       "inliers": inl},
         "match": {_key(built.node_ids[r]): truth.node_ids[c] for r, c in sorted(match.items())},
+        "found_edges": found_edges,
         "room_match": {_key(k): v for k, v in room_map.items()},
     }
     return out

@@ -24,7 +24,7 @@ from semloc.core.maps import WorldMap, load_map, save_map
 from semloc.mapping.builder import MappingConfig
 
 WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
-DURATION = {"uc3m": 240.0, "floor0": 900.0}  # s: long enough for a walk to drive (nearly) every edge
+DURATION = {"uc3m": 600.0, "floor0": 1200.0}  # s: long enough for a walk to drive (nearly) every edge
 HELD_OUT = list(range(300, 320))
 
 
@@ -113,6 +113,23 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
             "supernode_accuracy": sup_ok / n_sup if n_sup else None}
 
 
+def tour_truth(path: str) -> tuple[set, set]:
+    """(nodes viewed, edges driven) of a simulated recording from its ground truth: the sequence of nodes
+    the robot faced, repeats collapsed (what a perfect builder could know of the world from this tour)."""
+    from mcap.reader import make_reader
+    from mcap_ros1.decoder import DecoderFactory
+
+    seq = []
+    with open(path, "rb") as fh:
+        for _, _, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/semloc/ground_truth"]):
+            t = json.loads(msg.data)
+            n = t.get("node")
+            if n is not None and (not seq or seq[-1] != n):
+                seq.append(n)
+    return set(map(str, seq)), {frozenset((str(a), str(b))) for a, b in zip(seq, seq[1:]) if a != b}
+
+
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
                  config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".") -> dict:
     from semloc.mapping.compare import compare_maps
@@ -133,6 +150,14 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}
+    seen, driven = tour_truth(tour)
+    matched = {str(x) for x in r["match"].values()}
+    found = {frozenset(map(str, e)) for e in r["found_edges"]}
+    true_edges = {frozenset((str(e.a), str(e.b))) for e in truth.edges}
+    driven &= true_edges
+    out.update(nodes_viewed=len(seen), edges_driven=len(driven),
+               node_recall_viewed=len(matched & seen) / len(seen) if seen else None,
+               edge_recall_driven=len(found & driven) / len(driven) if driven else None)
     if localization:
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
         on_truth = localize(rec, truth)
@@ -156,8 +181,8 @@ def add_arguments(p):
     p.add_argument("--worlds", default="uc3m,floor0", help="worlds: uc3m, floor0 (building.yaml's floor 0)")
     p.add_argument("--seeds", default="300-319", help="tour seeds (default: the held-out 300-319); each is "
                                                        "localized on by the next one's recording")
-    p.add_argument("--fps", type=float, default=10.0, help="simulated frame rate (default 10)")
-    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 240, floor0 900)")
+    p.add_argument("--fps", type=float, default=5.0, help="simulated frame rate (default 5)")
+    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 600, floor0 1200)")
     p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
@@ -170,7 +195,7 @@ def summarize(rows: Sequence[dict]) -> dict:
         rs = [r for r in rows if r["world"] == key]
         fig: dict = {"seeds": [r["seed"] for r in rs]}
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
-                     "position_error_mean"):
+                     "position_error_mean", "node_recall_viewed", "edge_recall_driven"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
@@ -187,8 +212,8 @@ def summarize(rows: Sequence[dict]) -> dict:
 
 
 def format_summary(s: dict) -> str:
-    lines = ["| world | seeds | node precision | node recall | all rooms right | edge recall | spurious edges | "
-             "node MAP: true map → built (pp) | supernode MAP: true map → built (pp) |",
+    lines = ["| world | seeds | node precision | node recall (of viewed) | all rooms right | edge recall (of driven) | "
+             "spurious edges | node MAP % true map → built (diff pp; range) | supernode MAP % true map → built |",
              "|---|---|---|---|---|---|---|---|---|"]
 
     def mm(f, pct=False):
@@ -206,7 +231,8 @@ def format_summary(s: dict) -> str:
     for key, f in s.items():
         seeds = f["seeds"]
         lines.append(f"| {key} | {seeds[0]}–{seeds[-1]} ({len(seeds)}) | {mm(f['node_precision'])} | "
-                     f"{mm(f['node_recall'])} | {f['all_rooms_right']}/{len(seeds)} | {mm(f['edge_recall'])} | "
+                     f"{mm(f['node_recall'])} ({mm(f['node_recall_viewed'])}) | {f['all_rooms_right']}/{len(seeds)} | "
+                     f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
     return "\n".join(lines)
 
