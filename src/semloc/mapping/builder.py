@@ -56,11 +56,6 @@ class MappingConfig(ParamTable):
                                       "far (m) since the instance was last seen", "§16", low=0.0, high=1e6)
     correct_gain: float = param(0.5, "fraction of the measured offset applied per correction", "§16",
                                 low=0.0, high=1.0)
-    camera_x: float = param(0.0, "camera position on the robot, forward of base_link (m), when the geometry "
-                                 "module gives none", "§16", low=-10.0, high=10.0)
-    camera_y: float = param(0.0, "camera position, left of base_link (m)", "§16", low=-10.0, high=10.0)
-    camera_yaw: float = param(0.0, "camera yaw on the robot (rad, 0 = looking forward)", "§16",
-                              low=-math.pi, high=math.pi)
     stop_m: float = param(0.6, "views one after the other within this distance (m) are one stop in front of "
                                "one object (its class: the one seen in most frames)", "§16", low=0.0, high=10.0)
     stop_gap_s: float = param(1.5, "... and at most this far apart in time (s)", "§16", low=0.0, high=3600.0)
@@ -89,26 +84,16 @@ class View:
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
     """docs/model.md §16: a detection's optical-frame point (x right, y down, z forward, m) to (x, y) in the
-    odometry frame, given the robot's odometry ``pose`` (x, y, yaw). ``mount``: a
-    semloc.core.geometry CameraMount when available (its ``optical_to_base``), else the config's."""
+    odometry frame, given the robot's odometry ``pose`` (x, y, yaw) and the camera ``mount``
+    (semloc.core.geometry.CameraMount; None: the default mount). None without depth or beyond ``max_range``."""
+    from semloc.core.geometry import CameraMount, camera_to_world
+
     if position is None or pose is None:
         return None
-    px, py, pz = position
-    if not (0.0 < pz <= cfg.max_range):
+    if not (0.0 < position[2] <= cfg.max_range):
         return None
-    if mount is not None:
-        from semloc.core.geometry import base_to_world, optical_to_base
-
-        b = optical_to_base(np.array(position, dtype=float), mount)
-        w = base_to_world(np.array(b, dtype=float), pose)
-        return float(w[0]), float(w[1])
-    # optical -> base (yaw only): forward = z, left = -x
-    c, s = math.cos(cfg.camera_yaw), math.sin(cfg.camera_yaw)
-    bx = cfg.camera_x + c * pz - s * (-px)
-    by = cfg.camera_y + s * pz + c * (-px)
-    x, y, th = pose
-    ct, st = math.cos(th), math.sin(th)
-    return float(x + ct * bx - st * by), float(y + st * bx + ct * by)
+    w = camera_to_world(np.asarray(position, dtype=float), pose, mount or CameraMount())
+    return float(w[0]), float(w[1])
 
 
 @dataclass

@@ -21,12 +21,9 @@ __all__ = ["build_map", "default_mount", "tour_marks", "vocabulary"]
 
 
 def default_mount():
-    """The camera mount of semloc.core.geometry (the simulator's and the robot's), or None when that module
-    is absent (then MappingConfig.camera_* place the camera)."""
-    try:
-        from semloc.core.geometry import CameraMount
-    except ImportError:
-        return None
+    """The camera mount of semloc.core.geometry's defaults (the simulator's robot)."""
+    from semloc.core.geometry import CameraMount
+
     return CameraMount()
 
 

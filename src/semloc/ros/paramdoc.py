@@ -71,6 +71,9 @@ def tables() -> dict:
     out["Params"] = model_table(Params)
     out["PipelineConfig"] = model_table(PipelineConfig)
     out["DetectorConfig"] = model_table(DetectorConfig)
+    from semloc.mapping.builder import MappingConfig
+
+    out["MappingConfig"] = model_table(MappingConfig)
     return out
 
 
