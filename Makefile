@@ -24,12 +24,13 @@ RUN       := source $(CURDIR)/scripts/semloc_env.sh &&
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
-.PHONY: help setup apt venv catkin test demo bench evaluate clean
+.PHONY: help setup apt venv catkin test demo bench evaluate evaluate-mapping clean
 help:
 	@echo "make demo   - set up (apt, venv, pip, catkin) and run the paper's experiment"
 	@echo "make test   - set up and run the whole test suite"
 	@echo "make bench  - set up and run the benchmarks (figures, not pass/fail)"
 	@echo "make evaluate - reproduce the README's accuracy figures (held-out recordings, ~15 min)"
+	@echo "make evaluate-mapping - build maps of held-out simulated tours and score them (docs/mapping.md)"
 	@echo "make clean  - remove the venv, the catkin workspace and generated files"
 
 setup: apt venv catkin
@@ -73,6 +74,11 @@ bench: setup
 
 evaluate: setup
 	@$(RUN) cd $(CURDIR) && scripts/evaluate.sh
+
+# The map-building figures of docs/mapping.md (held-out seeds 300-319; EVAL_MAPPING_ARGS to narrow).
+EVAL_MAPPING_ARGS ?=
+evaluate-mapping: setup
+	@$(RUN) cd $(CURDIR) && semloc map evaluate --out-dir eval-mapping $(EVAL_MAPPING_ARGS)
 
 clean:
 	rm -rf $(VENV) $(WS) demo-report .pytest_cache

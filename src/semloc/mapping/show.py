@@ -16,7 +16,7 @@ from semloc.mapping.builder import MappingError
 __all__ = ["map_figure", "maps_figure"]
 
 
-def _draw(ax, world: WorldMap, title: Optional[str] = None, R=None, t=None) -> None:
+def _draw(ax, world: WorldMap, title: Optional[str] = None, R=None, t=None, colour_of=None) -> None:
     from semloc.report.figures import PALETTE
 
     if not world.has_positions:
@@ -26,6 +26,8 @@ def _draw(ax, world: WorldMap, title: Optional[str] = None, R=None, t=None) -> N
     if R is not None:
         P = P @ np.asarray(R).T + np.asarray(t)
     colour = {s: PALETTE[k % len(PALETTE)] for k, s in enumerate(world.supernode_ids)}
+    if colour_of:  # a built map's rooms in the colour of the true room they match
+        colour = {s: colour_of.get(str(s)) or "#cccccc" for s in world.supernode_ids}
     for e in world.edges:
         a, b = P[world.node_index[e.a]], P[world.node_index[e.b]]
         ax.plot([a[0], b[0]], [a[1], b[1]], "-", color="#888888", lw=1.0, zorder=1)
@@ -59,7 +61,11 @@ def maps_figure(built: WorldMap, truth: WorldMap, comparison: dict) -> Figure:
     fig = Figure(figsize=(13, 6))
     a = comparison["alignment"]
     c, s = np.cos(a["yaw"]), np.sin(a["yaw"])
+    from semloc.report.figures import PALETTE
+
+    true_colour = {s: PALETTE[k % len(PALETTE)] for k, s in enumerate(truth.supernode_ids)}
+    of = {b: true_colour.get(t) for b, t in comparison["room_match"].items()}
     _draw(fig.add_subplot(1, 2, 1), built, f"built ({comparison['matched']}/{comparison['true_nodes']} nodes "
-                                             f"matched), aligned", np.array([[c, -s], [s, c]]), a["t"])
+                                             f"matched), aligned", np.array([[c, -s], [s, c]]), a["t"], of)
     _draw(fig.add_subplot(1, 2, 2), truth, "true map")
     return fig
