@@ -46,7 +46,7 @@ def copy_without(src, dst, drop):
 def tour(tmp_path_factory, semloc_cmd_m):
     d = tmp_path_factory.mktemp("tour")
     path = d / "tour.mcap"
-    run(semloc_cmd_m, "simulate", "--world", UC3M, "--duration", 40, "--fps", 10, "--seed", 201, "--out", path)
+    run(semloc_cmd_m, "simulate", "--world", UC3M, "--duration", 90, "--fps", 5, "--seed", 201, "--out", path)
     return path
 
 
@@ -70,7 +70,7 @@ def test_build_summary_and_map(built):
     w = load_map(out)
     assert w.has_positions and w.frame == "odom" and w.N == summary["nodes"] > 3
     assert sum(summary["per_class"].values()) == w.N
-    assert summary["frames"] == 400 and summary["frames_no_pose"] == 0
+    assert summary["frames"] == 450 and summary["frames_no_pose"] == 0
     assert set(w.objects) == set(load_map(UC3M).objects)
     assert all(s.scene is None for s in w.supernodes)  # no marks: labels are learned on the first visit
 

@@ -70,8 +70,8 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
     for sid in truth.supernode_ids:
         objs = {i for i in range(truth.N) if t_room[i] == sid and truth.nodes[i].kind != "door"}
         homes = {b_room[inv[i]] for i in objs if i in inv}
-        ok = bool(objs) and all(i in inv for i in objs) and len(homes) == 1
-        if ok:
+        ok = all(i in inv for i in objs) and len(homes) <= 1  # a room of doors only has no object to get wrong
+        if ok and homes:
             home = next(iter(homes))
             members = {i for i in range(built.N) if b_room[i] == home and built.nodes[i].kind != "door"}
             ok = {match.get(i) for i in members} == objs
