@@ -367,9 +367,10 @@ class MapBuilder:
 
     # ------------------------------------------------------------------ output
     def _kept(self) -> list[int]:
-        """Instances in the map: seen in at least ``min_frames`` frames, and not at the place of an instance of
-        another class seen in more frames (two objects do not stand within ``stop_m`` of each other: the
-        weaker is a misclassification of the stronger; its visits go to the stronger, see _sequences)."""
+        """Instances in the map: seen in at least ``min_frames`` frames, and not at the place of an instance
+        seen in more frames: of another class within ``stop_m`` (two objects do not stand that close: the
+        weaker is a misclassification of the stronger), of its class within ``gate`` (one object found twice,
+        e.g. first seen in too few frames to get the drift gate). Its visits go to the stronger (_sequences)."""
         cand = [k for k, inst in enumerate(self.instances)
                 if inst.frames >= self.cfg.min_frames and inst.position is not None]
         self._alias = {}
@@ -379,8 +380,8 @@ class MapBuilder:
             pk = np.array(self.instances[k].position)
             for j in cand:
                 if j != k and j not in self._alias and self.instances[j].frames <= self.instances[k].frames \
-                        and self.instances[j].cls != self.instances[k].cls \
-                        and float(np.hypot(*(np.array(self.instances[j].position) - pk))) <= self.cfg.stop_m:
+                        and float(np.hypot(*(np.array(self.instances[j].position) - pk))) <= (
+                            self.cfg.stop_m if self.instances[j].cls != self.instances[k].cls else self.cfg.gate):
                     self._alias[j] = k
         return [k for k in cand if k not in self._alias]
 
