@@ -4,7 +4,10 @@ Subscribes localization_node's outputs (``semantic_pose``, the four
 ``*_distribution*`` topics, ``scene``), groups them by stamp and hands each
 complete step to ``Bridge.publish_result``; teleop commands that the bridge
 accepts (already clamped to the base profile, deadman included) go out on
-``cmd_vel`` (geometry_msgs/Twist). All the Zenoh logic lives in
+``cmd_vel`` (geometry_msgs/Twist). A room mark of the driver (wire MARK, docs/mapping.md "Room
+marks") is published as ``semloc/RoomMark`` on ``/semloc/room_mark``, stamped on arrival, and the
+``~mark_room`` service (semloc/MarkRoom) publishes one the same way (for a tour recorded without
+the mapping node, whose ``mark_room`` does the same). All the Zenoh logic lives in
 :mod:`semloc.bridge`; this node only converts.
 """
 from __future__ import annotations
@@ -15,6 +18,7 @@ import threading
 
 from semloc.ros.common import (Diagnostics, Iface, Param, ParamError, RateMeter, diagnostics_param, fatal, rate_status,
                                read_params)
+from semloc.ros.room_marks import RoomMarkPublisher
 
 PARAMS = [
     Param("robot", "", str, "robot name, the Zenoh key chunk semloc/<robot>/... (default: the node's namespace)"),
@@ -37,6 +41,11 @@ INTERFACE = [
     Iface("sub", "supernode_distribution_semantic", "semloc/Distribution", "P(S^G)"),
     Iface("sub", "scene", "semloc/SceneEstimate", "the scene estimate of the step's image"),
     Iface("pub", "cmd_vel", "geometry_msgs/Twist", "teleop from Zenoh, clamped to the base profile"),
+    Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the teleop driver's (MARK over Zenoh) and "
+          "~mark_room's, stamped on arrival (docs/mapping.md)"),
+    Iface("srv", "~mark_room", "semloc/MarkRoom", "mark the room the robot is in now: published on /semloc/room_mark"),
+    Iface("sub", "built_map", "std_msgs/String", "a map being built (mapping_node's ~map, YAML): served on "
+          "semloc/<robot>/map from then on, a new map_version each time (mapping.launch remaps it)"),
 ]
 
 _PARTS = {"node": ("node_distribution", False), "node_g": ("node_distribution_semantic", True),
@@ -47,6 +56,7 @@ class ZenohBridgeNode:
     def __init__(self, p: dict, bridge_factory):
         import rospy
         from geometry_msgs.msg import Twist
+        from std_msgs.msg import String
 
         from semloc.msg import Distribution, SceneEstimate, SemanticPose
 
@@ -54,23 +64,43 @@ class ZenohBridgeNode:
         self.steps = collections.OrderedDict()  # stamp_ns -> {part: msg}
         self.scenes = collections.OrderedDict()
         self.pub_cmd = rospy.Publisher("cmd_vel", Twist, queue_size=5)
-        self.bridge = bridge_factory(self.on_cmd_vel)
+        self.marks = RoomMarkPublisher()
+        self.bridge = bridge_factory(self.on_cmd_vel, self.marks.publish)
         self.meter = RateMeter()
         self.failures = 0
+        self.maps_served = 0
         self.diag = Diagnostics(f"zenoh robot {p.get('robot') or ''}".strip())
         self.diag.add("zenoh bridge", self.diag_bridge)
         self.subs = [rospy.Subscriber("semantic_pose", SemanticPose, self.on_part, callback_args="pose", queue_size=20),
-                     rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20)]
+                     rospy.Subscriber("scene", SceneEstimate, self.on_scene, queue_size=20),
+                     rospy.Subscriber("built_map", String, self.on_built_map, queue_size=2)]
         for part, (topic, _) in _PARTS.items():
             self.subs.append(rospy.Subscriber(topic, Distribution, self.on_part, callback_args=part, queue_size=20))
 
     def diag_bridge(self, stat):
         stat.add("publish failures", str(self.failures))
+        stat.add("room marks", str(self.marks.count))
+        stat.add("maps being built served", str(self.maps_served))
         rate_status(stat, self.meter, "steps to Zenoh")
         if self.failures:
             stat.summary(Diagnostics.WARN, f"{self.failures} Zenoh publications failed")
         elif self.meter.total == 0:
             stat.summary(Diagnostics.OK, "waiting for localization_node's steps")
+
+    def on_built_map(self, msg):
+        """The map being built: parsed like a map file (a bad one is logged, the old map kept) and served."""
+        import rospy
+
+        from semloc.core.maps import MapError, load_yaml_document, parse_map
+
+        try:
+            world = parse_map(load_yaml_document(msg.data, "built_map"), source="built_map")
+        except MapError as exc:
+            rospy.logwarn_throttle(5.0, f"zenoh_bridge: the map being built is not a map: {exc}")
+            return
+        version = self.bridge.set_map(world)
+        self.maps_served += 1
+        rospy.logdebug(f"zenoh_bridge: serving the map being built ({world.N} nodes), version {version}")
 
     def on_cmd_vel(self, v: float, w: float):
         from geometry_msgs.msg import Twist
@@ -139,7 +169,7 @@ def main(argv=None) -> int:
     except (ParamError, ValueError, OSError) as exc:
         return fatal(f"zenoh_bridge: {exc}")
 
-    def factory(on_cmd_vel):
+    def factory(on_cmd_vel, on_mark):
         from semloc.bridge import Bridge
 
         from semloc.bridge import make_config
@@ -148,7 +178,8 @@ def main(argv=None) -> int:
             return [e.strip() for e in text.split(",") if e.strip()] or None
 
         config = make_config(p["config"] or None, listen=endpoints(p["listen"]), connect=endpoints(p["connect"]))
-        return Bridge(robot, config=config, world=world, profile=p["base_profile"] or None, on_cmd_vel=on_cmd_vel)
+        return Bridge(robot, config=config, world=world, profile=p["base_profile"] or None, on_cmd_vel=on_cmd_vel,
+                      on_mark=on_mark)
 
     try:
         node = ZenohBridgeNode(p, factory)
