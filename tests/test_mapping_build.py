@@ -152,3 +152,20 @@ def test_register_points_recovers_a_rigid_motion():
     moved = [(cl, tuple(R @ np.array(p) + [3, -2])) for cl, p in pts]
     reg = register_points(pts, moved, 0.2)
     assert reg["inliers"] == 12 and np.allclose(reg["R"], R, atol=1e-6)
+
+
+def test_floor_world_and_the_evaluation_summary(tmp_path):
+    from semloc.mapping.evaluate import floor_world, format_summary, summarize
+
+    floor = floor_world(load_map("worlds/building.yaml"), "floor0")
+    assert floor.M == 16 and all(s.parent is None for s in floor.supernodes)
+    save_map(floor, tmp_path / "f.yaml")  # a valid map: every door joins two rooms of the floor
+    assert load_map(tmp_path / "f.yaml").N == floor.N
+    rows = [{"world": "w", "seed": s, "node_precision": p, "node_recall": 1.0, "rooms_right": 1.0,
+             "all_rooms_right": True, "edge_recall": 0.9, "edge_spurious": 0.1, "position_error_mean": 0.2,
+             "loc_truth": {"node_accuracy": 0.9, "supernode_accuracy": 1.0},
+             "loc_built": {"node_accuracy": 0.8, "supernode_accuracy": 1.0}} for s, p in ((300, 1.0), (301, 0.5))]
+    f = summarize(rows)["w"]
+    assert f["node_precision"] == {"mean": 0.75, "min": 0.5, "max": 1.0}
+    assert f["node_accuracy"]["diff_mean_pp"] == pytest.approx(-10.0) and f["all_rooms_right"] == 2
+    assert "| w | 300–301 (2) |" in format_summary(summarize(rows))

@@ -28,9 +28,10 @@ def _key(x):
 
 
 def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, align: bool = True,
-                 align_gate: float = 1.0) -> dict:
+                 align_gate: float = 1.0, scale: bool = False) -> dict:
     """Scores of ``built`` against ``truth`` (both need node positions). ``align``: register ``built`` onto
-    ``truth`` first (a built map is in its tour's odometry frame)."""
+    ``truth`` first (a built map is in its tour's odometry frame). ``scale``: also fit a scale (a diagnostic:
+    how much of the position error is odometry scale error rather than association)."""
     from scipy.optimize import linear_sum_assignment
 
     for w, what in ((built, "built map"), (truth, "true map")):
@@ -43,6 +44,8 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
     if align:
         reg = register_points(list(zip(bc, map(tuple, B))), list(zip(tc, map(tuple, T))), align_gate)
         R, t, inl = reg["R"], reg["t"], reg["inliers"]
+        if scale:
+            R, t = _similarity(B, T, bc, tc, R, t, align_gate)
     P = B @ R.T + t
     d = np.hypot(P[:, None, 0] - T[None, :, 0], P[:, None, 1] - T[None, :, 1])
     same = np.array([[a == b for b in tc] for a in bc], dtype=bool).reshape(len(bc), len(tc))
@@ -119,12 +122,33 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
         "bearing_error_mean": float(np.mean(bearing_err)) if bearing_err else None,
         "position_error_mean": float(np.mean([d[r, c] for r, c in match.items()])) if match else None,
         "alignment": {"yaw": float(math.atan2(R[1, 0], R[0, 0])), "t": [float(t[0]), float(t[1])],
-                      "inliers": inl},
+                      "inliers": inl, "scale": float(np.sqrt(abs(np.linalg.det(R))))},
         "match": {_key(built.node_ids[r]): truth.node_ids[c] for r, c in sorted(match.items())},
         "found_edges": found_edges,
         "room_match": {_key(k): v for k, v in room_map.items()},
     }
     return out
+
+
+def _similarity(B, T, bc, tc, R, t, gate):
+    """Refine a rigid alignment to a similarity (Umeyama) on the same-class nearest pairs within ``gate``;
+    returns (s·R, t)."""
+    P = B @ R.T + t
+    d = np.hypot(P[:, None, 0] - T[None, :, 0], P[:, None, 1] - T[None, :, 1])
+    d[np.array(bc, dtype=object)[:, None] != np.array(tc, dtype=object)[None, :]] = np.inf
+    j = np.argmin(d, axis=1)
+    ok = d[np.arange(len(B)), j] <= gate
+    if ok.sum() < 3:
+        return R, t
+    X, Y = B[ok], T[j[ok]]
+    mx, my = X.mean(0), Y.mean(0)
+    H = (X - mx).T @ (Y - my) / len(X)
+    U, S, Vt = np.linalg.svd(H)
+    D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
+    Rr = Vt.T @ D @ U.T
+    sc = float(np.trace(np.diag(S) @ D) / np.mean(np.sum((X - mx) ** 2, axis=1)))
+    A = sc * Rr
+    return A, my - A @ mx
 
 
 def _majority_rooms(built: WorldMap, match: dict, t_room: dict) -> dict:

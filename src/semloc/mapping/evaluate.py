@@ -150,6 +150,9 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}
+    rs = compare_maps(built, truth, scale=True)  # diagnostic: with the odometry's scale error taken out
+    out.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
+               edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
     seen, driven = tour_truth(tour)
     matched = {str(x) for x in r["match"].values()}
     found = {frozenset(map(str, e)) for e in r["found_edges"]}
@@ -186,6 +189,8 @@ def add_arguments(p):
     p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
+    p.add_argument("--from-results", nargs="+", metavar="RESULTS.json",
+                   help="only summarize the rows of earlier runs (e.g. seeds run in parallel)")
 
 
 def summarize(rows: Sequence[dict]) -> dict:
@@ -195,7 +200,8 @@ def summarize(rows: Sequence[dict]) -> dict:
         rs = [r for r in rows if r["world"] == key]
         fig: dict = {"seeds": [r["seed"] for r in rs]}
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
-                     "position_error_mean", "node_recall_viewed", "edge_recall_driven"):
+                     "position_error_mean", "node_recall_viewed", "edge_recall_driven", "node_precision_scaled",
+                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
@@ -234,12 +240,50 @@ def format_summary(s: dict) -> str:
                      f"{mm(f['node_recall'])} ({mm(f['node_recall_viewed'])}) | {f['all_rooms_right']}/{len(seeds)} | "
                      f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
+    lines.append("")
+    lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
+                 "odometry scale | position error of matches (m) |")
+    lines.append("|---|---|---|---|---|---|")
+    for key, f in s.items():
+        lines.append(f"| {key} | {mm(f.get('node_precision_scaled'))} | {mm(f.get('node_recall_scaled'))} | "
+                     f"{mm(f.get('edge_recall_scaled'))} | {mm(f.get('odometry_scale'))} | "
+                     f"{mm(f.get('position_error_mean'))} |")
     return "\n".join(lines)
+
+
+def _from_results(paths) -> list:
+    from semloc.mapping.compare import compare_maps
+
+    rows = []
+    for p in paths:
+        with open(p) as fh:
+            text = fh.read()
+        try:
+            found = json.loads(text)["rows"]
+        except (ValueError, KeyError, TypeError):  # the progress log of a run (one row per line on stderr)
+            found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+        d = os.path.splitext(p)[0] if os.path.isdir(os.path.splitext(p)[0]) else os.path.dirname(p)
+        for r in found:
+            if "node_recall_scaled" not in r:  # older rows: the scale diagnostic from the saved built map
+                rs = compare_maps(load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml")),
+                                  load_map(os.path.join(d, f"{r['world']}-truth.yaml")), scale=True)
+                r.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
+                         edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+            rows.append(r)
+    return rows
 
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
 
+    if args.from_results:
+        rows = _from_results(args.from_results)
+        summary = summarize(rows)
+        os.makedirs(args.out_dir, exist_ok=True)
+        with open(os.path.join(args.out_dir, "summary.json"), "w") as fh:
+            json.dump({"rows": rows, "summary": summary}, fh, indent=1, default=str)
+        print(format_summary(summary))
+        return 0
     seeds = parse_seeds(args.seeds)
     cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     rows = []
