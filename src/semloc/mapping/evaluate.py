@@ -24,7 +24,7 @@ from semloc.core.maps import WorldMap, load_map, save_map
 from semloc.mapping.builder import MappingConfig
 
 WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
-DURATION = {"uc3m": 240.0, "floor0": 900.0}  # s: long enough for a walk to drive (nearly) every edge
+DURATION = {"uc3m": 600.0, "floor0": 1200.0}  # s: long enough for a walk to drive (nearly) every edge
 HELD_OUT = list(range(300, 320))
 
 
@@ -113,6 +113,23 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
             "supernode_accuracy": sup_ok / n_sup if n_sup else None}
 
 
+def tour_truth(path: str) -> tuple[set, set]:
+    """(nodes viewed, edges driven) of a simulated recording from its ground truth: the sequence of nodes
+    the robot faced, repeats collapsed (what a perfect builder could know of the world from this tour)."""
+    from mcap.reader import make_reader
+    from mcap_ros1.decoder import DecoderFactory
+
+    seq = []
+    with open(path, "rb") as fh:
+        for _, _, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/semloc/ground_truth"]):
+            t = json.loads(msg.data)
+            n = t.get("node")
+            if n is not None and (not seq or seq[-1] != n):
+                seq.append(n)
+    return set(map(str, seq)), {frozenset((str(a), str(b))) for a, b in zip(seq, seq[1:]) if a != b}
+
+
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
                  config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".") -> dict:
     from semloc.mapping.compare import compare_maps
@@ -133,6 +150,17 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}
+    rs = compare_maps(built, truth, scale=True)  # diagnostic: with the odometry's scale error taken out
+    out.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
+               edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+    seen, driven = tour_truth(tour)
+    matched = {str(x) for x in r["match"].values()}
+    found = {frozenset(map(str, e)) for e in r["found_edges"]}
+    true_edges = {frozenset((str(e.a), str(e.b))) for e in truth.edges}
+    driven &= true_edges
+    out.update(nodes_viewed=len(seen), edges_driven=len(driven),
+               node_recall_viewed=len(matched & seen) / len(seen) if seen else None,
+               edge_recall_driven=len(found & driven) / len(driven) if driven else None)
     if localization:
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
         on_truth = localize(rec, truth)
@@ -156,11 +184,13 @@ def add_arguments(p):
     p.add_argument("--worlds", default="uc3m,floor0", help="worlds: uc3m, floor0 (building.yaml's floor 0)")
     p.add_argument("--seeds", default="300-319", help="tour seeds (default: the held-out 300-319); each is "
                                                        "localized on by the next one's recording")
-    p.add_argument("--fps", type=float, default=10.0, help="simulated frame rate (default 10)")
-    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 240, floor0 900)")
+    p.add_argument("--fps", type=float, default=5.0, help="simulated frame rate (default 5)")
+    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 600, floor0 1200)")
     p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
+    p.add_argument("--from-results", nargs="+", metavar="RESULTS.json",
+                   help="only summarize the rows of earlier runs (e.g. seeds run in parallel)")
 
 
 def summarize(rows: Sequence[dict]) -> dict:
@@ -170,7 +200,8 @@ def summarize(rows: Sequence[dict]) -> dict:
         rs = [r for r in rows if r["world"] == key]
         fig: dict = {"seeds": [r["seed"] for r in rs]}
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
-                     "position_error_mean"):
+                     "position_error_mean", "node_recall_viewed", "edge_recall_driven", "node_precision_scaled",
+                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
@@ -187,8 +218,8 @@ def summarize(rows: Sequence[dict]) -> dict:
 
 
 def format_summary(s: dict) -> str:
-    lines = ["| world | seeds | node precision | node recall | all rooms right | edge recall | spurious edges | "
-             "node MAP: true map → built (pp) | supernode MAP: true map → built (pp) |",
+    lines = ["| world | seeds | node precision | node recall (of viewed) | all rooms right | edge recall (of driven) | "
+             "spurious edges | node MAP % true map → built (diff pp; range) | supernode MAP % true map → built |",
              "|---|---|---|---|---|---|---|---|---|"]
 
     def mm(f, pct=False):
@@ -206,14 +237,53 @@ def format_summary(s: dict) -> str:
     for key, f in s.items():
         seeds = f["seeds"]
         lines.append(f"| {key} | {seeds[0]}–{seeds[-1]} ({len(seeds)}) | {mm(f['node_precision'])} | "
-                     f"{mm(f['node_recall'])} | {f['all_rooms_right']}/{len(seeds)} | {mm(f['edge_recall'])} | "
+                     f"{mm(f['node_recall'])} ({mm(f['node_recall_viewed'])}) | {f['all_rooms_right']}/{len(seeds)} | "
+                     f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
+    lines.append("")
+    lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
+                 "odometry scale | position error of matches (m) |")
+    lines.append("|---|---|---|---|---|---|")
+    for key, f in s.items():
+        lines.append(f"| {key} | {mm(f.get('node_precision_scaled'))} | {mm(f.get('node_recall_scaled'))} | "
+                     f"{mm(f.get('edge_recall_scaled'))} | {mm(f.get('odometry_scale'))} | "
+                     f"{mm(f.get('position_error_mean'))} |")
     return "\n".join(lines)
+
+
+def _from_results(paths) -> list:
+    from semloc.mapping.compare import compare_maps
+
+    rows = []
+    for p in paths:
+        with open(p) as fh:
+            text = fh.read()
+        try:
+            found = json.loads(text)["rows"]
+        except (ValueError, KeyError, TypeError):  # the progress log of a run (one row per line on stderr)
+            found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+        d = os.path.splitext(p)[0] if os.path.isdir(os.path.splitext(p)[0]) else os.path.dirname(p)
+        for r in found:
+            if "node_recall_scaled" not in r:  # older rows: the scale diagnostic from the saved built map
+                rs = compare_maps(load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml")),
+                                  load_map(os.path.join(d, f"{r['world']}-truth.yaml")), scale=True)
+                r.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
+                         edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+            rows.append(r)
+    return rows
 
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
 
+    if args.from_results:
+        rows = _from_results(args.from_results)
+        summary = summarize(rows)
+        os.makedirs(args.out_dir, exist_ok=True)
+        with open(os.path.join(args.out_dir, "summary.json"), "w") as fh:
+            json.dump({"rows": rows, "summary": summary}, fh, indent=1, default=str)
+        print(format_summary(summary))
+        return 0
     seeds = parse_seeds(args.seeds)
     cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     rows = []
