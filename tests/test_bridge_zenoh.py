@@ -400,6 +400,7 @@ def test_the_drivers_room_mark_arrives_and_only_on_its_exact_key(robot):
         t.mark("")  # the end of the room
         assert wait_for(lambda: marks[-1:] == [("", None)])
         assert robot.status()["teleop"]["mark"] == ["", None] and robot.cmd["marks"] == 2
+        assert wait_for(lambda: t.marks_confirmed() == 2)  # the robot's status (5 Hz) confirms them
         key_before = robot.decoder.rejected["key"]
         for key in ["semloc/mobe/mar$*", "semloc/*/mark", "semloc/mobe/m$*k"]:  # reach the mark subscriber only
             s.put(key, wire.encode_mark(t._next_seq(), 0.0, t.secret, "garage"), congestion_control=BLOCK)
@@ -512,9 +513,13 @@ def test_teleop_cli_drives_from_piped_keys(robot):
         assert wait_for(lambda: len(marks) == 3, timeout=6)
         assert marks == [("lab", "laboratory"), ("garage", None), ("", None)]
         assert robot.last_output[0] == pytest.approx(0.2)
+        time.sleep(0.5)  # a status (5 Hz) confirms them
         p.stdin.write("q")
         p.stdin.flush()
         assert p.wait(10) == 0
+        err = p.stderr.read()
+        assert "mark sent: room 'lab', scene 'laboratory'" in err and "mark cancelled" in err
+        assert "the robot took the mark" in err
         assert robot.last_output == (0.0, 0.0) and robot.stop_events[-1][1] == "release"
     finally:
         robot.on_mark = None

@@ -83,6 +83,8 @@ class TeleopClient:
         self._pub = session.declare_publisher(self.keys.cmd_vel, **qos("cmd_vel"))
         self._mark_pub = session.declare_publisher(self.keys.mark, **qos("mark"))
         self.marks_sent = 0
+        self._robot_marks: Optional[int] = None  # the robot's count of accepted marks, from its last status
+        self._status_sub = session.declare_subscriber(self.keys.status, self._on_status)  # it confirms marks
 
     @property
     def public_name(self) -> Optional[str]:
@@ -164,6 +166,20 @@ class TeleopClient:
         self._mark_pub.put(payload)
         self.marks_sent += 1
 
+    def marks_confirmed(self) -> Optional[int]:
+        """How many room marks the robot says it has taken (``teleop.counts.marks`` of its latest status,
+        at most a status period old), None before its first status."""
+        return self._robot_marks
+
+    def _on_status(self, sample):
+        msg = wire.Decoder()(sample.payload.to_bytes(), expect=wire.STATUS)
+        if msg is None or str(sample.key_expr) != self.keys.status:
+            return
+        counts = (msg.data.get("teleop") or {}).get("counts") or {}
+        n = counts.get("marks", 0)
+        if isinstance(n, int) and not isinstance(n, bool):
+            self._robot_marks = n
+
     def set_target(self, v: float, w: float):
         p = self.profile
         with self._lock:
@@ -238,7 +254,9 @@ class TeleopClient:
                     log.debug("teleop: release not sent (%s)", exc)
         self.secret = None
         self._drop_token()
-        for pub in (self._pub, self._mark_pub):
+        for pub in (self._pub, self._mark_pub, self._status_sub):
+            if pub is None:
+                continue
             try:
                 pub.undeclare()
             except self._zenoh.ZError as exc:

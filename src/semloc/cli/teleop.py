@@ -114,6 +114,10 @@ class MarkPrompt:
         return None
 
 
+#: seconds to wait for the robot's status to confirm a mark
+MARK_CONFIRM_S = 3.0
+
+
 def _send_mark(client, room: str, scene) -> str:
     """Send one mark; the line to show (a bad name or a lost lease is shown, never fatal)."""
     from semloc.bridge.teleop import TeleopRefused
@@ -164,14 +168,27 @@ def run(args) -> int:
               file=sys.stderr, flush=True)
         shown = None
         prompt = MarkPrompt()
+        pending = None  # (marks the robot had taken before ours, deadline) of a mark sent and not yet confirmed
         for k in _keys(sys.stdin):
+            if pending is not None:
+                taken = client.marks_confirmed()
+                if taken is not None and taken > pending[0]:
+                    print(f"\rthe robot took the mark ({taken} so far)\x1b[K", file=sys.stderr, flush=True)
+                    pending = None
+                elif time.monotonic() > pending[1]:
+                    print(f"\rthe robot has not confirmed the mark within {MARK_CONFIRM_S:g} s (is it still ours? "
+                          f"see its status)\x1b[K", file=sys.stderr, flush=True)
+                    pending = None
             if k is not None and prompt.active:
                 done = prompt.feed(k)
                 if done is None:
                     print(f"\rroom[/scene]: {prompt.text}\x1b[K", end="", file=sys.stderr, flush=True)
                     continue
                 what, room, scene = done
+                before = client.marks_confirmed()
                 line = _send_mark(client, room, scene) if what == "mark" else "mark cancelled"
+                if line.startswith("mark sent") and before is not None:  # (no status yet: nothing to compare)
+                    pending = (before, time.monotonic() + MARK_CONFIRM_S)
                 print(f"\r{line}\x1b[K", file=sys.stderr, flush=True)
                 shown = None
                 continue
