@@ -236,7 +236,9 @@ def format_summary(s: dict) -> str:
 
     for key, f in s.items():
         seeds = f["seeds"]
-        lines.append(f"| {key} | {seeds[0]}–{seeds[-1]} ({len(seeds)}) | {mm(f['node_precision'])} | "
+        span = (f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
+                else ", ".join(map(str, seeds)))
+        lines.append(f"| {key} | {span} ({len(seeds)}) | {mm(f['node_precision'])} | "
                      f"{mm(f['node_recall'])} ({mm(f['node_recall_viewed'])}) | {f['all_rooms_right']}/{len(seeds)} | "
                      f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
