@@ -169,3 +169,15 @@ def test_floor_world_and_the_evaluation_summary(tmp_path):
     assert f["node_precision"] == {"mean": 0.75, "min": 0.5, "max": 1.0}
     assert f["node_accuracy"]["diff_mean_pp"] == pytest.approx(-10.0) and f["all_rooms_right"] == 2
     assert "| w | 300–301 (2) |" in format_summary(summarize(rows))
+
+
+def test_docs_mapping_python_example_runs(capsys):
+    """docs/mapping.md's Python example runs and prints what it says."""
+    import re
+
+    text = open("docs/mapping.md", encoding="utf-8").read()
+    (code,) = re.findall(r"```python\n(.*?)```", text.split("## Show")[0], flags=re.S)
+    exec(compile(code, "docs/mapping.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    said = [ln[2:] for ln in code.splitlines() if ln.startswith("# ")]
+    assert out == said

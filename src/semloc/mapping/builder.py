@@ -435,7 +435,7 @@ class MapBuilder:
             inst = self.instances[k]
             kind = "door" if inst.cls == self.door_class else "object"
             nodes.append(Node(ids[k], rooms[ids[k]], inst.cls, kind, _r(circular_mean(inst.headings)), None,
-                              tuple(round(c, 3) for c in inst.position)))
+                              tuple(round(c, 3) + 0.0 for c in inst.position)))
         # a door that joins nothing (seen only at the end of a tour, or inside one room) is an ordinary node
         room_of = {n.id: n.supernode for n in nodes}
         joins = {n.id for n in nodes if n.kind == "door"
@@ -536,4 +536,4 @@ class MapBuilder:
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
-    return None if x is None else round(float(x), nd)
+    return None if x is None else round(float(x), nd) + 0.0  # never -0.0
