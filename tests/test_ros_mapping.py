@@ -126,6 +126,22 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         _wait(lambda: ((served() or {}).get("map_version") or 0) > first["map_version"], 10, "a new map version")
         teleop.close()
 
+        # a malformed detections message is counted and dropped; the node goes on
+        from std_msgs.msg import UInt32
+
+        from semloc.msg import Detection
+
+        bad_count = Collector("/tmap/mapping_node/bad_messages", UInt32)
+        junk = rospy.Publisher("/tmap/detections", DetectionArray, queue_size=5)
+        _wait(lambda: junk.get_num_connections() > 0, 10, "mapping_node on detections")
+        m = DetectionArray(class_names=["chair", "table"])
+        m.header.stamp = rospy.Time.now()
+        m.detections.append(Detection(class_name="chair", probability=float("nan"), class_probs=[0.5]))
+        junk.publish(m)
+        _wait(lambda: any(c.data >= 1 for _, c in bad_count.snapshot()), 10, "the bad message counted")
+        junk.unregister()
+        bad_count.close()
+
         rospy.wait_for_service("/tmap/save_map", timeout=10)
         res = rospy.ServiceProxy("/tmap/save_map", SaveMap)(path="")
         assert res.success, res.message
