@@ -51,6 +51,16 @@ def test_the_example_in_docs_mapping_is_this_one():
     assert yaml.safe_load(block) == yaml.safe_load(EXAMPLE)
 
 
+def test_the_python_example_in_docs_mapping_runs(capsys):
+    import re
+
+    doc = open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "docs", "mapping.md")).read()
+    (code,) = re.findall(r"```python\n(.*?)```", doc.split("## Room marks", 1)[1].split("\n## ", 1)[0], flags=re.S)
+    exec(compile(code, "docs/mapping.md", "exec"), {})
+    said = [ln[2:] for ln in code.splitlines() if ln.startswith("# ") and not ln.startswith("# marks")]
+    assert capsys.readouterr().out.splitlines() == said == ["lab laboratory garage"]
+
+
 def test_an_end_less_entry_ends_at_the_next_start_and_gaps_stay_gaps(tmp_path):
     p = write(tmp_path, "version: 1\nmarks:\n  - {start: 2, room: a}\n  - {start: 5, end: 7, room: b}\n"
                         "  - {start: 9, room: c, scene: garage}\n")
