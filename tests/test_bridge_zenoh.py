@@ -368,18 +368,84 @@ def test_commands_and_claims_count_only_on_their_exact_keys(robot):
         for key in HOSTILE_KEYS:
             for _ in range(3):
                 s.put(key, wire.encode_cmd_vel(t._next_seq(), 0.0, t.secret, 0.3, 0.0), congestion_control=BLOCK)
-        assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS))
+        # each of the bridge's subscribers a stray put reaches (cmd_vel, and mark for the wider spellings) counts it
+        reached = sum(1 + zenoh.KeyExpr(key).intersects(zenoh.KeyExpr(Keys("mobe").mark)) for key in HOSTILE_KEYS)
+        assert reached == len(HOSTILE_KEYS) + 4
+        assert wait_for(lambda: robot.decoder.rejected["key"] == 3 * reached)
         for key in ("semloc/mobe/teleop/*", "semloc/**", "semloc/mobe/teleop/cl$*"):
             replies = list(s.get(key, payload=wire.encode_claim(t._next_seq(), 0.0, "mallory", None, release=True),
                                  timeout=1.0))
             errs = [r.err.payload.to_bytes().decode() for r in replies if r.err is not None]
             assert any("claims are accepted on semloc/mobe/teleop/claim only" in e for e in errs), errs
-        assert robot.decoder.rejected["key"] == 3 * len(HOSTILE_KEYS) + 3
+        assert robot.decoder.rejected["key"] == 3 * reached + 3
         assert robot.outputs.moves() == n and robot.holder == t.public_name  # nothing moved, lease kept
         t.send(0.05, 0.0)  # the exact key still works
         assert wait_for(lambda: robot.outputs.moves() == n + 1)
         t.close()
     finally:
+        s.close()
+
+
+def test_the_drivers_room_mark_arrives_and_only_on_its_exact_key(robot):
+    """A MARK proving the lease on exactly semloc/mobe/mark reaches on_mark; other spellings are rejected
+    and counted, a mark without the secret is refused (bad_proof), and a mark moves nothing."""
+    marks = []
+    robot.on_mark = lambda room, scene: marks.append((room, scene))
+    s, s2 = laptop(robot.endpoint), laptop(robot.endpoint)
+    try:
+        t = TeleopClient(s, "mobe", name="alice")
+        t.claim()
+        t.mark("lab", "laboratory")
+        assert wait_for(lambda: marks == [("lab", "laboratory")])
+        t.mark("")  # the end of the room
+        assert wait_for(lambda: marks[-1:] == [("", None)])
+        assert robot.status()["teleop"]["mark"] == ["", None] and robot.cmd["marks"] == 2
+        assert wait_for(lambda: t.marks_confirmed() == 2)  # the robot's status (5 Hz) confirms them
+        key_before = robot.decoder.rejected["key"]
+        for key in ["semloc/mobe/mar$*", "semloc/*/mark", "semloc/mobe/m$*k"]:  # reach the mark subscriber only
+            s.put(key, wire.encode_mark(t._next_seq(), 0.0, t.secret, "garage"), congestion_control=BLOCK)
+        assert wait_for(lambda: robot.decoder.rejected["key"] - key_before == 3)
+        bad = robot.cmd["bad_proof"]
+        s2.put(Keys("mobe").mark, wire.encode_mark(10**6, 0.0, bytes(16), "garage"), congestion_control=BLOCK)
+        assert wait_for(lambda: robot.cmd["bad_proof"] == bad + 1)
+        time.sleep(0.2)
+        assert marks == [("lab", "laboratory"), ("", None)] and robot.outputs.moves() == 0
+        t.close()
+        with pytest.raises(TeleopRefused, match="claim"):
+            t.mark("lab")  # no lease any more
+    finally:
+        robot.on_mark = None
+        s.close()
+        s2.close()
+
+
+def built(n):
+    """The map info of a map being built with ``n`` nodes in a row (what mapping mode serves)."""
+    ids = [str(i) for i in range(n)]
+    return {"node_ids": ids, "supernode_ids": ["lab"], "scenes": list(UC3M.scenes), "node_supernode": ["lab"] * n,
+            "node_objects": ["chair"] * n, "positions": [[float(i), 0.5 * i] for i in range(n)],
+            "edges": [[a, b] for a, b in zip(ids, ids[1:])], "frame": "odom"}
+
+
+def test_a_map_being_built_is_served_and_the_monitor_fetches_each_new_version(robot):
+    """Bridge.set_map (mapping live): the status names the new map_version at once, the monitor asks the
+    robot's own session for the map again, and its snapshot (what the web page draws) is the new map."""
+    s = laptop(robot.endpoint)
+    mon = MonitorClient(s)
+    try:
+        assert wait_for(lambda: mon.robots.get("mobe") is not None and mon.robots["mobe"].map is not None)
+        snap = mon.snapshot()["robots"][0]
+        assert snap["layout"]["node_ids"] == NODE_IDS and snap["map_version"] == 0
+        for n, version in ((3, 1), (5, 2)):
+            assert robot.set_map(built(n)) == version and robot.status()["map_version"] == version
+            assert wait_for(lambda: (mon.snapshot()["robots"][0]["layout"] or {}).get("node_ids") == built(n)["node_ids"],
+                            timeout=5)
+            snap = mon.snapshot()["robots"][0]
+            assert snap["map_version"] == version and snap["zid"] == robot.zid
+            assert snap["layout"]["positions"] == built(n)["positions"] and snap["layout"]["edges"] == built(n)["edges"]
+        assert not snap["ignored"].get("foreign")
+    finally:
+        mon.close()
         s.close()
 
 
@@ -436,14 +502,27 @@ def test_teleop_cli_drives_from_piped_keys(robot):
     cmd = [PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "mobe"]
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        marks = []
+        robot.on_mark = lambda room, scene: marks.append((room, scene))
         p.stdin.write("ww")
         p.stdin.flush()
         assert wait_for(lambda: robot.last_output[0] == pytest.approx(0.2), timeout=6)
+        # m, a line (room/scene), Enter: a mark; Esc cancels one; the robot keeps driving meanwhile
+        p.stdin.write("mlab/laboratory\nmgarx\x7fage\nmnope\x1bm\n")
+        p.stdin.flush()
+        assert wait_for(lambda: len(marks) == 3, timeout=6)
+        assert marks == [("lab", "laboratory"), ("garage", None), ("", None)]
+        assert robot.last_output[0] == pytest.approx(0.2)
+        time.sleep(0.5)  # a status (5 Hz) confirms them
         p.stdin.write("q")
         p.stdin.flush()
         assert p.wait(10) == 0
+        err = p.stderr.read()
+        assert "mark sent: room 'lab', scene 'laboratory'" in err and "mark cancelled" in err
+        assert "the robot took the mark" in err
         assert robot.last_output == (0.0, 0.0) and robot.stop_events[-1][1] == "release"
     finally:
+        robot.on_mark = None
         if p.poll() is None:
             p.kill()
     bad = subprocess.run([PY, "-m", "semloc", "teleop", "--connect", robot.endpoint, "--robot", "nosuch",

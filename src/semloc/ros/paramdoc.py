@@ -17,7 +17,7 @@ import os
 import re
 import sys
 
-NODES = ("camera_node", "recognition_node", "localization_node", "zenoh_bridge")
+NODES = ("camera_node", "recognition_node", "localization_node", "zenoh_bridge", "mapping_node")
 
 
 def node_params() -> dict:
@@ -71,6 +71,9 @@ def tables() -> dict:
     out["Params"] = model_table(Params)
     out["PipelineConfig"] = model_table(PipelineConfig)
     out["DetectorConfig"] = model_table(DetectorConfig)
+    from semloc.mapping.builder import MappingConfig
+
+    out["MappingConfig"] = model_table(MappingConfig)
     return out
 
 
