@@ -2,8 +2,10 @@
 
     semloc simulate --world worlds/uc3m.yaml --duration 120 --seed 7 --out rec.mcap
 
-The robot walks the world's adjacency graph like a teleoperator would and
-every frame is rendered as an Asus Xtion would see it (docs/simulate.md).
+The robot walks the world's adjacency graph like a teleoperator would, driving
+through the world's layout (rooms, doors, object positions), and every frame is
+rendered as an Asus Xtion would see it from the robot's true pose
+(docs/simulate.md).
 """
 from __future__ import annotations
 
@@ -50,6 +52,10 @@ def add_arguments(p):
     p.add_argument("--scene-of", action="append", metavar="ID=SCENE", default=[],
                    help="the true scene of a supernode that has no preset scene and whose id names none "
                         "(repeatable), e.g. --scene-of room7=office")
+    p.add_argument("--marks", choices=["none", "rooms", "scenes"], default="rooms",
+                   help="room marks on /semloc/room_mark (semloc/RoomMark) whenever the robot enters a room, as a "
+                        "teleoperator would mark them: rooms = the room (supernode id) only (default; the scene "
+                        "is left to the recognizer), scenes = also its true scene type, none = no marks")
     p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="JPEG quality 1-100 (default 80, as image_transport)")
 
 
@@ -87,9 +93,10 @@ def run(args) -> int:
         if sc not in SCENES:
             raise CLIError(f"{args.world}: supernode {world.supernode_ids[m]!r} has scene {sc!r}, which the "
                            f"renderer cannot draw (known: {', '.join(SCENES)})")
-    unknown = sorted(set(world.objects) - set(CLASSES))
+    unknown = sorted({str(n.object) for n in world.nodes} - set(CLASSES))
     if unknown:
-        raise CLIError(f"{args.world}: object classes {', '.join(unknown)} cannot be rendered")
+        raise CLIError(f"{args.world}: object class{'es' if len(unknown) > 1 else ''} {', '.join(unknown)} cannot be "
+                       f"rendered (the simulator draws: {', '.join(CLASSES)})")
     if args.fps > 1000 or args.duration * args.fps > MAX_FRAMES:
         raise CLIError(f"--duration {args.duration:g} at --fps {args.fps:g}: more than {MAX_FRAMES} frames "
                        f"(at most {MAX_FRAMES} frames, 1000 Hz)")
@@ -105,6 +112,6 @@ def run(args) -> int:
 
     summary = simulate(world, args.out, duration=args.duration, seed=args.seed, width=w, height=h,
                        fps=args.fps, raw=args.raw, kidnap_at=args.kidnap_at, start=start, scene_of=scene_of,
-                       jpeg_quality=args.jpeg_quality, progress=bar)
+                       jpeg_quality=args.jpeg_quality, progress=bar, marks=args.marks)
     print(f"{summary}  [{summary.frames / max(summary.seconds, 1e-9):.0f} frames/s]")
     return 0

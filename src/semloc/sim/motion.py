@@ -42,8 +42,8 @@ from semloc.core.geometry import wrap_angle
 from semloc.sim import layout as L
 from semloc.sim.walk import FrameTruth, Segment
 
-DRIVE_SPEED = 0.6  # m/s, transits and approaches
-TURN_RATE = 1.2  # rad/s, turns of a transit
+DRIVE_SPEED = 0.7  # m/s, transits and approaches
+TURN_RATE = 1.5  # rad/s, turns of a transit
 VIEW_TURN_RATE = 2.0  # rad/s at most, the turns that bring an object into view and out of it
 ENTER_VISIBLE = 0.35  # fraction of the object in view when its view starts and ends
 VIEW_ENTER, VIEW_LEAVE = 0.22, 0.16  # shares of a view's duration spent turning in / out

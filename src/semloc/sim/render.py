@@ -213,7 +213,8 @@ class _Sprite:
         this depth at the node's map position, so the object's depth back-projects to it."""
         if getattr(self, "_mid", None) is None:
             m = self.mask >= 128
-            dull = m & (self.mat != MAT_SHINY)  # what the depth camera reads (shiny parts mostly read nothing)
+            # what the depth camera reads: shiny and dark parts mostly read nothing (_xtion_depth)
+            dull = m & (self.mat != MAT_SHINY) & (self.color[:, :, 1] >= 60)
             d = self.doff[dull if dull.sum() > 0.2 * m.sum() else m]
             self._mid = float(np.median(d)) if d.size else 0.0
         return self._mid
