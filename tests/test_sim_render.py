@@ -63,7 +63,8 @@ def test_every_class_renders_in_front_of_the_wall(renderer, cls):
         out[y:y + h, x:x + w] = False
         out[100:] = False  # above the horizon, outside the box: walls
         wall = fr.depth[out & (fr.depth > 0)]
-        assert len(wall) == 0 or np.median(wall) > 4300
+        assert len(wall) > 0.2 * out.sum()  # the wall is seen beside and above the object ...
+        assert np.median(wall) > 4300  # ... and far behind it
 
 
 def test_boxes_are_exact_visible_extent(renderer):

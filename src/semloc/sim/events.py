@@ -42,6 +42,7 @@ from typing import Optional
 import numpy as np
 
 from semloc.core.maps import WorldMap
+from semloc.sim.scenes import scene_of_room
 from semloc.sim.walk import OdometryDrift, Segment, teleop_walk
 from semloc.util import atomic_write
 
@@ -116,14 +117,10 @@ class SynthConfig:
 
 def true_scene(world: WorldMap, m: int) -> Optional[str]:
     """The true scene of supernode m: its preset ``scene``, else the longest
-    scene name contained in its id (uc3m ids are scene names, building ids look
-    like ``f0r03_laboratory``); None if neither."""
-    s = world.supernodes[m]
-    if s.scene is not None:
-        return s.scene
-    sid = str(s.id).lower()
-    found = [k for k in world.scenes if k.lower() in sid]
-    return max(found, key=len) if found else None
+    scene name of the map contained in its id (uc3m ids are scene names,
+    building ids look like ``f0r03_laboratory``); None if neither. The rule is
+    :func:`semloc.sim.scenes.scene_of_room`, shared with the renderer."""
+    return scene_of_room(world, m)
 
 
 def true_scenes(world: WorldMap) -> list[Optional[str]]:

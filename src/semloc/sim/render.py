@@ -36,9 +36,11 @@ import cv2
 import numpy as np
 
 from semloc.drivers import CameraIntrinsics
+from semloc.sim.scenes import scene_of_room
 
 SCENES = ("laboratory", "garage", "classroom", "office", "kitchen", "corridor")
-CLASSES = ("door", "chair", "table", "monitor", "cabinet", "shelf", "bicycle", "whiteboard", "sofa", "sink", "bed")
+CLASSES = ("door", "chair", "table", "monitor", "cabinet", "shelf", "bicycle", "whiteboard", "sofa", "sink", "bed",
+           "refrigerator", "toilet", "potted_plant", "laptop", "oven")
 
 CAMERA_HEIGHT = 0.8  # m above the floor
 MIN_WALL = 5.0  # walls are at least this far (range; depth >= 4.37 m at the image edge; objects <= 4 m)
@@ -48,32 +50,20 @@ BASELINE = 0.075  # projector-camera baseline (m): width of the IR shadow
 
 # --------------------------------------------------------------------------- scene labels
 def true_scene(world, supernode_index: int, scene_of: Optional[dict] = None) -> str:
-    """The true scene type of supernode ``supernode_index`` of ``world``.
-
-    1. its preset ``scene:`` in the map, if given;
-    2. else ``scene_of[id]`` (the ``--scene-of ID=SCENE`` option), if given;
-    3. else the scene whose name is contained in the supernode id (longest
-       match; ``"f0r03_laboratory"`` -> laboratory, ``"garage"`` -> garage),
-       among the map's scenes first, then every scene the renderer knows.
+    """The true scene type of supernode ``supernode_index`` of ``world`` by the rule of
+    :func:`semloc.sim.scenes.scene_of_room` (preset ``scene:``, else ``scene_of``, else the scene named in its id,
+    among the map's scenes, then every scene the renderer knows).
 
     Raises ValueError naming the supernode when none applies.
     """
-    sn = world.supernodes[supernode_index]
-    if sn.scene is not None:
-        return str(sn.scene)
-    if scene_of:
-        for key in (sn.id, str(sn.id)):
-            if key in scene_of:
-                return str(scene_of[key])
-    sid = str(sn.id).lower()
-    for vocabulary in (list(world.scenes), list(SCENES)):
-        hits = [s for s in vocabulary if str(s).lower() in sid]
-        if hits:
-            return str(max(hits, key=len))
-    raise ValueError(
-        f"supernode {sn.id!r} has no preset scene and its id names no scene type "
-        f"({', '.join(world.scenes)}); give one with --scene-of {sn.id}=SCENE"
-    )
+    found = scene_of_room(world, supernode_index, scene_of, SCENES)
+    if found is None:
+        sn = world.supernodes[supernode_index]
+        raise ValueError(
+            f"supernode {sn.id!r} has no preset scene and its id names no scene type "
+            f"({', '.join(world.scenes)}); give one with --scene-of {sn.id}=SCENE"
+        )
+    return found
 
 
 @dataclass
@@ -636,8 +626,114 @@ def _bed(rng, ppm):
     return cv
 
 
+def _refrigerator(rng, ppm):
+    w, h = rng.uniform(0.6, 0.9), rng.uniform(1.6, 1.95)
+    cv = _Canvas(w, h, ppm)
+    body = _rgb(rng, (236, 236, 232), 10) if rng.random() < 0.6 else _rgb(rng, (175, 180, 186), 15)
+    steel = body[0] < 200  # brushed steel (diffuse enough for the projector) or white enamel
+    cv.rect(0, 0.03, w, h, body, 0.0, _Canvas.TEX_METAL if steel else _Canvas.TEX_PLASTIC)
+    cv.rect(0.03, 0.0, w - 0.03, 0.05, _shade(body, 0.35), 0.05)  # plinth grille
+    split = h * rng.uniform(0.55, 0.68)  # freezer below or above
+    cv.rect(0, split - 0.008, w, split + 0.008, _shade(body, 0.55), 0.01)
+    side = w - 0.06 if rng.random() < 0.5 else 0.035
+    handle = _rgb(rng, (150, 152, 158), 20)
+    cv.rect(side, split + 0.1, side + 0.025, split + 0.5, handle, -0.03, _Canvas.TEX_METAL, MAT_SHINY)
+    cv.rect(side, split - 0.45, side + 0.025, split - 0.1, handle, -0.03, _Canvas.TEX_METAL, MAT_SHINY)
+    for _ in range(int(rng.integers(0, 5))):  # magnets and notes
+        x, y = rng.uniform(0.08, w - 0.2), rng.uniform(split + 0.15, h - 0.2)
+        cv.rect(x, y, x + rng.uniform(0.07, 0.15), y + rng.uniform(0.08, 0.16), _hsv(rng, (0, 179), (0, 120),
+                (170, 250)), -0.005)
+    return cv
+
+
+def _toilet(rng, ppm):
+    w = rng.uniform(0.36, 0.44)
+    cv = _Canvas(w + 0.08, rng.uniform(0.75, 0.85), ppm)
+    ceramic = _rgb(rng, (242, 242, 238), 6)
+    cx = cv.w_m / 2
+    tank_y = rng.uniform(0.4, 0.45)
+    cv.rect(cx - w / 2 - 0.02, tank_y, cx + w / 2 + 0.02, cv.h_m - 0.02, ceramic, 0.45, _Canvas.TEX_PLASTIC)
+    cv.rect(cx - w / 2 - 0.03, cv.h_m - 0.04, cx + w / 2 + 0.03, cv.h_m, _shade(ceramic, 0.95), 0.43,
+            _Canvas.TEX_PLASTIC)
+    cv.rect(cx - 0.03, cv.h_m - 0.035, cx + 0.03, cv.h_m - 0.005, (190, 192, 196), 0.42, 0, MAT_SHINY)  # flush
+    cv.poly([(cx - 0.11, 0), (cx + 0.11, 0), (cx + 0.14, 0.3), (cx - 0.14, 0.3)], _shade(ceramic, 0.9), 0.1,
+            _Canvas.TEX_PLASTIC)
+    cv.ellipse(cx, 0.36, w / 2, 0.07, ceramic, 0.0, _Canvas.TEX_PLASTIC)
+    seat = ceramic if rng.random() < 0.7 else _rgb(rng, (60, 60, 62), 15)
+    cv.ellipse(cx, 0.4, w / 2 - 0.01, 0.035, seat, -0.01, _Canvas.TEX_PLASTIC)
+    cv.rect(cx - w / 2 + 0.03, 0.39, cx + w / 2 - 0.03, 0.41, _shade(seat, 0.8), -0.01)
+    return cv
+
+
+def _potted_plant(rng, ppm):
+    pw, ph = rng.uniform(0.28, 0.42), rng.uniform(0.25, 0.4)
+    h = ph + rng.uniform(0.55, 1.1)
+    fw = min(0.75, pw + rng.uniform(0.2, 0.35))
+    cv = _Canvas(fw, h, ppm)
+    cx = fw / 2
+    pot = _hsv(rng, (5, 18), (120, 200), (110, 190)) if rng.random() < 0.6 else _rgb(rng, (225, 225, 220), 20)
+    cv.poly([(cx - pw * 0.4, 0), (cx + pw * 0.4, 0), (cx + pw / 2, ph), (cx - pw / 2, ph)], pot, 0.05,
+            _Canvas.TEX_PLASTIC)
+    cv.rect(cx - pw / 2 - 0.01, ph - 0.04, cx + pw / 2 + 0.01, ph, _shade(pot, 0.85), 0.04)
+    green = _hsv(rng, (38, 75), (110, 220), (60, 150))
+    cv.rect(cx - 0.012, ph, cx + 0.012, ph + (h - ph) * 0.5, _hsv(rng, (15, 25), (80, 150), (50, 100)), 0.15)
+    for _ in range(int(rng.integers(14, 26))):  # leaves: ellipses around the stem
+        x = cx + rng.normal(0, fw / 5)
+        y = ph + rng.uniform(0.15, 0.95) * (h - ph - 0.08)
+        cv.ellipse(float(np.clip(x, 0.06, fw - 0.06)), y, rng.uniform(0.04, 0.09), rng.uniform(0.02, 0.05),
+                   _shade(green, rng.uniform(0.75, 1.25)), float(rng.uniform(0.0, 0.3)), _Canvas.TEX_FABRIC)
+    return cv
+
+
+def _laptop(rng, ppm):
+    # an open laptop on a small side table (seen from 1-4 m a laptop on the floor would be a few pixels)
+    tw, th = rng.uniform(0.45, 0.6), rng.uniform(0.68, 0.76)
+    cv = _Canvas(tw, th + 0.3, ppm)
+    wood = _hsv(rng, (8, 22), (60, 170), (90, 200))
+    cv.rect(0, th - 0.03, tw, th, wood, 0.0, _Canvas.TEX_WOOD)
+    for x in (0.03, tw - 0.06):
+        cv.rect(x, 0, x + 0.03, th - 0.03, _shade(wood, 0.7), 0.05)
+    lw = rng.uniform(0.3, 0.38)
+    x0 = (tw - lw) / 2
+    shell = _rgb(rng, (190, 192, 196), 20) if rng.random() < 0.5 else _rgb(rng, (45, 45, 50), 10)
+    cv.rect(x0 - 0.01, th, x0 + lw + 0.01, th + 0.018, shell, 0.1, _Canvas.TEX_PLASTIC)  # base
+    sh = lw * rng.uniform(0.6, 0.68)
+    cv.rect(x0, th + 0.018, x0 + lw, th + 0.018 + sh, shell, 0.2, _Canvas.TEX_PLASTIC)  # lid
+    bez = 0.012
+    screen = _hsv(rng, (0, 179), (40, 200), (90, 230))
+    cv.rect(x0 + bez, th + 0.018 + bez, x0 + lw - bez, th + 0.018 + sh - bez, screen, 0.2, 0, MAT_SHINY)
+    for k in range(int(rng.integers(2, 5))):  # windows on the desktop
+        ww, hh = rng.uniform(0.3, 0.6) * lw, rng.uniform(0.3, 0.6) * sh
+        ax = x0 + bez + rng.uniform(0, lw - 2 * bez - ww)
+        ay = th + 0.018 + bez + rng.uniform(0, sh - 2 * bez - hh)
+        cv.rect(ax, ay, ax + ww, ay + hh, _rgb(rng, (235, 235, 235), 20), 0.2, 0, MAT_SHINY)
+    return cv
+
+
+def _oven(rng, ppm):
+    w, h = rng.uniform(0.58, 0.75), rng.uniform(0.85, 0.92)
+    cv = _Canvas(w, h, ppm)
+    body = _rgb(rng, (235, 235, 230), 10) if rng.random() < 0.5 else _rgb(rng, (70, 72, 76), 15)
+    cv.rect(0, 0, w, h, body, 0.0, _Canvas.TEX_METAL)
+    cv.rect(0, 0, w, 0.08, _shade(body, 0.5), 0.04)  # drawer / plinth
+    panel = _rgb(rng, (40, 40, 44), 10)
+    cv.rect(0, h - 0.12, w, h - 0.02, panel, 0.0, _Canvas.TEX_PLASTIC)
+    for k in range(int(rng.integers(3, 6))):  # knobs
+        x = w * (k + 1) / 6.5
+        cv.circle(x, h - 0.07, 0.018, (205, 205, 208), -0.02, None, 0, MAT_SHINY)
+    cv.rect(0.0, h - 0.02, w, h, _rgb(rng, (30, 30, 32), 8), 0.3)  # the hob's edge
+    cv.rect(0.05, 0.14, w - 0.05, h - 0.2, _shade(body, 0.85), 0.0)  # door
+    cv.rect(0.09, 0.2, w - 0.09, h - 0.3, (25, 22, 20), 0.02, 0, MAT_SHINY)  # window
+    if rng.random() < 0.5:
+        cv.rect(0.12, 0.24, w - 0.12, 0.3, (200, 120, 40), 0.3)  # a lit element inside
+    cv.rect(0.08, h - 0.25, w - 0.08, h - 0.23, (200, 200, 205), -0.04, _Canvas.TEX_METAL, MAT_SHINY)  # handle
+    return cv
+
+
 _DRAW = {"door": _door, "chair": _chair, "table": _table, "monitor": _monitor, "cabinet": _cabinet,
-         "shelf": _shelf, "bicycle": _bicycle, "whiteboard": _whiteboard, "sofa": _sofa, "sink": _sink, "bed": _bed}
+         "shelf": _shelf, "bicycle": _bicycle, "whiteboard": _whiteboard, "sofa": _sofa, "sink": _sink, "bed": _bed,
+         "refrigerator": _refrigerator, "toilet": _toilet, "potted_plant": _potted_plant, "laptop": _laptop,
+         "oven": _oven}
 _MAX_YAW = {"door": 0.35, "bicycle": 0.45, "whiteboard": 0.4, "bed": 0.3, "sofa": 0.4}
 
 
