@@ -238,8 +238,8 @@ def test_semloc_replay_of_a_bag_equals_its_mcap_twin(tmp_path, semloc_cmd, uc3m_
     import json
 
     m = tmp_path / "sim.mcap"
-    subprocess.run(semloc_cmd + ["simulate", "--world", uc3m_path, "--seed", "201", "--duration", "5",
-                                 "--out", str(m)], check=True, capture_output=True)
+    subprocess.run(semloc_cmd + ["simulate", "--world", uc3m_path, "--seed", "202", "--duration", "20",
+                                 "--fps", "10", "--out", str(m)], check=True, capture_output=True)
     b = tmp_path / "sim.bag"
     subprocess.run(semloc_cmd + ["convert", str(m), str(b)], check=True, capture_output=True)
     runs = {}

@@ -198,18 +198,6 @@ class _Sprite:
     _fill: Optional[float] = None
 
     @property
-    def mid_depth(self) -> float:
-        """Median depth offset of the sprite's dull surface (m behind its front plane), cached: a geometric frame puts
-        this depth at the node's map position, so the object's depth back-projects to it."""
-        if getattr(self, "_mid", None) is None:
-            m = self.mask >= 128
-            # what the depth camera reads: shiny and dark parts mostly read nothing (_xtion_depth)
-            dull = m & (self.mat != MAT_SHINY) & (self.color[:, :, 1] >= 60)
-            d = self.doff[dull if dull.sum() > 0.2 * m.sum() else m]
-            self._mid = float(np.median(d)) if d.size else 0.0
-        return self._mid
-
-    @property
     def fill(self) -> float:
         """Fraction of the sprite's bounding rectangle its mask covers (cached)."""
         if self._fill is None:
@@ -1158,6 +1146,40 @@ class Renderer:
             self._layout = Layout.from_world(self.world)
         return self._layout
 
+    #: distances (m) at which :meth:`node_mid_depth` measures a sprite
+    MID_DEPTH_AT = (1.2, 2.0, 3.0, 4.0)
+
+    def node_mid_depth(self, i: int, Z: float) -> float:
+        """How far behind its front plane (m) the median depth the Xtion reads off node i's sprite lies when its
+        front is ``Z`` m away: measured once per distance of MID_DEPTH_AT on frames of the sprite alone, head-on,
+        in its room's light, in front of a far grey wall (valid depth nearer than 4.2 m, more than 5 cm above
+        the floor, in its box), interpolated in between. A geometric frame puts that depth at the node's map
+        position, so the object's depth back-projects to it (docs/simulate.md)."""
+        cache = self.__dict__.setdefault("_mid", {})
+        if i not in cache:
+            sp = self.node_sprite(i)
+            H = self.height
+            light = self.panorama(int(self.world.node_supernode[i])).light
+            pano = _Panorama(np.full((H, 64, 3), 128, np.uint8), np.full((H, 64), 7.0, np.float32),
+                             np.zeros((H, 64), bool), "", light)
+            mids = []
+            for k, z in enumerate(self.MID_DEPTH_AT):
+                placed = [_Placed(sp, z, self.intr.cx - sp.w_m * self.intr.fx / z / 2, "x", 0)]
+                fr = self._compose(pano, 0.0, placed, np.random.default_rng([self.seed, 17, i, k]), light[0],
+                                   light[1], "")
+                mid = mids[-1] if mids else 0.0
+                if fr.objects:
+                    x, y, w, h = fr.objects[0]["bbox"]
+                    d = fr.depth[y:y + h, x:x + w] * 1e-3
+                    rows = np.arange(y, y + h, dtype=np.float64)[:, None]
+                    above = self.cam_h - (rows - self.intr.cy) * d / self.intr.fy > 0.05
+                    v = d[(d > 0) & (d < 4.2) & above]
+                    if v.size >= 10:
+                        mid = float(np.median(v)) - z
+                mids.append(mid)
+            cache[i] = np.array(mids)
+        return float(np.interp(Z, self.MID_DEPTH_AT, cache[i]))
+
     # -- frames of a walk
     def render(self, truth, rng: np.random.Generator) -> RenderedFrame:
         """A frame of a walk. A geometric frame (``truth.pose`` set, :mod:`semloc.sim.motion`) is drawn from the
@@ -1213,8 +1235,9 @@ class Renderer:
                 sp = self.node_sprite(j)
                 pw = [float(lay.positions[j][0]), float(lay.positions[j][1]), sp.h_m / 2]
                 X, _, Z = (float(v) for v in world_to_camera(pw, truth.pose, mount))
-                # the front plane is nearer than the node by the median depth of the surface
-                X, Z = X * (Z - sp.mid_depth) / max(Z, 1e-6), Z - sp.mid_depth
+                # the front plane is nearer than the node by the median depth the camera reads off the object
+                mid = self.node_mid_depth(j, max(Z - 0.2, 0.5))
+                X, Z = X * (Z - mid) / max(Z, 1e-6), Z - mid
                 if Z < 0.3 or (j != i and not self.OTHERS_Z[0] <= Z <= self.OTHERS_Z[1]):
                     continue
                 u_c = self.intr.cx + self.intr.fx * X / Z
