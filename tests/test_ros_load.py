@@ -176,7 +176,7 @@ def recorded_bag(ros, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bag")
     mcap = tmp / "twin.mcap"
     semloc = os.path.join(os.path.dirname(sys.executable), "semloc")
-    subprocess.run([semloc, "simulate", "--world", UC3M, "--seed", "202", "--duration", "12", "--fps", "15",
+    subprocess.run([semloc, "simulate", "--world", UC3M, "--seed", "202", "--duration", "20", "--fps", "15",
                     "--out", str(mcap)], check=True, capture_output=True, timeout=300)
     bag = tmp / "graph.bag"
     topics = ["/trec/camera/rgb/image_raw", "/trec/camera/depth/image_raw", "/trec/camera/rgb/camera_info",
