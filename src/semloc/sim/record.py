@@ -1,7 +1,8 @@
 """Simulated teleoperated RGB-D recordings: MCAP, ROS 1 profile.
 
-:func:`simulate` drives the robot over a world with
-:func:`semloc.sim.walk.teleop_walk`, renders every frame with
+:func:`simulate` chooses a walk over a world with
+:func:`semloc.sim.walk.teleop_walk`, drives it in the world's layout
+(:mod:`semloc.sim.motion`: true poses, odometry with drift), renders every frame with
 :class:`semloc.sim.render.Renderer` and writes what an Xtion + a teleoperated
 base would record (the format :mod:`semloc.drivers.mcap_replay` reads):
 
@@ -17,11 +18,12 @@ topic                                                 type
                                                       + lossless 16-bit PNG
 ``/camera/depth/image_raw`` (``raw=True``)            sensor_msgs/Image, 16UC1, mm
 ``/camera/rgb/camera_info``                           sensor_msgs/CameraInfo (Xtion intrinsics)
-``/odom``                                             nav_msgs/Odometry (odom -> base_link, yaw with
-                                                      drift, twist from the motion)
+``/odom``                                             nav_msgs/Odometry (odom -> base_link: the true
+                                                      motion from the start pose, with drift)
 ``/cmd_vel``                                          geometry_msgs/Twist (teleop commands; 10 Hz and
                                                       whenever they change)
 ``/semloc/ground_truth``                              std_msgs/String, JSON per frame
+``/semloc/room_mark`` (``marks`` not ``"none"``)        semloc/RoomMark on entering a room
 ====================================================  ============================================
 
 Colour, depth, camera_info, odometry and ground truth of one frame share the
