@@ -1,5 +1,6 @@
 """The simulator is geometric (issue #12): poses in the layout, depth that back-projects to the objects' map
 positions (docs/model.md §17), odometry that drifts within its model's bound, doors, room marks."""
+import bisect
 import importlib.util
 import math
 import os
@@ -35,11 +36,12 @@ def tour(tmp_path_factory, bp):
     simulate(world, out, duration=60, seed=213, fps=10, start=world.node_index[START], marks="scenes")
     frames = bp.read_recording(str(out))
     marks = [(m.log_time_ns, m.ros_msg) for m in read_ros1_messages(str(out), topics=["/semloc/room_mark"])]
-    return world, L.Layout.from_world(world), frames, marks
+    cmds = [(m.log_time_ns, m.ros_msg) for m in read_ros1_messages(str(out), topics=["/cmd_vel"])]
+    return world, L.Layout.from_world(world), frames, marks, cmds
 
 
 def test_backprojection_with_the_true_pose_lands_on_the_object(tour, bp):
-    world, lay, frames, _ = tour
+    world, lay, frames, _, _ = tour
     res = bp.evaluate(frames)  # objects at least half in view, not cut by the image border
     assert len(res["true"]) > 50
     # the objects' positions are their map nodes' positions
@@ -55,7 +57,7 @@ def test_backprojection_with_the_odometry_pose_stays_within_the_drift_bound(tour
     by the drift e(t): its position error after s metres is at most s * (SCALE_MAX + 1.06 max|e|), and a point
     seen at range r is further off by r |e(t)|. The heading error e is read from the recording (/odom yaw vs the
     true yaw); 0.02 rad covers the white noise on the reported yaw, 0.15 m the depth estimate."""
-    _, _, frames, _ = tour
+    _, _, frames, _, _ = tour
     origin = np.asarray(frames[0]["truth"]["odom_to_map"], float)
     mount = CameraMount()
     s, last, e_max, checked, worse = 0.0, None, 0.0, 0, 0
@@ -88,7 +90,7 @@ def test_backprojection_with_the_odometry_pose_stays_within_the_drift_bound(tour
 
 
 def test_poses_stay_in_rooms_or_doorways(tour):
-    world, lay, frames, _ = tour
+    world, lay, frames, _, _ = tour
     for f in frames:
         p = np.asarray(f["truth"]["pose"][:2])
         if lay.room_at(p, margin=0.1) is not None:
@@ -105,7 +107,7 @@ def test_poses_stay_in_rooms_or_doorways(tour):
 
 
 def test_rooms_change_through_doors_and_are_marked(tour):
-    world, lay, frames, marks = tour
+    world, lay, frames, marks, _ = tour
     rooms = [f["truth"]["supernode"] for f in frames]
     changes = [k for k in range(1, len(rooms)) if rooms[k] != rooms[k - 1]]
     assert changes, "the tour never left its first room"
@@ -124,6 +126,28 @@ def test_rooms_change_through_doors_and_are_marked(tour):
     for (t, m), k in zip(marks, [0] + changes):
         assert m.room == str(rooms[k]) and m.scene == frames[k]["truth"]["scene"] != ""
         assert m.header.stamp.to_nsec() == t
+
+
+def test_cmd_vel_drives_the_true_motion(tour):
+    """Between frames the true pose moves as the teleop command in force says: forward along its heading at
+    linear.x, turning at angular.z (except across a change of command, and while carried)."""
+    _, _, frames, _, cmds = tour
+    t_cmd = [t for t, _ in cmds]
+    ok = n = 0
+    for a, b in zip(frames, frames[1:]):
+        ta, tb = a["truth"]["stamp_ns"], b["truth"]["stamp_ns"]
+        k = bisect.bisect_right(t_cmd, ta) - 1
+        if k < 0 or (k + 1 < len(t_cmd) and t_cmd[k + 1] <= tb and cmds[k + 1][1] != cmds[k][1]):
+            continue  # the command changes in between
+        dt = (tb - ta) * 1e-9
+        pa, pb = np.asarray(a["truth"]["pose"]), np.asarray(b["truth"]["pose"])
+        c = cmds[k][1]
+        fwd = (pb[:2] - pa[:2]) @ np.array([math.cos(pa[2]), math.sin(pa[2])])
+        lat = (pb[:2] - pa[:2]) @ np.array([-math.sin(pa[2]), math.cos(pa[2])])
+        dyaw = math.remainder(pb[2] - pa[2], 2 * math.pi)
+        n += 1
+        ok += abs(fwd - c.linear.x * dt) < 0.01 and abs(lat) < 0.01 and abs(dyaw - c.angular.z * dt) < 0.01
+    assert n > 300 and ok > 0.95 * n
 
 
 def test_marks_none_and_rooms(tmp_path):
