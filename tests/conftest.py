@@ -30,3 +30,13 @@ try:  # the real-roscore fixture shared by every tests/test_ros_*.py (one roscor
     from ros_fixtures import ros  # noqa: F401
 except ImportError:  # no ROS on this machine: the ROS tests skip themselves
     pass
+
+
+def load_script(name: str):
+    """scripts/<name>.py imported as a module (the scripts are commands, not package modules)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "scripts", f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

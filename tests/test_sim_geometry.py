@@ -1,12 +1,12 @@
 """The simulator is geometric (issue #12): poses in the layout, depth that back-projects to the objects' map
 positions (docs/model.md §17), odometry that drifts within its model's bound, doors, room marks."""
 import bisect
-import importlib.util
 import math
 import os
 
 import numpy as np
 import pytest
+from conftest import load_script
 from mcap_ros1.reader import read_ros1_messages
 
 from semloc.core import load_map
@@ -23,10 +23,7 @@ SCALE_MAX = 0.06  # 3 sigma of the odometry's scale error (semloc.sim.motion.Odo
 
 @pytest.fixture(scope="module")
 def bp():
-    spec = importlib.util.spec_from_file_location("backprojection", os.path.join(ROOT, "scripts", "backprojection.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("backprojection")
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,10 @@
 """The bundled worlds' layouts (scripts/make_worlds.py) and the simulator's geometry of them (semloc.sim.layout)."""
-import importlib.util
 import math
 import os
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 from semloc.core import load_map
 from semloc.core.maps import dump_map
@@ -17,10 +17,7 @@ UC3M_HEADINGS = [0.0, 0.6, 1.2, 1.9, 2.6, -2.8, -2.1, -1.5, -1.0, -0.3, 0.5, 1.3
 
 @pytest.fixture(scope="module")
 def make_worlds():
-    spec = importlib.util.spec_from_file_location("make_worlds", os.path.join(ROOT, "scripts", "make_worlds.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("make_worlds")
 
 
 @pytest.fixture(scope="module")
