@@ -3,7 +3,8 @@
 1. simulate a teleoperated run through worlds/uc3m.yaml (seed 7, never used in training);
 2. replay it through MCAPReplayDriver, the recognizers and the core — the
    same pipeline the ROS nodes use;
-3. run the experiments beyond the paper (event-level, several seeds each);
+3. build a map from a simulated tour (``semloc map build``), draw it beside the true one and localize the
+   recording on both; run the experiments beyond the paper (event-level, several seeds each);
 4. write demo-report/: report.html, fig6/7/8.png, frames, summary.json, and
    print the docs/model.md §10 table next to the paper's figures.
 """
@@ -38,6 +39,12 @@ def add_arguments(p):
                    help="also run the full pipeline (simulate + replay) on N more seeds (1..N) and report mean ± std")
     p.add_argument("--pipeline-duration", type=float, default=60.0, metavar="S",
                    help="seconds per extra pipeline seed (default 60)")
+    p.add_argument("--map-tour-seed", type=int, default=307, metavar="SEED",
+                   help="seed of the simulated tour the demo builds a map from (default 307, a map-building "
+                        "held-out seed)")
+    p.add_argument("--map-tour-duration", type=float, default=600.0, metavar="S",
+                   help="seconds of that tour (default 600; 90 with --quick)")
+    p.add_argument("--no-mapping", action="store_true", help="skip building a map from a tour")
     p.add_argument("--quick", action="store_true", help="a short demo (for tests): quick experiments")
     p.add_argument("--keep-recording", action="store_true", help="keep the simulated MCAP in the report directory")
 
@@ -125,7 +132,8 @@ def run(args) -> int:
     from semloc.util import atomic_write, check_output_dir
 
     t_all = time.perf_counter()
-    for flag, v in (("--duration", args.duration), ("--pipeline-duration", args.pipeline_duration)):
+    for flag, v in (("--duration", args.duration), ("--pipeline-duration", args.pipeline_duration),
+                    ("--map-tour-duration", args.map_tour_duration)):
         if not (math.isfinite(v) and 0 < v <= 3600):
             raise CLIError(f"{flag} {v:g}: must be a number of seconds in (0, 3600]")
     if args.pipeline_seeds < 0:
@@ -168,6 +176,22 @@ def run(args) -> int:
     _stage(f"    {result.frames} frames at {result.figures['fps']:.1f} FPS, {len(result.records)} observation steps")
 
     exps = []
+    if not args.no_mapping:
+        from semloc.mapping import MappingError
+        from semloc.mapping.report import tour_section
+
+        tour_s = min(args.map_tour_duration, 90.0) if args.quick else args.map_tour_duration
+        _stage(f"3/4 a map from a {tour_s:.0f} s tour (seed {args.map_tour_seed}), and the recording localized on it")
+        try:
+            sec = tour_section(world, out, rec_path, tour_seed=args.map_tour_seed, duration=tour_s,
+                               models_dir=args.models,
+                               progress=lambda it, total=None: progress(it, total=total, desc="tour", unit="frame"))
+        except (MappingError, ModelError, DriverError) as exc:
+            raise CLIError(f"building the demo's map: {exc}") from None
+        f = sec["figures"]
+        _stage(f"    built map: {f['built_nodes']} nodes, precision {f['node_precision']:.2f}, recall "
+               f"{f['node_recall']:.2f}, edges {f['edge_recall']:.2f} found; written to {out}/built_map.yaml")
+        exps.append(sec)
     if names:
         from semloc.experiments import run_experiment
 
@@ -198,5 +222,16 @@ def run(args) -> int:
     sa = result.figures["scene_accuracy_frames"]
     if sa["frames"]:
         print(f"scene accuracy over {sa['frames']} frames: P0 {100 * sa['p0']:.1f} %, P(ξ|O) {100 * sa['reclassified']:.1f} %")
+    for e in exps:
+        if isinstance(e, dict) and e.get("name") == "mapping":
+            f = e["figures"]
+            lt, lb = f["localization_truth"], f["localization_built"]
+            pc = lambda x: "–" if x is None else f"{100 * x:.1f} %"  # noqa: E731
+            print(f"map built from a {f['tour_seconds']:.0f} s tour (seed {f['tour_seed']}): {f['built_nodes']} nodes "
+                  f"(true {f['true_nodes']}), precision {f['node_precision']:.2f}, recall {f['node_recall']:.2f}, "
+                  f"edges found {f['edge_recall']:.2f}, spurious {f['edge_spurious']:.2f}, rooms right: "
+                  f"{'yes' if f['all_rooms_right'] else 'no'}")
+            print(f"localized on the true / built map: node MAP {pc(lt['node_accuracy'])} / {pc(lb['node_accuracy'])}, "
+                  f"room MAP {pc(lt['supernode_accuracy'])} / {pc(lb['supernode_accuracy'])}")
     print(f"report: {os.path.join(out, 'report.html')} ({time.perf_counter() - t_all:.0f} s)")
     return 0
