@@ -181,3 +181,15 @@ def test_docs_mapping_python_example_runs(capsys):
     out = capsys.readouterr().out.splitlines()
     said = [ln[2:] for ln in code.splitlines() if ln.startswith("# ")]
     assert out == said
+
+
+def test_compare_per_room_takes_out_drift_between_rooms():
+    from dataclasses import replace
+
+    world = load_map(UC3M)
+    shifted = replace(world, nodes=[replace(n, position=(n.position[0] + 1.8, n.position[1] - 0.8))
+                                    if n.supernode == "garage" else n for n in world.nodes])
+    g = compare_maps(shifted, world)
+    r = compare_maps(shifted, world, per_room=True)
+    assert g["node_recall"] < 0.8  # the garage's 5 objects are off by ~2 m under one rigid alignment
+    assert r["node_recall"] == 1.0 and r["edge_recall"] == 1.0 and r["all_rooms_right"]

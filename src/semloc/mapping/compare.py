@@ -28,10 +28,12 @@ def _key(x):
 
 
 def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, align: bool = True,
-                 align_gate: float = 1.0, scale: bool = False) -> dict:
+                 align_gate: float = 1.0, scale: bool = False, per_room: bool = False) -> dict:
     """Scores of ``built`` against ``truth`` (both need node positions). ``align``: register ``built`` onto
     ``truth`` first (a built map is in its tour's odometry frame). ``scale``: also fit a scale (a diagnostic:
-    how much of the position error is odometry scale error rather than association)."""
+    how much of the position error is odometry scale error rather than association). ``per_room``: after
+    the global alignment, align every built room on its own onto the true room most of its nodes fall in
+    (a diagnostic: the topology with the drift between rooms taken out)."""
     from scipy.optimize import linear_sum_assignment
 
     for w, what in ((built, "built map"), (truth, "true map")):
@@ -47,6 +49,8 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
         if scale:
             R, t = _similarity(B, T, bc, tc, R, t, align_gate)
     P = B @ R.T + t
+    if per_room:
+        P = _per_room(built, truth, P, T, bc, tc, match_m, align_gate)
     d = np.hypot(P[:, None, 0] - T[None, :, 0], P[:, None, 1] - T[None, :, 1])
     same = np.array([[a == b for b in tc] for a in bc], dtype=bool).reshape(len(bc), len(tc))
     cost = np.where(same & (d <= match_m), d, 1e6)
@@ -128,6 +132,29 @@ def compare_maps(built: WorldMap, truth: WorldMap, match_m: float = MATCH_M, ali
         "room_match": {_key(k): v for k, v in room_map.items()},
     }
     return out
+
+
+def _per_room(built, truth, P, T, bc, tc, match_m, gate):
+    """Positions P of the built nodes, each built room registered on its own onto the true room most of its
+    globally aligned nodes lie nearest to (same class, within 2·gate)."""
+    P = P.copy()
+    t_room = [n.supernode for n in truth.nodes]
+    for sid in built.supernode_ids:
+        idx = [i for i, n in enumerate(built.nodes) if n.supernode == sid]
+        votes = []
+        for i in idx:
+            d = [np.hypot(*(P[i] - T[j])) if tc[j] == bc[i] else np.inf for j in range(len(T))]
+            j = int(np.argmin(d))
+            if d[j] <= 2 * gate:
+                votes.append(t_room[j])
+        if not votes:
+            continue
+        room = max(dict.fromkeys(votes), key=votes.count)
+        tj = [j for j in range(len(T)) if t_room[j] == room]
+        reg = register_points([(bc[i], tuple(P[i])) for i in idx], [(tc[j], tuple(T[j])) for j in tj], gate)
+        if reg["inliers"] >= 2:
+            P[idx] = P[idx] @ reg["R"].T + reg["t"]
+    return P
 
 
 def _similarity(B, T, bc, tc, R, t, gate):

@@ -153,6 +153,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     rs = compare_maps(built, truth, scale=True)  # diagnostic: with the odometry's scale error taken out
     out.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+    out.update(_room_aligned(built, truth))
     seen, driven = tour_truth(tour)
     matched = {str(x) for x in r["match"].values()}
     found = {frozenset(map(str, e)) for e in r["found_edges"]}
@@ -201,10 +202,12 @@ def summarize(rows: Sequence[dict]) -> dict:
         fig: dict = {"seeds": [r["seed"] for r in rs]}
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
                      "position_error_mean", "node_recall_viewed", "edge_recall_driven", "node_precision_scaled",
-                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale"):
+                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale", "node_precision_rooms",
+                     "node_recall_rooms", "edge_recall_rooms", "edge_spurious_rooms"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
+        fig["all_rooms_right_rooms"] = sum(bool(r.get("all_rooms_right_rooms")) for r in rs)
         for lv in ("node_accuracy", "supernode_accuracy"):
             d = [100 * (r["loc_built"][lv] - r["loc_truth"][lv]) for r in rs
                  if "loc_built" in r and r["loc_built"][lv] is not None and r["loc_truth"][lv] is not None]
@@ -243,6 +246,14 @@ def format_summary(s: dict) -> str:
                      f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
     lines.append("")
+    lines.append("| world | each room aligned: node precision | node recall | all rooms right | edge recall | "
+                 "spurious edges |")
+    lines.append("|---|---|---|---|---|---|")
+    for key, f in s.items():
+        lines.append(f"| {key} | {mm(f.get('node_precision_rooms'))} | {mm(f.get('node_recall_rooms'))} | "
+                     f"{f.get('all_rooms_right_rooms')}/{len(f['seeds'])} | {mm(f.get('edge_recall_rooms'))} | "
+                     f"{mm(f.get('edge_spurious_rooms'))} |")
+    lines.append("")
     lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
                  "odometry scale | position error of matches (m) |")
     lines.append("|---|---|---|---|---|---|")
@@ -251,6 +262,16 @@ def format_summary(s: dict) -> str:
                      f"{mm(f.get('edge_recall_scaled'))} | {mm(f.get('odometry_scale'))} | "
                      f"{mm(f.get('position_error_mean'))} |")
     return "\n".join(lines)
+
+
+def _room_aligned(built, truth) -> dict:
+    """The per-room diagnostic of compare_maps (each built room aligned on its own)."""
+    from semloc.mapping.compare import compare_maps
+
+    rr = compare_maps(built, truth, per_room=True)
+    return {"node_precision_rooms": rr["node_precision"], "node_recall_rooms": rr["node_recall"],
+            "edge_recall_rooms": rr["edge_recall"], "edge_spurious_rooms": rr["edge_spurious"],
+            "all_rooms_right_rooms": rr["all_rooms_right"]}
 
 
 def _from_results(paths) -> list:
@@ -266,9 +287,11 @@ def _from_results(paths) -> list:
             found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
         d = os.path.splitext(p)[0] if os.path.isdir(os.path.splitext(p)[0]) else os.path.dirname(p)
         for r in found:
-            if "node_recall_scaled" not in r:  # older rows: the scale diagnostic from the saved built map
-                rs = compare_maps(load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml")),
-                                  load_map(os.path.join(d, f"{r['world']}-truth.yaml")), scale=True)
+            if "node_recall_rooms" not in r:  # older rows: the diagnostics from the saved built map
+                bw = load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml"))
+                tw = load_map(os.path.join(d, f"{r['world']}-truth.yaml"))
+                rs = compare_maps(bw, tw, scale=True)
+                r.update(_room_aligned(bw, tw))
                 r.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                          edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
             rows.append(r)
