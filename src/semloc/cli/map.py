@@ -58,6 +58,9 @@ def add_arguments(p):
     c.add_argument("truth", metavar="TRUE.yaml")
     c.add_argument("--match", type=float, default=None, metavar="M", help="match distance (default 0.5 m)")
     c.add_argument("--no-align", action="store_true", help="the maps share a frame: do not align them")
+    c.add_argument("--per-room", action="store_true", help="diagnostic: align every built room on its own "
+                                                            "(drift between rooms taken out)")
+    c.add_argument("--scale", action="store_true", help="diagnostic: fit a scale too (odometry scale error)")
     c.add_argument("--json", action="store_true")
 
     e = sub.add_parser("evaluate", help="the held-out evaluation of docs/mapping.md (seeds 300-319)",
@@ -168,7 +171,8 @@ def _compare(args) -> int:
     if not (m > 0):
         raise CLIError(f"--match {args.match}: must be a positive distance (m)")
     try:
-        r = compare_maps(built, truth, match_m=m, align=not args.no_align)
+        r = compare_maps(built, truth, match_m=m, align=not args.no_align, per_room=args.per_room,
+                         scale=args.scale)
     except MappingError as exc:
         raise CLIError(str(exc)) from None
     if args.json:
