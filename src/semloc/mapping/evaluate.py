@@ -83,16 +83,34 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
 
     pipe = Pipeline(world, models_dir=models_dir)
     truth_of: dict = {}
-    node_ok = sup_ok = n_node = n_sup = 0
+    steps: list = []  # (MAP node id, MAP supernode id, true node id, true supernode id) per step
 
-    def score(res):
-        nonlocal node_ok, sup_ok, n_node, n_sup
+    def keep(res):
         if res is None or not res.stepped:
             return
         obs = res.observation
         ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
-        tn, tm = _majority_node(ts), _majority(ts, "supernode")
-        nid, sid = res.pose.node_id, res.pose.supernode_id
+        steps.append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
+
+    with recording_driver(path, rate=0) as drv:
+        drv.start()
+        for frame in drv:
+            truth_of[frame.seq] = frame.truth
+            frame.truth = None  # the built map's ids are not the truth's
+            keep(pipe.process(frame))
+        keep(pipe.flush())
+    return {**score_steps(steps, node_map, room_map), "detail": [list(map(_plain, s)) for s in steps]}
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v
+
+
+def score_steps(steps, node_map: Optional[dict] = None, room_map: Optional[dict] = None) -> dict:
+    """MAP node and supernode accuracy of localization steps (map ids) against their truth (true ids),
+    through ``node_map``/``room_map`` (identity when None)."""
+    node_ok = sup_ok = n_node = n_sup = 0
+    for nid, sid, tn, tm in steps:
         got_n = node_map.get(str(nid)) if node_map is not None else nid
         got_m = room_map.get(str(sid)) if room_map is not None else sid
         if tn is not None:
@@ -101,15 +119,7 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
         if tm is not None:
             n_sup += 1
             sup_ok += str(got_m) == str(tm)
-
-    with recording_driver(path, rate=0) as drv:
-        drv.start()
-        for frame in drv:
-            truth_of[frame.seq] = frame.truth
-            frame.truth = None  # the built map's ids are not the truth's
-            score(pipe.process(frame))
-        score(pipe.flush())
-    return {"steps": pipe.steps, "node_accuracy": node_ok / n_node if n_node else None,
+    return {"steps": len(steps), "node_accuracy": node_ok / n_node if n_node else None,
             "supernode_accuracy": sup_ok / n_sup if n_sup else None}
 
 
@@ -166,7 +176,9 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
         on_truth = localize(rec, truth)
         on_built = localize(rec, built, r["match"], r["room_match"])
-        out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built)
+        rr = compare_maps(built, truth, per_room=True)  # diagnostic: identity through the per-room matching
+        out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built,
+                   loc_built_rooms=score_steps(on_built["detail"], rr["match"], rr["room_match"]))
     return out
 
 
