@@ -115,6 +115,15 @@ def cases(b, out):
         "monitor": [["--web-port", "70000"], ["--interval", "0"], ["--robot", "a/b"], ["--no-web", "--no-terminal"],
                     ["--config", b["missing"]], ["--config", b["garbage"]], ["--config", b["dir"]],
                     ["--password", "x"], ["--mode", "router"]],
+        "map": [[]] + [["build", r, "--out", out, "--template", mp] for r in recs]
+        + [["build", b["garbage"], "--out", out, "--template", m] for m in maps]
+        + [["build", b["garbage"], "--out", b["no_dir_out"]], ["build", mp, "--out", out, "--setting", "nope=1"],
+           ["build", mp, "--out", out, "--setting", "gate=nan"], ["build", mp, "--out", out, "--max-frames", "0"],
+           ["build", mp, "--out", out, "--objects", ","], ["build", mp, "--out", out, "--marks", mp, "--marks", mp]]
+        + [["show", m, "--out", out] for m in maps] + [["show", mp, "--out", b["no_dir_out"]]]
+        + [["compare", m, mp] for m in maps] + [["compare", mp, m] for m in maps]
+        + [["compare", mp, mp, "--match", "0"], ["evaluate", "--seeds", "x"], ["evaluate", "--worlds", "nope"],
+           ["evaluate", "--from-results", b["garbage"]]],
         "teleop": [["--profile", b["missing"]], ["--profile", b["garbage"]], ["--profile", b["yaml_not_map"]],
                    ["--profile", b["deep"]], ["--profile", b["dir"]], ["--rate", "0"], ["--config", b["garbage"]],
                    ["--robot", "a/b", "--config", b["missing"]]],

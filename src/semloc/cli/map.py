@@ -24,7 +24,13 @@ def _names(text):
 def add_arguments(p):
     from semloc.cli.replay import add_detector_arguments
 
-    sub = p.add_subparsers(dest="map_command", metavar="ACTION", parser_class=type(p))
+    root = p.prog
+
+    class _Action(type(p)):  # errors as `semloc map: error: ...` like every command's (one line, exit 2)
+        def error(self, message):
+            self.exit(2, f"{root}: error: {message} (see {self.prog} --help)\n")
+
+    sub = p.add_subparsers(dest="map_command", metavar="ACTION", parser_class=_Action)
     b = sub.add_parser("build", help="build a map from recordings of a tour (MCAP or ROS 1 bag)",
                        description="build a map from recordings of a teleoperated tour (docs/mapping.md)")
     b.add_argument("tours", nargs="+", metavar="TOUR", help="recordings in order (MCAP or ROS 1 bag); the first "
@@ -183,6 +189,11 @@ def _compare(args) -> int:
 
 
 def _evaluate(args) -> int:
+    from semloc.core.params import ParamError
+    from semloc.mapping import MappingError
     from semloc.mapping.evaluate import run as eval_run
 
-    return eval_run(args)
+    try:
+        return eval_run(args)
+    except (MappingError, ParamError) as exc:
+        raise CLIError(str(exc)) from None

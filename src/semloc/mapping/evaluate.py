@@ -183,13 +183,21 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
 
 
 def parse_seeds(text: str) -> list:
+    """``300-304,310`` -> [300, ..., 304, 310]; MappingError naming a bad part."""
+    from semloc.mapping.builder import MappingError
+
     out = []
     for part in text.split(","):
-        if "-" in part:
-            a, b = part.split("-")
-            out += list(range(int(a), int(b) + 1))
-        elif part.strip():
-            out.append(int(part))
+        try:
+            if "-" in part.strip()[1:]:
+                a, b = part.strip().split("-", 1)
+                out += list(range(int(a), int(b) + 1))
+            elif part.strip():
+                out.append(int(part))
+        except ValueError:
+            raise MappingError(f"--seeds {text[:60]!r}: {part[:30]!r} is not a seed or a range A-B") from None
+    if not out:
+        raise MappingError(f"--seeds {text[:60]!r}: no seed")
     return out
 
 
@@ -312,9 +320,14 @@ def _from_results(paths) -> list:
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
+    from semloc.mapping.builder import MappingError
 
     if args.from_results:
-        rows = _from_results(args.from_results)
+        try:
+            rows = _from_results(args.from_results)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise MappingError(f"--from-results: not the results of semloc map evaluate "
+                               f"({type(exc).__name__}: {str(exc)[:100]})") from None
         summary = summarize(rows)
         os.makedirs(args.out_dir, exist_ok=True)
         with open(os.path.join(args.out_dir, "summary.json"), "w") as fh:
@@ -322,10 +335,14 @@ def run(args) -> int:
         print(format_summary(summary))
         return 0
     seeds = parse_seeds(args.seeds)
+    worlds = [w.strip() for w in args.worlds.split(",") if w.strip()]
+    for w in worlds:
+        if w not in WORLDS:
+            raise MappingError(f"--worlds: unknown world {w[:40]!r} (known: {', '.join(WORLDS)})")
     cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
-    for key in [w.strip() for w in args.worlds.split(",") if w.strip()]:
+    for key in worlds:
         for k, s in enumerate(seeds):
             nxt = seeds[(k + 1) % len(seeds)]
             r = evaluate_one(key, s, nxt, args.out_dir, args.fps, args.duration, cfg,
