@@ -24,7 +24,13 @@ def _names(text):
 def add_arguments(p):
     from semloc.cli.replay import add_detector_arguments
 
-    sub = p.add_subparsers(dest="map_command", metavar="ACTION", parser_class=type(p))
+    root = p.prog
+
+    class _Action(type(p)):  # errors as `semloc map: error: ...` like every command's (one line, exit 2)
+        def error(self, message):
+            self.exit(2, f"{root}: error: {message} (see {self.prog} --help)\n")
+
+    sub = p.add_subparsers(dest="map_command", metavar="ACTION", parser_class=_Action)
     b = sub.add_parser("build", help="build a map from recordings of a tour (MCAP or ROS 1 bag)",
                        description="build a map from recordings of a teleoperated tour (docs/mapping.md)")
     b.add_argument("tours", nargs="+", metavar="TOUR", help="recordings in order (MCAP or ROS 1 bag); the first "
@@ -58,6 +64,9 @@ def add_arguments(p):
     c.add_argument("truth", metavar="TRUE.yaml")
     c.add_argument("--match", type=float, default=None, metavar="M", help="match distance (default 0.5 m)")
     c.add_argument("--no-align", action="store_true", help="the maps share a frame: do not align them")
+    c.add_argument("--per-room", action="store_true", help="diagnostic: align every built room on its own "
+                                                            "(drift between rooms taken out)")
+    c.add_argument("--scale", action="store_true", help="diagnostic: fit a scale too (odometry scale error)")
     c.add_argument("--json", action="store_true")
 
     e = sub.add_parser("evaluate", help="the held-out evaluation of docs/mapping.md (seeds 300-319)",
@@ -168,7 +177,8 @@ def _compare(args) -> int:
     if not (m > 0):
         raise CLIError(f"--match {args.match}: must be a positive distance (m)")
     try:
-        r = compare_maps(built, truth, match_m=m, align=not args.no_align)
+        r = compare_maps(built, truth, match_m=m, align=not args.no_align, per_room=args.per_room,
+                         scale=args.scale)
     except MappingError as exc:
         raise CLIError(str(exc)) from None
     if args.json:
@@ -179,6 +189,11 @@ def _compare(args) -> int:
 
 
 def _evaluate(args) -> int:
+    from semloc.core.params import ParamError
+    from semloc.mapping import MappingError
     from semloc.mapping.evaluate import run as eval_run
 
-    return eval_run(args)
+    try:
+        return eval_run(args)
+    except (MappingError, ParamError) as exc:
+        raise CLIError(str(exc)) from None

@@ -83,16 +83,34 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
 
     pipe = Pipeline(world, models_dir=models_dir)
     truth_of: dict = {}
-    node_ok = sup_ok = n_node = n_sup = 0
+    steps: list = []  # (MAP node id, MAP supernode id, true node id, true supernode id) per step
 
-    def score(res):
-        nonlocal node_ok, sup_ok, n_node, n_sup
+    def keep(res):
         if res is None or not res.stepped:
             return
         obs = res.observation
         ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
-        tn, tm = _majority_node(ts), _majority(ts, "supernode")
-        nid, sid = res.pose.node_id, res.pose.supernode_id
+        steps.append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
+
+    with recording_driver(path, rate=0) as drv:
+        drv.start()
+        for frame in drv:
+            truth_of[frame.seq] = frame.truth
+            frame.truth = None  # the built map's ids are not the truth's
+            keep(pipe.process(frame))
+        keep(pipe.flush())
+    return {**score_steps(steps, node_map, room_map), "detail": [list(map(_plain, s)) for s in steps]}
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v
+
+
+def score_steps(steps, node_map: Optional[dict] = None, room_map: Optional[dict] = None) -> dict:
+    """MAP node and supernode accuracy of localization steps (map ids) against their truth (true ids),
+    through ``node_map``/``room_map`` (identity when None)."""
+    node_ok = sup_ok = n_node = n_sup = 0
+    for nid, sid, tn, tm in steps:
         got_n = node_map.get(str(nid)) if node_map is not None else nid
         got_m = room_map.get(str(sid)) if room_map is not None else sid
         if tn is not None:
@@ -101,15 +119,7 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
         if tm is not None:
             n_sup += 1
             sup_ok += str(got_m) == str(tm)
-
-    with recording_driver(path, rate=0) as drv:
-        drv.start()
-        for frame in drv:
-            truth_of[frame.seq] = frame.truth
-            frame.truth = None  # the built map's ids are not the truth's
-            score(pipe.process(frame))
-        score(pipe.flush())
-    return {"steps": pipe.steps, "node_accuracy": node_ok / n_node if n_node else None,
+    return {"steps": len(steps), "node_accuracy": node_ok / n_node if n_node else None,
             "supernode_accuracy": sup_ok / n_sup if n_sup else None}
 
 
@@ -153,6 +163,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     rs = compare_maps(built, truth, scale=True)  # diagnostic: with the odometry's scale error taken out
     out.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+    out.update(_room_aligned(built, truth))
     seen, driven = tour_truth(tour)
     matched = {str(x) for x in r["match"].values()}
     found = {frozenset(map(str, e)) for e in r["found_edges"]}
@@ -165,18 +176,28 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
         on_truth = localize(rec, truth)
         on_built = localize(rec, built, r["match"], r["room_match"])
-        out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built)
+        rr = compare_maps(built, truth, per_room=True)  # diagnostic: identity through the per-room matching
+        out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built,
+                   loc_built_rooms=score_steps(on_built["detail"], rr["match"], rr["room_match"]))
     return out
 
 
 def parse_seeds(text: str) -> list:
+    """``300-304,310`` -> [300, ..., 304, 310]; MappingError naming a bad part."""
+    from semloc.mapping.builder import MappingError
+
     out = []
     for part in text.split(","):
-        if "-" in part:
-            a, b = part.split("-")
-            out += list(range(int(a), int(b) + 1))
-        elif part.strip():
-            out.append(int(part))
+        try:
+            if "-" in part.strip()[1:]:
+                a, b = part.strip().split("-", 1)
+                out += list(range(int(a), int(b) + 1))
+            elif part.strip():
+                out.append(int(part))
+        except ValueError:
+            raise MappingError(f"--seeds {text[:60]!r}: {part[:30]!r} is not a seed or a range A-B") from None
+    if not out:
+        raise MappingError(f"--seeds {text[:60]!r}: no seed")
     return out
 
 
@@ -201,10 +222,12 @@ def summarize(rows: Sequence[dict]) -> dict:
         fig: dict = {"seeds": [r["seed"] for r in rs]}
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
                      "position_error_mean", "node_recall_viewed", "edge_recall_driven", "node_precision_scaled",
-                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale"):
+                     "node_recall_scaled", "edge_recall_scaled", "odometry_scale", "node_precision_rooms",
+                     "node_recall_rooms", "edge_recall_rooms", "edge_spurious_rooms"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
+        fig["all_rooms_right_rooms"] = sum(bool(r.get("all_rooms_right_rooms")) for r in rs)
         for lv in ("node_accuracy", "supernode_accuracy"):
             d = [100 * (r["loc_built"][lv] - r["loc_truth"][lv]) for r in rs
                  if "loc_built" in r and r["loc_built"][lv] is not None and r["loc_truth"][lv] is not None]
@@ -243,6 +266,14 @@ def format_summary(s: dict) -> str:
                      f"{mm(f['edge_recall'])} ({mm(f['edge_recall_driven'])}) | "
                      f"{mm(f['edge_spurious'])} | {loc(f['node_accuracy'])} | {loc(f['supernode_accuracy'])} |")
     lines.append("")
+    lines.append("| world | each room aligned: node precision | node recall | all rooms right | edge recall | "
+                 "spurious edges |")
+    lines.append("|---|---|---|---|---|---|")
+    for key, f in s.items():
+        lines.append(f"| {key} | {mm(f.get('node_precision_rooms'))} | {mm(f.get('node_recall_rooms'))} | "
+                     f"{f.get('all_rooms_right_rooms')}/{len(f['seeds'])} | {mm(f.get('edge_recall_rooms'))} | "
+                     f"{mm(f.get('edge_spurious_rooms'))} |")
+    lines.append("")
     lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
                  "odometry scale | position error of matches (m) |")
     lines.append("|---|---|---|---|---|---|")
@@ -251,6 +282,16 @@ def format_summary(s: dict) -> str:
                      f"{mm(f.get('edge_recall_scaled'))} | {mm(f.get('odometry_scale'))} | "
                      f"{mm(f.get('position_error_mean'))} |")
     return "\n".join(lines)
+
+
+def _room_aligned(built, truth) -> dict:
+    """The per-room diagnostic of compare_maps (each built room aligned on its own)."""
+    from semloc.mapping.compare import compare_maps
+
+    rr = compare_maps(built, truth, per_room=True)
+    return {"node_precision_rooms": rr["node_precision"], "node_recall_rooms": rr["node_recall"],
+            "edge_recall_rooms": rr["edge_recall"], "edge_spurious_rooms": rr["edge_spurious"],
+            "all_rooms_right_rooms": rr["all_rooms_right"]}
 
 
 def _from_results(paths) -> list:
@@ -266,9 +307,11 @@ def _from_results(paths) -> list:
             found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
         d = os.path.splitext(p)[0] if os.path.isdir(os.path.splitext(p)[0]) else os.path.dirname(p)
         for r in found:
-            if "node_recall_scaled" not in r:  # older rows: the scale diagnostic from the saved built map
-                rs = compare_maps(load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml")),
-                                  load_map(os.path.join(d, f"{r['world']}-truth.yaml")), scale=True)
+            if "node_recall_rooms" not in r:  # older rows: the diagnostics from the saved built map
+                bw = load_map(os.path.join(d, f"{r['world']}-{r['seed']}-built.yaml"))
+                tw = load_map(os.path.join(d, f"{r['world']}-truth.yaml"))
+                rs = compare_maps(bw, tw, scale=True)
+                r.update(_room_aligned(bw, tw))
                 r.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                          edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
             rows.append(r)
@@ -277,9 +320,14 @@ def _from_results(paths) -> list:
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
+    from semloc.mapping.builder import MappingError
 
     if args.from_results:
-        rows = _from_results(args.from_results)
+        try:
+            rows = _from_results(args.from_results)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise MappingError(f"--from-results: not the results of semloc map evaluate "
+                               f"({type(exc).__name__}: {str(exc)[:100]})") from None
         summary = summarize(rows)
         os.makedirs(args.out_dir, exist_ok=True)
         with open(os.path.join(args.out_dir, "summary.json"), "w") as fh:
@@ -287,10 +335,14 @@ def run(args) -> int:
         print(format_summary(summary))
         return 0
     seeds = parse_seeds(args.seeds)
+    worlds = [w.strip() for w in args.worlds.split(",") if w.strip()]
+    for w in worlds:
+        if w not in WORLDS:
+            raise MappingError(f"--worlds: unknown world {w[:40]!r} (known: {', '.join(WORLDS)})")
     cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
-    for key in [w.strip() for w in args.worlds.split(",") if w.strip()]:
+    for key in worlds:
         for k, s in enumerate(seeds):
             nxt = seeds[(k + 1) % len(seeds)]
             r = evaluate_one(key, s, nxt, args.out_dir, args.fps, args.duration, cfg,
