@@ -57,5 +57,28 @@ def test_summary_matches_jsonl_recomputed_independently(demo_dir):
     assert acc["node_g"] == pytest.approx(np.mean(ok["ng"]))
     assert acc["supernode"] == pytest.approx(np.mean(ok["s"]))
     assert acc["supernode_g"] == pytest.approx(np.mean(ok["sg"]))
-    assert list(summary["experiments"]) == ["baseline", "kidnap"]
+    assert list(summary["experiments"]) == ["mapping", "baseline", "kidnap"]
     assert summary["replay"]["frames"] == 25 * 30
+
+
+def test_the_demo_builds_a_map_and_localizes_on_it(demo_dir):
+    """Issue #12: the demo draws the built map beside the true one and localizes its recording on both."""
+    from semloc.core.maps import load_map
+    from semloc.mapping.compare import compare_maps
+
+    out, r = demo_dir
+    built = load_map(str(out / "built_map.yaml"))
+    truth = load_map(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "worlds", "uc3m.yaml"))
+    assert built.N >= 3 and all(n.position is not None for n in built.nodes)
+    summary = json.loads((out / "summary.json").read_text())
+    m = summary["experiments"]["mapping"]["figures"]
+    cmp = compare_maps(built, truth)
+    assert m["built_nodes"] == built.N and m["node_precision"] == pytest.approx(cmp["node_precision"])
+    assert m["localization_truth"]["steps"] == summary["steps"]  # the same recording, the same steps
+    assert m["localization_built"]["steps"] > 0
+    assert m["localization_truth"]["supernode_accuracy"] == pytest.approx(summary["map_accuracy"]["supernode_g"],
+                                                                          abs=0.15)
+    html = (out / "report.html").read_text()
+    assert "A map built from a teleoperated tour" in html
+    assert (out / "exp_mapping.png").stat().st_size > 10_000
+    assert "localized on the true / built map" in r.stdout
