@@ -9,7 +9,7 @@ import pytest
 
 from semloc.cli import main
 from semloc.core import load_map
-from semloc.report import findings, load_records, write_report
+from semloc.report import POOR_SCENE_ACCURACY, findings, load_records, poor_scene_warning, write_report
 from semloc.sim.events import SynthConfig, synth_events, write_events
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -128,6 +128,17 @@ def test_findings_say_plainly_when_semantics_hurts():
     assert "HURT at the node level" in text and "HURT node MAP accuracy" in text
     assert "Supernode MAP accuracy rose from 90.0 % to 95.0 %" in text
     assert "raised the probability of the true supernode by +2.00 pp" in text
+
+
+def test_findings_flag_poor_scene_recognition_in_plain_words():
+    fig = {"node_improvement_pp": 1.0, "supernode_improvement_pp": 1.0, "ties_broken": {},
+           "map_accuracy": {"node": 0.9, "node_g": 0.9, "supernode": 0.9, "supernode_g": 0.9}}
+    bad = " ".join(findings(fig, {"p0": 0.0, "p0_steps": 40, "posterior": 0.1, "posterior_steps": 40}))
+    assert "Scene recognition was poor on this run (P0 0.0 % of steps right): semantics may hurt" in bad
+    good = " ".join(findings(fig, {"p0": 0.9, "p0_steps": 40, "posterior": 0.95, "posterior_steps": 40}))
+    assert "poor" not in good
+    assert poor_scene_warning(None) is None and poor_scene_warning(POOR_SCENE_ACCURACY) is None
+    assert "P0 69.0 % of frames right" in poor_scene_warning(0.69, "frames")
 
 
 def test_report_embeds_an_experiment_written_by_semloc_experiment(run_jsonl, tmp_path):

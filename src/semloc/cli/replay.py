@@ -129,6 +129,11 @@ def run(args) -> int:
     if sa["frames"]:
         print(f"scene accuracy over {sa['frames']} frames: P0 {100 * sa['p0']:.1f} %, "
               f"P(ξ|O) {100 * sa['reclassified']:.1f} %")
+        from semloc.report import poor_scene_warning
+
+        warn = poor_scene_warning(sa["p0"], "frames")
+        if warn:
+            print("WARNING: " + warn)
     print("scene labels: " + ", ".join(f"{sid}={lab or '?'}" for sid, lab in zip(world.supernode_ids, result.labels)))
     if args.out:
         print(f"records written to {args.out}")

@@ -25,7 +25,7 @@ from semloc.core.metrics import PAPER, format_figures, run_figures
 from semloc.errors import SemlocError
 from semloc.util import atomic_write_many, json_default
 
-__all__ = ["ReportError", "load_records", "scene_accuracy", "summarize", "findings", "format_summary", "write_report"]
+__all__ = ["ReportError", "load_records", "scene_accuracy", "poor_scene_warning", "POOR_SCENE_ACCURACY", "summarize", "findings", "format_summary", "write_report"]
 
 
 class ReportError(SemlocError, ValueError):
@@ -199,6 +199,20 @@ def scene_accuracy(records: Sequence[dict]) -> Optional[dict]:
     return res
 
 
+#: Below this step-level (or frame-level) P0 accuracy a run's scene recognition is called poor: the
+#: semantic terms of §6 then rest on a wrong P(ξ | O) and may lower MAP accuracy (issue #13).
+POOR_SCENE_ACCURACY = 0.7
+
+
+def poor_scene_warning(p0: Optional[float], unit: str = "steps") -> Optional[str]:
+    """The plain-words warning for a run whose scene recognition was poor (P0 right on fewer than
+    :data:`POOR_SCENE_ACCURACY` of its steps), else None (also when P0 was not measured)."""
+    if p0 is None or p0 >= POOR_SCENE_ACCURACY:
+        return None
+    return (f"scene recognition was poor on this run (P0 {100 * p0:.1f} % of {unit} right): semantics may hurt "
+            "(is the scene model trained on rooms that look like these? see semloc train --scenes-only)")
+
+
 def _as_dict(e) -> dict:
     return e.as_dict() if hasattr(e, "as_dict") else dict(e)
 
@@ -240,6 +254,9 @@ def findings(fig: dict, scene_acc: Optional[dict] = None) -> list[str]:
             parts.append(f"P(ξ | O) {100 * scene_acc['posterior']:.1f} %")
         if parts:
             out.append("Scene accuracy: " + ", ".join(parts) + ".")
+        warn = poor_scene_warning(scene_acc.get("p0"))
+        if warn:
+            out.append(warn[0].upper() + warn[1:] + ".")
         if scene_acc.get("p0") is not None and scene_acc.get("posterior") is not None \
                 and scene_acc["posterior"] < scene_acc["p0"]:
             out.append("Object reclassification HURT scene accuracy (P(ξ | O) below P0).")
@@ -271,6 +288,9 @@ def format_summary(summary: dict) -> str:
         f = lambda v: "n/a" if v is None else f"{100 * v:.1f} %"  # noqa: E731
         lines.append(f"scene accuracy: P0 {f(sa.get('p0'))} ({sa.get('p0_steps', 0)} steps), "
                      f"P(xi|O) {f(sa.get('posterior'))} ({sa.get('posterior_steps', 0)} steps)")
+        warn = poor_scene_warning(sa.get("p0"))
+        if warn:
+            lines.append("WARNING: " + warn)
     for name, e in (summary.get("experiments") or {}).items():
         fl = e.get("findings") or []
         lines.append(f"experiment {name}: " + (fl[0] if fl else "(no findings)"))
