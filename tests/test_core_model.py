@@ -273,3 +273,39 @@ def test_level_evidence_propagates_to_every_level_below(building_path):
     np.testing.assert_allclose(rooms.p_g, rooms.p * ratio[f_of_room])
     np.testing.assert_allclose(res.node_g.sum(), 1.0)
     np.testing.assert_allclose(res.levels[3].p_g, [1.0])
+
+
+# §14 -------------------------------------------------------------------------
+def _visit(loc, scene, n):
+    return [loc.step([Detection("chair", 0.95)], scene=np.array(scene)) for _ in range(n)]
+
+
+def test_labels_frozen_by_default_even_against_strong_evidence():
+    loc = SemanticLocalizer(tiny_world(n_assign=3), initial_node=0)
+    _visit(loc, [0.1, 0.9], 3)  # a bad first visit: garage
+    assert loc.labels == [1, None]
+    assert all(r.assigned is None for r in _visit(loc, [0.99, 0.01], 50))
+    assert loc.labels == [1, None]
+
+
+def test_relabel_after_n_r_vectors_beyond_the_margin_only():
+    loc = SemanticLocalizer(tiny_world(n_assign=3, relabel=True, relabel_n=5, relabel_margin=1.0), initial_node=0)
+    _visit(loc, [0.1, 0.9], 3)
+    assert loc.labels == [1, None]
+    # mean log-ratio log(0.6 / 0.4) = 0.41 < δ_r: never revised
+    assert all(r.assigned is None for r in _visit(loc, [0.6, 0.4], 20))
+    # log(0.9 / 0.1) = 2.2 > δ_r: the window of the last 5 turns after 3 more such vectors (2 weak ones left)
+    res = _visit(loc, [0.9, 0.1], 5)
+    got = [k for k, r in enumerate(res) if r.assigned is not None]
+    mean_at = lambda j: (j * math.log(9) + (5 - j) * math.log(1.5)) / 5  # noqa: E731
+    first = min(j for j in range(1, 6) if mean_at(j) > 1.0)
+    assert got == [first - 1] and res[first - 1].assigned == (0, 0) and loc.labels[0] == 0
+
+
+def test_relabel_never_touches_a_preset_label():
+    w = tiny_world(n_assign=3, relabel=True, relabel_n=3, relabel_margin=0.5)
+    w = w.with_labels(["garage", None])
+    loc = SemanticLocalizer(w, initial_node=0)
+    assert loc.labels == [1, None]
+    assert all(r.assigned is None for r in _visit(loc, [0.99, 0.01], 20))
+    assert loc.labels == [1, None]

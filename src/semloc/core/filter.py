@@ -168,8 +168,10 @@ class SemanticLocalizer:
         self.prev_heading: Optional[float] = None
         self._buffer_owner: Optional[int] = None
         self._buffer: list[np.ndarray] = []
+        self._revision: dict[int, list[np.ndarray]] = {}  # §14: recent log P(ξ|O) of learned-label supernodes
         if not keep_labels or not hasattr(self, "_labels"):
             self._labels = np.array([-1 if k is None else k for k in self.world.preset_labels()], dtype=np.int64)
+            self._preset = self._labels >= 0
 
     def set_params(self, params: Params) -> None:
         """New model parameters from the next step on (ROS dynamic_reconfigure); the
@@ -424,6 +426,8 @@ class SemanticLocalizer:
         m, _ = map_estimate(P_S, self.params.tie_tol)  # the MAP supernode of §6 (first of the tied states)
         if self._labels[m] >= 0 or P_S[m] < self.params.tau_assign:
             self._clear_buffers()
+            if self.params.relabel and self._labels[m] >= 0 and P_S[m] >= self.params.tau_assign:
+                return self._revise(m, scene)
             return None
         if self._buffer_owner != m:  # every other buffer is emptied
             self._buffer_owner, self._buffer = m, []
@@ -434,4 +438,28 @@ class SemanticLocalizer:
         k = int(np.argmax(np.sum(self._buffer, axis=0)))  # first on a tie
         self._labels[m] = k
         self._clear_buffers()
+        return (m, k)
+
+    #: floor of a scene probability in the §14 revision sums: one frame's zero cannot decide alone
+    REVISION_FLOOR = 1e-6
+
+    def _revise(self, m: int, scene: np.ndarray) -> Optional[tuple[int, int]]:
+        """docs/model.md §14: keep the last n_r vectors log max(P(ξ|O), floor) of the confident, labelled
+        supernode m (learned labels only); relabel m with scene k when their mean log-evidence for k
+        exceeds that for the label by more than δ_r."""
+        if self._preset[m]:
+            return None
+        win = self._revision.setdefault(m, [])
+        win.append(np.log(np.maximum(scene, self.REVISION_FLOOR)))
+        n = self.params.relabel_n
+        if len(win) > n:
+            del win[:len(win) - n]
+        if len(win) < n:
+            return None
+        mean = np.mean(win, axis=0)
+        k, lab = int(np.argmax(mean)), int(self._labels[m])  # first on a tie
+        if k == lab or mean[k] - mean[lab] <= self.params.relabel_margin:
+            return None
+        self._labels[m] = k
+        del self._revision[m]
         return (m, k)
