@@ -180,7 +180,7 @@ def run(args) -> int:
     offset = 0
     for path in args.recordings:
         ds = T.extract(_frames(path, args.max_frames), objects, scenes, settings, progress=_bar(path, args.max_frames),
-                       group_offset=offset, dataset=ds)
+                       group_offset=offset, dataset=ds, source=os.path.basename(path))
         offset = max((f.group for f in ds.frames), default=-1) + 1
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     if ds.unknown_classes:

@@ -68,11 +68,16 @@ class LinearProbSVM:
 
     # ------------------------------------------------------------ training
     @classmethod
-    def fit(cls, X: np.ndarray, y: np.ndarray, classes, C: float = 0.1, seed: int = 0, folds: int = 3
-            ) -> "LinearProbSVM":
-        """Fit on features X (n, D) and labels y (indices into ``classes``)."""
+    def fit(cls, X: np.ndarray, y: np.ndarray, classes, C: float = 0.1, seed: int = 0, folds: int = 3,
+            groups=None) -> "LinearProbSVM":
+        """Fit on features X (n, D) and labels y (indices into ``classes``).
+
+        ``groups`` (one label per sample, e.g. the room instance a frame shows): the calibration's folds
+        never split a group, so the calibration sees decision values of rooms the SVM has not seen, as at
+        run time. Without groups, neighbouring frames of one room land in different folds and the
+        probabilities come out over-confident on unseen rooms."""
         from sklearn.linear_model import LogisticRegression
-        from sklearn.model_selection import StratifiedKFold, cross_val_predict
+        from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold, cross_val_predict
         from sklearn.svm import LinearSVC
 
         X = np.asarray(X, np.float64)
@@ -91,10 +96,15 @@ class LinearProbSVM:
             W, b = np.vstack([-W, W]), np.concatenate([-b, b])
         counts = np.bincount(y, minlength=len(classes))
         k = int(min(folds, counts[present].min()))
+        if groups is not None:
+            groups = np.asarray(groups)
+            # groups per class bound the folds: every class needs a group in each fold
+            k = int(min(folds, min(len(np.unique(groups[y == c])) for c in present)))
         if k >= 2:
-            cv = StratifiedKFold(n_splits=k, shuffle=True, random_state=seed)
+            cv = (StratifiedKFold(n_splits=k, shuffle=True, random_state=seed) if groups is None
+                  else StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed))
             d = cross_val_predict(LinearSVC(C=C, class_weight="balanced", max_iter=20000, random_state=seed),
-                                  Xs, y, cv=cv, method="decision_function")
+                                  Xs, y, groups=groups, cv=cv, method="decision_function")
         else:  # too few samples of some class to cross-validate: calibrate in-sample
             d = Xs @ svm.coef_.T + svm.intercept_
         if d.ndim == 1:

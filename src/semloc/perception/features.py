@@ -8,11 +8,21 @@ fill ratio, whether the box touches the top, the bottom or a side of the image),
 as triangular soft bins 0.2 m apart, so the linear classifier can prefer a range of sizes (a door is 0.9–1.2 m
 wide, a cabinet 0.6–1.1 m).
 
-Frame features (scene recognizer, docs/model.md §7 "global image features"): a
-hue × saturation histogram of the whole frame, a 4×4 grid of mean Lab
-colour, a 4×3 grid of gradient-orientation histograms, and depth statistics
-(fraction of valid pixels, a depth histogram and a 3×3 grid of median
-depths).
+Frame features (scene recognizer, docs/model.md §7 "global image features"),
+layout ``bands`` (the default since issue #13): the frame is cut into
+``bands`` horizontal bands (top to bottom: ceiling and upper wall, wall,
+furniture, floor) and each band gets a hue × saturation and a value
+histogram, the mean and spread of its Lab colour, a histogram of gradient
+orientations weighted by magnitude, edge and texture strength (mean gradient,
+mean |Laplacian|, fractions of weak and strong edges) and depth statistics
+(fraction valid, 10/50/90 % quantiles). Statistics per band separate what a
+room *type* shares (floor material, wall paint family, clutter along the wall)
+from what one room *instance* happens to show; the older whole-frame layout
+(``grid``: one hue × saturation histogram of the whole frame, a 4×4 grid of
+mean Lab colour, a 4×3 grid of gradient-orientation histograms and depth
+statistics) keyed on the colours of the particular rooms it was trained on
+and collapsed on unseen ones (P0 ≈ 0.5 on some held-out seeds). Models keep
+their layout in their header, so older ``grid`` models still load and run.
 
 HOG is computed here (Dalal–Triggs: unsigned gradients, 9 orientation bins
 with linear interpolation, 8×8-pixel cells, 2×2-cell blocks, L2-Hys) in
@@ -68,6 +78,13 @@ class SceneFeatureSettings:
     depth_bins: int = 8
     depth_max_m: float = 8.0
     depth_grid: int = 3
+    layout: str = "bands"  # "bands" (per horizontal band) or "grid" (whole-frame statistics, models before #13)
+    bands: int = 4
+    band_width: int = 80  # the frame is reduced to band_width × band_height for the band layout
+    band_height: int = 60
+    band_sat_bins: int = 3
+    band_val_bins: int = 4
+    band_orient_bins: int = 8
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -76,6 +93,10 @@ class SceneFeatureSettings:
 
     @classmethod
     def from_json(cls, d: dict) -> "SceneFeatureSettings":
+        d = dict(d)
+        d.setdefault("layout", "grid")  # models written before the band layout existed
+        if d["layout"] not in ("grid", "bands"):
+            raise ValueError(f"unknown scene feature layout {d['layout']!r} (known: grid, bands)")
         kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
         if "grad_cells" in kw:
             kw["grad_cells"] = tuple(kw["grad_cells"])
@@ -206,7 +227,47 @@ def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: floa
 def frame_features(color: np.ndarray, depth: np.ndarray, settings: SceneFeatureSettings = SceneFeatureSettings()
                    ) -> np.ndarray:
     """Global features of one frame (colour RGB uint8, depth mm uint16) → 1-D float32."""
-    s = settings
+    if settings.layout == "bands":
+        return _band_features(color, depth, settings)
+    return _grid_features(color, depth, settings)
+
+
+def _band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings) -> np.ndarray:
+    """The ``bands`` layout (module docstring): statistics per horizontal band."""
+    small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
+    dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
+                        interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
+    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
+    mag = np.sqrt(gx * gx + gy * gy)
+    ang = np.mod(np.arctan2(gy, gx), np.pi)
+    lap = np.abs(cv2.Laplacian(gray, cv2.CV_32F))
+    ob = s.band_orient_bins
+    obin = np.minimum((ang / np.pi * ob).astype(np.int64), ob - 1)
+    rows = np.linspace(0, s.band_height, s.bands + 1).astype(int)
+    drows = np.linspace(0, dsmall.shape[0], s.bands + 1).astype(int)
+    out = []
+    for a in range(s.bands):
+        band = slice(rows[a], rows[a + 1])
+        hs = cv2.calcHist([hsv[band]], [0, 1], None, [s.hue_bins, s.band_sat_bins], [0, 180, 0, 256]).ravel()
+        v = cv2.calcHist([hsv[band]], [2], None, [s.band_val_bins], [0, 256]).ravel()
+        L = lab[band].reshape(-1, 3)
+        m = mag[band].ravel()
+        oh = np.bincount(obin[band].ravel(), weights=m, minlength=ob)
+        out += [np.sqrt(hs / max(hs.sum(), 1.0)), np.sqrt(v / max(v.sum(), 1.0)), L.mean(0), L.std(0),
+                np.sqrt(oh / max(oh.sum(), 1e-6)),
+                [np.log1p(m.mean()), np.log1p(lap[band].mean()), (m > 40).mean(), (m > 120).mean()]]
+        d = dsmall[drows[a]:drows[a + 1]]
+        dv = d[d > 0]
+        out.append([dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4))
+    return np.concatenate([np.asarray(x, np.float32).ravel() for x in out])
+
+
+def _grid_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings) -> np.ndarray:
+    """The ``grid`` layout of models written before issue #13 (whole-frame statistics)."""
     small = cv2.resize(color, (s.width, s.height), interpolation=cv2.INTER_AREA)
     hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
     hs = cv2.calcHist([hsv], [0, 1], None, [s.hue_bins, s.sat_bins], [0, 180, 0, 256]).ravel()

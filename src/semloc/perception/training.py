@@ -48,6 +48,7 @@ class TrainSettings:
     max_background_per_frame: int = 6
     object_C: float = 0.1
     scene_C: float = 0.05
+    scene_group_folds: bool = True  # the scene SVM's calibration folds never split a room instance (tour, room)
     min_probability: float = 0.5
     nms_iou: float = 0.3  # non-maximum suppression of overlapping candidate regions (see Recognizer.decide)
     nms_inside: float = 0.7
@@ -108,6 +109,7 @@ class FrameRecord:
     scene_train: bool
     region_train: bool = True
     ignore: list = field(default_factory=list)  # boxes of ground-truth objects too small or too cut off to count
+    room: str = ""  # the room instance the frame shows: "<tour>/<room>" (the scene SVM's calibration groups)
 
 
 @dataclass
@@ -130,8 +132,9 @@ class Dataset:
 def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
             regions: RegionSettings = RegionSettings(), object_features: ObjectFeatureSettings = ObjectFeatureSettings(),
             scene_features: SceneFeatureSettings = SceneFeatureSettings(), progress: Optional[Callable] = None,
-            group_offset: int = 0, dataset: Optional[Dataset] = None) -> Dataset:
-    """Region and frame features with labels from labelled frames (one pass)."""
+            group_offset: int = 0, dataset: Optional[Dataset] = None, source: str = "") -> Dataset:
+    """Region and frame features with labels from labelled frames (one pass); ``source`` names the tour
+    (room instances are ``source/supernode``)."""
     ds = dataset or Dataset(list(classes), list(scenes))
     cidx = {c: i for i, c in enumerate(ds.classes)}
     kidx = {s: i for i, s in enumerate(ds.scenes)}
@@ -174,7 +177,8 @@ def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSetti
         sx = frame_features(color, depth, scene_features) if scene >= 0 else None
         ds.frames.append(FrameRecord(group, boxes, X, labels, gt, sx, scene,
                                      scene_train=(n % settings.scene_step == 0),
-                                     region_train=(n % settings.region_step == 0), ignore=ignore))
+                                     region_train=(n % settings.region_step == 0), ignore=ignore,
+                                     room=f"{source or group_offset}/{truth.get('supernode', '')}"))
         ds.n_frames += 1
     return ds
 
@@ -185,7 +189,7 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
         trained_on: Optional[list] = None, log: Callable = lambda s: None) -> Recognizer:
     """The three models from a dataset (frames of ``exclude_groups`` left out)."""
     rng = np.random.default_rng(settings.seed)
-    Xo, yo, Xs, ys = [], [], [], []
+    Xo, yo, Xs, ys, rooms = [], [], [], [], []
     for f in ds.frames:
         if f.group in exclude_groups:
             continue
@@ -201,6 +205,7 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
         if f.scene_train and f.scene >= 0 and f.scene_x is not None:
             Xs.append(f.scene_x)
             ys.append(f.scene)
+            rooms.append(f.room)
     if not Xo:
         raise ModelError("no labelled object regions in the training frames (do the recordings carry "
                          "/semloc/ground_truth with object boxes, and is there depth?)")
@@ -214,7 +219,7 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
     osvm = LinearProbSVM.fit(Xo, yo, obj_classes, C=settings.object_C, seed=settings.seed)
     n_sc = np.bincount(ys, minlength=len(ds.scenes))
     log(f"scene SVM: {len(ys)} frames ({', '.join(f'{s} {k}' for s, k in zip(ds.scenes, n_sc))})")
-    ssvm = LinearProbSVM.fit(Xs, ys, list(ds.scenes), C=settings.scene_C, seed=settings.seed)
+    ssvm = fit_scene_svm(Xs, ys, rooms, ds.scenes, settings)
     counts = sum((c for g, c in ds.counts.items() if g not in exclude_groups),
                  np.zeros((len(ds.classes), len(ds.scenes))))
     common = {"trained_on": trained_on or [], "train_settings": settings.to_json()}
@@ -224,6 +229,15 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
     sh = dict(common, classes=list(ds.scenes), features=scene_features.to_json(), samples=n_sc.tolist())
     ch = dict(common, classes=list(ds.classes), scenes=list(ds.scenes))
     return Recognizer(oh, osvm, sh, ssvm, counts, ch)
+
+
+def fit_scene_svm(X, y, rooms, scenes, settings: TrainSettings = TrainSettings()) -> LinearProbSVM:
+    """The scene SVM (docs/model.md §7, P0); its calibration folds are grouped by room instance when
+    ``settings.scene_group_folds``: frames of one room are near-duplicates, and folds that split a room
+    calibrate on rooms already seen, which makes P0 over-confident on new rooms."""
+    groups = np.asarray(rooms) if settings.scene_group_folds else None
+    return LinearProbSVM.fit(np.asarray(X), np.asarray(y), list(scenes), C=settings.scene_C, seed=settings.seed,
+                             groups=groups)
 
 
 def save(recognizer: Recognizer, out_dir: str, figures: Optional[dict] = None) -> list:

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Regenerate the shipped default models (src/semloc/data/models/*.slm) reproducibly.
 #
-# Training worlds and seeds (never the evaluation ones: uc3m seeds 1-20 are
-# reserved for evaluation and the demo uses seed 7):
-#   uc3m      seeds 100-129   40 s each at 5 Hz, QVGA (30 laboratories, garages and classrooms)
-#   building  seeds 100-111   90 s each at 5 Hz, QVGA (every scene type; many rooms per seed)
+# Training worlds and seeds: training seeds 100-199 only (1-10 are the held-out
+# evaluation, 7 the demo; 200-299 development/tuning; 300-319 map building):
+#   uc3m      seeds 100-159   40 s each at 5 Hz, QVGA (60 laboratories, garages and classrooms)
+#   building  seeds 100-129   90 s each at 5 Hz, QVGA (every scene type; many rooms per seed)
 # Each seed draws its own rooms (the renderer's per-type appearance
-# distributions), so the scene model sees 40+ rooms of every type.
-# About 4 min of simulation and 7.5 min of training (held-out fit, then the final fit) on 2 cores.
+# distributions), so the scene model sees 100+ room instances of the common types:
+# a scene model trained on few rooms keys on those rooms' colours (issue #13).
+# About 10 min of simulation and 20 min of training (held-out fit, then the final fit) on 2 cores.
 # Usage (from the repository root, in the project environment):
 #   source scripts/semloc_env.sh && src/semloc/data/models/regenerate.sh [WORKDIR]
 set -euo pipefail
@@ -21,6 +22,6 @@ sim() {  # world seed duration
   local f="$work/$1-$2.mcap"; recs+=("$f")
   [ -s "$f" ] || "$semloc" simulate --world "$root/worlds/$1.yaml" --seed "$2" --duration "$3" --fps 5 --out "$f" >/dev/null
 }
-for seed in $(seq 100 129); do sim uc3m "$seed" 40; done
-for seed in $(seq 100 111); do sim building "$seed" 90; done
+for seed in $(seq 100 159); do sim uc3m "$seed" 40; done
+for seed in $(seq 100 129); do sim building "$seed" 90; done
 "$semloc" train --recordings "${recs[@]}" --out "$here" --seed 0 --json "$work/figures.json"
