@@ -2,6 +2,7 @@
 
     semloc train --recordings a.mcap b.mcap ... --out models/
     semloc train --evaluate held_out.mcap --models models/ [--map worlds/uc3m.yaml]
+    semloc train --scenes-only TOUR.mcap ... [--marks marks.yaml ...] [--detector onnx --model M.onnx] --out models/
 
 Recordings are MCAP files written by ``semloc simulate`` or ROS 1 bags (any
 recording with ``/semloc/ground_truth``; the format is read from the file),
@@ -50,6 +51,17 @@ def add_arguments(p) -> None:
                    help="ground-truth objects less than this fraction of which is in view (the ground truth's "
                         "'visible': cut off by the image border or hidden) are not counted; a detection on one is "
                         "neither right nor wrong (like KITTI's truncation levels; default 0.5, 0 counts all)")
+    p.add_argument("--scenes-only", nargs="+", metavar="TOUR",
+                   help="train only the scene model and the co-occurrence matrix, without ground-truth boxes: frames "
+                        "labelled by room marks (the tour's /semloc/room_mark, or --marks), objects from the detector "
+                        "(--detector; default the svm of --models). Writes scenes.slm and cooccurrence.slm "
+                        "(and the svm's objects.slm) into --out")
+    p.add_argument("--marks", action="append", metavar="MARKS.yaml", default=[],
+                   help="with --scenes-only: the room marks of a tour as time intervals (docs/mapping.md); repeat once "
+                        "per TOUR in order; tours without one use their recorded marks")
+    from semloc.cli.replay import add_detector_arguments
+
+    add_detector_arguments(p)
     p.add_argument("--seed", type=int, default=0, help="random seed of the training (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -153,9 +165,89 @@ def run_evaluate(args) -> int:
     return 0
 
 
+def _marked_frames(path: str, marks: list, max_frames: int = 0):
+    """(color, depth, intrinsics, scene, room) of every frame of a tour, scene and room from its marks."""
+    from semloc.drivers import DriverError, recording_driver
+    from semloc.drivers.marks import mark_at
+
+    tour = os.path.basename(path)
+    try:
+        with recording_driver(path, rate=0) as drv:
+            for n, fr in enumerate(drv):
+                if max_frames and n >= max_frames:
+                    return
+                m = mark_at(marks, fr.stamp_ns * 1e-9)
+                yield (fr.color, fr.depth, fr.intrinsics, m.scene if m else None,
+                       f"{tour}/{m.room}" if m else None)
+    except DriverError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def run_scenes_only(args) -> int:
+    """semloc train --scenes-only: the scene SVM and co-occurrence from room marks and any detector."""
+    from semloc.cli.replay import detector_of
+    from semloc.drivers import DriverError
+    from semloc.mapping.tour import tour_marks
+    from semloc.perception import ModelError, PerceptionError, Recognizer
+    from semloc.perception import training as T
+    from semloc.perception.recognizer import models_directory
+
+    tours = args.scenes_only
+    if len(args.marks) > len(tours):
+        raise CLIError(f"--marks given {len(args.marks)} times for {len(tours)} tour(s): one per TOUR at most")
+    for path in tours:
+        _check_recording(path)
+    _check_outputs(args, models=True)
+    objects, scenes = _vocabulary(args.map)
+    try:
+        det = detector_of(args, args.models)
+        rec = Recognizer.load(args.models, det)
+    except (ModelError, PerceptionError) as exc:
+        raise CLIError(str(exc)) from None
+    detector = rec.detector
+    classes = list(getattr(detector, "model_classes", None) or detector.classes)
+    settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, seed=args.seed, scene_step=1)
+    frames, skipped, offset = [], {}, 0
+    for i, path in enumerate(tours):
+        try:
+            marks = tour_marks(path, args.marks[i] if i < len(args.marks) else None, scenes)
+        except DriverError as exc:
+            raise CLIError(str(exc)) from None
+        if not marks:
+            raise CLIError(f"tour {path}: no room marks (record /semloc/room_mark, or give --marks MARKS.yaml)")
+        T.extract_scenes(_marked_frames(path, marks, args.max_frames), detector, classes, scenes, settings,
+                         frames=frames, group_offset=offset, progress=_bar(path, args.max_frames), skipped=skipped)
+        offset = max((f.group for f in frames), default=-1) + 1
+    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+    if skipped:
+        log(f"semloc train: frames not used (no mark, or a mark without a known scene): {skipped}")
+    groups = sorted({f.group for f in frames})
+    held = {g for g in groups if args.holdout_every and g % args.holdout_every == args.holdout_every - 1}
+    trained_on = [os.path.basename(p) for p in tours]
+    try:
+        figures = None
+        if held:
+            m = T.fit_scenes(frames, classes, scenes, settings, exclude_groups=held, trained_on=trained_on, log=log)
+            figures = T.evaluate_scenes(m[0], m[1], frames, scenes, held)
+            print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
+                                                  f"{args.block} frames)"))
+        ssvm, counts, sh, ch = T.fit_scenes(frames, classes, scenes, settings, trained_on=trained_on, log=log)
+    except (ModelError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    sh["detector"] = detector.name
+    objects_file = os.path.join(models_directory(args.models), "objects.slm") if detector.name == "svm" else None
+    paths = T.save_scenes(args.out, ssvm, counts, sh, ch, objects_file, figures)
+    _write_json(args.json, {"figures": figures, "models": paths})
+    print(f"wrote {', '.join(paths)}; {len(frames)} marked frames of {len(tours)} tour(s), "
+          f"{len({f.room for f in frames})} room instances, {len(scenes)} scenes, detector {detector.name}")
+    return 0
+
+
 def run(args) -> int:
     if args.evaluate:
         return run_evaluate(args)
+    if args.scenes_only:
+        return run_scenes_only(args)
     if not args.recordings:
         raise CLIError("give --recordings REC.mcap ... to train, or --evaluate REC.mcap to evaluate models")
     if args.holdout_every < 0 or args.holdout_every == 1:

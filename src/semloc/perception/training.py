@@ -391,3 +391,121 @@ def format_figures(fig: dict, title: str = "held-out figures") -> str:
     lines.append("scene precision and recall per class:")
     lines += prec_rec
     return "\n".join(lines)
+
+
+# ------------------------------------------------- scene model without boxes (room marks + any detector)
+
+@dataclass
+class SceneFrame:
+    """One frame labelled by a room mark: its hold-out block, room instance, scene, global features and
+    the detector's detections [(class index, p)]."""
+    group: int
+    room: str
+    scene: int
+    x: np.ndarray
+    dets: list
+
+
+def extract_scenes(samples: Iterable, detector, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
+                   scene_features: SceneFeatureSettings = SceneFeatureSettings(), frames: Optional[list] = None,
+                   group_offset: int = 0, progress: Optional[Callable] = None, skipped: Optional[dict] = None) -> list:
+    """Scene frames from ``(color, depth, intrinsics, scene, room)`` samples (scene and room from room
+    marks; None = unlabelled, skipped and counted in ``skipped``). Every frame's detections (``detector``,
+    any backend, in ``classes``) count towards the co-occurrence; every ``scene_step``-th frame's global
+    features train the scene SVM (the others are kept for the held-out figures)."""
+    out = [] if frames is None else frames
+    cidx = {c: i for i, c in enumerate(classes)}
+    kidx = {s: i for i, s in enumerate(scenes)}
+    skipped = {} if skipped is None else skipped
+    it = samples if progress is None else progress(samples)
+    for n, (color, depth, intrinsics, scene, room) in enumerate(it):
+        if scene is None or scene not in kidx:
+            key = "unmarked" if scene is None else scene
+            skipped[key] = skipped.get(key, 0) + 1
+            continue
+        color, depth = _check_images(color, depth)
+        dets = [(cidx[d.cls], float(d.p)) for d in detector.detect(color, depth, intrinsics) if d.cls in cidx]
+        out.append(SceneFrame(group_offset + n // settings.block, str(room), kidx[scene],
+                              frame_features(color, depth, scene_features), dets))
+    return out
+
+
+def fit_scenes(frames: list, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
+               scene_features: SceneFeatureSettings = SceneFeatureSettings(), exclude_groups=frozenset(),
+               trained_on: Optional[list] = None, log: Callable = lambda s: None) -> tuple:
+    """(scene SVM, counts n[c, k], scenes header, co-occurrence header) from scene frames."""
+    train = [f for f in frames if f.group not in exclude_groups]
+    Xs = [f.x for i, f in enumerate(train) if i % settings.scene_step == 0]
+    sel = train[::settings.scene_step]
+    if not sel:
+        raise ModelError("no frames with a room mark of a known scene to train on")
+    ys = np.array([f.scene for f in sel])
+    n_sc = np.bincount(ys, minlength=len(scenes))
+    log(f"scene SVM: {len(ys)} frames ({', '.join(f'{s} {k}' for s, k in zip(scenes, n_sc))}), "
+        f"{len({f.room for f in sel})} room instances")
+    ssvm = fit_scene_svm(Xs, ys, [f.room for f in sel], scenes, settings)
+    counts = np.zeros((len(classes), len(scenes)))
+    for f in train:
+        counts += count_cooccurrence([(c, f.scene) for c, _ in f.dets], len(classes), len(scenes))
+    common = {"trained_on": trained_on or [], "train_settings": settings.to_json(), "labels": "room marks"}
+    sh = dict(common, classes=list(scenes), features=scene_features.to_json(), samples=n_sc.tolist())
+    ch = dict(common, classes=list(classes), scenes=list(scenes))
+    return ssvm, counts, sh, ch
+
+
+def evaluate_scenes(scene_svm: LinearProbSVM, counts: np.ndarray, frames: list, scenes: list,
+                    groups: Optional[set] = None) -> dict:
+    """Held-out figures per room type: frames, P0 and P(ξ | O) accuracy (recall of the type), and overall."""
+    from semloc.core.scene import cooccurrence, reclassify
+
+    Cm = cooccurrence(counts)
+    K = len(scenes)
+    p0_conf, post_conf = np.zeros((K, K), np.int64), np.zeros((K, K), np.int64)
+    for f in frames:
+        if groups is not None and f.group not in groups:
+            continue
+        p0 = scene_svm.predict_proba(f.x)[0]
+        post = reclassify(p0, Cm, f.dets)
+        p0_conf[f.scene, int(np.argmax(p0))] += 1
+        post_conf[f.scene, int(np.argmax(post))] += 1
+    per = {}
+    for k, s in enumerate(scenes):
+        n = int(p0_conf[k].sum())
+        if n:
+            per[s] = {"frames": n, "p0": float(p0_conf[k, k] / n), "post": float(post_conf[k, k] / n)}
+    tot = int(p0_conf.sum())
+    return {"frames": tot, "per_scene": per,
+            "scene_accuracy_p0": float(np.trace(p0_conf) / tot) if tot else None,
+            "scene_accuracy_post": float(np.trace(post_conf) / tot) if tot else None,
+            "p0_confusion": {"labels": list(scenes), "matrix": p0_conf.tolist()},
+            "post_confusion": {"labels": list(scenes), "matrix": post_conf.tolist()}}
+
+
+def format_scene_figures(fig: dict, title: str = "held-out scene figures") -> str:
+    lines = [f"== {title}: {fig['frames']} frames",
+             f"{'room type':<12}{'frames':>7}{'P0':>8}{'P(xi|O)':>9}"]
+    for s, v in fig["per_scene"].items():
+        lines.append(f"{s:<12}{v['frames']:>7}{_fmt(v['p0']):>8}{_fmt(v['post']):>9}")
+    lines.append(f"{'all':<12}{fig['frames']:>7}{_fmt(fig['scene_accuracy_p0']):>8}{_fmt(fig['scene_accuracy_post']):>9}")
+    lines += _matrix("scene confusion, P0", fig["p0_confusion"]["labels"], fig["p0_confusion"]["matrix"])
+    return "\n".join(lines)
+
+
+def save_scenes(out_dir: str, scene_svm: LinearProbSVM, counts: np.ndarray, scenes_header: dict, cooc_header: dict,
+                objects_file: Optional[str] = None, figures: Optional[dict] = None) -> list:
+    """scenes.slm and cooccurrence.slm into ``out_dir`` (and a copy of the detector's objects.slm when the
+    detector is the svm one, so the directory is a complete models directory)."""
+    sh = dict(scenes_header)
+    if figures is not None:
+        sh["figures"] = figures
+    files = {os.path.join(out_dir, FILES["scenes"]): encode_model("scenes", sh, scene_svm.arrays()),
+             os.path.join(out_dir, FILES["cooccurrence"]): encode_model("cooccurrence", cooc_header,
+                                                                        {"counts": counts})}
+    if objects_file:
+        dst = os.path.join(out_dir, FILES["objects"])
+        if os.path.abspath(dst) != os.path.abspath(objects_file):
+            with open(objects_file, "rb") as fh:
+                files[dst] = fh.read()
+    os.makedirs(out_dir, exist_ok=True)
+    atomic_write_many(files)
+    return list(files)

@@ -1,0 +1,90 @@
+"""semloc train --scenes-only: the scene model and co-occurrence from room marks and a detector, no boxes."""
+import json
+import os
+
+import pytest
+import yaml
+
+from semloc.cli import main
+from semloc.core import load_map
+from semloc.drivers import recording_driver
+from semloc.drivers.marks import recording_start
+from semloc.perception import Recognizer
+from semloc.perception.model_io import read_model
+from semloc.sim.record import simulate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+UC3M = os.path.join(ROOT, "worlds", "uc3m.yaml")
+
+
+def marks_from_truth(path, out, rename=None):
+    """A marks YAML of the tour's rooms (intervals where the ground truth's supernode holds), seconds from
+    the recording's first message; ``rename`` maps a true scene to the one written (a wrong mark)."""
+    t0 = recording_start(path)
+    marks, last = [], None
+    with recording_driver(path, rate=0) as drv:
+        for fr in drv:
+            room = fr.truth["supernode"]
+            if room != last:
+                scene = fr.truth["scene"]
+                marks.append({"start": fr.stamp_ns * 1e-9 - t0, "room": room,
+                              "scene": (rename or {}).get(scene, scene)})
+                last = room
+    marks[0]["start"] = 0.0
+    with open(out, "w") as fh:
+        yaml.safe_dump({"version": 1, "marks": marks}, fh)
+    return marks
+
+
+@pytest.fixture(scope="module")
+def tours(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scenes_only")
+    world = load_map(UC3M)
+    paths = []
+    for start, name in ((0, "lab"), (8, "garage")):
+        p = str(d / f"uc3m-151-{name}.mcap")
+        simulate(world, p, duration=8, fps=5, seed=151, start=start)
+        paths.append(p)
+    return d, paths
+
+
+def test_scenes_only_learns_from_marks_reports_held_out_figures_and_the_pipeline_runs(tours, capsys):
+    d, paths = tours
+    m1 = marks_from_truth(paths[0], d / "m1.yaml")
+    # the second tour's marks call its garage a classroom: the labels must come from the marks
+    m2 = marks_from_truth(paths[1], d / "m2.yaml", rename={"garage": "classroom"})
+    assert any(m["scene"] == "classroom" for m in m2) and not any(m["scene"] == "garage" for m in m1)
+    out = d / "models"
+    rc = main(["train", "--scenes-only", *paths, "--marks", str(d / "m1.yaml"), "--marks", str(d / "m2.yaml"),
+               "--map", UC3M, "--out", str(out), "--block", "5", "--holdout-every", "3",
+               "--json", str(d / "fig.json")])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "held-out figures per room type" in text and "P(xi|O)" in text
+    fig = json.loads((d / "fig.json").read_text())["figures"]
+    assert fig["frames"] > 0 and set(fig["per_scene"]) <= {"laboratory", "classroom"}
+    sh, _ = read_model(str(out / "scenes.slm"), "scenes")
+    samples = dict(zip(sh["classes"], sh["samples"]))
+    assert samples["garage"] == 0 and samples["classroom"] > 0 and samples["laboratory"] > 0
+    assert sh["labels"] == "room marks" and sh["features"]["layout"] == "bands"
+    ch, ca = read_model(str(out / "cooccurrence.slm"), "cooccurrence")
+    assert ca["counts"].sum() > 0  # the detector's detections were counted
+    rec = Recognizer.load(str(out))
+    assert rec.scenes == sh["classes"]
+    rc = main(["replay", paths[0], "--map", UC3M, "--models", str(out), "--max-frames", "15"])
+    assert rc == 0
+
+
+def test_scenes_only_refuses_a_mark_of_an_unknown_scene(tours, tmp_path, capsys):
+    _, paths = tours
+    marks = tmp_path / "bad.yaml"
+    marks.write_text("version: 1\nmarks:\n  - {start: 0.0, room: r1, scene: ballroom}\n")
+    rc = main(["train", "--scenes-only", paths[0], "--marks", str(marks), "--map", UC3M, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "ballroom" in err and "laboratory" in err
+
+
+def test_scenes_only_needs_marks(tours, tmp_path, capsys):
+    _, paths = tours
+    rc = main(["train", "--scenes-only", paths[0], "--map", UC3M, "--out", str(tmp_path)])
+    assert rc == 2 and "no room marks" in capsys.readouterr().err
