@@ -23,10 +23,12 @@ def stats_in(obj):
 
 
 def test_registry_has_every_experiment_of_the_issue():
-    assert set(NAMES) == {"baseline", "kidnap", "repeated-scenes", "levels", "multi-object", "feedback", "noise"}
+    assert set(NAMES) == {"baseline", "kidnap", "repeated-scenes", "levels", "multi-object", "feedback", "noise",
+                          "relabel"}
 
 
-@pytest.mark.parametrize("name", ["baseline", "kidnap", "repeated-scenes", "levels", "multi-object", "feedback", "noise"])
+@pytest.mark.parametrize("name", ["baseline", "kidnap", "repeated-scenes", "levels", "multi-object", "feedback", "noise",
+                                  "relabel"])
 def test_quick_experiment_reports_mean_and_spread_over_seeds(name, tmp_path):
     res = run_experiment(name, quick=True, out_dir=str(tmp_path))
     assert res.seeds == [1000, 1001, 1002]
@@ -66,3 +68,11 @@ def test_cli(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "single" in out and "product" in out
     assert json.loads((tmp_path / "multi-object.json").read_text())["seeds"] == [1000, 1001]
+
+
+def test_relabel_recovers_labels_that_a_misread_first_visit_froze():
+    f = run_experiment("relabel", quick=True).figures
+    bad, usual = f["first visits misread"], f["scene model as usual"]
+    assert bad["relabel=true"]["labels_right"]["mean"] > bad["relabel=false"]["labels_right"]["mean"]
+    # with a scene model as usual the revision changes nothing for the worse
+    assert usual["relabel=true"]["labels_right"]["mean"] >= usual["relabel=false"]["labels_right"]["mean"]

@@ -544,6 +544,94 @@ def exp_noise(seeds, quick, bar) -> ExperimentResult:
         find, png_bytes(fig), list(seeds), {"world": "uc3m", "steps": steps})
 
 
+# ------------------------------------------------------------------ relabel
+def _bad_first_visits(world, events: list[dict], p_wrong: float = 0.85) -> list[dict]:
+    """The events with every room's first visit misread: its scene vectors give ``p_wrong`` to another scene
+    (the next in the map's list after the true one), as the shipped scene model did on an unseen classroom."""
+    scenes = list(world.scenes)
+    seen, current, out = set(), None, []
+    for ev in events:
+        ev = dict(ev)
+        room, true = ev["truth"]["supernode"], ev["truth"].get("scene")
+        if room != current:
+            current = room
+            first = room not in seen
+            seen.add(room)
+        if first and true in scenes:
+            wrong = scenes[(scenes.index(true) + 1) % len(scenes)]
+            rest = (1.0 - p_wrong) / (len(scenes) - 1)
+            ev["scene"] = {k: (p_wrong if k == wrong else rest) for k in scenes}
+        out.append(ev)
+    return out
+
+
+def exp_relabel(seeds, quick, bar) -> ExperimentResult:
+    w = get_world("uc3m")
+    steps = 90 if quick else 200
+    truth = true_scenes(w)
+    conds = [(bad, rl) for bad in (True, False) for rl in (False, True)]
+    per = {c: [] for c in conds}
+    hmm = {bad: [] for bad in (True, False)}
+    for s in bar(seeds, "relabel"):
+        raw = synth_events(w, s, steps=steps)
+        for bad in (True, False):
+            evs = parse_all(w, _bad_first_visits(w, raw) if bad else raw)
+            for rl in (False, True):
+                tr = run_trace(w, evs, w.params.updated({"relabel": rl}))
+                right = [lab == t for lab, t in zip(tr.labels, truth) if t is not None]
+                per[(bad, rl)].append({"labels_right": float(np.mean(right)), "acc_node_g": tr.accuracy(0, True),
+                                       "acc_supernode_g": tr.accuracy(1, True)})
+                if not rl:
+                    hmm[bad].append({"acc_node": tr.accuracy(0, False), "acc_supernode": tr.accuracy(1, False)})
+    f, rows, find = {}, [], []
+    for bad in (True, False):
+        world_name = "first visits misread" if bad else "scene model as usual"
+        h = _agg(hmm[bad])
+        f[world_name] = {"hmm": h}
+        rows.append([world_name, "HMM alone", "", pct(h["acc_node"]), pct(h["acc_supernode"])])
+        for rl in (False, True):
+            d = _agg(per[(bad, rl)])
+            f[world_name][f"relabel={str(rl).lower()}"] = d
+            rows.append([world_name, f"relabel: {str(rl).lower()}", pct(d["labels_right"]), pct(d["acc_node_g"]),
+                         pct(d["acc_supernode_g"])])
+        d0, d1 = f[world_name]["relabel=false"], f[world_name]["relabel=true"]
+        find.append(f"{world_name}: labels right at the end {100 * _m(d0['labels_right']):.0f} % with the paper's "
+                    f"frozen rule, {100 * _m(d1['labels_right']):.0f} % with relabel: true; room MAP accuracy "
+                    f"{100 * _m(d0['acc_supernode_g']):.1f} % → {100 * _m(d1['acc_supernode_g']):.1f} % "
+                    f"(HMM alone {100 * _m(h['acc_supernode']):.1f} %).")
+        find += _hurt_lines(f"{world_name}, relabel: true", d0["acc_node_g"], d1["acc_node_g"], "node")
+        find += _hurt_lines(f"{world_name}, relabel: true", d0["acc_supernode_g"], d1["acc_supernode_g"], "room")
+        find += _hurt_lines(f"{world_name}, relabel: {str(False).lower()}", h["acc_supernode"], d0["acc_supernode_g"],
+                            "room")
+    fig = Figure(figsize=(10, 4.2))
+    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    groups = list(f)
+    _bars(ax1, groups, {lab: ([_m(f[g][key]["labels_right"]) for g in groups],
+                              [_s(f[g][key]["labels_right"]) for g in groups], col)
+                        for lab, key, col in (("relabel: false", "relabel=false", "#2f6fd0"),
+                                              ("relabel: true", "relabel=true", "#e07b24"))},
+          "fraction of rooms labelled right", "scene labels at the end of the run", annotate=True)
+    ax1.set_ylim(0, 1.1)
+    ser = {"HMM alone": ([_m(f[g]["hmm"]["acc_supernode"]) for g in groups],
+                         [_s(f[g]["hmm"]["acc_supernode"]) for g in groups], LIGHT_GREEN)}
+    for lab, key, col in (("relabel: false", "relabel=false", "#2f6fd0"), ("relabel: true", "relabel=true", "#e07b24")):
+        ser[lab] = ([_m(f[g][key]["acc_supernode_g"]) for g in groups],
+                    [_s(f[g][key]["acc_supernode_g"]) for g in groups], col)
+    _bars(ax2, groups, ser, "room MAP accuracy", "room accuracy", annotate=True)
+    ax2.set_ylim(0, 1.1)
+    fig.tight_layout()
+    prm = w.params
+    return ExperimentResult(
+        "relabel", "Scene-label revision (docs/model.md §14): relabel: true against the paper's frozen labels",
+        f"uc3m, {steps} steps, labels learned online. 'first visits misread': every room's first visit gets scene "
+        "vectors that give 0.85 to a wrong scene (a scene model meeting a room look it was not trained on); later "
+        f"visits are as usual (scene accuracy 0.8). Revision window n_r = {prm.relabel_n}, margin δ_r = "
+        f"{prm.relabel_margin}.",
+        f, {"columns": ["run", "rule", "labels right", "node acc.", "room acc."], "rows": rows}, find,
+        png_bytes(fig), list(seeds), {"world": "uc3m", "steps": steps, "relabel_n": prm.relabel_n,
+                                      "relabel_margin": prm.relabel_margin})
+
+
 REGISTRY: dict[str, tuple[Callable, int, str]] = {
     # name: (function, default seeds, one-line help)
     "baseline": (exp_baseline, 10, "semantic vs HMM alone on uc3m at both levels"),
@@ -553,4 +641,5 @@ REGISTRY: dict[str, tuple[Callable, int, str]] = {
     "multi-object": (exp_multi_object, 10, "several detections per step: single vs product likelihood"),
     "feedback": (exp_feedback, 10, "feedback: true against the paper's false"),
     "noise": (exp_noise, 8, "improvement as detector, scene classifier and odometry degrade"),
+    "relabel": (exp_relabel, 10, "scene-label revision (§14) when first visits are misread, and when they are not"),
 }
