@@ -1,22 +1,14 @@
 #!/usr/bin/env bash
-# Reproduce the accuracy figures quoted in the README (what `make evaluate` runs):
-#   1. perception on held-out uc3m recordings (seeds 1-3, never used in training):
-#      object precision/recall per class, scene accuracy of P0 and P(ξ|O);
-#   2. the full pipeline on the same seeds: docs/model.md §10 figures;
-#   3. the full pipeline over 6 seeds (mean ± std), through `semloc demo --pipeline-seeds`.
-# Output: out/evaluate/*.txt (and the recordings, deleted at the end unless KEEP=1).
+# Reproduce the accuracy figures quoted in the README (what `make evaluate` runs): for the 10 held-out
+# seeds (1-10, never trained or tuned on) of each bundled world (worlds/uc3m.yaml, worlds/building.yaml),
+# a 90 s recording at 10 fps replayed once through the full pipeline with the shipped models:
+#   step-level scene accuracy of P0 and P(xi|O) (min, mean), object precision/recall per class,
+#   node/room gains and MAP accuracies with and without semantics (docs/model.md §10).
+# Output: out/evaluate/summary.md and summary.json (recordings deleted unless KEEP=1).
+# About 20-30 min on 2 cores. Fewer seeds: SEEDS="1 2 3"; other models: MODELS=DIR.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-out="${OUT:-out/evaluate}"
-mkdir -p "$out"
-seeds="${SEEDS:-1 2 3}"
-for s in $seeds; do
-  semloc simulate --world worlds/uc3m.yaml --seed "$s" --duration 120 --fps 10 --out "$out/uc3m-$s-10hz.mcap" >/dev/null
-  semloc train --evaluate "$out/uc3m-$s-10hz.mcap" --map worlds/uc3m.yaml | tee "$out/perception-seed$s.txt"
-  semloc simulate --world worlds/uc3m.yaml --seed "$s" --duration 120 --out "$out/uc3m-$s.mcap" >/dev/null
-  semloc replay "$out/uc3m-$s.mcap" --map worlds/uc3m.yaml --out "$out/run-seed$s.jsonl" | tee "$out/pipeline-seed$s.txt"
-done
-semloc demo --out "$out/seeds" --experiments none --duration 30 --pipeline-seeds "${PIPELINE_SEEDS:-6}" \
-  --pipeline-duration "${PIPELINE_DURATION:-90}" | tee "$out/pipeline-seeds.txt"
-[ "${KEEP:-0}" = 1 ] || rm -f "$out"/*.mcap
-echo "figures in $out/"
+args=(--jobs "${JOBS:-2}" --out "${OUT:-out/evaluate}" --seeds ${SEEDS:-1 2 3 4 5 6 7 8 9 10} --duration "${DURATION:-90}" --fps "${FPS:-10}")
+[ -n "${MODELS:-}" ] && args+=(--models "$MODELS")
+[ "${KEEP:-0}" = 1 ] && args+=(--keep)
+python -m semloc.experiments.heldout "${args[@]}"
