@@ -235,7 +235,7 @@ class Params(ParamTable):
     n_assign: int = param(10, "scene vectors needed to assign a label", "§8", "n_a", 1)
     relabel: bool = param(False, "revise a learned scene label when later evidence disagrees strongly (off: the "
                                  "paper's rule, labels frozen)", "§14")
-    relabel_n: int = param(30, "scene vectors of a labelled supernode weighed by the revision", "§14", "n_r", 1)
+    relabel_n: int = param(10, "scene vectors of a labelled supernode weighed by the revision", "§14", "n_r", 1)
     relabel_margin: float = param(1.0, "mean log-evidence per vector by which another scene must beat the label",
                                   "§14", "δ_r", 0.0)
     feedback: bool = param(False, "use P(s^G) as the next prior", "§9", dynamic=True)
