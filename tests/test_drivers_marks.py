@@ -1,6 +1,7 @@
 """Room marks (semloc.drivers.marks): the YAML of intervals (a total parser, one-line MarkErrors naming the
 file and entry), marks recorded in real MCAP files (mcap_ros1 writer, semloc/RoomMark) and real ROS 1 bags
-(Debian's rosbag API), mark_at and check_marks."""
+(Debian's rosbag API), mark_at and check_marks. The marks YAML's property tests are in tests/test_parsers_fuzz.py
+(docs/reliability.md, "Room marks YAML")."""
 from __future__ import annotations
 
 import logging
@@ -9,14 +10,10 @@ import os
 import genpy
 import pytest
 import yaml
-from hypothesis import given
-from hypothesis import strategies as st
-
 import mcap_fixtures as mf
 from semloc.drivers import DriverError
 from semloc.drivers.marks import (MARK_TOPIC, MarkError, RoomMark, check_marks, load_marks_yaml, mark_at,
-                                  marks_from_messages, read_marks, recording_start)
-from test_parsers_fuzz import FUZZ, layer_error_or, structures
+                                  mark_events, marks_from_messages, read_marks, recording_start)
 
 SCENES = ["laboratory", "garage", "classroom"]
 
@@ -52,6 +49,16 @@ def test_the_example_in_docs_mapping_is_this_one():
     section = doc.split("## Room marks", 1)[1]
     block = section.split("```yaml\n", 1)[1].split("```", 1)[0]
     assert yaml.safe_load(block) == yaml.safe_load(EXAMPLE)
+
+
+def test_the_python_example_in_docs_mapping_runs(capsys):
+    import re
+
+    doc = open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "docs", "mapping.md")).read()
+    (code,) = re.findall(r"```python\n(.*?)```", doc.split("## Room marks", 1)[1].split("\n## ", 1)[0], flags=re.S)
+    exec(compile(code, "docs/mapping.md", "exec"), {})
+    said = [ln[2:] for ln in code.splitlines() if ln.startswith("# ") and not ln.startswith("# marks")]
+    assert capsys.readouterr().out.splitlines() == said == ["lab laboratory garage"]
 
 
 def test_an_end_less_entry_ends_at_the_next_start_and_gaps_stay_gaps(tmp_path):
@@ -128,34 +135,6 @@ def test_unreadable_marks_files(tmp_path):
         load_marks_yaml(write(tmp_path, EXAMPLE), t0=float("nan"))
 
 
-@FUZZ
-@given(structures)
-def test_marks_parser_is_total_on_random_structures(tmp_path_factory, doc):
-    p = tmp_path_factory.mktemp("m") / "marks.yaml"
-    p.write_text(yaml.safe_dump({"version": 1, "marks": doc}))
-    layer_error_or(load_marks_yaml, p)
-    p.write_text(yaml.safe_dump(doc))
-    layer_error_or(load_marks_yaml, p)
-
-
-@FUZZ
-@given(st.lists(st.fixed_dictionaries({"start": st.floats(-1, 50), "room": st.sampled_from(["a", "b", ""])},
-                                      optional={"end": st.one_of(st.none(), st.floats(-1, 60)),
-                                                "scene": st.sampled_from(["garage", "x", None, 3])}),
-                max_size=5))
-def test_marks_that_load_are_sorted_disjoint_intervals(tmp_path_factory, entries):
-    p = tmp_path_factory.mktemp("m") / "marks.yaml"
-    p.write_text(yaml.safe_dump({"version": 1, "marks": entries}))
-    marks = layer_error_or(load_marks_yaml, p)
-    if marks is None:
-        return
-    assert len(marks) == len(entries)
-    for a, b in zip(marks, marks[1:]):
-        assert a.t_end is not None and a.t_start < a.t_end <= b.t_start
-    for m in marks:
-        assert mark_at(marks, m.t_start) is m
-
-
 # ------------------------------------------------------------------ mark_at / check_marks / message intervals
 def test_mark_at_and_the_message_rules():
     ev = [(3.0, "lab", "laboratory"), (1.0, "hall", ""), (3.5, "lab", "laboratory"), (6.0, "", ""),
@@ -170,6 +149,9 @@ def test_mark_at_and_the_message_rules():
     assert mark_at(marks, 100.0).scene is None
     assert mark_at([], 1.0) is None
     assert marks_from_messages([(1.0, "", "")], "rec") == []
+    # and back: the messages a replay publishes make the same intervals
+    assert marks_from_messages(mark_events(marks), "rec") == marks
+    assert mark_events(marks)[1:3] == [(3.0, "lab", "laboratory"), (6.0, "", "")]
 
 
 def test_check_marks_names_the_unknown_scene_and_the_known_ones():
@@ -245,7 +227,7 @@ def _odom(t_ns):
     return od
 
 
-def test_marks_recorded_in_a_ros1_bag(tmp_path):
+def test_marks_recorded_in_a_ros1_bag(tmp_path, caplog):
     pytest.importorskip("rosbag")
     pytest.importorskip("semloc.msg", reason="catkin devel space not on PYTHONPATH (source scripts/semloc_env.sh)")
     import rosbag
@@ -260,8 +242,12 @@ def test_marks_recorded_in_a_ros1_bag(tmp_path):
         # a mark published without a stamp (rostopic pub) counts at its record time
         t = mf.stamp_of(12)
         bag.write(MARK_TOPIC, _mark_msg(0, "classroom"), genpy.Time(t // 10**9, t % 10**9))
-    marks = read_marks(path)
+        t2 = mf.stamp_of(14)  # a room name with a control character: skipped, said once
+        bag.write(MARK_TOPIC, _mark_msg(t2, "class\nroom"), genpy.Time(t2 // 10**9, t2 % 10**9))
+    with caplog.at_level(logging.WARNING, logger="semloc.drivers"):
+        marks = read_marks(path)
     assert _rows(marks) == _expected() + [(pytest.approx(t * 1e-9), None, "classroom", None)]
+    assert sum("control character; skipped" in r.getMessage() for r in caplog.records) == 1
     assert recording_start(path) == pytest.approx(mf.stamp_of(0) * 1e-9)
 
 

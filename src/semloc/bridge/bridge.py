@@ -173,6 +173,7 @@ class Bridge:
         self.on_cmd_vel = on_cmd_vel
         self.on_mark = on_mark
         self._map = map_info(world)
+        self.map_version = 0  # +1 at every set_map: in the status and the map reply, monitors fetch a new map
         unknown = set(rates or {}) - set(DEFAULT_RATES)
         if unknown:
             raise ValueError(f"rate limits for unknown topic(s): {', '.join(sorted(unknown))}")
@@ -382,6 +383,21 @@ class Bridge:
         self._lost = bool(pose.lost)
         return out
 
+    def set_map(self, world) -> int:
+        """Serve another map from now on (the map being built, in mapping mode: docs/mapping.md "Mapping
+        live"): ``map_version`` goes up by one, in the status (sent at once) and in the map reply, so that
+        monitors fetch the new map and redraw it. Returns the new version."""
+        info = map_info(world)
+        with self._lock:
+            self._map = info
+            self.map_version += 1
+            version = self.map_version
+        try:
+            self._send_status()
+        except (ValueError, TypeError) as exc:
+            self._note_error("status", exc)
+        return version
+
     def _learn_ids(self, key: str, ids, n: int):
         known = self._map.get(key)
         if known is None:
@@ -411,6 +427,7 @@ class Bridge:
                 "rejected": dict(self.decoder.rejected),
                 "auth": self.authenticated,
                 "watchdog_gap_ms": round(self.watchdog_gap() * 1e3, 1),
+                "map_version": self.map_version,
             }
             st.update({k: v for k, v in self._user_status.items() if k not in ("rates", "last_error")})
         st["teleop"] = self.lease.status()
@@ -426,8 +443,10 @@ class Bridge:
     # ------------------------------------------------------------ queries
     def _on_map_query(self, query):
         try:
-            data = dict(self._map, robot=self.robot, zid=self.zid, wire_version=wire.VERSION, top_k=self.top_k,
-                        profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout)
+            with self._lock:
+                current, version = self._map, self.map_version
+            data = dict(current, robot=self.robot, zid=self.zid, wire_version=wire.VERSION, top_k=self.top_k,
+                        profile=self.profile.as_dict(), deadman_timeout=self.deadman_timeout, map_version=version)
             query.reply(self.keys.map, wire.encode_map(0, self._last_stamp, data))
         except (self._zenoh.ZError, ValueError) as exc:  # a querier gone, or a map that is not JSON
             self._note_error("map query", exc)
@@ -496,31 +515,29 @@ class Bridge:
             except Exception as exc:  # the robot's own callback: whatever it raises is logged and counted
                 self._note_error("on_cmd_vel", exc)
 
-    def _on_cmd_sample(self, sample):
+    def _inbound(self, sample, what: str, exact_key: str, mtype: int):
+        """The decoded teleop message of ``sample`` when it came on exactly ``exact_key``, decodes as
+        ``mtype`` and the session may command; else None, counted (``key``, the format's reason, ``auth``)."""
         key = str(sample.key_expr)
-        if key != self.keys.cmd_vel:
-            self.decoder.reject("key", f"cmd_vel on {key!r}")
-            return
-        msg = self.decoder(sample.payload.to_bytes(), expect=wire.CMD_VEL)
+        if key != exact_key:
+            self.decoder.reject("key", f"{what} on {key!r}")
+            return None
+        msg = self.decoder(sample.payload.to_bytes(), expect=mtype)
         if msg is None:
-            return
+            return None
         if not self._cmd_allowed():
-            self.decoder.reject("auth", "cmd_vel without authentication")
-            return
-        self.lease.command(msg)
+            self.decoder.reject("auth", f"{what} without authentication")
+            return None
+        return msg
+
+    def _on_cmd_sample(self, sample):
+        msg = self._inbound(sample, "cmd_vel", self.keys.cmd_vel, wire.CMD_VEL)
+        if msg is not None:
+            self.lease.command(msg)
 
     def _on_mark_sample(self, sample):
-        key = str(sample.key_expr)
-        if key != self.keys.mark:
-            self.decoder.reject("key", f"mark on {key!r}")
-            return
-        msg = self.decoder(sample.payload.to_bytes(), expect=wire.MARK)
-        if msg is None:
-            return
-        if not self._cmd_allowed():
-            self.decoder.reject("auth", "mark without authentication")
-            return
-        if self.lease.mark(msg) != "accepted":
+        msg = self._inbound(sample, "mark", self.keys.mark, wire.MARK)
+        if msg is None or self.lease.mark(msg) != "accepted":
             return
         log.info("robot %s: room mark %r (scene %r) from %s", self.robot, msg.room, msg.scene, self.holder)
         cb = self.on_mark

@@ -248,26 +248,42 @@ def marks_from_messages(events: Iterable[tuple[float, str, str]], source: str) -
     return [m for m in marks if m.t_end is None or m.t_end > m.t_start]
 
 
+def mark_events(marks: Sequence[RoomMark]) -> list[tuple[float, str, str]]:
+    """The (stamp s, room, scene) messages that make ``marks`` (the inverse of :func:`marks_from_messages`):
+    one per mark, and an empty room where a mark ends without the next one starting there. What a
+    replay publishes on :data:`MARK_TOPIC` (camera_node)."""
+    out: list[tuple[float, str, str]] = []
+    ordered = sorted(marks, key=lambda m: m.t_start)
+    for k, m in enumerate(ordered):
+        out.append((m.t_start, m.room, m.scene or ""))
+        nxt = ordered[k + 1].t_start if k + 1 < len(ordered) else None
+        if m.t_end is not None and m.t_end != nxt:
+            out.append((m.t_end, "", ""))
+    return out
+
+
 def read_marks(recording_path: str | os.PathLike, topic: str = MARK_TOPIC) -> list[RoomMark]:
     """The room marks recorded on ``topic`` of an MCAP or ROS 1 bag recording (none: ``[]``).
 
     Times are the messages' header stamps (a zero stamp: the time the message was recorded). A message
-    on the topic that is not a RoomMark (no string room/scene, no header stamp) is skipped with a warning;
-    a file that is not a recording is a MarkError."""
+    on the topic that is not a RoomMark (no string room/scene, no header stamp) or names a room with a
+    control character is skipped with a warning; a file that is not a recording is a MarkError."""
     drv = _driver(recording_path)
     events, bad = [], 0
     for m in _messages(drv, {topic}):
         try:
-            events.append(_mark_fields(m))
+            t, room, scene = _mark_fields(m)
         except (AttributeError, TypeError, ValueError, OverflowError):
             bad += 1
+            continue
+        if any(ord(c) < 32 for c in room + scene):
+            log.warning("recording %s: the mark at %.3f s on %s names room %s / scene %s with a control "
+                        "character; skipped", drv.path, t, topic, short_repr(room), short_repr(scene))
+            continue
+        events.append((t, room, scene))
     if bad:
         log.warning("recording %s: %d message(s) on %s are not %s (room, scene, header) and were skipped",
                     drv.path, bad, topic, MARK_TYPE)
-    for t, room, _ in events:
-        if any(ord(c) < 32 for c in room):
-            raise MarkError(f"recording {drv.path}: the mark at {t:.3f} s on {topic} names room {short_repr(room)} "
-                            f"with a control character")
     return marks_from_messages(events, f"{drv.path} {topic}")
 
 
@@ -300,4 +316,4 @@ def check_marks(marks: Sequence[RoomMark], scenes: Sequence[str]) -> None:
 
 
 __all__ = ["MARK_TOPIC", "MARK_TYPE", "MARKS_VERSION", "MarkError", "RoomMark", "check_marks", "load_marks_yaml",
-           "mark_at", "marks_from_messages", "read_marks", "recording_start"]
+           "mark_at", "mark_events", "marks_from_messages", "read_marks", "recording_start"]
