@@ -11,6 +11,7 @@
 # About 10 min of simulation and 20 min of training (held-out fit, then the final fit) on 2 cores.
 # Usage (from the repository root, in the project environment):
 #   source scripts/semloc_env.sh && src/semloc/data/models/regenerate.sh [WORKDIR]
+# OUT=DIR writes the models there instead of over the shipped ones (to compare first).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../../../.." && pwd)"
@@ -24,4 +25,6 @@ sim() {  # world seed duration
 }
 for seed in $(seq 100 159); do sim uc3m "$seed" 40; done
 for seed in $(seq 100 129); do sim building "$seed" 90; done
-"$semloc" train --recordings "${recs[@]}" --out "$here" --seed 0 --json "$work/figures.json"
+out="${OUT:-$here}"
+mkdir -p "$out"
+"$semloc" train --recordings "${recs[@]}" --out "$out" --seed 0 --json "$work/figures.json"
