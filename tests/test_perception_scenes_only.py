@@ -43,7 +43,7 @@ def tours(tmp_path_factory):
     paths = []
     for start, name in ((0, "lab"), (8, "garage")):
         p = str(d / f"uc3m-151-{name}.mcap")
-        simulate(world, p, duration=8, fps=5, seed=151, start=start)
+        simulate(world, p, duration=8, fps=5, seed=151, start=start, marks="none")
         paths.append(p)
     return d, paths
 
@@ -82,6 +82,20 @@ def test_scenes_only_refuses_a_mark_of_an_unknown_scene(tours, tmp_path, capsys)
     rc = main(["train", "--scenes-only", paths[0], "--marks", str(marks), "--map", UC3M, "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert rc == 2 and "ballroom" in err and "laboratory" in err
+
+
+def test_scenes_only_takes_the_marks_recorded_in_the_tour(tmp_path, capsys):
+    world = load_map(UC3M)
+    paths = []
+    for start in (0, 8):  # /semloc/room_mark with scenes, from the laboratory and the garage
+        paths.append(str(tmp_path / f"uc3m-152-{start}.mcap"))
+        simulate(world, paths[-1], duration=8, fps=5, seed=152, start=start, marks="scenes")
+    out = tmp_path / "models"
+    rc = main(["train", "--scenes-only", *paths, "--map", UC3M, "--out", str(out), "--holdout-every", "0"])
+    assert rc == 0, capsys.readouterr().err
+    sh, _ = read_model(str(out / "scenes.slm"), "scenes")
+    samples = dict(zip(sh["classes"], sh["samples"]))
+    assert samples["laboratory"] > 0 and samples["garage"] > 0
 
 
 def test_scenes_only_needs_marks(tours, tmp_path, capsys):
