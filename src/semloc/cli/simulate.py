@@ -56,6 +56,9 @@ def add_arguments(p):
                    help="room marks on /semloc/room_mark (semloc/RoomMark) whenever the robot enters a room, as a "
                         "teleoperator would mark them: rooms = the room (supernode id) only (default; the scene "
                         "is left to the recognizer), scenes = also its true scene type, none = no marks")
+    p.add_argument("--walk", choices=["random", "cover"], default="random",
+                   help="what the teleoperator drives: random = a random walk over the map's edges (default), "
+                        "cover = a covering tour (every edge driven, every object viewed), then random")
     p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="JPEG quality 1-100 (default 80, as image_transport)")
 
 
@@ -112,6 +115,6 @@ def run(args) -> int:
 
     summary = simulate(world, args.out, duration=args.duration, seed=args.seed, width=w, height=h,
                        fps=args.fps, raw=args.raw, kidnap_at=args.kidnap_at, start=start, scene_of=scene_of,
-                       jpeg_quality=args.jpeg_quality, progress=bar, marks=args.marks)
+                       jpeg_quality=args.jpeg_quality, progress=bar, marks=args.marks, walk=args.walk)
     print(f"{summary}  [{summary.frames / max(summary.seconds, 1e-9):.0f} frames/s]")
     return 0

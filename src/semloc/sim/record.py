@@ -146,7 +146,7 @@ def room_mark_msg(ns: int, seq: int, room: str, scene: str):
 def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int = 320, height: int = 240,
              fps: float = 30.0, raw: bool = False, kidnap_at: Optional[float] = None, start: Optional[int] = None,
              scene_of: Optional[dict] = None, jpeg_quality: int = 80, progress: Optional[Callable] = None,
-             renderer: Optional[Renderer] = None, marks: str = "rooms") -> Summary:
+             renderer: Optional[Renderer] = None, marks: str = "rooms", walk: str = "random") -> Summary:
     """Render a walk of ``duration`` s over ``world`` into the MCAP file ``out``.
 
     The walk is driven in the world's layout (:mod:`semloc.sim.motion`; a map
@@ -155,7 +155,9 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     ``start``: index of the first node (random if None).  ``marks``: the
     ``/semloc/room_mark`` messages a teleoperator would record on entering a
     room — ``"rooms"`` (room = supernode id, scene ""), ``"scenes"`` (also its
-    true scene) or ``"none"``.  ``progress``: a callable taking the frame
+    true scene) or ``"none"``.  ``walk``: ``"random"`` (a random walk) or
+    ``"cover"`` (a covering tour that drives every edge and views every node
+    first, :func:`semloc.sim.walk.teleop_walk`).  ``progress``: a callable taking the frame
     iterable (e.g. a tqdm factory).  The file is written to a temporary name
     beside ``out`` and renamed at the end, so a failure never leaves a partial
     file at ``out``; what was recorded before a failure or an interruption is
@@ -179,7 +181,7 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     n_frames = max(1, int(round(duration * fps)))
     # the walk is planned with estimated transit times and a margin; the frames are cut at ``duration``
     segs = teleop_walk(world, duration + 30.0, walk_rng, start=start, kidnap_at=kidnap_at, view_s=GEOMETRIC_VIEW_S,
-                       transit_time=transit_estimate(lay))
+                       transit_time=transit_estimate(lay), walk=walk)
     frames = geometric_schedule(world, lay, segs, fps, walk_rng, n_frames=n_frames)
     odo = Odometry(np.random.default_rng([seed, 2]))
     render_rng = np.random.default_rng([seed, 4])

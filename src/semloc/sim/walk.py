@@ -10,6 +10,7 @@ per-frame ground truth at a frame rate.
 """
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -43,9 +44,75 @@ def node_heading(world: WorldMap, i: int, rng: np.random.Generator) -> float:
     return float(h if h is not None else rng.uniform(-math.pi, math.pi))
 
 
+WALKS = ("random", "cover")
+
+
+class CoverPlan:
+    """The covering tour of :func:`teleop_walk` (``walk="cover"``): a greedy
+    route that drives every edge of the adjacency graph at least once (and so
+    views every node of the start's component). At each node it goes to the
+    nearest not-yet-driven edge — shortest path over the graph, edge cost
+    ``cost(i, j)`` (the transit time, or 1 per edge) — and drives it; ties go to
+    the edge listed first in the map. Deterministic: it draws no random numbers.
+    When every reachable edge is driven, :meth:`next` returns None (the walk
+    then goes on at random)."""
+
+    def __init__(self, nb: list[list[int]], cost: Callable[[int, int], float]):
+        self.nb, self.cost = nb, cost
+        self.todo: dict[frozenset, int] = {}  # undriven edge -> its rank (first listing)
+        for a, bs in enumerate(nb):
+            for b in bs:
+                if a != b:
+                    self.todo.setdefault(frozenset((a, b)), len(self.todo))
+        self.route: list[int] = []  # the nodes still to go to, next first
+
+    def driven(self, a: int, b: int) -> None:
+        self.todo.pop(frozenset((a, b)), None)
+
+    def reset(self) -> None:
+        """Forget the planned route (after a kidnap the robot is somewhere else)."""
+        self.route = []
+
+    def next(self, i: int) -> Optional[int]:
+        if not self.route:
+            self.route = self._plan(i)
+        return self.route.pop(0) if self.route else None
+
+    def _plan(self, i: int) -> list[int]:
+        if not self.todo:
+            return []
+        dist, prev = {i: 0.0}, {i: None}
+        heap = [(0.0, i)]
+        while heap:  # Dijkstra over the graph
+            d, a = heapq.heappop(heap)
+            if d > dist[a]:
+                continue
+            for b in self.nb[a]:
+                nd = d + self.cost(a, b)
+                if b not in dist or nd < dist[b] - 1e-12:
+                    dist[b], prev[b] = nd, a
+                    heapq.heappush(heap, (nd, b))
+        best = None
+        for e, rank in self.todo.items():
+            x, y = tuple(e)
+            for a, b in ((x, y), (y, x)):
+                if a in dist:
+                    key = (dist[a] + self.cost(a, b), rank, a)
+                    if best is None or key < best[0]:
+                        best = (key, a, b)
+        if best is None:  # the rest is unreachable from here
+            return []
+        _, a, b = best
+        path = [b, a]
+        while prev[path[-1]] is not None:
+            path.append(prev[path[-1]])
+        return path[::-1][1:]  # without i itself
+
+
 def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, start: Optional[int] = None,
                 view_s=(1.2, 2.4), transit_s=(0.5, 1.3), kidnap_at: Optional[float] = None,
-                backtrack: float = 0.15, transit_time: Optional[Callable[[int, int], float]] = None) -> list[Segment]:
+                backtrack: float = 0.15, transit_time: Optional[Callable[[int, int], float]] = None,
+                walk: str = "random") -> list[Segment]:
     """A walk of about ``duration`` seconds. Each view lasts U(view_s) s, each
     transit U(transit_s) s (or ``transit_time(i, j)`` s when given: the time a
     drive from node i to node j takes, :func:`semloc.sim.motion.transit_estimate`);
@@ -53,8 +120,15 @@ def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, star
     kidnap (at ``kidnap_at`` s) moves the robot to a random node of another
     supernode: at the end of the first view after ``kidnap_at``, or, with
     ``transit_time``, at the end of the view nearest to it (instead of a transit
-    it would fall in the first half of)."""
+    it would fall in the first half of).
+
+    ``walk``: ``"random"`` (each next node a random neighbour) or ``"cover"``
+    (a covering tour, :class:`CoverPlan`: every edge driven, every node
+    viewed, then random as above)."""
+    if walk not in WALKS:
+        raise ValueError(f"walk {walk!r}: expected one of {', '.join(WALKS)}")
     nb = neighbours(world)
+    plan = CoverPlan(nb, transit_time or (lambda a, b: 1.0)) if walk == "cover" else None
     i = int(rng.integers(world.N)) if start is None else start
     prev = None
     t = 0.0
@@ -75,20 +149,28 @@ def teleop_walk(world: WorldMap, duration: float, rng: np.random.Generator, star
             others = np.flatnonzero(world.node_supernode != here)
             if len(others):
                 i, prev, kidnapped = int(rng.choice(others)), None, True
+                if plan is not None:
+                    plan.reset()
                 continue
         options = nb[i]
         if not options:
             continue  # an isolated node: keep looking at it
-        if prev is not None and len(options) > 1 and rng.random() > backtrack:
-            options = [o for o in options if o != prev] or options
-        j = int(rng.choice(options))
+        j = plan.next(i) if plan is not None else None
+        if j is None:
+            if prev is not None and len(options) > 1 and rng.random() > backtrack:
+                options = [o for o in options if o != prev] or options
+            j = int(rng.choice(options))
         d = float(rng.uniform(*transit_s)) if transit_time is None else float(transit_time(i, j))
         if pending and transit_time is not None and t + d / 2 >= kidnap_at:
             # long (timed) transits: the kidnap replaces the transit it would fall in the first half of
             others = np.flatnonzero(world.node_supernode != world.node_supernode[i])
             if len(others):
                 i, prev, kidnapped = int(rng.choice(others)), None, True
+                if plan is not None:
+                    plan.reset()
                 continue
+        if plan is not None:
+            plan.driven(i, j)
         segs.append(Segment("transit", i, d, node_heading(world, j, rng), next_node=j))
         t += d
         prev, i = i, j
