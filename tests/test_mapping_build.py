@@ -193,3 +193,36 @@ def test_compare_per_room_takes_out_drift_between_rooms():
     r = compare_maps(shifted, world, per_room=True)
     assert g["node_recall"] < 0.8  # the garage's 5 objects are off by ~2 m under one rigid alignment
     assert r["node_recall"] == 1.0 and r["edge_recall"] == 1.0 and r["all_rooms_right"]
+
+
+def test_a_mark_that_arrives_late_labels_the_views_it_covers():
+    """A live node may receive a room mark after views it covers have closed (the marks' topic lags the
+    detections'): those views take the mark in force at their middle, as if it had come first."""
+    from semloc.drivers.marks import RoomMark
+
+    world = load_map(UC3M)
+    rng = np.random.default_rng(201)
+    walk = _walk(world, rng)
+    views = synthetic_views(world, rng, walk)
+    marks, last = [], None  # a mark on entering each room (at the first non-door view in it)
+    for k, (i, v) in enumerate(zip(walk, views)):
+        node = world.nodes[i]
+        if node.kind != "door" and node.supernode != last:
+            marks.append((k, RoomMark(v.t_start - 0.1, None, f"marked-{node.supernode}", None, "test")))
+            last = node.supernode
+    early, late = build(world, []), build(world, [])
+    for _, m in marks:
+        early.add_mark(m)
+    pending = list(marks)
+    for k, v in enumerate(views):
+        early.add_view(v)
+        late.add_view(v)
+        while pending and pending[0][0] <= k - 2:  # each mark arrives two views late
+            late.add_mark(pending.pop(0)[1])
+    for _, m in pending:
+        late.add_mark(m)
+    a, b = early.world(), late.world()
+    assert len(marks) >= 3
+    assert {s.id for s in b.supernodes} == {s.id for s in a.supernodes}
+    assert all(str(s.id).startswith("marked-") for s in a.supernodes)
+    assert [(n.id, n.supernode) for n in a.nodes] == [(n.id, n.supernode) for n in b.nodes]

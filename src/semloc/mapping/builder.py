@@ -124,6 +124,7 @@ class _Visit:
     room: Optional[str] = None
     scene: Optional[str] = None
     seconds: float = math.inf  # how long the stop lasted
+    t_mid: float = math.nan  # the middle of the view: the time its room mark is looked up at
 
 
 class MapBuilder:
@@ -165,6 +166,12 @@ class MapBuilder:
                                f"which is not one of the map's scenes ({', '.join(self.scenes)})")
         self.marks.append(mark)
         self.marks.sort(key=lambda m: m.t_start)
+        # a mark may arrive after views it covers have closed (a live node: the mark's topic lags the
+        # detections'): the current tour's views from its start on take the mark in force at their middle
+        for vis in self.visits:
+            if vis.tour == self.tour and vis.t_mid >= mark.t_start:
+                m = self.mark_at(vis.t_mid)
+                vis.room, vis.scene = (m.room, m.scene) if m is not None else (None, None)
 
     def new_tour(self) -> None:
         """The next views come from another recording (another odometry frame): see :meth:`merge`."""
@@ -295,7 +302,8 @@ class MapBuilder:
         inst.tours.add(v.tour)
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
         self.visits.append(_Visit(k, v.heading, v.t_end, v.tour, None if mark is None else mark.room,
-                                  None if mark is None else mark.scene, v.t_end - v.t_start))
+                                  None if mark is None else mark.scene, v.t_end - v.t_start,
+                                  0.5 * (v.t_start + v.t_end)))
         return k
 
     def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int) -> Optional[int]:
@@ -314,10 +322,13 @@ class MapBuilder:
         return best
 
     def mark_at(self, t: float):
-        """The room mark holding at time ``t`` (semloc.drivers.marks.mark_at), None outside marks."""
+        """The room mark holding at time ``t`` (semloc.drivers.marks.mark_at), None outside marks; views before
+        the first mark take it (docs/mapping.md: a tour is marked from its first room on)."""
         from semloc.drivers.marks import mark_at
 
         m = mark_at(self.marks, t)
+        if m is None and self.marks and t < self.marks[0].t_start:
+            m = self.marks[0]  # before the tour's first mark: the room the teleoperator was about to name
         return m if m is not None and m.room else None
 
     # ----------------------------------------------------------- several tours
@@ -462,6 +473,15 @@ class MapBuilder:
                     marked.setdefault(ids[vis.inst], []).append(vis.room)
                     if vis.scene and vis.room not in scene_of:
                         scene_of[vis.room] = vis.scene
+        # a node seen only in glimpses (too short to be a visit, e.g. a neighbour in view while facing another
+        # object) takes the marks of those glimpses
+        alias = getattr(self, "_alias", {})
+        glimpsed: dict = {}
+        for vis in self.visits:
+            k = alias.get(vis.inst, vis.inst)
+            if vis.room and k in ids and ids[k] not in marked:
+                glimpsed.setdefault(ids[k], []).append(vis.room)
+        marked.update(glimpsed)
         parent = list(range(n))
 
         def find(i):
