@@ -23,7 +23,8 @@ def _pct(x) -> str:
 
 def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int = 307, duration: float = 600.0,
                  fps: float = 5.0, models_dir: Optional[str] = None, progress: Optional[Callable] = None) -> dict:
-    """Build a map from a simulated tour (``tour_seed``, ``duration`` s at ``fps``) of ``world``, compare it
+    """Build a map from a simulated covering tour (``semloc simulate --walk cover``: a teleoperator mapping
+    a building visits every object; ``tour_seed``, ``duration`` s at ``fps``) of ``world``, compare it
     with ``world`` and localize ``recording`` on both. Writes ``built_map.yaml`` into ``work_dir``; the tour's
     recording is deleted. Returns the experiment-shaped dict (with ``figures`` holding the numbers)."""
     from semloc.mapping.compare import compare_maps
@@ -36,7 +37,7 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
     os.makedirs(work_dir, exist_ok=True)
     tour = os.path.join(work_dir, f".tour{tour_seed}.mcap")
     try:
-        simulate(world, tour, duration=duration, seed=tour_seed, fps=fps, progress=progress)
+        simulate(world, tour, duration=duration, seed=tour_seed, fps=fps, progress=progress, walk="cover")
         built, summary = build_map([tour], world.objects, world.scenes, models_dir=models_dir,
                                    name=f"built from tour {tour_seed}")
     finally:
@@ -75,7 +76,7 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
         findings.append(f"the built map misses or invents objects (precision {r['node_precision']:.2f}, "
                         f"recall {r['node_recall']:.2f}; the goal is 0.95)")
     return {"name": "mapping", "title": "A map built from a teleoperated tour, beside the true one",
-            "description": f"semloc map build on a simulated {duration:.0f} s tour (seed {tour_seed}, {fps:g} fps, "
+            "description": f"semloc map build on a simulated {duration:.0f} s covering tour (seed {tour_seed}, {fps:g} fps, "
                            "shipped detector, default drift), compared with the world by semloc map compare; "
                            "then the demo's recording localized on both maps, semantics on",
             "figures": figs, "table": {"columns": ["figure", "value", ""], "rows": rows}, "findings": findings,
