@@ -193,3 +193,73 @@ def test_compare_per_room_takes_out_drift_between_rooms():
     r = compare_maps(shifted, world, per_room=True)
     assert g["node_recall"] < 0.8  # the garage's 5 objects are off by ~2 m under one rigid alignment
     assert r["node_recall"] == 1.0 and r["edge_recall"] == 1.0 and r["all_rooms_right"]
+
+
+def rotating_views(world, rng, walk, rw=0.01, bias=0.0, noise=0.05, dt=10.0):
+    """Views of the walk's nodes with their odometry poses, the odometry's heading drifting: a random walk of
+    ``rw`` rad/√s (the simulator's drift model) plus ``bias`` rad/s: every later room is turned and shifted,
+    not only shifted. The robot stops 1 m short of
+    each object, facing it from the previous one; depth measures the object in the robot frame."""
+    P = world.positions()
+    travelled, t, views = 0.0, 0.0, []
+    err = 0.0
+    odom = np.zeros(2)
+    prev_true = None
+    prev = None
+    for i in walk:
+        d = P[i] - (P[prev] if prev is not None else P[i] - np.array([1.0, 0.0]))
+        yaw = math.atan2(d[1], d[0])
+        true = P[i] - d / np.hypot(*d)
+        if prev_true is not None:
+            err += bias * dt + rw * math.sqrt(dt) * rng.normal()
+            c, s = math.cos(err), math.sin(err)
+            step = true - prev_true
+            odom = odom + np.array([[c, -s], [s, c]]) @ step
+            travelled += float(np.hypot(*step))
+            t += dt
+        c, s = math.cos(err), math.sin(err)
+        obs = odom + np.array([[c, -s], [s, c]]) @ (P[i] - true) + rng.normal(0, noise, 2)
+        h = float(wrap_angle(yaw + err))
+        views.append(View(world.nodes[i].object, t, t + 2.0, (float(obs[0]), float(obs[1])), h, 20, travelled, 0,
+                          pose=(float(odom[0]), float(odom[1]), h)))
+        prev, prev_true = i, true
+    return views
+
+
+def test_pose_graph_corrects_rotational_drift():
+    """§16 "Drift: pose graph": a heading drift (random walk, the simulator's model) turns later rooms; shifting
+    later positions (the translation rule) cannot undo a rotation, the pose graph with landmarks does on more
+    tours. Eight synthetic tours (seeds 204-211, all of them, none picked)."""
+    world = load_map(UC3M)
+    ok_old = ok_new = 0
+    rec_old = rec_new = 0.0
+    for seed in range(204, 212):
+        rng = np.random.default_rng(seed)
+        views = rotating_views(world, rng, _walk(world, rng))
+        old = compare_maps(build(world, views, MappingConfig(pose_graph=False)).world(), world)
+        new = compare_maps(build(world, views).world(), world)
+        ok_old += old["node_precision"] >= 0.95 and old["node_recall"] >= 0.95
+        ok_new += new["node_precision"] >= 0.95 and new["node_recall"] >= 0.95
+        rec_old += old["node_recall"] / 8
+        rec_new += new["node_recall"] / 8
+    assert ok_new >= 5 and ok_new > ok_old, (ok_old, ok_new)
+    assert rec_new > rec_old + 0.05, (rec_old, rec_new)
+
+
+def test_pose_graph_needs_poses_and_keeps_the_incremental_state():
+    """Views without odometry poses are not corrected (same map as without the pose graph); world() does not
+    change what the builder has associated so far (the live mapping node calls it while the robot drives)."""
+    world = load_map(UC3M)
+    rng = np.random.default_rng(205)
+    views = synthetic_views(world, rng, _walk(world, rng))
+    a = build(world, views).world()
+    b = build(world, views, MappingConfig(pose_graph=False)).world()
+    assert [n.position for n in a.nodes] == [n.position for n in b.nodes]
+    rv = rotating_views(world, rng, _walk(world, rng))
+    half = build(world, rv[: len(rv) // 2])
+    before = [list(i.positions) for i in half.instances]
+    half.world()
+    assert [list(i.positions) for i in half.instances] == before
+    for v in rv[len(rv) // 2:]:
+        half.add_view(v)
+    assert compare_maps(half.world(), world)["node_recall"] >= 0.95

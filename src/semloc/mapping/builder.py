@@ -62,6 +62,15 @@ class MappingConfig(ParamTable):
     min_visit_s: float = param(0.6, "a shorter stop is a glimpse (a neighbour seen while facing another "
                                     "object): it supports its object but is no step of the tour's sequence (edges)",
                                "§16", low=0.0, high=3600.0)
+    pose_graph: bool = param(True, "when the map is made, correct drift by a pose graph with landmarks (robot pose at "
+                                   "each stop, object positions; least squares), then re-associate", "§16")
+    pose_graph_iters: int = param(3, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
+    odom_heading_rw: float = param(0.01, "pose graph: odometry heading error, random walk (rad/√s)", "§16",
+                                   low=1e-6, high=10.0)
+    odom_scale_err: float = param(0.02, "pose graph: odometry translation error per metre driven", "§16",
+                                  low=1e-6, high=10.0)
+    obs_sigma: float = param(0.15, "pose graph: error of a stop's object position from depth (m)", "§16",
+                             low=1e-3, high=10.0)
     register_gate: float = param(1.0, "a later tour's instance is an inlier of a registration within this (m)",
                                  "§16", low=0.01, high=100.0)
 
@@ -70,7 +79,8 @@ class MappingConfig(ParamTable):
 class View:
     """One view (observation step) of a tour, located. ``position``: (x, y) in the odometry frame (None:
     no depth); ``heading``: robot yaw (rad) over the view; ``travelled``: odometry distance (m) driven before
-    the view ended; ``tour``: which recording."""
+    the view ended; ``tour``: which recording; ``pose``: the robot's odometry pose over the view (the pose
+    graph needs it; views without it are not drift-corrected)."""
 
     cls: str
     t_start: float
@@ -80,6 +90,7 @@ class View:
     n_frames: int
     travelled: float = 0.0
     tour: int = 0
+    pose: Optional[tuple] = None  # the robot's odometry pose (x, y, yaw) over the view (None: not known)
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -144,6 +155,7 @@ class MapBuilder:
         self.segmenter = ViewSegmenter(pipeline, self.objects)
         self.instances: list[_Instance] = []
         self.visits: list[_Visit] = []
+        self.stops: list = []  # (stop view, its visit index, its instance) for the pose graph
         self.views: list[View] = []
         self.marks: list = []
         self.tour = 0
@@ -216,7 +228,9 @@ class MapBuilder:
             if pts:
                 a = np.array(pts)
                 pos = (float(np.median(a[:, 0])), float(np.median(a[:, 1])))
-            v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour)
+            poses = [self._frame_pose.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
+            v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
+                     _median_pose([q for q in poses if q is not None]))
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -265,7 +279,9 @@ class MapBuilder:
         if len(views) > len(mine):
             self.counts["views_relabelled"] += len(views) - len(mine)
         v = View(cls, views[0].t_start, views[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),
-                 circular_mean([x.heading for x in views]), frames[cls], views[-1].travelled, views[-1].tour)
+                 circular_mean([x.heading for x in views]), frames[cls], views[-1].travelled, views[-1].tour,
+                 _median_pose([x.pose for x in mine if x.pose is not None]) if all(x.pose is not None for x in mine)
+                 else None)
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
@@ -296,6 +312,7 @@ class MapBuilder:
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
         self.visits.append(_Visit(k, v.heading, v.t_end, v.tour, None if mark is None else mark.room,
                                   None if mark is None else mark.scene, v.t_end - v.t_start))
+        self.stops.append((v, len(self.visits) - 1, k))
         return k
 
     def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int) -> Optional[int]:
@@ -327,7 +344,8 @@ class MapBuilder:
         from semloc.mapping.register import register_points
 
         other.flush()
-        self._close_stop()
+        other._apply_solution()
+        self._apply_solution()
         mine = self._kept()
         theirs = other._kept()
         a = [(self.instances[k].cls, self.instances[k].position) for k in mine]
@@ -402,10 +420,69 @@ class MapBuilder:
             seq.append(vis)
         return [tours[k] for k in sorted(tours)]
 
-    def world(self, name: Optional[str] = None) -> WorldMap:
-        """The map so far (format 2: positions in the frame ``odom`` of the first tour). MappingError when no
-        instance has been seen yet."""
+    def _solved(self) -> Optional[tuple]:
+        """(instances, visits) after the pose-graph drift correction (§16 "Drift: pose graph"): solve, place
+        every stop's observation with its corrected pose, re-associate the stops, ``pose_graph_iters`` rounds.
+        None when it does not apply (switched off, no stops, a stop without odometry pose, visits merged from
+        another tour)."""
+        from semloc.mapping.posegraph import Stop, corrected, reassociate, solve
+
+        if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
+                or any(v.pose is None or v.position is None for v, _, _ in self.stops):
+            return None
+        stops = [Stop(v.cls, v.pose, v.position, 0.5 * (v.t_start + v.t_end), v.travelled, v.tour)
+                 for v, _, _ in self.stops]
+        assoc = [k for _, _, k in self.stops]
+        weights = [v.n_frames for v, _, _ in self.stops]
+        for _ in range(self.cfg.pose_graph_iters):
+            P, _ = solve(stops, assoc, heading_rw=self.cfg.odom_heading_rw, scale_err=self.cfg.odom_scale_err,
+                         obs_sigma=self.cfg.obs_sigma)
+            Q = corrected(stops, P)
+            new = reassociate(stops, Q, self.cfg.gate, weights)
+            if new == assoc:
+                break
+            assoc = new
+        instances: dict = {}
+        visits = list(self.visits)
+        for i, (v, vi, _) in enumerate(self.stops):
+            k = assoc[i]
+            inst = instances.setdefault(k, _Instance(v.cls, first_t=v.t_start))
+            inst.positions.append((float(Q[i, 0]), float(Q[i, 1])))
+            h = None if v.heading is None else float(wrap_angle(v.heading + P[i, 2] - v.pose[2]))
+            if h is not None:
+                inst.headings.append(h)
+            inst.frames += v.n_frames
+            inst.views += 1
+            inst.last_travelled = v.travelled
+            inst.tours.add(v.tour)
+            visits[vi] = replace(visits[vi], inst=k, heading=h)
+        order = sorted(instances)
+        index = {k: j for j, k in enumerate(order)}
+        return [instances[k] for k in order], [replace(x, inst=index[x.inst]) for x in visits]
+
+    def _apply_solution(self) -> None:
+        """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
         self._close_stop()
+        sol = self._solved()
+        if sol is not None:
+            self.instances, self.visits = sol
+        self.stops = []
+
+    def world(self, name: Optional[str] = None) -> WorldMap:
+        """The map so far (format 2: positions in the frame ``odom`` of the first tour), drift-corrected by the
+        pose graph (§16). MappingError when no instance has been seen yet."""
+        self._close_stop()
+        sol = self._solved()
+        if sol is None:
+            return self._world(name)
+        keep = self.instances, self.visits
+        self.instances, self.visits = sol
+        try:
+            return self._world(name)
+        finally:
+            self.instances, self.visits = keep
+
+    def _world(self, name: Optional[str]) -> WorldMap:
         kept = self._kept()
         if not kept:
             raise MappingError(f"no object was located: {self._why_empty()}")
@@ -537,3 +614,11 @@ class MapBuilder:
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
     return None if x is None else round(float(x), nd) + 0.0  # never -0.0
+
+
+def _median_pose(poses) -> Optional[tuple]:
+    """Median x, y and circular mean yaw of odometry poses (None for none)."""
+    if not poses:
+        return None
+    a = np.array([p[:3] for p in poses], dtype=float)
+    return float(np.median(a[:, 0])), float(np.median(a[:, 1])), float(circular_mean(list(a[:, 2])))

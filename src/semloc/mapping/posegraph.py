@@ -1,0 +1,153 @@
+"""Batch drift correction of a tour: a pose graph with landmarks, solved by least squares (docs/model.md §16
+"Drift: pose graph", docs/mapping.md "How drift is handled").
+
+Variables: the robot pose (x, y, θ) at each stop and the position of each object instance. Residuals:
+the odometry's relative motion between consecutive stops of a tour (weighted by the drift model: heading
+error a random walk in time, translation error a fraction of the distance driven), and each stop's
+observation of its object in the robot frame (from depth) against the instance's position. The first stop
+of each tour is held at its odometry pose (gauge). Solved with ``scipy.optimize.least_squares`` (sparse
+Jacobian pattern; plain squares: a robust loss treats the large residuals of a loop closure as
+outliers and leaves the drift in; wrong associations are undone by re-associating after the solve).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+__all__ = ["Stop", "solve", "reassociate"]
+
+
+@dataclass(frozen=True)
+class Stop:
+    """One stop: its class, its odometry pose (x, y, yaw), its object's position in the odometry frame,
+    its time (s), the odometry distance driven before it (m) and its tour."""
+
+    cls: str
+    pose: tuple
+    obs: tuple
+    t: float
+    travelled: float
+    tour: int = 0
+
+    def local(self) -> np.ndarray:
+        """The observation in the robot frame at the stop (what depth measured)."""
+        x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        d = np.array(self.obs, dtype=float) - (x, y)
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01, heading_noise: float = 0.02,
+          scale_err: float = 0.02, step_noise: float = 0.02, obs_sigma: float = 0.15) -> tuple:
+    """The corrected poses (n×3) and instance positions ({instance: (x, y)}) of ``stops`` with ``assoc[i]``
+    the instance of stop i. Odometry edge i→i+1 (same tour): σ_θ² = heading_noise² + heading_rw²·Δt,
+    σ_xy = step_noise + scale_err·(distance driven); observation: σ = obs_sigma (m)."""
+    from scipy.optimize import least_squares
+    from scipy.sparse import lil_matrix
+
+    n = len(stops)
+    P0 = np.array([s.pose for s in stops], dtype=float)
+    Z = np.array([s.local() for s in stops])
+    inst = sorted(set(assoc))
+    col = {k: 3 * n + 2 * j for j, k in enumerate(inst)}
+    L0 = np.array([np.mean([stops[i].obs for i in range(n) if assoc[i] == k], axis=0) for k in inst])
+    edges = []
+    for i in range(n - 1):
+        a, b = stops[i], stops[i + 1]
+        if a.tour != b.tour:
+            continue
+        c, s = math.cos(P0[i, 2]), math.sin(P0[i, 2])
+        d = P0[i + 1, :2] - P0[i, :2]
+        rel = (c * d[0] + s * d[1], -s * d[0] + c * d[1], float(_wrap(P0[i + 1, 2] - P0[i, 2])))
+        dt = max(0.0, b.t - a.t)
+        dist = max(0.0, b.travelled - a.travelled)
+        edges.append((i, rel, 1.0 / (step_noise + scale_err * dist),
+                      1.0 / math.sqrt(heading_noise ** 2 + heading_rw ** 2 * dt)))
+    anchors = [i for i in range(n) if i == 0 or stops[i].tour != stops[i - 1].tour]
+    w_obs = 1.0 / obs_sigma
+    n_res = 3 * len(edges) + 2 * n + 3 * len(anchors)
+
+    def residuals(x):
+        P = x[:3 * n].reshape(n, 3)
+        r = np.empty(n_res)
+        m = 0
+        for i, rel, wxy, wth in edges:
+            c, s = math.cos(P[i, 2]), math.sin(P[i, 2])
+            d = P[i + 1, :2] - P[i, :2]
+            r[m] = (c * d[0] + s * d[1] - rel[0]) * wxy
+            r[m + 1] = (-s * d[0] + c * d[1] - rel[1]) * wxy
+            r[m + 2] = _wrap(P[i + 1, 2] - P[i, 2] - rel[2]) * wth
+            m += 3
+        c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+        wx = P[:, 0] + c * Z[:, 0] - s * Z[:, 1]
+        wy = P[:, 1] + s * Z[:, 0] + c * Z[:, 1]
+        for i in range(n):
+            j = col[assoc[i]]
+            r[m] = (wx[i] - x[j]) * w_obs
+            r[m + 1] = (wy[i] - x[j + 1]) * w_obs
+            m += 2
+        for i in anchors:  # gauge: each tour's first stop stays where its odometry put it
+            r[m:m + 2] = (P[i, :2] - P0[i, :2]) * 100.0
+            r[m + 2] = _wrap(P[i, 2] - P0[i, 2]) * 100.0
+            m += 3
+        return r
+
+    J = lil_matrix((n_res, 3 * n + 2 * len(inst)), dtype=int)
+    m = 0
+    for i, *_ in edges:
+        J[m:m + 3, 3 * i:3 * i + 6] = 1
+        m += 3
+    for i in range(n):
+        J[m:m + 2, 3 * i:3 * i + 3] = 1
+        j = col[assoc[i]]
+        J[m:m + 2, j:j + 2] = 1
+        m += 2
+    for i in anchors:
+        J[m:m + 3, 3 * i:3 * i + 3] = 1
+        m += 3
+    x0 = np.concatenate([P0.ravel(), L0.ravel()])
+    res = least_squares(residuals, x0, jac_sparsity=J, method="trf", max_nfev=200)
+    P = res.x[:3 * n].reshape(n, 3)
+    P[:, 2] = _wrap(P[:, 2])
+    L = {k: (float(res.x[col[k]]), float(res.x[col[k] + 1])) for k in inst}
+    return P, L
+
+
+def corrected(stops: Sequence[Stop], P: np.ndarray) -> np.ndarray:
+    """Each stop's observation placed with its corrected pose (n×2)."""
+    Z = np.array([s.local() for s in stops])
+    c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+    return np.stack([P[:, 0] + c * Z[:, 0] - s * Z[:, 1], P[:, 1] + s * Z[:, 0] + c * Z[:, 1]], axis=1)
+
+
+def reassociate(stops: Sequence[Stop], Q: np.ndarray, gate: float, weights: Optional[Sequence[float]] = None
+                ) -> list[int]:
+    """Stops (in order) into instances again from their corrected positions ``Q``: nearest instance of the
+    class within ``gate`` of its (weighted) mean, else a new one. After correction the drift no longer needs
+    a growing gate, and revisits the drift hid become one instance."""
+    w = np.ones(len(stops)) if weights is None else np.asarray(weights, dtype=float)
+    sums: list = []  # [cls, weighted sum, weight]
+    out = []
+    for i, s in enumerate(stops):
+        best, best_d = None, math.inf
+        for k, (cls, acc, tot) in enumerate(sums):
+            if cls != s.cls:
+                continue
+            d = float(np.hypot(*(acc / tot - Q[i])))
+            if d <= gate and d < best_d:
+                best, best_d = k, d
+        if best is None:
+            sums.append([s.cls, Q[i] * w[i], w[i]])
+            best = len(sums) - 1
+        else:
+            sums[best][1] = sums[best][1] + Q[i] * w[i]
+            sums[best][2] += w[i]
+        out.append(best)
+    return out
