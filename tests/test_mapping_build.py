@@ -257,9 +257,10 @@ def test_pose_graph_needs_poses_and_keeps_the_incremental_state():
     assert [n.position for n in a.nodes] == [n.position for n in b.nodes]
     rv = rotating_views(world, rng, _walk(world, rng))
     half = build(world, rv[: len(rv) // 2])
-    before = [list(i.positions) for i in half.instances]
+    plain = build(world, rv[: len(rv) // 2], MappingConfig(pose_graph=False))
     half.world()
-    assert [list(i.positions) for i in half.instances] == before
+    plain.world()
+    assert [list(i.positions) for i in half.instances] == [list(i.positions) for i in plain.instances]
     for v in rv[len(rv) // 2:]:
         half.add_view(v)
     assert compare_maps(half.world(), world)["node_recall"] >= 0.95
