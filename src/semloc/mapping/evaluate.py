@@ -53,11 +53,11 @@ def truth_world(key: str, root: str = ".") -> WorldMap:
     return floor_world(w, floor) if floor else w
 
 
-def simulate_tour(world: WorldMap, out: str, seed: int, duration: float, fps: float) -> str:
+def simulate_tour(world: WorldMap, out: str, seed: int, duration: float, fps: float, walk: str = "random") -> str:
     from semloc.sim.record import simulate
 
     if not os.path.exists(out):
-        simulate(world, out, duration=duration, seed=seed, fps=fps)
+        simulate(world, out, duration=duration, seed=seed, fps=fps, walk=walk)
     return out
 
 
@@ -141,7 +141,8 @@ def tour_truth(path: str) -> tuple[set, set]:
 
 
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
-                 config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".") -> dict:
+                 config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".",
+                 walk: str = "cover") -> dict:
     from semloc.mapping.compare import compare_maps
     from semloc.mapping.tour import build_map
 
@@ -150,13 +151,15 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     os.makedirs(work, exist_ok=True)
     tp = os.path.join(work, f"{key}-truth.yaml")
     save_map(truth, tp)
-    tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}.mcap"), seed, dur, fps)
+    # the map-building tour covers the building (a teleoperator mapping it visits every object); the
+    # localization recording stays a random walk
+    tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}-{walk}.mcap"), seed, dur, fps, walk)
     t0 = time.perf_counter()
     built, summary = build_map([tour], truth.objects, truth.scenes, config=config, name=f"{key}-{seed}")
     secs = time.perf_counter() - t0
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
     r = compare_maps(built, truth)
-    out = {"world": key, "seed": seed, "build_s": secs, "frames": summary["frames"],
+    out = {"world": key, "seed": seed, "walk": walk, "build_s": secs, "frames": summary["frames"],
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}
@@ -208,6 +211,9 @@ def add_arguments(p):
     p.add_argument("--fps", type=float, default=5.0, help="simulated frame rate (default 5)")
     p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 600, floor0 1200)")
     p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
+    p.add_argument("--walk", default="cover", choices=("cover", "random"),
+                   help="the map-building tours' walk (default cover: every object visited; the localization "
+                        "recording is always a random walk)")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
     p.add_argument("--from-results", nargs="+", metavar="RESULTS.json",
