@@ -79,10 +79,11 @@ def test_results_a_caller_keeps_are_never_overwritten(uc3m_path):
         np.testing.assert_array_equal(r.node_g, pg)
 
 
-@pytest.mark.parametrize("kappa", [0.0, 0.3, 2.0, 10.0, 60.0])
-def test_the_guc_kernel_is_exp_within_1e_13(kappa):
+@pytest.mark.parametrize("kappa", [0.0, 0.3, 2.0, 10.0, 60.0, 700.0])
+def test_the_guc_kernel_is_exp_to_its_error_bound(kappa):
     """kernels.guc_pass's exp in plain arithmetic against numpy's exp over the whole range of
-    Δθ − β, and NaN where an edge has no β (docs/model.md §3)."""
+    Δθ − β, and NaN where an edge has no β (docs/model.md §3): relative error within 1e-13, or within
+    2^m · 5e-16 where the m squarings (κ > 25) amplify it; κ = 700 takes the loop of squarings (m > 12)."""
     rng = np.random.default_rng(3)
     beta = np.concatenate([rng.uniform(-np.pi, np.pi, 20000), [0.0, np.pi, -np.pi, np.nan]])
     kcos, ksin = kappa * np.cos(beta), np.where(np.isnan(beta), 0.0, kappa * np.sin(beta))
@@ -92,5 +93,6 @@ def test_the_guc_kernel_is_exp_within_1e_13(kappa):
         ref = np.exp(kcos * np.cos(delta) + ksin * np.sin(delta) - kappa)
         ok = ~np.isnan(beta)
         assert np.isnan(g[~ok]).all()
-        np.testing.assert_allclose(g[ok], ref[ok], rtol=1e-13, atol=1e-300)
+        rtol = max(1e-13, 2.0 ** kernels.squarings(kappa) * 5e-16)
+        np.testing.assert_allclose(g[ok], ref[ok], rtol=rtol, atol=1e-300)
         assert (g[ok] <= 1.0 + 1e-15).all() and (g[ok] >= 0.0).all()

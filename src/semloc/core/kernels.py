@@ -55,8 +55,15 @@ def eq1_pass(*args):
     return load().eq1_pass(*args)
 
 
-def guc_pass(*args):
-    return load().guc_pass(*args)
+def guc_pass(kcos, ksin, c, s, kappa, m, g):
+    """g[e] = exp(κ·(cos(Δθ − β_e) − 1)) per entry (NaN where no β) with ``m`` = :func:`squarings` (κ);
+    see ``make_guc_pass`` in :func:`_define`. One compiled pass per m, made at its first use (about half a
+    second, once per κ and process: numba cannot cache closures)."""
+    k = load()
+    f = k.guc_passes.get(m)
+    if f is None:
+        f = k.guc_passes[m] = k.make_guc_pass(int(m))
+    return f(kcos, ksin, c, s, kappa, g)
 
 
 def squarings(kappa: float) -> int:
@@ -73,25 +80,34 @@ def _define():
 
     from numba import njit
 
-    @njit(cache=True, nogil=True, fastmath={"contract", "nsz"}, error_model="numpy", boundscheck=False)
-    def guc_pass(kcos, ksin, c, s, kappa, m, g):  # pragma: no cover - compiled
-        """g[e] = exp(κ·cos β·cos Δθ + κ·sin β·sin Δθ − κ) = exp(κ·(cos(Δθ − β) − 1)) per entry, the
-        GUC's kernel (docs/model.md §3); NaN where the edge has no β (``kcos`` NaN: GUC = 1).
+    @njit(cache=True, nogil=True, inline="always")
+    def _taylor_exp(r):  # pragma: no cover - compiled
+        """exp(r) for r in [−1/4, 0]: Taylor to degree 12 (truncation below 1e-17)."""
+        return 1.0 + r * (1.0 + r * (1.0 / 2 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120 + r * (
+            1.0 / 720 + r * (1.0 / 5040 + r * (1.0 / 40320 + r * (1.0 / 362880 + r * (
+                1.0 / 3628800 + r * (1.0 / 39916800 + r * (1.0 / 479001600))))))))))))
 
-        The argument x lies in [−2κ, 0]. exp(x) = (exp(x / 2^m))^(2^m) with x / 2^m in [−1/4, 0]
-        (``m`` = :func:`squarings` (κ)): a degree-12 Taylor polynomial (truncation < 1e-17 there),
-        then m squarings, each doubling the relative error: within 3e-15 of libm's exp for the
-        default κ = 2 (m = 4). Plain arithmetic, so the loop vectorizes; libm's scalar exp (or
-        numpy's, which has no SIMD float64 exp without AVX-512) cost as much as the rest of a step."""
+    def make_guc_pass(m):
+        """The GUC kernel pass for ``m`` squarings, compiled for that m (the squarings unroll, the loop
+        vectorizes): g[e] = exp(κ·cos β·cos Δθ + κ·sin β·sin Δθ − κ) = exp(κ·(cos(Δθ − β) − 1)) per entry
+        (docs/model.md §3); NaN where the edge has no β (``kcos`` NaN: GUC = 1).
+
+        The argument x lies in [−2κ, 0]; exp(x) = (exp(x / 2^m))^(2^m) with x / 2^m in [−1/4, 0]
+        (m = :func:`squarings` (κ)): a degree-12 Taylor polynomial, then m squarings, each doubling the
+        relative error: within 3e-15 of libm's exp for the default κ = 2 (m = 4). libm's scalar exp (or
+        numpy's: no SIMD float64 exp without AVX-512) cost as much as the rest of a step, and a loop of a
+        run-time number of squarings per entry keeps the compiler from vectorizing."""
         sc = 1.0 / (1 << m)
-        for e in range(g.shape[0]):
-            r = (kcos[e] * c + ksin[e] * s - kappa) * sc
-            p = 1.0 + r * (1.0 + r * (1.0 / 2 + r * (1.0 / 6 + r * (1.0 / 24 + r * (1.0 / 120 + r * (
-                1.0 / 720 + r * (1.0 / 5040 + r * (1.0 / 40320 + r * (1.0 / 362880 + r * (
-                    1.0 / 3628800 + r * (1.0 / 39916800 + r * (1.0 / 479001600))))))))))))
-            for _ in range(m):
-                p = p * p
-            g[e] = p
+
+        @njit(nogil=True, fastmath={"contract", "nsz"}, error_model="numpy", boundscheck=False)
+        def guc_pass(kcos, ksin, c, s, kappa, g):  # pragma: no cover - compiled
+            for e in range(g.shape[0]):
+                p = _taylor_exp((kcos[e] * c + ksin[e] * s - kappa) * sc)
+                for _ in range(m):
+                    p = p * p
+                g[e] = p
+
+        return guc_pass
 
     @njit(cache=True, nogil=True)
     def eq1_pass(indptr, indices, a, g, use_guc, eps_g, stay, g_stay, prior, lik_table, node_class, use_lik,
@@ -160,4 +176,4 @@ def _define():
                     secondg = u
         return k, best, second, kg, bestg, secondg
 
-    return SimpleNamespace(eq1_pass=eq1_pass, guc_pass=guc_pass, finish_pass=finish_pass)
+    return SimpleNamespace(eq1_pass=eq1_pass, make_guc_pass=make_guc_pass, guc_passes={}, finish_pass=finish_pass)
