@@ -71,16 +71,12 @@ def cut(bbox, shape) -> bool:
     return x <= 0 or x + w >= shape[1]
 
 
-def evaluate(frames: list[dict], min_visible: float = 0.5) -> dict:
-    """Errors (m, on the floor) of every ground-truth object seen at least ``min_visible`` and not cut off by the
-    left or right image border, with the true and the odometry pose, and the distance driven (m, true path)
-    when it was seen."""
-    from semloc.core.geometry import CameraMount, camera_to_world
+def poses(frames: list[dict]):
+    """Per frame (frame, truth, true pose, odometry pose in the map frame, metres driven so far), the poses as
+    (x, y, yaw) arrays: what the evaluation and tests/test_sim_geometry.py back-project with."""
     from semloc.sim.motion import _compose
 
     origin = np.asarray(frames[0]["truth"]["odom_to_map"], float)
-    mount = CameraMount()
-    true_err, odom_err, driven, classes = [], [], [], []
     s, last = 0.0, None
     for f in frames:
         tr = f["truth"]
@@ -88,7 +84,19 @@ def evaluate(frames: list[dict], min_visible: float = 0.5) -> dict:
         if last is not None:
             s += float(np.hypot(*(pose[:2] - last[:2])))
         last = pose
-        odom_map = _compose(origin, np.asarray(f["odom"], float))
+        yield f, tr, pose, _compose(origin, np.asarray(f["odom"], float)), s
+
+
+def evaluate(frames: list[dict], min_visible: float = 0.5) -> dict:
+    """Errors (m, on the floor) of every ground-truth object seen at least ``min_visible`` and not cut off by the
+    left or right image border, with the true and the odometry pose, and the distance driven (m, true path)
+    when it was seen."""
+    from semloc.core.geometry import CameraMount, camera_to_world
+
+    mount = CameraMount()
+    true_err, odom_err, driven, classes = [], [], [], []
+    s = 0.0
+    for f, tr, pose, odom_map, s in poses(frames):
         for ob in tr["objects"]:
             if "position" not in ob or ob["visible"] < min_visible or cut(ob["bbox"], f["depth"].shape):
                 continue

@@ -12,7 +12,6 @@ from mcap_ros1.reader import read_ros1_messages
 from semloc.core import load_map
 from semloc.core.geometry import CameraMount, camera_to_world
 from semloc.sim import layout as L
-from semloc.sim.motion import _compose
 from semloc.sim.record import simulate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -55,16 +54,9 @@ def test_backprojection_with_the_odometry_pose_stays_within_the_drift_bound(tour
     seen at range r is further off by r |e(t)|. The heading error e is read from the recording (/odom yaw vs the
     true yaw); 0.02 rad covers the white noise on the reported yaw, 0.15 m the depth estimate."""
     _, _, frames, _, _ = tour
-    origin = np.asarray(frames[0]["truth"]["odom_to_map"], float)
     mount = CameraMount()
-    s, last, e_max, checked, worse = 0.0, None, 0.0, 0, 0
-    for f in frames:
-        tr = f["truth"]
-        pose = np.asarray(tr["pose"], float)
-        if last is not None:
-            s += float(np.hypot(*(pose[:2] - last[:2])))
-        last = pose
-        odom = _compose(origin, np.asarray(f["odom"], float))
+    s, e_max, checked, worse = 0.0, 0.0, 0, 0
+    for f, tr, pose, odom, s in bp.poses(frames):
         e = abs(math.remainder(odom[2] - pose[2], 2 * math.pi)) + 0.02
         e_max = max(e_max, e)
         for ob in tr["objects"]:
