@@ -224,14 +224,8 @@ def run(args) -> int:
         print(f"scene accuracy over {sa['frames']} frames: P0 {100 * sa['p0']:.1f} %, P(ξ|O) {100 * sa['reclassified']:.1f} %")
     for e in exps:
         if isinstance(e, dict) and e.get("name") == "mapping":
-            f = e["figures"]
-            lt, lb = f["localization_truth"], f["localization_built"]
-            pc = lambda x: "–" if x is None else f"{100 * x:.1f} %"  # noqa: E731
-            print(f"map built from a {f['tour_seconds']:.0f} s tour (seed {f['tour_seed']}): {f['built_nodes']} nodes "
-                  f"(true {f['true_nodes']}), precision {f['node_precision']:.2f}, recall {f['node_recall']:.2f}, "
-                  f"edges found {f['edge_recall']:.2f}, spurious {f['edge_spurious']:.2f}, rooms right: "
-                  f"{'yes' if f['all_rooms_right'] else 'no'}")
-            print(f"localized on the true / built map: node MAP {pc(lt['node_accuracy'])} / {pc(lb['node_accuracy'])}, "
-                  f"room MAP {pc(lt['supernode_accuracy'])} / {pc(lb['supernode_accuracy'])}")
+            from semloc.mapping.report import summary_lines
+
+            print("\n".join(summary_lines(e["figures"])))
     print(f"report: {os.path.join(out, 'report.html')} ({time.perf_counter() - t_all:.0f} s)")
     return 0

@@ -14,7 +14,7 @@ from typing import Callable, Optional
 
 from semloc.core.maps import WorldMap, save_map
 
-__all__ = ["tour_section"]
+__all__ = ["summary_lines", "tour_section"]
 
 
 def _pct(x) -> str:
@@ -81,3 +81,14 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
                            "then the demo's recording localized on both maps, semantics on",
             "figures": figs, "table": {"columns": ["figure", "value", ""], "rows": rows}, "findings": findings,
             "png": png_bytes(maps_figure(built, world, r))}
+
+
+def summary_lines(f: dict) -> list:
+    """The two lines ``semloc demo`` prints for a :func:`tour_section`'s ``figures``."""
+    lt, lb = f["localization_truth"], f["localization_built"]
+    return [f"map built from a {f['tour_seconds']:.0f} s tour (seed {f['tour_seed']}): {f['built_nodes']} nodes "
+            f"(true {f['true_nodes']}), precision {f['node_precision']:.2f}, recall {f['node_recall']:.2f}, "
+            f"edges found {f['edge_recall']:.2f}, spurious {f['edge_spurious']:.2f}, rooms right: "
+            f"{'yes' if f['all_rooms_right'] else 'no'}",
+            f"localized on the true / built map: node MAP {_pct(lt['node_accuracy'])} / {_pct(lb['node_accuracy'])}, "
+            f"room MAP {_pct(lt['supernode_accuracy'])} / {_pct(lb['supernode_accuracy'])}"]
