@@ -297,3 +297,68 @@ def test_pose_graph_needs_poses_and_keeps_the_incremental_state():
     for v in rv[len(rv) // 2:]:
         half.add_view(v)
     assert compare_maps(half.world(), world)["node_recall"] >= 0.95
+
+
+def _facing_tour(b):
+    """Frames at 5 Hz: facing a chair (2 s); a transit; turning to a monitor, a table sweeps past 27° off the
+    image centre for 1 s, then the monitor is faced for 1.5 s; a transit; the chair again."""
+    from semloc.core import Detection
+
+    t, seq = 0.0, 0
+
+    def frames(n, dets, pose):
+        nonlocal t, seq
+        for _ in range(n):
+            b.add_frame(t, dets, pose, seq)
+            t, seq = t + 0.2, seq + 1
+
+    here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
+    frames(10, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], here)
+    frames(15, [], here)
+    frames(5, [Detection("table", 0.9, position=(1.0, 0.0, 2.0))], there)
+    frames(8, [Detection("monitor", 0.9, position=(0.1, 0.0, 2.0))], there)
+    frames(15, [], there)
+    frames(10, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], here)
+    b.flush()
+    return b
+
+
+def test_a_neighbour_swept_past_is_a_glimpse_not_a_visit():
+    """§16 "Stops": a visit needs its object faced (within face_deg of the optical axis) for min_visit_s; the
+    table seen only at the edge of the image while turning to the monitor is on the map but makes no edge
+    (judged by duration, as before, it made chair–table–monitor)."""
+    world = load_map(UC3M)
+    w = _facing_tour(MapBuilder(world.objects, world.scenes)).world()
+    cls = {n.id: n.object for n in w.nodes}
+    assert sorted(cls.values()) == ["chair", "monitor", "table"]
+    assert sorted(tuple(sorted((cls[e.a], cls[e.b]))) for e in w.edges) == [("chair", "monitor")]
+    old = _facing_tour(MapBuilder(world.objects, world.scenes, MappingConfig(face_deg=90.0))).world()
+    cls = {n.id: n.object for n in old.nodes}
+    assert sorted(tuple(sorted((cls[e.a], cls[e.b]))) for e in old.edges) == [
+        ("chair", "monitor"), ("chair", "table"), ("monitor", "table")]
+
+
+def test_close_loops_finds_a_revisit_beyond_the_gate_by_its_constellation():
+    """§16 "Drift: pose graph": a room seen again 3 m away and turned 0.2 rad (beyond the 1 m gate) is matched
+    as a constellation onto the first visit; a room of the same classes in another arrangement is not, nor a
+    revisit turned beyond loop_max_yaw."""
+    from semloc.mapping.posegraph import Stop, close_loops
+
+    room = [("chair", (0.0, 0.0)), ("table", (2.0, 0.5)), ("monitor", (3.5, 2.0)), ("door", (1.0, 3.0))]
+    other = [("chair", (1.5, 2.5)), ("table", (0.0, 3.2)), ("monitor", (3.0, -0.5)), ("door", (2.8, 1.2))]
+
+    def moved(objs, yaw, shift):
+        c, s = math.cos(yaw), math.sin(yaw)
+        ctr = np.mean([p for _, p in objs], axis=0)
+        return [(k, tuple(np.array([[c, -s], [s, c]]) @ (np.array(p) - ctr) + ctr + shift)) for k, p in objs]
+
+    def run(second):
+        objs = room + [("shelf", (9.0, 9.0)), ("bicycle", (12.0, 9.0))] + second
+        stops = [Stop(k, (p[0] - 1.0, p[1], 0.0), p, 3.0 * i, 2.0 * i) for i, (k, p) in enumerate(objs)]
+        Q = np.array([p for _, p in objs])
+        assoc = list(range(len(objs)))  # every stop a new instance (the gate found no revisit)
+        return close_loops(stops, Q, assoc, gate=1.0, search=6.0, max_yaw=0.5)
+
+    assert run(moved(room, 0.2, (3.0, 0.5)))[6:] == [0, 1, 2, 3]
+    assert run(moved(other, 0.2, (3.0, 0.5)))[6:] == [6, 7, 8, 9]
+    assert run(moved(room, 1.2, (3.0, 0.5)))[6:] == [6, 7, 8, 9]

@@ -59,12 +59,19 @@ class MappingConfig(ParamTable):
     stop_m: float = param(0.6, "views one after the other within this distance (m) are one stop in front of "
                                "one object (its class: the one seen in most frames)", "§16", low=0.0, high=10.0)
     stop_gap_s: float = param(1.5, "... and at most this far apart in time (s)", "§16", low=0.0, high=3600.0)
-    min_visit_s: float = param(0.6, "a shorter stop is a glimpse (a neighbour seen while facing another "
+    min_visit_s: float = param(0.4, "a stop that faces its object (within face_deg of the image centre) for less "
+                                    "than this is a glimpse (a neighbour swept past while turning to another "
                                     "object): it supports its object but is no step of the tour's sequence (edges)",
                                "§16", low=0.0, high=3600.0)
+    face_deg: float = param(15.0, "a frame faces an object when its detection is within this angle (degrees) of "
+                                  "the optical axis", "§16", low=0.0, high=90.0)
     pose_graph: bool = param(True, "when the map is made, correct drift by a pose graph with landmarks (robot pose at "
                                    "each stop, object positions; least squares), then re-associate", "§16")
-    pose_graph_iters: int = param(3, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
+    pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
+    loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
+                                    "a constellation, onto the instances seen before within this shift (m): "
+                                    "a revisit drift carried beyond the gate (0: off)", "§16", low=0.0, high=1000.0)
+    loop_max_yaw: float = param(0.5, "... under a turn of at most this (rad)", "§16", low=0.0, high=3.2)
     odom_heading_rw: float = param(0.01, "pose graph: odometry heading error, random walk (rad/√s)", "§16",
                                    low=1e-6, high=10.0)
     odom_scale_err: float = param(0.02, "pose graph: odometry translation error per metre driven", "§16",
@@ -91,6 +98,7 @@ class View:
     travelled: float = 0.0
     tour: int = 0
     pose: Optional[tuple] = None  # the robot's odometry pose (x, y, yaw) over the view (None: not known)
+    facing: Optional[tuple] = None  # (first, last) time a frame faced the object (within face_deg); None: not known
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -134,7 +142,7 @@ class _Visit:
     tour: int
     room: Optional[str] = None
     scene: Optional[str] = None
-    seconds: float = math.inf  # how long the stop lasted
+    seconds: float = math.inf  # how long the stop faced its object (its duration when that is not known)
     t_mid: float = math.nan  # the middle of the view: the time its room mark is looked up at
 
 
@@ -165,6 +173,7 @@ class MapBuilder:
         self._last_xy: Optional[tuple] = None
         self._frame_pos: dict = {}  # seq -> {cls: [xy]} of the open view's frames
         self._frame_pose: dict = {}  # seq -> pose
+        self._frame_face: dict = {}  # seq -> {cls: t} of the classes the frame faces
         self._stop: list = []  # the views of the current stop
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
@@ -208,7 +217,12 @@ class MapBuilder:
             self.counts["frames_with_detections"] += 1
         seq = self.counts["frames"] if seq is None or seq < 0 else int(seq)
         located: dict = {}
+        facing: dict = {}
+        tan_face = math.tan(math.radians(self.cfg.face_deg))
         for d in dets:
+            q = d.position
+            if q is not None and q[2] > 0 and abs(q[0]) <= tan_face * q[2]:
+                facing[d.cls] = float(t)
             xy = locate(d.position, pose, self.cfg, self.mount)
             if xy is None:
                 self.counts["detections_unlocated"] += 1
@@ -217,6 +231,7 @@ class MapBuilder:
             located.setdefault(d.cls, []).append(xy)
         self._frame_pos[seq] = located
         self._frame_pose[seq] = pose
+        self._frame_face[seq] = facing
         fo = FrameObs(float(t), seq, dets, None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -236,8 +251,11 @@ class MapBuilder:
                 a = np.array(pts)
                 pos = (float(np.median(a[:, 0])), float(np.median(a[:, 1])))
             poses = [self._frame_pose.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
+            faced = [self._frame_face[s][obs.cls] for s in range(obs.seq_first, obs.seq_last + 1)
+                     if obs.cls in self._frame_face.get(s, {})]
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
-                     _median_pose([q for q in poses if q is not None]))
+                     _median_pose([q for q in poses if q is not None]),
+                     (min(faced), max(faced)) if faced else (math.nan, math.nan))
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -245,10 +263,12 @@ class MapBuilder:
             for s in [s for s in self._frame_pos if s <= last]:
                 self._frame_pos.pop(s, None)
                 self._frame_pose.pop(s, None)
+                self._frame_face.pop(s, None)
         if len(self._frame_pos) > 4096:  # a long run without views: keep the recent frames only
             for s in sorted(self._frame_pos)[:-1024]:
                 self._frame_pos.pop(s, None)
                 self._frame_pose.pop(s, None)
+                self._frame_face.pop(s, None)
         return out
 
     def add_view(self, v: View) -> None:
@@ -288,7 +308,7 @@ class MapBuilder:
         v = View(cls, views[0].t_start, views[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),
                  circular_mean([x.heading for x in views]), frames[cls], views[-1].travelled, views[-1].tour,
                  _median_pose([x.pose for x in mine if x.pose is not None]) if all(x.pose is not None for x in mine)
-                 else None)
+                 else None, _facing_span(mine))
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
@@ -317,9 +337,10 @@ class MapBuilder:
         inst.last_travelled = v.travelled
         inst.tours.add(v.tour)
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
+        faced = v.t_end - v.t_start if v.facing is None else (
+            0.0 if math.isnan(v.facing[0]) else v.facing[1] - v.facing[0])
         self.visits.append(_Visit(k, v.heading, v.t_end, v.tour, None if mark is None else mark.room,
-                                  None if mark is None else mark.scene, v.t_end - v.t_start,
-                                  0.5 * (v.t_start + v.t_end)))
+                                  None if mark is None else mark.scene, faced, 0.5 * (v.t_start + v.t_end)))
         self.stops.append((v, len(self.visits) - 1, k))
         return k
 
@@ -436,7 +457,7 @@ class MapBuilder:
         every stop's observation with its corrected pose, re-associate the stops, ``pose_graph_iters`` rounds.
         None when it does not apply (switched off, no stops, a stop without odometry pose, visits merged from
         another tour)."""
-        from semloc.mapping.posegraph import Stop, corrected, reassociate, solve
+        from semloc.mapping.posegraph import Stop, close_loops, corrected, reassociate, solve
 
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
@@ -445,14 +466,20 @@ class MapBuilder:
                  for v, _, _ in self.stops]
         assoc = [k for _, _, k in self.stops]
         weights = [v.n_frames for v, _, _ in self.stops]
-        for _ in range(self.cfg.pose_graph_iters):
+        def solved(assoc):
             P, _ = solve(stops, assoc, heading_rw=self.cfg.odom_heading_rw, scale_err=self.cfg.odom_scale_err,
                          obs_sigma=self.cfg.obs_sigma)
-            Q = corrected(stops, P)
+            return P, corrected(stops, P)
+
+        P, Q = solved(assoc)
+        for _ in range(self.cfg.pose_graph_iters):
             new = reassociate(stops, Q, self.cfg.gate, weights)
+            if self.cfg.loop_search > 0:
+                new = close_loops(stops, Q, new, self.cfg.gate, self.cfg.loop_search, self.cfg.loop_max_yaw)
             if new == assoc:
                 break
             assoc = new
+            P, Q = solved(assoc)
         instances: dict = {}
         visits = list(self.visits)
         for i, (v, vi, _) in enumerate(self.stops):
@@ -634,6 +661,16 @@ class MapBuilder:
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
     return None if x is None else round(float(x), nd) + 0.0  # never -0.0
+
+
+def _facing_span(views) -> Optional[tuple]:
+    """The first and last facing time over ``views`` ((nan, nan): none faced; None: a view does not know)."""
+    if any(v.facing is None for v in views):
+        return None
+    spans = [v.facing for v in views if not math.isnan(v.facing[0])]
+    if not spans:
+        return math.nan, math.nan
+    return min(a for a, _ in spans), max(b for _, b in spans)
 
 
 def _median_pose(poses) -> Optional[tuple]:

@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["Stop", "solve", "reassociate"]
+__all__ = ["Stop", "close_loops", "solve", "reassociate"]
 
 
 @dataclass(frozen=True)
@@ -150,4 +150,72 @@ def reassociate(stops: Sequence[Stop], Q: np.ndarray, gate: float, weights: Opti
             sums[best][1] = sums[best][1] + Q[i] * w[i]
             sums[best][2] += w[i]
         out.append(best)
+    return out
+
+
+def close_loops(stops: Sequence[Stop], Q: np.ndarray, assoc: Sequence[int], gate: float, search: float,
+                max_yaw: float, min_inliers: int = 3, min_share: float = 0.5, window: int = 10) -> list[int]:
+    """Loop closures the gate missed, found by place: wherever a stop starts a new instance, the instances
+    first seen in the ``window`` stops from there on (one tour; the robot thought it was somewhere new), when
+    at least ``min_inliers``, are registered rigidly (class-consistent, semloc.mapping.register) onto
+    the instances seen before it; when at least ``min_inliers`` and ``min_share`` of its instances then lie
+    within ``gate`` of an older instance of their class, under a turn of at most ``max_yaw`` (rad) that
+    moves the episode's centre by at most ``search`` (m), they are those older instances (a revisit the
+    drift had carried beyond the gate). Returns the new association (instance ids per stop; merged
+    instances take the older id)."""
+    from semloc.mapping.register import register_points
+
+    out = list(assoc)
+    n = len(stops)
+    if n == 0:
+        return out
+    first: dict = {}
+    for i, k in enumerate(out):
+        first.setdefault(k, i)
+    i = 0
+    while i < n:
+        if first.get(out[i]) != i:  # a stop of an instance seen before: no episode starts here
+            i += 1
+            continue
+        j = i
+        while j < n and j < i + window and stops[j].tour == stops[i].tour:
+            j += 1
+        ep = sorted({out[m] for m in range(i, j) if first.get(out[m], -1) >= i})
+        if len(ep) >= min_inliers:
+            older = sorted({out[m] for m in range(i) if stops[m].tour == stops[i].tour})
+            pos = {k: np.mean([Q[m] for m in range(n) if out[m] == k], axis=0) for k in set(ep) | set(older)}
+            centre = np.mean([pos[k] for k in ep], axis=0)
+            near = [k for k in older if float(np.hypot(*(pos[k] - centre))) <= search + 10.0]
+            if len(near) >= min_inliers:
+                src = [(stops[first[k]].cls, tuple(pos[k])) for k in ep]
+                dst = [(stops[first[k]].cls, tuple(pos[k])) for k in near]
+                reg = register_points(src, dst, gate)
+                R, t = reg["R"], reg["t"]
+                yaw = math.atan2(R[1, 0], R[0, 0])
+                shift = float(np.hypot(*(R @ centre + t - centre)))
+                if abs(yaw) <= max_yaw and shift <= search:
+                    pairs = []  # (distance, episode instance, older instance), one to one
+                    for k in ep:
+                        p = R @ pos[k] + t
+                        for o in near:
+                            if stops[first[o]].cls == stops[first[k]].cls:
+                                d = float(np.hypot(*(p - pos[o])))
+                                if d <= gate:
+                                    pairs.append((d, k, o))
+                    pairs.sort()
+                    used_k, used_o, merge = set(), set(), {}
+                    for d, k, o in pairs:
+                        if k not in used_k and o not in used_o:
+                            used_k.add(k)
+                            used_o.add(o)
+                            merge[k] = o
+                    if len(merge) >= min_inliers and len(merge) >= min_share * len(ep):
+                        for m in range(n):
+                            if out[m] in merge:
+                                out[m] = merge[out[m]]
+                        for k in merge:
+                            first.pop(k, None)
+                        i = j
+                        continue
+        i += 1
     return out
