@@ -232,8 +232,23 @@ class MapBuilder:
         self._frame_pos[seq] = located
         self._frame_pose[seq] = pose
         self._frame_face[seq] = facing
-        fo = FrameObs(float(t), seq, dets, None, None, None if pose is None else float(pose[2]), None)
+        fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
+
+    def _faced(self, dets) -> list:
+        """The detection a view of the tour follows (§16 "Views and stops"): of those confident enough to open a
+        view (the pipeline's ``min_detection_p``), the one nearest the optical axis (the object the robot faces;
+        detections without depth count as farthest, then the most probable). A neighbour at the edge of the
+        image, however confident, does not take the view from the object in front."""
+        good = [d for d in dets if d.p >= self.segmenter.cfg.min_detection_p]
+        if not good:
+            return []
+
+        def off_axis(d):
+            q = d.position
+            return abs(math.atan2(q[0], q[2])) if q is not None and q[2] > 0 else math.inf
+
+        return [min(good, key=lambda d: (off_axis(d), -d.p))]
 
     def flush(self) -> list[View]:
         """End of the stream: the open view and stop are closed."""
