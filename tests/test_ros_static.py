@@ -502,3 +502,30 @@ def test_firmware_readme_covers_every_file():
         if rel.startswith("zenoh" + os.sep):
             continue  # the Zenoh configs are documented by docs/bridge.md
         assert os.path.basename(f) in text, f"firmware_config/README.md does not mention {rel}"
+
+
+def test_odom_buffer_lookups_by_bisection_match_a_linear_scan():
+    """semloc.ros.common.OdomBuffer, the one odometry buffer of the localization and mapping nodes: its two
+    lookups against a plain scan of what it holds, a replay restart (time going back) forgetting the old run,
+    and the size bound."""
+    from semloc.ros.common import OdomBuffer
+
+    rng = np.random.default_rng(3)
+    buf = OdomBuffer(50)
+    kept = []
+    t = 0
+    for k in range(400):
+        t += int(rng.integers(1, 40_000_000))
+        buf.add(t, k)
+        kept.append((t, k))
+    kept = kept[-50:]
+    assert len(buf) == 50
+    for _ in range(300):
+        q = int(rng.integers(kept[0][0] - 10**8, t + 10**8))
+        before = [k for s, k in kept if s <= q + 1_000_000 and q - s <= 0.05e9]
+        assert buf.at_or_before(q, 0.05) == (before[-1] if before else None)
+        d = min(abs(s - q) for s, _ in kept)
+        near = [k for s, k in kept if abs(s - q) == d]
+        assert buf.nearest(q, 0.05) == (near[0] if d <= 0.05e9 else None)
+    buf.add(5, "restart")  # time went back: the old run's poses are gone
+    assert len(buf) == 1 and buf.nearest(t, 1e9) == "restart" and buf.at_or_before(4, 1.0, slack_ns=0) is None

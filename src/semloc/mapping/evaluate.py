@@ -24,7 +24,7 @@ from semloc.core.maps import WorldMap, load_map, save_map
 from semloc.mapping.builder import MappingConfig
 
 WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
-DURATION = {"uc3m": 600.0, "floor0": 1200.0}  # s: long enough for a walk to drive (nearly) every edge
+DURATION = {"uc3m": 600.0, "floor0": 2000.0}  # s: long enough for a covering tour (uc3m 249-324 s, floor 0 1660-1768 s)
 HELD_OUT = list(range(300, 320))
 
 
@@ -209,7 +209,7 @@ def add_arguments(p):
     p.add_argument("--seeds", default="300-319", help="tour seeds (default: the held-out 300-319); each is "
                                                        "localized on by the next one's recording")
     p.add_argument("--fps", type=float, default=5.0, help="simulated frame rate (default 5)")
-    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 600, floor0 1200)")
+    p.add_argument("--duration", type=float, help="tour length in s (default per world: uc3m 600, floor0 2000)")
     p.add_argument("--out-dir", default="eval-mapping", help="recordings, built maps and results.json")
     p.add_argument("--walk", default="cover", choices=("cover", "random"),
                    help="the map-building tours' walk (default cover: every object visited; the localization "

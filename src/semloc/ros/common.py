@@ -10,18 +10,19 @@ reads them from rosparam (``~name``), checks each value (strictly: the
 table's own check) and refuses any parameter under the node's private
 namespace that is not in its list, naming the closest valid name.
 docs/ros.md's tables are generated from the same lists
-(``scripts/param_tables.py``; a test checks they agree).
+(``python -m semloc.ros.paramdoc``; a test checks they agree).
 """
 from __future__ import annotations
 
+import bisect
 import threading
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
 from semloc.core.params import ParamError, closest_name
 
-__all__ = ["BadMessages", "DROP_REASONS", "Diagnostics", "Iface", "Param", "ParamError", "RateMeter", "fatal", "read_params",
-           "resolve_path", "table_params"]
+__all__ = ["BadMessages", "DROP_REASONS", "Diagnostics", "Iface", "OdomBuffer", "Param", "ParamError", "RateMeter", "fatal",
+           "read_params", "resolve_path", "table_params"]
 
 #: private sub-namespaces that nodes write themselves (not parameters a user sets)
 RESERVED = ("stats/", "bad_messages")
@@ -174,6 +175,54 @@ def resolve_path(path: str) -> str:
     if not base or not os.path.isabs(base) or not os.path.isdir(base):
         base = os.getcwd()
     return os.path.normpath(os.path.join(base, path))
+
+
+class OdomBuffer:
+    """The recent odometry poses a node has received, in stamp order (thread-safe), and the two lookups the
+    nodes make by bisection: :meth:`at_or_before` (localization: the pose the robot had when a frame was
+    taken) and :meth:`nearest` (mapping). A stamp older than the newest clears the buffer first: time went
+    back (a replay restarted), and the poses before it are another run's. At most ``maxlen`` poses are kept."""
+
+    def __init__(self, maxlen: int):
+        self.maxlen = max(1, int(maxlen))
+        self._stamps: list = []
+        self._poses: list = []
+        self._lock = threading.Lock()
+
+    def add(self, stamp_ns: int, pose) -> None:
+        with self._lock:
+            if self._stamps and stamp_ns < self._stamps[-1]:
+                self._stamps.clear()
+                self._poses.clear()
+            self._stamps.append(int(stamp_ns))
+            self._poses.append(pose)
+            if len(self._stamps) > self.maxlen + self.maxlen // 4:  # trim in batches (amortized O(1))
+                del self._stamps[:-self.maxlen]
+                del self._poses[:-self.maxlen]
+
+    def __len__(self) -> int:
+        with self._lock:
+            return min(len(self._stamps), self.maxlen)
+
+    def at_or_before(self, stamp_ns: int, max_age_s: float, slack_ns: int = 1_000_000):
+        """The newest pose stamped at or before ``stamp_ns`` (+ ``slack_ns``) and at most ``max_age_s`` older
+        than it, else None."""
+        with self._lock:
+            i = bisect.bisect_right(self._stamps, stamp_ns + slack_ns) - 1
+            if i < 0 or i < len(self._stamps) - self.maxlen or stamp_ns - self._stamps[i] > max_age_s * 1e9:
+                return None
+            return self._poses[i]
+
+    def nearest(self, stamp_ns: int, max_age_s: float):
+        """The pose stamped nearest ``stamp_ns`` (the earlier on a tie) within ``max_age_s``, else None."""
+        with self._lock:
+            lo = max(0, len(self._stamps) - self.maxlen)
+            i = bisect.bisect_left(self._stamps, stamp_ns, lo)
+            near = [k for k in (i - 1, i) if lo <= k < len(self._stamps)]
+            if not near:
+                return None
+            k = min(near, key=lambda k: abs(self._stamps[k] - stamp_ns))
+            return self._poses[k] if abs(self._stamps[k] - stamp_ns) <= max_age_s * 1e9 else None
 
 
 class RateMeter:

@@ -49,8 +49,8 @@ import sys
 import threading
 import time
 
-from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
-                               diagnostics_param, fatal, rate_status, read_params)
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, OdomBuffer, Param, ParamError,
+                               RateMeter, diagnostics_param, fatal, rate_status, read_params)
 from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline
 
 PARAMS = PIPELINE_PARAMS + CONFIG_PARAMS + [
@@ -151,8 +151,8 @@ class LocalizationNode:
         self.events_cv = threading.Condition()
         self.scenes = collections.OrderedDict()  # stamp_ns -> SceneEstimate (worker only)
         self.pending = collections.OrderedDict()  # stamp_ns -> (DetectionArray, arrival time)
-        self.odom = collections.deque(maxlen=200)  # (stamp_ns, OdomPose)
-        self.odom_lock = threading.Lock()
+        self.odom = OdomBuffer(200)  # OdomPose by stamp
+        self.odom_lock = threading.Lock()  # the ground truth's scenes
         self.truth = collections.OrderedDict()  # stamp_ns -> scene name
         self.frames = 0
         self.received = 0  # detections messages that reached the callback
@@ -294,8 +294,7 @@ class LocalizationNode:
         except convert.BadMessage as exc:
             self.bad.drop(self.topics["odom"], exc)
             return
-        with self.odom_lock:
-            self.odom.append((stamp, pose))
+        self.odom.add(stamp, pose)
 
     def on_truth(self, msg):
         try:
@@ -344,14 +343,7 @@ class LocalizationNode:
 
     def odom_at(self, stamp_ns: int):
         """The newest odometry pose (x, y, heading) at or before stamp_ns (1 ms slack), if recent enough."""
-        with self.odom_lock:
-            best = None
-            for s, pose in self.odom:
-                if s <= stamp_ns + 1_000_000:
-                    best = (s, pose)
-        if best is None or stamp_ns - best[0] > self.p["odom_max_age"] * 1e9:
-            return None
-        return best[1]
+        return self.odom.at_or_before(stamp_ns, self.p["odom_max_age"])
 
     def heading_at(self, stamp_ns: int):
         """The newest odometry heading at or before stamp_ns (1 ms slack), if recent enough."""

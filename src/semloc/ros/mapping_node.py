@@ -20,14 +20,12 @@ and of the view segmentation (``~pipeline/NAME``) come from their tables.
 """
 from __future__ import annotations
 
-import bisect
-import collections
 import copy
 import sys
 import threading
 
-from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, Param, ParamError, RateMeter,
-                               diagnostics_param, fatal, rate_status, read_params, table_params)
+from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, OdomBuffer, Param, ParamError,
+                               RateMeter, diagnostics_param, fatal, rate_status, read_params, table_params)
 from semloc.ros.pipeline_setup import CONFIG_PARAMS, config_of
 from semloc.ros.room_marks import RoomMarkPublisher
 
@@ -92,8 +90,7 @@ class MappingNode:
                                   mount=default_mount(), door_class=p["door_class"])
         self.lock = threading.RLock()  # the builder: callbacks vs the publishing timer and the services
         self.bad = BadMessages()
-        self.odom = collections.deque(maxlen=2000)  # (stamp_ns, (x, y, yaw)), stamp order
-        self.odom_lock = threading.Lock()
+        self.odom = OdomBuffer(2000)  # (x, y, yaw) by stamp
         self.frames = RateMeter()
         self.marks_seen = 0
         self.changed = False
@@ -123,22 +120,11 @@ class MappingNode:
         except convert.BadMessage as exc:
             self.bad.drop(self.sub_odom.name, exc)
             return
-        with self.odom_lock:
-            if self.odom and stamp < self.odom[-1][0]:
-                self.odom.clear()  # time went back (a replay restarted): the old poses are another run's
-            self.odom.append((stamp, (pose.x, pose.y, pose.heading)))
+        self.odom.add(stamp, (pose.x, pose.y, pose.heading))  # time going back (a replay restarted) clears it
 
     def pose_at(self, stamp_ns: int):
         """The odometry pose nearest ``stamp_ns`` within ~odom_max_age, else None."""
-        limit = int(self.p["odom_max_age"] * 1e9)
-        with self.odom_lock:
-            if not self.odom:
-                return None
-            stamps = [s for s, _ in self.odom]
-            i = bisect.bisect_left(stamps, stamp_ns)
-            near = [k for k in (i - 1, i) if 0 <= k < len(stamps)]
-            k = min(near, key=lambda k: abs(stamps[k] - stamp_ns))
-            return self.odom[k][1] if abs(stamps[k] - stamp_ns) <= limit else None
+        return self.odom.nearest(stamp_ns, self.p["odom_max_age"])
 
     def on_detections(self, msg):
         from semloc.mapping import MappingError
