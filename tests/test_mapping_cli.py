@@ -182,3 +182,17 @@ def test_build_save_load_localize_round_trip(built, tour):
     res = localize(str(tour), world, r["match"], r["room_match"])
     assert res["steps"] > 5
     assert res["supernode_accuracy"] is not None and res["node_accuracy"] is not None
+
+
+def test_one_pass_on_two_maps_is_two_passes(built, tour):
+    """localize_on recognizes each frame once for several maps of one vocabulary (the demo and the mapping
+    evaluation localize a recording on the true and the built map): the same steps as one pass per map."""
+    from semloc.mapping.compare import compare_maps
+    from semloc.mapping.evaluate import localize, localize_on
+
+    world, truth = load_map(built[0]), load_map(UC3M)
+    r = compare_maps(world, truth)
+    both = localize_on(str(tour), [(truth, None, None), (world, r["match"], r["room_match"])])
+    assert both[0] == localize(str(tour), truth)
+    assert both[1] == localize(str(tour), world, r["match"], r["room_match"])
+    assert both[0]["detail"] != both[1]["detail"]  # two maps' ids: the passes are not one copied

@@ -78,28 +78,42 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
     """MAP accuracy (semantics on, docs/model.md §10) of replaying ``path`` on ``world``, the recording's truth
     (true map ids) compared through ``node_map`` {world node id (str): true node id} and ``room_map`` {world
     supernode id (str): true supernode id}; identity when None. A step's truth is the majority of its frames'."""
+    return localize_on(path, [(world, node_map, room_map)], models_dir)[0]
+
+
+def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = None) -> list:
+    """:func:`localize` of one recording on several maps ``[(world, node_map, room_map), ...]`` in one pass:
+    each frame is recognized once (by the first map's pipeline) and localized on every map; maps whose
+    vocabulary differs from the first's get their own recognition. Returns one result per map."""
     from semloc.drivers import recording_driver
     from semloc.pipeline import Pipeline
 
-    pipe = Pipeline(world, models_dir=models_dir)
+    pipes = [Pipeline(w, models_dir=models_dir) for w, _, _ in maps]
+    same = [w.objects == maps[0][0].objects and w.scenes == maps[0][0].scenes for w, _, _ in maps]
     truth_of: dict = {}
-    steps: list = []  # (MAP node id, MAP supernode id, true node id, true supernode id) per step
+    steps: list = [[] for _ in maps]  # per map: (MAP node id, MAP supernode id, true node id, true supernode id)
 
-    def keep(res):
+    def keep(k, res):
         if res is None or not res.stepped:
             return
         obs = res.observation
         ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
-        steps.append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
+        steps[k].append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
 
     with recording_driver(path, rate=0) as drv:
         drv.start()
         for frame in drv:
             truth_of[frame.seq] = frame.truth
             frame.truth = None  # the built map's ids are not the truth's
-            keep(pipe.process(frame))
-        keep(pipe.flush())
-    return {**score_steps(steps, node_map, room_map), "detail": [list(map(_plain, s)) for s in steps]}
+            shared = pipes[0].recognize(frame)
+            for k, pipe in enumerate(pipes):
+                rec = shared if same[k] else pipe.recognize(frame)
+                keep(k, pipe.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, seq=frame.seq,
+                                      p0=rec.p0))
+        for k, pipe in enumerate(pipes):
+            keep(k, pipe.flush())
+    return [{**score_steps(st, nm, rm), "detail": [list(map(_plain, x)) for x in st]}
+            for st, (_, nm, rm) in zip(steps, maps)]
 
 
 def _plain(v):
@@ -177,8 +191,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
                edge_recall_driven=len(found & driven) / len(driven) if driven else None)
     if localization:
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
-        on_truth = localize(rec, truth)
-        on_built = localize(rec, built, r["match"], r["room_match"])
+        on_truth, on_built = localize_on(rec, [(truth, None, None), (built, r["match"], r["room_match"])])
         rr = compare_maps(built, truth, per_room=True)  # diagnostic: identity through the per-room matching
         out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built,
                    loc_built_rooms=score_steps(on_built["detail"], rr["match"], rr["room_match"]))

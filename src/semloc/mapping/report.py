@@ -28,7 +28,7 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
     with ``world`` and localize ``recording`` on both. Writes ``built_map.yaml`` into ``work_dir``; the tour's
     recording is deleted. Returns the experiment-shaped dict (with ``figures`` holding the numbers)."""
     from semloc.mapping.compare import compare_maps
-    from semloc.mapping.evaluate import localize
+    from semloc.mapping.evaluate import localize_on
     from semloc.mapping.show import maps_figure
     from semloc.mapping.tour import build_map
     from semloc.report.figures import png_bytes
@@ -45,8 +45,8 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
             os.unlink(tour)
     save_map(built, os.path.join(work_dir, "built_map.yaml"))
     r = compare_maps(built, world)
-    on_truth = localize(recording, world, models_dir=models_dir)
-    on_built = localize(recording, built, r["match"], r["room_match"], models_dir=models_dir)
+    on_truth, on_built = localize_on(recording, [(world, None, None), (built, r["match"], r["room_match"])],
+                                     models_dir)
     figs = {k: r[k] for k in ("node_precision", "node_recall", "all_rooms_right", "edge_recall", "edge_spurious",
                               "built_nodes", "true_nodes", "built_edges", "true_edges", "built_rooms", "true_rooms")}
     figs.update(tour_seed=tour_seed, tour_seconds=duration, views=summary.get("views"),
