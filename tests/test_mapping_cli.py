@@ -196,3 +196,19 @@ def test_one_pass_on_two_maps_is_two_passes(built, tour):
     assert both[0] == localize(str(tour), truth)
     assert both[1] == localize(str(tour), world, r["match"], r["room_match"])
     assert both[0]["detail"] != both[1]["detail"]  # two maps' ids: the passes are not one copied
+
+
+def test_drift_floor_of_a_tour_from_its_ground_truth(tour, semloc_cmd_m):
+    """python -m semloc.mapping.evaluate --drift-floor: perfect perception and association from the ground
+    truth, the recorded odometry, the pose graph: on a short tour the nodes land within the drift of their
+    true places after one alignment, no worse than with odometry alone."""
+    from semloc.core import load_map
+    from semloc.mapping.evaluate import drift_floor
+
+    r = drift_floor(str(tour), load_map(UC3M))
+    assert r["nodes"] >= 5 and r["stops"] >= r["nodes"]
+    assert r["pose_graph"]["median_m"] < 0.3
+    assert r["pose_graph"]["median_m"] <= r["odometry"]["median_m"] + 1e-9
+    assert r["pose_graph"]["within_0.5_rooms"] >= r["pose_graph"]["within_0.5"]
+    p = run(semloc_cmd_m, "map", "evaluate", "--worlds", "uc3m", "--drift-floor", tour, check=False)
+    assert p.returncode == 0 and json.loads(p.stdout.splitlines()[0])["tour"] == "tour.mcap", p.stderr

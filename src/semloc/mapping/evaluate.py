@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from semloc.core.maps import WorldMap, load_map, save_map
-from semloc.mapping.builder import MappingConfig
+from semloc.mapping.builder import MappingConfig, MappingError
 
 WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
 DURATION = {"uc3m": 600.0, "floor0": 2000.0}  # s: long enough for a covering tour (uc3m 249-324 s, floor 0 1660-1768 s)
@@ -198,6 +198,75 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     return out
 
 
+def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = None) -> dict:
+    """What odometry drift alone leaves of a tour's map (a diagnostic: the best any builder could do with
+    this tour and this odometry): perfect perception and association, taken from the simulated recording's
+    ground truth (each run of frames facing one node is a stop observing that node exactly where it is,
+    from the true pose), with the recorded odometry; then the pose graph of docs/model.md §16. Returns the
+    share of nodes within 0.5 m of their true place after one rigid alignment (as ``compare``), the median
+    error, the same per room (each room aligned on its own), and the same without the pose graph."""
+    from semloc.drivers import recording_driver
+    from semloc.mapping.posegraph import Stop, solve
+    from semloc.mapping.register import fit_rigid
+
+    cfg = config or MappingConfig()
+    pos = {n.id: np.array(n.position, dtype=float) for n in truth.nodes}
+    cls = {n.id: n.object for n in truth.nodes}
+    room = {n.id: n.supernode for n in truth.nodes}
+    runs: list = []  # [node, [(t, true pose, odometry pose, travelled)]]
+    travelled, last = 0.0, None
+    with recording_driver(path, rate=0) as drv:
+        drv.start()
+        for f in drv:
+            if f.odom_xy is None or f.odom_heading is None:
+                continue
+            if last is not None:
+                travelled += float(np.hypot(f.odom_xy[0] - last[0], f.odom_xy[1] - last[1]))
+            last = f.odom_xy
+            tr = f.truth or {}
+            n, tp = tr.get("node"), tr.get("pose")
+            if n is None or tp is None or n not in pos:
+                continue
+            item = (f.t, tuple(tp[:3]), (f.odom_xy[0], f.odom_xy[1], f.odom_heading), travelled)
+            if runs and runs[-1][0] == n and f.t - runs[-1][1][-1][0] < 1.0:
+                runs[-1][1].append(item)
+            else:
+                runs.append([n, [item]])
+    stops, assoc = [], []
+    for n, items in runs:
+        t, tp, op, d = items[len(items) // 2]
+        c, s_ = np.cos(tp[2]), np.sin(tp[2])
+        dv = pos[n] - tp[:2]
+        z = np.array([c * dv[0] + s_ * dv[1], -s_ * dv[0] + c * dv[1]])  # the object in the robot frame
+        c, s_ = np.cos(op[2]), np.sin(op[2])
+        obs = (op[0] + c * z[0] - s_ * z[1], op[1] + s_ * z[0] + c * z[1])
+        stops.append(Stop(cls[n], op, obs, t, d))
+        assoc.append(n)
+    if len(set(assoc)) < 3:
+        raise MappingError(f"{path}: fewer than 3 nodes faced: no drift floor")
+    P, L = solve(stops, assoc, heading_rw=cfg.odom_heading_rw, scale_err=cfg.odom_scale_err,
+                 obs_sigma=cfg.obs_sigma)
+    raw = {k: np.mean([s.obs for s, a in zip(stops, assoc) if a == k], axis=0) for k in set(assoc)}
+
+    def score(est: dict) -> dict:
+        ks = sorted(est, key=str)
+        X, Y = np.array([est[k] for k in ks]), np.array([pos[k] for k in ks])
+        R, t = fit_rigid(X, Y)
+        e = np.linalg.norm(X @ R.T + t - Y, axis=1)
+        per = []
+        for r in {room[k] for k in ks}:
+            idx = [i for i, k in enumerate(ks) if room[k] == r]
+            if len(idx) >= 2:
+                R2, t2 = fit_rigid(X[idx], Y[idx])
+                per += list(np.linalg.norm(X[idx] @ R2.T + t2 - Y[idx], axis=1))
+            else:
+                per.append(0.0)
+        return {"within_0.5": float(np.mean(e <= 0.5)), "median_m": float(np.median(e)),
+                "within_0.5_rooms": float(np.mean(np.array(per) <= 0.5))}
+
+    return {"nodes": len(set(assoc)), "stops": len(stops), "pose_graph": score(L), "odometry": score(raw)}
+
+
 def parse_seeds(text: str) -> list:
     """``300-304,310`` -> [300, ..., 304, 310]; MappingError naming a bad part."""
     from semloc.mapping.builder import MappingError
@@ -229,6 +298,9 @@ def add_arguments(p):
                         "recording is always a random walk)")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
+    p.add_argument("--drift-floor", nargs="+", metavar="TOUR.mcap",
+                   help="only print what odometry drift alone leaves of these simulated tours' maps (perfect "
+                        "perception and association from the ground truth; one world, --worlds)")
     p.add_argument("--from-results", nargs="+", metavar="RESULTS.json",
                    help="only summarize the rows of earlier runs (e.g. seeds run in parallel)")
 
@@ -341,6 +413,12 @@ def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
     from semloc.mapping.builder import MappingError
 
+    if args.drift_floor:
+        truth = truth_world(args.worlds.split(",")[0].strip())
+        cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
+        for path in args.drift_floor:
+            print(json.dumps({"tour": os.path.basename(path), **drift_floor(path, truth, cfg)}), flush=True)
+        return 0
     if args.from_results:
         try:
             rows = _from_results(args.from_results)
