@@ -181,6 +181,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     out.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
     out.update(_room_aligned(built, truth))
+    out.update(_drift_floor_figures(tour, truth, config))
     seen, driven = tour_truth(tour)
     matched = {str(x) for x in r["match"].values()}
     found = {frozenset(map(str, e)) for e in r["found_edges"]}
@@ -314,7 +315,8 @@ def summarize(rows: Sequence[dict]) -> dict:
         for name in ("node_precision", "node_recall", "rooms_right", "edge_recall", "edge_spurious",
                      "position_error_mean", "node_recall_viewed", "edge_recall_driven", "node_precision_scaled",
                      "node_recall_scaled", "edge_recall_scaled", "odometry_scale", "node_precision_rooms",
-                     "node_recall_rooms", "edge_recall_rooms", "edge_spurious_rooms"):
+                     "node_recall_rooms", "edge_recall_rooms", "edge_spurious_rooms", "drift_floor",
+                     "drift_floor_rooms", "drift_floor_odometry"):
             v = [r[name] for r in rs if r.get(name) is not None]
             fig[name] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))} if v else None
         fig["all_rooms_right"] = sum(bool(r["all_rooms_right"]) for r in rs)
@@ -366,12 +368,14 @@ def format_summary(s: dict) -> str:
                      f"{mm(f.get('edge_spurious_rooms'))} |")
     lines.append("")
     lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
-                 "odometry scale | position error of matches (m) |")
-    lines.append("|---|---|---|---|---|---|")
+                 "odometry scale | position error of matches (m) | drift floor: nodes within 0.5 m (pose graph; "
+                 "each room aligned; odometry alone) |")
+    lines.append("|---|---|---|---|---|---|---|")
     for key, f in s.items():
         lines.append(f"| {key} | {mm(f.get('node_precision_scaled'))} | {mm(f.get('node_recall_scaled'))} | "
                      f"{mm(f.get('edge_recall_scaled'))} | {mm(f.get('odometry_scale'))} | "
-                     f"{mm(f.get('position_error_mean'))} |")
+                     f"{mm(f.get('position_error_mean'))} | {mm(f.get('drift_floor'))}; "
+                     f"{mm(f.get('drift_floor_rooms'))}; {mm(f.get('drift_floor_odometry'))} |")
     return "\n".join(lines)
 
 
@@ -383,6 +387,12 @@ def _room_aligned(built, truth) -> dict:
     return {"node_precision_rooms": rr["node_precision"], "node_recall_rooms": rr["node_recall"],
             "edge_recall_rooms": rr["edge_recall"], "edge_spurious_rooms": rr["edge_spurious"],
             "all_rooms_right_rooms": rr["all_rooms_right"]}
+
+
+def _drift_floor_figures(tour: str, truth: WorldMap, config: Optional[MappingConfig]) -> dict:
+    d = drift_floor(tour, truth, config)
+    return {"drift_floor": d["pose_graph"]["within_0.5"], "drift_floor_rooms": d["pose_graph"]["within_0.5_rooms"],
+            "drift_floor_odometry": d["odometry"]["within_0.5"]}
 
 
 def _from_results(paths) -> list:
@@ -405,6 +415,9 @@ def _from_results(paths) -> list:
                 r.update(_room_aligned(bw, tw))
                 r.update(node_precision_scaled=rs["node_precision"], node_recall_scaled=rs["node_recall"],
                          edge_recall_scaled=rs["edge_recall"], odometry_scale=1.0 / rs["alignment"]["scale"])
+            tour = os.path.join(d, f"{r['world']}-{r['seed']}-{r.get('walk', 'cover')}.mcap")
+            if "drift_floor" not in r and os.path.exists(tour):  # older rows: from the tour kept beside them
+                r.update(_drift_floor_figures(tour, load_map(os.path.join(d, f"{r['world']}-truth.yaml")), None))
             rows.append(r)
     return rows
 
