@@ -116,9 +116,11 @@ def summarize(rows: list) -> dict:
                  f"{_pct(s['post']['min'])} min, {_pct(s['post']['mean'])} mean over seeds {s['seeds']}.")
         f.append(f"{w}: P0 below {100 * P0_TARGET:.0f} % on seed(s) {bad}." if bad else
                  f"{w}: P0 at least {100 * P0_TARGET:.0f} % on every seed.")
+        flat = [r["seed"] for r in rs if r["p0"] is not None and r["post"] is not None and r["post"] == r["p0"] < 1.0]
         f.append(f"{w}: P(ξ|O) BELOW P0 on seed(s) {worse}." if worse else
-                 f"{w}: P(ξ|O) at least P0 on every seed (above it on {len(above)} of {len(rs)}; equal where both "
-                 "are already right on every step).")
+                 f"{w}: P(ξ|O) at least P0 on every seed (above it on {len(above)} of {len(rs)}"
+                 + (f"; equal but below 100 % on seed(s) {flat}, where reclassification did not help)." if flat else
+                    "; equal only where both are right on every step)."))
         if hurt_n or hurt_r:
             f.append(f"{w}: semantics HURT MAP accuracy on seed(s) {sorted(set(hurt_n + hurt_r))} "
                      f"(node: {hurt_n}, room: {hurt_r}).")

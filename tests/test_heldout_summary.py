@@ -1,0 +1,19 @@
+"""The findings of the held-out evaluation (make evaluate) say what the rows say."""
+from semloc.experiments.heldout import summarize
+
+
+def _row(seed, p0, post, node=(0.5, 0.5), room=(0.9, 0.9)):
+    return {"world": "w", "seed": seed, "p0": p0, "post": post, "node_pp": 0.0, "room_pp": 0.0,
+            "acc_node": node[0], "acc_node_g": node[1], "acc_room": room[0], "acc_room_g": room[1],
+            "classes": ["chair"], "object_confusion": [[3, 0], [0, 0]]}
+
+
+def test_findings_name_seeds_below_target_and_where_reclassification_did_not_help():
+    f = summarize([_row(1, 1.0, 1.0), _row(2, 0.861, 0.861, room=(0.917, 0.889)), _row(3, 0.9, 0.95)])["findings"]
+    assert "w: P0 at least 85 % on every seed." in f
+    assert any("above it on 1 of 3; equal but below 100 % on seed(s) [2]" in x for x in f), f
+    assert any("HURT MAP accuracy on seed(s) [2]" in x for x in f), f
+    f = summarize([_row(1, 1.0, 1.0), _row(2, 0.8, 0.7)])["findings"]
+    assert "w: P0 below 85 % on seed(s) [2]." in f and "w: P(ξ|O) BELOW P0 on seed(s) [2]." in f
+    f = summarize([_row(1, 1.0, 1.0)])["findings"]
+    assert any("equal only where both are right on every step" in x for x in f), f
