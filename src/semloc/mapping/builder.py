@@ -218,10 +218,9 @@ class MapBuilder:
         seq = self.counts["frames"] if seq is None or seq < 0 else int(seq)
         located: dict = {}
         facing: dict = {}
-        tan_face = math.tan(math.radians(self.cfg.face_deg))
+        face = math.radians(self.cfg.face_deg)
         for d in dets:
-            q = d.position
-            if q is not None and q[2] > 0 and abs(q[0]) <= tan_face * q[2]:
+            if _off_axis(d) <= face:
                 facing[d.cls] = float(t)
             xy = locate(d.position, pose, self.cfg, self.mount)
             if xy is None:
@@ -241,14 +240,7 @@ class MapBuilder:
         detections without depth count as farthest, then the most probable). A neighbour at the edge of the
         image, however confident, does not take the view from the object in front."""
         good = [d for d in dets if d.p >= self.segmenter.cfg.min_detection_p]
-        if not good:
-            return []
-
-        def off_axis(d):
-            q = d.position
-            return abs(math.atan2(q[0], q[2])) if q is not None and q[2] > 0 else math.inf
-
-        return [min(good, key=lambda d: (off_axis(d), -d.p))]
+        return [min(good, key=lambda d: (_off_axis(d), -d.p))] if good else []
 
     def flush(self) -> list[View]:
         """End of the stream: the open view and stop are closed."""
@@ -676,6 +668,12 @@ class MapBuilder:
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
     return None if x is None else round(float(x), nd) + 0.0  # never -0.0
+
+
+def _off_axis(d) -> float:
+    """|angle| (rad) of a detection's optical-frame position off the optical axis; inf without depth in front."""
+    q = d.position
+    return abs(math.atan2(q[0], q[2])) if q is not None and q[2] > 0 else math.inf
 
 
 def _facing_span(views) -> Optional[tuple]:

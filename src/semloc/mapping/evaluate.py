@@ -84,11 +84,13 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
 def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = None) -> list:
     """:func:`localize` of one recording on several maps ``[(world, node_map, room_map), ...]`` in one pass:
     each frame is recognized once (by the first map's pipeline) and localized on every map; maps whose
-    vocabulary differs from the first's get their own recognition. Returns one result per map."""
+    vocabulary differs from the first's get their own recognition (the models are loaded once). Returns one
+    result per map."""
     from semloc.drivers import recording_driver
     from semloc.pipeline import Pipeline
 
-    pipes = [Pipeline(w, models_dir=models_dir) for w, _, _ in maps]
+    first = Pipeline(maps[0][0], models_dir=models_dir)
+    pipes = [first] + [Pipeline(w, recognizer=first.recognizer) for w, _, _ in maps[1:]]
     same = [w.objects == maps[0][0].objects and w.scenes == maps[0][0].scenes for w, _, _ in maps]
     truth_of: dict = {}
     steps: list = [[] for _ in maps]  # per map: (MAP node id, MAP supernode id, true node id, true supernode id)
@@ -105,7 +107,7 @@ def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = No
         for frame in drv:
             truth_of[frame.seq] = frame.truth
             frame.truth = None  # the built map's ids are not the truth's
-            shared = pipes[0].recognize(frame)
+            shared = first.recognize(frame)
             for k, pipe in enumerate(pipes):
                 rec = shared if same[k] else pipe.recognize(frame)
                 keep(k, pipe.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, seq=frame.seq,
@@ -207,7 +209,7 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
     share of nodes within 0.5 m of their true place after one rigid alignment (as ``compare``), the median
     error, the same per room (each room aligned on its own), and the same without the pose graph."""
     from semloc.drivers import recording_driver
-    from semloc.mapping.posegraph import Stop, solve
+    from semloc.mapping.posegraph import Stop, corrected, solve
     from semloc.mapping.register import fit_rigid
 
     cfg = config or MappingConfig()
@@ -236,12 +238,9 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
     stops, assoc = [], []
     for n, items in runs:
         t, tp, op, d = items[len(items) // 2]
-        c, s_ = np.cos(tp[2]), np.sin(tp[2])
-        dv = pos[n] - tp[:2]
-        z = np.array([c * dv[0] + s_ * dv[1], -s_ * dv[0] + c * dv[1]])  # the object in the robot frame
-        c, s_ = np.cos(op[2]), np.sin(op[2])
-        obs = (op[0] + c * z[0] - s_ * z[1], op[1] + s_ * z[0] + c * z[1])
-        stops.append(Stop(cls[n], op, obs, t, d))
+        # the object seen exactly from the true pose, placed with the odometry pose
+        obs = corrected([Stop(cls[n], tp, tuple(pos[n]), t, d)], np.array([op]))[0]
+        stops.append(Stop(cls[n], op, (float(obs[0]), float(obs[1])), t, d))
         assoc.append(n)
     if len(set(assoc)) < 3:
         raise MappingError(f"{path}: fewer than 3 nodes faced: no drift floor")
@@ -257,11 +256,8 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
         per = []
         for r in {room[k] for k in ks}:
             idx = [i for i, k in enumerate(ks) if room[k] == r]
-            if len(idx) >= 2:
-                R2, t2 = fit_rigid(X[idx], Y[idx])
-                per += list(np.linalg.norm(X[idx] @ R2.T + t2 - Y[idx], axis=1))
-            else:
-                per.append(0.0)
+            R2, t2 = fit_rigid(X[idx], Y[idx])  # one node: a translation, no error
+            per += list(np.linalg.norm(X[idx] @ R2.T + t2 - Y[idx], axis=1))
         return {"within_0.5": float(np.mean(e <= 0.5)), "median_m": float(np.median(e)),
                 "within_0.5_rooms": float(np.mean(np.array(per) <= 0.5))}
 
@@ -270,8 +266,6 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
 
 def parse_seeds(text: str) -> list:
     """``300-304,310`` -> [300, ..., 304, 310]; MappingError naming a bad part."""
-    from semloc.mapping.builder import MappingError
-
     out = []
     for part in text.split(","):
         try:
@@ -424,7 +418,6 @@ def _from_results(paths) -> list:
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
-    from semloc.mapping.builder import MappingError
 
     if args.drift_floor:
         truth = truth_world(args.worlds.split(",")[0].strip())

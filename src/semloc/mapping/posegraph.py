@@ -172,6 +172,14 @@ def close_loops(stops: Sequence[Stop], Q: np.ndarray, assoc: Sequence[int], gate
     first: dict = {}
     for i, k in enumerate(out):
         first.setdefault(k, i)
+
+    def means() -> dict:
+        acc: dict = {}
+        for m, k in enumerate(out):
+            acc.setdefault(k, []).append(Q[m])
+        return {k: np.mean(v, axis=0) for k, v in acc.items()}
+
+    pos = means()  # instance positions (the mean of their stops); again after every merge
     i = 0
     while i < n:
         if first.get(out[i]) != i:  # a stop of an instance seen before: no episode starts here
@@ -183,7 +191,6 @@ def close_loops(stops: Sequence[Stop], Q: np.ndarray, assoc: Sequence[int], gate
         ep = sorted({out[m] for m in range(i, j) if first.get(out[m], -1) >= i})
         if len(ep) >= min_inliers:
             older = sorted({out[m] for m in range(i) if stops[m].tour == stops[i].tour})
-            pos = {k: np.mean([Q[m] for m in range(n) if out[m] == k], axis=0) for k in set(ep) | set(older)}
             centre = np.mean([pos[k] for k in ep], axis=0)
             near = [k for k in older if float(np.hypot(*(pos[k] - centre))) <= search + 10.0]
             if len(near) >= min_inliers:
@@ -215,6 +222,7 @@ def close_loops(stops: Sequence[Stop], Q: np.ndarray, assoc: Sequence[int], gate
                                 out[m] = merge[out[m]]
                         for k in merge:
                             first.pop(k, None)
+                        pos = means()
                         i = j
                         continue
         i += 1

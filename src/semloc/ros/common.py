@@ -196,29 +196,27 @@ class OdomBuffer:
                 self._poses.clear()
             self._stamps.append(int(stamp_ns))
             self._poses.append(pose)
-            if len(self._stamps) > self.maxlen + self.maxlen // 4:  # trim in batches (amortized O(1))
-                del self._stamps[:-self.maxlen]
-                del self._poses[:-self.maxlen]
+            if len(self._stamps) > self.maxlen:
+                del self._stamps[0], self._poses[0]
 
     def __len__(self) -> int:
         with self._lock:
-            return min(len(self._stamps), self.maxlen)
+            return len(self._stamps)
 
     def at_or_before(self, stamp_ns: int, max_age_s: float, slack_ns: int = 1_000_000):
         """The newest pose stamped at or before ``stamp_ns`` (+ ``slack_ns``) and at most ``max_age_s`` older
         than it, else None."""
         with self._lock:
             i = bisect.bisect_right(self._stamps, stamp_ns + slack_ns) - 1
-            if i < 0 or i < len(self._stamps) - self.maxlen or stamp_ns - self._stamps[i] > max_age_s * 1e9:
+            if i < 0 or stamp_ns - self._stamps[i] > max_age_s * 1e9:
                 return None
             return self._poses[i]
 
     def nearest(self, stamp_ns: int, max_age_s: float):
         """The pose stamped nearest ``stamp_ns`` (the earlier on a tie) within ``max_age_s``, else None."""
         with self._lock:
-            lo = max(0, len(self._stamps) - self.maxlen)
-            i = bisect.bisect_left(self._stamps, stamp_ns, lo)
-            near = [k for k in (i - 1, i) if lo <= k < len(self._stamps)]
+            i = bisect.bisect_left(self._stamps, stamp_ns)
+            near = [k for k in (i - 1, i) if 0 <= k < len(self._stamps)]
             if not near:
                 return None
             k = min(near, key=lambda k: abs(self._stamps[k] - stamp_ns))

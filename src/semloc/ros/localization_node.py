@@ -152,7 +152,7 @@ class LocalizationNode:
         self.scenes = collections.OrderedDict()  # stamp_ns -> SceneEstimate (worker only)
         self.pending = collections.OrderedDict()  # stamp_ns -> (DetectionArray, arrival time)
         self.odom = OdomBuffer(200)  # OdomPose by stamp
-        self.odom_lock = threading.Lock()  # the ground truth's scenes
+        self.truth_lock = threading.Lock()  # self.truth: the ground truth's scenes
         self.truth = collections.OrderedDict()  # stamp_ns -> scene name
         self.frames = 0
         self.received = 0  # detections messages that reached the callback
@@ -303,7 +303,7 @@ class LocalizationNode:
         except (ValueError, KeyError, TypeError) as exc:
             self.bad.drop("ground_truth", f"not a ground-truth JSON with stamp_ns: {exc}")
             return
-        with self.odom_lock:
+        with self.truth_lock:
             self.truth[stamp] = scene
             while len(self.truth) > 300:
                 self.truth.popitem(last=False)
@@ -407,7 +407,7 @@ class LocalizationNode:
         if not p0:
             return
         self.scene_p0.append(max(p0))
-        with self.odom_lock:
+        with self.truth_lock:
             truth = self.truth.get(stamp_ns)
         if truth is not None and len(msg.scene_names) == len(p0):
             self.scene_ok.append(msg.scene_names[max(range(len(p0)), key=p0.__getitem__)] == truth)
