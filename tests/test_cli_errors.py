@@ -123,7 +123,9 @@ def cases(b, out):
         + [["show", m, "--out", out] for m in maps] + [["show", mp, "--out", b["no_dir_out"]]]
         + [["compare", m, mp] for m in maps] + [["compare", mp, m] for m in maps]
         + [["compare", mp, mp, "--match", "0"], ["evaluate", "--seeds", "x"], ["evaluate", "--worlds", "nope"],
-           ["evaluate", "--from-results", b["garbage"]]],
+           ["evaluate", "--from-results", b["garbage"]], ["evaluate", "--from-results", b["text"]],
+           ["evaluate", "--from-results", b["empty"]], ["evaluate", "--drift-floor", b["missing"]],
+           ["evaluate", "--drift-floor", b["garbage"]], ["evaluate", "--worlds", "nope", "--drift-floor", b["garbage"]]],
         "teleop": [["--profile", b["missing"]], ["--profile", b["garbage"]], ["--profile", b["yaml_not_map"]],
                    ["--profile", b["deep"]], ["--profile", b["dir"]], ["--rate", "0"], ["--config", b["garbage"]],
                    ["--robot", "a/b", "--config", b["missing"]]],

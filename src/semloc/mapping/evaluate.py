@@ -23,7 +23,7 @@ import numpy as np
 from semloc.core.maps import WorldMap, load_map, save_map
 from semloc.mapping.builder import MappingConfig, MappingError
 
-WORLDS = {"uc3m": ("worlds/uc3m.yaml", None), "floor0": ("worlds/building.yaml", "floor0")}
+WORLDS = {"uc3m": ("uc3m", None), "floor0": ("building", "floor0")}  # key: (bundled world, floor)
 DURATION = {"uc3m": 600.0, "floor0": 2000.0}  # s: long enough for a covering tour (uc3m 249-324 s, floor 0 1660-1768 s)
 HELD_OUT = list(range(300, 320))
 
@@ -47,9 +47,15 @@ def floor_world(world: WorldMap, floor) -> WorldMap:
                     params=world.params, name=f"{world.name or 'world'}-{floor}", frame=world.frame)
 
 
-def truth_world(key: str, root: str = ".") -> WorldMap:
-    path, floor = WORLDS[key]
-    w = load_map(os.path.join(root, path))
+def truth_world(key: str, root: Optional[str] = None) -> WorldMap:
+    """The true map of evaluation world ``key`` (a bundled world, or one floor of it); ``root``: a repository
+    whose ``worlds/`` to read instead of the package's. MappingError names an unknown key."""
+    from semloc.data import world_path
+
+    if key not in WORLDS:
+        raise MappingError(f"unknown world {key[:40]!r} (known: {', '.join(WORLDS)})")
+    name, floor = WORLDS[key]
+    w = load_map(os.path.join(root, "worlds", f"{name}.yaml") if root else world_path(name))
     return floor_world(w, floor) if floor else w
 
 
@@ -157,7 +163,7 @@ def tour_truth(path: str) -> tuple[set, set]:
 
 
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
-                 config: Optional[MappingConfig] = None, localization: bool = True, root: str = ".",
+                 config: Optional[MappingConfig] = None, localization: bool = True, root: Optional[str] = None,
                  walk: str = "cover") -> dict:
     from semloc.mapping.compare import compare_maps
     from semloc.mapping.tour import build_map
@@ -400,6 +406,8 @@ def _from_results(paths) -> list:
             found = json.loads(text)["rows"]
         except (ValueError, KeyError, TypeError):  # the progress log of a run (one row per line on stderr)
             found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+        if not found:
+            raise ValueError(f"{p}: no result rows")
         d = os.path.splitext(p)[0] if os.path.isdir(os.path.splitext(p)[0]) else os.path.dirname(p)
         for r in found:
             if "node_recall_rooms" not in r:  # older rows: the diagnostics from the saved built map
@@ -418,10 +426,17 @@ def _from_results(paths) -> list:
 
 def run(args) -> int:
     from semloc.cli.common import parse_param_overrides
+    from semloc.util import atomic_write
 
+    worlds = [w.strip() for w in args.worlds.split(",") if w.strip()]
+    for w in worlds:
+        if w not in WORLDS:
+            raise MappingError(f"--worlds: unknown world {w[:40]!r} (known: {', '.join(WORLDS)})")
+    if not worlds:
+        raise MappingError("--worlds: no world")
+    cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     if args.drift_floor:
-        truth = truth_world(args.worlds.split(",")[0].strip())
-        cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
+        truth = truth_world(worlds[0])
         for path in args.drift_floor:
             print(json.dumps({"tour": os.path.basename(path), **drift_floor(path, truth, cfg)}), flush=True)
         return 0
@@ -432,17 +447,11 @@ def run(args) -> int:
             raise MappingError(f"--from-results: not the results of semloc map evaluate "
                                f"({type(exc).__name__}: {str(exc)[:100]})") from None
         summary = summarize(rows)
-        os.makedirs(args.out_dir, exist_ok=True)
-        with open(os.path.join(args.out_dir, "summary.json"), "w") as fh:
-            json.dump({"rows": rows, "summary": summary}, fh, indent=1, default=str)
+        atomic_write(os.path.join(args.out_dir, "summary.json"),
+                     json.dumps({"rows": rows, "summary": summary}, indent=1, default=str), make_dirs=True)
         print(format_summary(summary))
         return 0
     seeds = parse_seeds(args.seeds)
-    worlds = [w.strip() for w in args.worlds.split(",") if w.strip()]
-    for w in worlds:
-        if w not in WORLDS:
-            raise MappingError(f"--worlds: unknown world {w[:40]!r} (known: {', '.join(WORLDS)})")
-    cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
     for key in worlds:
@@ -453,8 +462,8 @@ def run(args) -> int:
             rows.append(r)
             print(json.dumps(r, default=str), file=sys.stderr, flush=True)
     summary = summarize(rows)
-    with open(os.path.join(args.out_dir, "results.json"), "w") as fh:
-        json.dump({"rows": rows, "summary": summary, "config": cfg.as_dict()}, fh, indent=1, default=str)
+    atomic_write(os.path.join(args.out_dir, "results.json"),
+                 json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict()}, indent=1, default=str))
     print(format_summary(summary))
     return 0
 
