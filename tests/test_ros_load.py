@@ -239,6 +239,20 @@ def test_recorded_bag_replays_with_the_same_steps_as_its_mcap_twin(ros, recorded
     # and on a loaded machine a publisher's queue may drop one: a live recording)
     with recording_driver(recorded_bag["bag"], rate=0) as d:
         stamps = {f.stamp_ns for f in d}
+    # per topic: rosbag record subscribes to each topic on its own, so the bag may hold a frame's image
+    # but not its odometry, or odometry from before its first image (start-up, or a drop); the twin keeps
+    # exactly the messages the bag holds, topic by topic
+    import rosbag
+
+    held = {}
+    with rosbag.Bag(recorded_bag["bag"]) as b:
+        for topic, m, _ in b.read_messages():
+            st = json.loads(m.data)["stamp_ns"] if topic.endswith("ground_truth") else m.header.stamp.to_nsec()
+            held.setdefault(topic, set()).add(st)
+    counterpart = {"/odom": "/trec/odom", "/camera/rgb/image_raw/compressed": "/trec/camera/rgb/image_raw",
+                   "/camera/depth/image_raw/compressedDepth": "/trec/camera/depth/image_raw",
+                   "/camera/rgb/camera_info": "/trec/camera/rgb/camera_info",
+                   "/semloc/ground_truth": "/trec/ground_truth"}
     n_mcap = 0
     twin_path = recorded_bag["tmp"] / "twin_frames.mcap"
     from mcap_ros1.reader import read_ros1_messages
@@ -251,7 +265,7 @@ def test_recorded_bag_replays_with_the_same_steps_as_its_mcap_twin(ros, recorded
             st = json.loads(m.ros_msg.data)["stamp_ns"] if m.channel.topic.endswith("ground_truth") else \
                 (header.stamp.to_nsec() if header is not None else None)
             n_mcap += m.channel.topic == "/camera/rgb/image_raw/compressed"
-            if st is None or st in stamps:
+            if st is None or st in held.get(counterpart.get(m.channel.topic), ()):
                 w.write_message(m.channel.topic, m.ros_msg, log_time=m.log_time_ns, publish_time=m.log_time_ns)
         w.finish()
     print(f"rosbag record: {len(stamps)} of the recording's {n_mcap} frames (from {skip:.2f} s in)")
