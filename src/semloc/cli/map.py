@@ -134,6 +134,10 @@ def format_summary(s: dict) -> str:
     for t in tours:
         reg = t.get("registration")
         extra = f"; registered: {reg['inliers']} objects agree, rms {reg['rms']:.2f} m" if reg else ""
+        sc = t.get("odometry_scale")
+        if sc:
+            extra += (f"; odometry scale {sc['scale']:.4f} (from depth)" if sc["applied"] else
+                      f"; odometry scale not corrected (estimate {sc['estimate']:.4f} from {sc['runs']} runs)")
         lines.append(f"{t['path']}: {t['frames']} frames ({t['frames_no_pose']} without odometry, skipped), "
                      f"{t['views']} views, {t['marks']} room marks{extra}")
     per = ", ".join(f"{c} {n}" for c, n in sorted(s["per_class"].items()))

@@ -72,6 +72,16 @@ class MappingConfig(ParamTable):
                                     "a constellation, onto the instances seen before within this shift (m): "
                                     "a revisit drift carried beyond the gate (0: off)", "§16", low=0.0, high=1000.0)
     loop_max_yaw: float = param(0.5, "... under a turn of at most this (rad)", "§16", low=0.0, high=3.2)
+    scale_fit: bool = param(True, "pose graph: estimate each tour's odometry scale from depth (an object tracked "
+                                  "while the robot drives seems to move when the scale is off) and divide the "
+                                  "odometry by it before the solve", "§16")
+    scale_face_deg: float = param(30.0, "... from detections within this angle (degrees) of the optical axis",
+                                  "§16", low=0.0, high=90.0)
+    scale_max: float = param(0.1, "... applied only within 1 ± this (an estimate beyond is not trusted)", "§16",
+                             low=0.0, high=0.5)
+    scale_min_motion: float = param(5.0, "... applied only with at least this much motion while tracking (Σ of "
+                                         "squared displacements about each run's mean, m²)", "§16",
+                                    low=0.0, high=1e6)
     odom_heading_rw: float = param(0.01, "pose graph: odometry heading error, random walk (rad/√s)", "§16",
                                    low=1e-6, high=10.0)
     odom_scale_err: float = param(0.02, "pose graph: odometry translation error per metre driven", "§16",
@@ -175,6 +185,7 @@ class MapBuilder:
         self._frame_pose: dict = {}  # seq -> pose
         self._frame_face: dict = {}  # seq -> {cls: t} of the classes the frame faces
         self._stop: list = []  # the views of the current stop
+        self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0}
@@ -197,6 +208,8 @@ class MapBuilder:
     def new_tour(self) -> None:
         """The next views come from another recording (another odometry frame): see :meth:`merge`."""
         self.flush()
+        if self.tour in self.scale_est:
+            self.scale_est[self.tour].end()
         self.tour += 1
         self.correction = np.zeros(2)
         self._last_xy = None
@@ -228,11 +241,40 @@ class MapBuilder:
                 continue
             self.counts["detections_located"] += 1
             located.setdefault(d.cls, []).append(xy)
+        if pose is not None and self.cfg.scale_fit:
+            self._track_scale(float(t), dets, pose)
         self._frame_pos[seq] = located
         self._frame_pose[seq] = pose
         self._frame_face[seq] = facing
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
+
+    def _track_scale(self, t: float, dets, pose) -> None:
+        """Feed the tour's odometry-scale estimate (§16 "Odometry scale"): per class, the one confident
+        detection within ``scale_face_deg`` of the optical axis (two of a class in a frame: ambiguous, none)."""
+        from semloc.mapping.posegraph import ScaleEstimator
+
+        near = math.radians(self.cfg.scale_face_deg)
+        by: dict = {}
+        for d in dets:
+            if d.p >= self.segmenter.cfg.min_detection_p and _off_axis(d) <= near:
+                by.setdefault(d.cls, []).append(d)
+        points = {}
+        for c, ds in by.items():
+            xy = locate(ds[0].position, pose, self.cfg, self.mount) if len(ds) == 1 else None
+            if xy is not None:
+                points[c] = ((float(pose[0]), float(pose[1])), xy)
+        self.scale_est.setdefault(self.tour, ScaleEstimator()).add(t, points)
+
+    def scales(self) -> dict:
+        """Per tour: the odometry scale the pose graph divides by (1.0 where not estimated or not trusted:
+        ``scale_fit`` off, too little motion, beyond ``scale_max``) and the estimate's figures."""
+        out = {}
+        for tour, e in self.scale_est.items():
+            k, sxx, n = e.scale()
+            ok = self.cfg.scale_fit and sxx >= self.cfg.scale_min_motion and abs(k - 1.0) <= self.cfg.scale_max
+            out[tour] = {"scale": k if ok else 1.0, "estimate": k, "motion_m2": sxx, "runs": n, "applied": ok}
+        return out
 
     def _faced(self, dets) -> list:
         """The detection a view of the tour follows (§16 "Views and stops"): of those confident enough to open a
@@ -464,13 +506,15 @@ class MapBuilder:
         every stop's observation with its corrected pose, re-associate the stops, ``pose_graph_iters`` rounds.
         None when it does not apply (switched off, no stops, a stop without odometry pose, visits merged from
         another tour)."""
-        from semloc.mapping.posegraph import Stop, close_loops, corrected, reassociate, solve
+        from semloc.mapping.posegraph import Stop, close_loops, corrected, reassociate, rescaled, solve
 
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
             return None
         stops = [Stop(v.cls, v.pose, v.position, 0.5 * (v.t_start + v.t_end), v.travelled, v.tour)
                  for v, _, _ in self.stops]
+        if self.cfg.scale_fit:
+            stops = rescaled(stops, {k: e["scale"] for k, e in self.scales().items()})
         assoc = [k for _, _, k in self.stops]
         weights = [v.n_frames for v, _, _ in self.stops]
         def solved(assoc):

@@ -211,11 +211,13 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
     """What odometry drift alone leaves of a tour's map (a diagnostic: the best any builder could do with
     this tour and this odometry): perfect perception and association, taken from the simulated recording's
     ground truth (each run of frames facing one node is a stop observing that node exactly where it is,
-    from the true pose), with the recorded odometry; then the pose graph of docs/model.md §16. Returns the
+    from the true pose), with the recorded odometry divided by its scale error (known exactly here: odometry
+    distance over true distance; the builder estimates it from depth, §16 "Odometry scale"); then the pose
+    graph of docs/model.md §16. Returns the
     share of nodes within 0.5 m of their true place after one rigid alignment (as ``compare``), the median
     error, the same per room (each room aligned on its own), and the same without the pose graph."""
     from semloc.drivers import recording_driver
-    from semloc.mapping.posegraph import Stop, corrected, solve
+    from semloc.mapping.posegraph import Stop, corrected, rescaled, solve
     from semloc.mapping.register import fit_rigid
 
     cfg = config or MappingConfig()
@@ -224,6 +226,7 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
     room = {n.id: n.supernode for n in truth.nodes}
     runs: list = []  # [node, [(t, true pose, odometry pose, travelled)]]
     travelled, last = 0.0, None
+    true_travelled, true_last = 0.0, None
     with recording_driver(path, rate=0) as drv:
         drv.start()
         for f in drv:
@@ -234,6 +237,10 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
             last = f.odom_xy
             tr = f.truth or {}
             n, tp = tr.get("node"), tr.get("pose")
+            if tp is not None:
+                if true_last is not None:
+                    true_travelled += float(np.hypot(tp[0] - true_last[0], tp[1] - true_last[1]))
+                true_last = tp
             if n is None or tp is None or n not in pos:
                 continue
             item = (f.t, tuple(tp[:3]), (f.odom_xy[0], f.odom_xy[1], f.odom_heading), travelled)
@@ -250,6 +257,8 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
         assoc.append(n)
     if len(set(assoc)) < 3:
         raise MappingError(f"{path}: fewer than 3 nodes faced: no drift floor")
+    scale = travelled / true_travelled if true_travelled > 0 else 1.0
+    stops = rescaled(stops, {0: scale})
     P, L = solve(stops, assoc, heading_rw=cfg.odom_heading_rw, scale_err=cfg.odom_scale_err,
                  obs_sigma=cfg.obs_sigma)
     raw = {k: np.mean([s.obs for s, a in zip(stops, assoc) if a == k], axis=0) for k in set(assoc)}
@@ -267,7 +276,8 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
         return {"within_0.5": float(np.mean(e <= 0.5)), "median_m": float(np.median(e)),
                 "within_0.5_rooms": float(np.mean(np.array(per) <= 0.5))}
 
-    return {"nodes": len(set(assoc)), "stops": len(stops), "pose_graph": score(L), "odometry": score(raw)}
+    return {"nodes": len(set(assoc)), "stops": len(stops), "odometry_scale": scale, "pose_graph": score(L),
+            "odometry": score(raw)}
 
 
 def parse_seeds(text: str) -> list:
@@ -368,8 +378,8 @@ def format_summary(s: dict) -> str:
                      f"{mm(f.get('edge_spurious_rooms'))} |")
     lines.append("")
     lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
-                 "odometry scale | position error of matches (m) | drift floor: nodes within 0.5 m (pose graph; "
-                 "each room aligned; odometry alone) |")
+                 "scale left in the built map | position error of matches (m) | drift floor: nodes within 0.5 m (pose "
+                 "graph; each room aligned; odometry alone) |")
     lines.append("|---|---|---|---|---|---|---|")
     for key, f in s.items():
         lines.append(f"| {key} | {mm(f.get('node_precision_scaled'))} | {mm(f.get('node_recall_scaled'))} | "

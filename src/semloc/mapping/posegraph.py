@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["Stop", "close_loops", "solve", "reassociate"]
+__all__ = ["ScaleEstimator", "Stop", "close_loops", "rescaled", "solve", "reassociate"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,92 @@ class Stop:
         c, s = math.cos(th), math.sin(th)
         d = np.array(self.obs, dtype=float) - (x, y)
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+class ScaleEstimator:
+    """The odometry's translation scale, estimated from depth (docs/model.md §16 "Odometry scale").
+
+    When the odometry reports k metres for every metre driven, an object tracked while the robot drives
+    toward (or past) it does not stay put in the odometry frame: its located position q moves with the
+    robot's odometry position p, q = c + β·(p − p̄) with β = (k − 1)/k, c the object's place. Per *run* (one
+    class, one located detection per frame, frames at most ``max_gap`` s apart, consecutive positions q at
+    most ``max_jump`` m apart: a jump is another object of the class or a bad depth), the centred sums of
+    (p − p̄)·(q − q̄) and |p − p̄|² are pooled over the runs; β = Σ/Σ and k = 1/(1 − β). A run counts with at
+    least ``min_frames`` frames and ``min_motion`` m between its extreme positions.
+
+    >>> e = ScaleEstimator()
+    >>> for i in range(10):  # odometry 5 % long: the object seems to move 0.05/1.05 m per odometry metre
+    ...     p = (0.105 * i, 0.0); e.add(0.1 * i, {"chair": (p, (3.0 + p[0] * 0.05 / 1.05, 0.0))})
+    >>> round(e.scale()[0], 4)
+    1.05
+    """
+
+    def __init__(self, max_gap: float = 0.5, min_frames: int = 3, min_motion: float = 0.3, max_jump: float = 0.15):
+        self.max_gap, self.min_frames, self.min_motion, self.max_jump = max_gap, min_frames, min_motion, max_jump
+        self.runs: dict = {}  # class -> (last t, [(p, q)])
+        self.sxy = self.sxx = 0.0
+        self.n_runs = 0
+
+    def add(self, t: float, points: dict) -> None:
+        """One frame at time ``t`` (s): ``{class: (p, q)}``, the robot's odometry position p and the one
+        located detection q of that class (both (x, y), odometry frame)."""
+        for c in [c for c, (last, _) in self.runs.items() if c not in points or t - last > self.max_gap]:
+            self._fold(self.runs.pop(c)[1])
+        for c, (p, q) in points.items():
+            run = self.runs.setdefault(c, (t, []))[1]
+            if run and math.hypot(q[0] - run[-1][1][0], q[1] - run[-1][1][1]) > self.max_jump:
+                self._fold(run)  # another object of the class (or a bad depth): a new run
+                run = []
+            run.append((tuple(p), tuple(q)))
+            self.runs[c] = (t, run)
+
+    def end(self) -> None:
+        """The stream ends (or the odometry frame changes): open runs are counted."""
+        for _, run in self.runs.values():
+            self._fold(run)
+        self.runs = {}
+
+    def _sums(self, run) -> Optional[tuple]:
+        if len(run) < self.min_frames:
+            return None
+        P = np.array([a for a, _ in run], dtype=float)
+        Q = np.array([b for _, b in run], dtype=float)
+        if float(np.hypot(*(P.max(axis=0) - P.min(axis=0)))) < self.min_motion:
+            return None
+        Pc, Qc = P - P.mean(axis=0), Q - Q.mean(axis=0)
+        return float((Pc * Qc).sum()), float((Pc * Pc).sum())
+
+    def _fold(self, run) -> None:
+        s = self._sums(run)
+        if s is not None:
+            self.sxy += s[0]
+            self.sxx += s[1]
+            self.n_runs += 1
+
+    def scale(self) -> tuple:
+        """(k, Σ|p − p̄|² in m², runs) so far, open runs included; k = 1.0 without motion."""
+        sxy, sxx, n = self.sxy, self.sxx, self.n_runs
+        for _, run in self.runs.values():
+            s = self._sums(run)
+            if s is not None:
+                sxy, sxx, n = sxy + s[0], sxx + s[1], n + 1
+        beta = sxy / sxx if sxx > 0 else 0.0
+        return (1.0 / (1.0 - beta) if beta < 1.0 else math.inf), sxx, n
+
+
+def rescaled(stops: Sequence["Stop"], scale: dict) -> list:
+    """``stops`` with each tour's odometry divided by its scale k (``{tour: k}``, missing: 1): positions about
+    the tour's first stop, distances driven; each observation moves with its stop (depth is not rescaled)."""
+    out, origin = [], {}
+    for s in stops:
+        k = scale.get(s.tour, 1.0)
+        o = origin.setdefault(s.tour, np.array(s.pose[:2], dtype=float))
+        p = np.array(s.pose[:2], dtype=float)
+        q = o + (p - o) / k
+        d = q - p
+        out.append(Stop(s.cls, (float(q[0]), float(q[1]), s.pose[2]), (s.obs[0] + d[0], s.obs[1] + d[1]), s.t,
+                        s.travelled / k, s.tour))
+    return out
 
 
 def _wrap(a):

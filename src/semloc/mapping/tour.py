@@ -118,6 +118,11 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
             raise MappingError(f"{path}: {exc}") from None
         info = {"path": path, **{key: b.counts[key] for key in ("frames", "frames_no_pose", "views")},
                 "marks": len(b.marks)}
+        sc = b.scales().get(b.tour)
+        if sc is not None:
+            info["odometry_scale"] = {"scale": round(sc["scale"], 5), "estimate": round(sc["estimate"], 5),
+                                      "applied": sc["applied"], "runs": sc["runs"],
+                                      "motion_m2": round(sc["motion_m2"], 2)}
         if main is None:
             main = b
         else:
