@@ -1,7 +1,14 @@
 import os
+import signal
 import sys
 
 import pytest
+
+# A suite started as a background job (`make test &`, nohup) inherits SIGINT ignored, and so would every
+# program a test starts: the tests that interrupt one (Ctrl-C's SIGINT, expecting a clean stop) need the
+# default. A Python handler here becomes the default disposition in the programs the tests exec.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WORLDS = os.path.join(ROOT, "worlds")
