@@ -71,7 +71,10 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
     from semloc.srv import MarkRoom, SaveMap
     from semloc.util import free_port
 
+    from diagnostic_msgs.msg import DiagnosticArray
+
     before = set(_node_procs(ros["uri"]))
+    diags = Collector("/diagnostics", DiagnosticArray)
     maps = Collector("/tmap/mapping_node/map", String)
     marks = Collector("/semloc/room_mark", RoomMark)
     dets = Collector("/tmap/detections", DetectionArray)
@@ -99,6 +102,19 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         rospy.sleep(1.0)
         so_far = parse_map(load_yaml_document(maps.snapshot()[-1][1].data, "~map"), source="~map")
         assert so_far.N >= 3 and so_far.positions() is not None
+
+        # diagnostics say what the pose graph divides the odometry by (docs/model.md §16 "Odometry scale")
+        def scale_said():
+            for _, arr in diags.snapshot()[::-1]:
+                for st in arr.status:
+                    if "mapping" in st.name:
+                        vals = {kv.key: kv.value for kv in st.values}
+                        if vals.get("frames", "0") != "0":
+                            return vals.get("odometry scale")
+            return None
+
+        said = _wait(scale_said, 10, "mapping_node's diagnostics")
+        assert said.startswith(("not measured", "1 (estimate")) or float(said.split()[0]) > 0.5, said
 
         # the bridge serves the map so far; a teleop's mark goes the whole way round
         session = open_session(make_config(mode="client", connect=[endpoint]), "test laptop")

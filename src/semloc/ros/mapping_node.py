@@ -247,10 +247,19 @@ class MappingNode:
         with self.lock:
             s = dict(self.builder.counts)
             instances = len(self.builder.instances)
+            scale = self.builder.scales().get(self.builder.tour)
         for k in ("frames", "frames_no_pose", "views", "views_unlocated", "detections_located"):
             stat.add(k.replace("_", " "), str(s.get(k, 0)))
         stat.add("instances", str(instances))
         stat.add("room marks", str(self.marks_seen))
+        # docs/model.md §16 "Odometry scale": what the pose graph divides this tour's odometry by
+        if scale is None:
+            stat.add("odometry scale", "not measured yet (no object tracked while driving)")
+        elif scale["applied"]:
+            stat.add("odometry scale", f"{scale['scale']:.4f} (from depth, {scale['runs']} runs)")
+        else:
+            stat.add("odometry scale", f"1 (estimate {scale['estimate']:.4f} from {scale['runs']} runs not "
+                                       f"trusted yet: too little motion or beyond scale_max)")
         w = self.last_world
         stat.add("nodes", str(0 if w is None else w.N))
         stat.add("rooms", str(0 if w is None else w.M))
