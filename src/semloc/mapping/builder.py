@@ -231,39 +231,40 @@ class MapBuilder:
         seq = self.counts["frames"] if seq is None or seq < 0 else int(seq)
         located: dict = {}
         facing: dict = {}
+        placed = []  # (detection, off-axis angle, odometry-frame xy or None)
         face = math.radians(self.cfg.face_deg)
         for d in dets:
-            if _off_axis(d) <= face:
+            off = _off_axis(d)
+            if off <= face:
                 facing[d.cls] = float(t)
             xy = locate(d.position, pose, self.cfg, self.mount)
+            placed.append((d, off, xy))
             if xy is None:
                 self.counts["detections_unlocated"] += 1
                 continue
             self.counts["detections_located"] += 1
             located.setdefault(d.cls, []).append(xy)
         if pose is not None and self.cfg.scale_fit:
-            self._track_scale(float(t), dets, pose)
+            self._track_scale(float(t), placed, pose)
         self._frame_pos[seq] = located
         self._frame_pose[seq] = pose
         self._frame_face[seq] = facing
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
-    def _track_scale(self, t: float, dets, pose) -> None:
-        """Feed the tour's odometry-scale estimate (§16 "Odometry scale"): per class, the one confident
-        detection within ``scale_face_deg`` of the optical axis (two of a class in a frame: ambiguous, none)."""
+    def _track_scale(self, t: float, placed, pose) -> None:
+        """Feed the tour's odometry-scale estimate (§16 "Odometry scale") with the frame's ``placed``
+        detections (detection, off-axis angle, located xy or None): per class, the one confident detection
+        within ``scale_face_deg`` of the optical axis (two of a class in a frame: ambiguous, none)."""
         from semloc.mapping.posegraph import ScaleEstimator
 
         near = math.radians(self.cfg.scale_face_deg)
         by: dict = {}
-        for d in dets:
-            if d.p >= self.segmenter.cfg.min_detection_p and _off_axis(d) <= near:
-                by.setdefault(d.cls, []).append(d)
-        points = {}
-        for c, ds in by.items():
-            xy = locate(ds[0].position, pose, self.cfg, self.mount) if len(ds) == 1 else None
-            if xy is not None:
-                points[c] = ((float(pose[0]), float(pose[1])), xy)
+        for d, off, xy in placed:
+            if d.p >= self.segmenter.cfg.min_detection_p and off <= near:
+                by.setdefault(d.cls, []).append(xy)
+        points = {c: ((float(pose[0]), float(pose[1])), xys[0]) for c, xys in by.items()
+                  if len(xys) == 1 and xys[0] is not None}
         self.scale_est.setdefault(self.tour, ScaleEstimator()).add(t, points)
 
     def scales(self) -> dict:
