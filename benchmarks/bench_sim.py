@@ -1,6 +1,6 @@
 """Frames per second of `semloc simulate` rendering.
 
-Prints, at QVGA and VGA: the renderer alone (walk frames with objects), the
+Prints, at QVGA and VGA: the renderer alone (the frames of `simulate`'s geometric walk), the
 whole `simulate` loop (render + JPEG/PNG encoding + MCAP writing), and as the
 baseline measured in the same run the background alone (a panorama slice with
 the Xtion depth model, no objects); ratios are against that baseline and
@@ -18,9 +18,9 @@ import time
 import numpy as np
 
 from semloc.core import load_map
-from semloc.sim.record import simulate
+from semloc.sim.layout import Layout
+from semloc.sim.record import simulate, walk_frames
 from semloc.sim.render import Renderer
-from semloc.sim.walk import frame_schedule, teleop_walk
 
 
 def fps_of(fn, n):
@@ -39,9 +39,9 @@ def main():
     rows = []
     for name, (w, h) in (("QVGA", (320, 240)), ("VGA", (640, 480))):
         secs = a.seconds if name == "QVGA" else a.seconds / 4
-        rng = np.random.default_rng(0)
-        frames = frame_schedule(teleop_walk(world, secs, rng), 30, rng)
-        r = Renderer(world, w, h, seed=0)
+        lay = Layout.from_world(world)
+        frames = walk_frames(world, lay, secs, 30, seed=0)  # the frames `simulate --seed 0` renders
+        r = Renderer(world, w, h, seed=0, layout=lay)
         rr = np.random.default_rng(1)
         for f in frames[:60]:  # warm the caches (panoramas, sprites) as a long run would
             r.render(f, rr)

@@ -143,6 +143,21 @@ def room_mark_msg(ns: int, seq: int, room: str, scene: str):
     return RoomMark(header=_header(ns, "map", seq), room=room, scene=scene)
 
 
+def walk_frames(world, lay, duration: float, fps: float, seed: int, start=None, kidnap_at=None,
+                walk: str = "random") -> list:
+    """The frames (poses and what is in view) of the walk :func:`simulate` renders for ``seed``:
+    planned with estimated transit times and a 30 s margin, then cut at ``duration`` s. ``lay`` is
+    the world's :class:`semloc.sim.layout.Layout`. Also used by benchmarks/bench_sim.py, so that it
+    times the frames a recording is made of."""
+    from semloc.sim.motion import geometric_schedule, transit_estimate
+
+    walk_rng = np.random.default_rng([seed, 1])
+    n_frames = max(1, int(round(duration * fps)))
+    segs = teleop_walk(world, duration + 30.0, walk_rng, start=start, kidnap_at=kidnap_at, view_s=GEOMETRIC_VIEW_S,
+                       transit_time=transit_estimate(lay), walk=walk)
+    return geometric_schedule(world, lay, segs, fps, walk_rng, n_frames=n_frames)
+
+
 def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int = 320, height: int = 240,
              fps: float = 30.0, raw: bool = False, kidnap_at: Optional[float] = None, start: Optional[int] = None,
              scene_of: Optional[dict] = None, jpeg_quality: int = 80, progress: Optional[Callable] = None,
@@ -171,18 +186,13 @@ def simulate(world, out: str, duration: float = 120.0, seed: int = 0, width: int
     from std_msgs.msg import String
 
     from semloc.sim.layout import Layout
-    from semloc.sim.motion import Odometry, geometric_schedule, transit_estimate
+    from semloc.sim.motion import Odometry
 
     if marks not in MARKS:
         raise ValueError(f"marks {marks!r}: expected one of {', '.join(MARKS)}")
     t_start = time.perf_counter()
     lay = renderer.layout if renderer is not None else Layout.from_world(world)
-    walk_rng = np.random.default_rng([seed, 1])
-    n_frames = max(1, int(round(duration * fps)))
-    # the walk is planned with estimated transit times and a margin; the frames are cut at ``duration``
-    segs = teleop_walk(world, duration + 30.0, walk_rng, start=start, kidnap_at=kidnap_at, view_s=GEOMETRIC_VIEW_S,
-                       transit_time=transit_estimate(lay), walk=walk)
-    frames = geometric_schedule(world, lay, segs, fps, walk_rng, n_frames=n_frames)
+    frames = walk_frames(world, lay, duration, fps, seed, start=start, kidnap_at=kidnap_at, walk=walk)
     odo = Odometry(np.random.default_rng([seed, 2]))
     render_rng = np.random.default_rng([seed, 4])
     rend = renderer or Renderer(world, width, height, seed=seed, scene_of=scene_of, layout=lay)
