@@ -8,7 +8,10 @@
 # About 10 min on 2 cores (the geometric walk gives 30-55 observation steps in 240 s). Fewer seeds: SEEDS="1 2 3"; other models: MODELS=DIR.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-args=(--jobs "${JOBS:-2}" --out "${OUT:-out/evaluate}" --seeds ${SEEDS:-1 2 3 4 5 6 7 8 9 10} --duration "${DURATION:-240}" --fps "${FPS:-10}")
+# duration and frame rate: the module's defaults (DURATION_S, FPS in semloc/experiments/heldout.py), unless set
+args=(--jobs "${JOBS:-2}" --out "${OUT:-out/evaluate}" --seeds ${SEEDS:-1 2 3 4 5 6 7 8 9 10})
+[ -n "${DURATION:-}" ] && args+=(--duration "$DURATION")
+[ -n "${FPS:-}" ] && args+=(--fps "$FPS")
 [ -n "${MODELS:-}" ] && args+=(--models "$MODELS")
 [ "${KEEP:-0}" = 1 ] && args+=(--keep)
 python -m semloc.experiments.heldout "${args[@]}"

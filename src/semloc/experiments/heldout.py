@@ -28,6 +28,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.a
 WORLDS = ("uc3m", "building")
 SEEDS = tuple(range(1, 11))
 P0_TARGET = 0.85
+#: The run `make evaluate` makes of each seed (scripts/evaluate.sh passes no other unless told).
+DURATION_S = 240.0
+FPS = 10.0
 
 
 def evaluate_seed(world, seed: int, duration: float, fps: float, work: str, recognizer,
@@ -184,8 +187,8 @@ def _log_row(r: dict, log: Callable) -> None:
         f"{_pct(r['acc_room_g'])} ({r['replay_s']:.0f} s replay)")
 
 
-def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] = SEEDS, duration: float = 90.0,
-             fps: float = 10.0, models_dir: Optional[str] = None, log: Callable = print, keep: bool = False, jobs: int = 1) -> dict:
+def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] = SEEDS, duration: float = DURATION_S,
+             fps: float = FPS, models_dir: Optional[str] = None, log: Callable = print, keep: bool = False, jobs: int = 1) -> dict:
     """Every (world, seed): :func:`evaluate_seed`; then summary.json and summary.md in ``out_dir``."""
     from semloc.perception import Recognizer
     from semloc.util import atomic_write
@@ -220,8 +223,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--out", default="out/evaluate")
     p.add_argument("--worlds", nargs="+", default=list(WORLDS))
     p.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
-    p.add_argument("--duration", type=float, default=90.0)
-    p.add_argument("--fps", type=float, default=10.0)
+    p.add_argument("--duration", type=float, default=DURATION_S,
+                   help=f"seconds simulated per seed (default {DURATION_S:g}, as make evaluate)")
+    p.add_argument("--fps", type=float, default=FPS, help=f"frames per second simulated (default {FPS:g})")
     p.add_argument("--models", default=None)
     p.add_argument("--keep", action="store_true", help="keep the recordings")
     p.add_argument("--jobs", type=int, default=2, help="seeds evaluated in parallel (default 2)")
