@@ -338,6 +338,49 @@ def test_a_neighbour_swept_past_is_a_glimpse_not_a_visit():
         ("chair", "monitor"), ("chair", "table"), ("monitor", "table")]
 
 
+def _flickering_stop(b):
+    """Frames at 5 Hz: a chair faced for 2 s; a transit; a cabinet faced for 2.4 s that the detector calls a
+    door on 4 of its 12 frames (the flips of development tour uc3m 201); a transit; the chair again."""
+    from semloc.core import Detection
+
+    t, seq = 0.0, 0
+
+    def frame(cls, pose):
+        nonlocal t, seq
+        b.add_frame(t, [Detection(cls, 0.9, position=(0.0, 0.0, 2.0))] if cls else [], pose, seq)
+        t, seq = t + 0.2, seq + 1
+
+    here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
+    for cls in ["chair"] * 10 + [None] * 15:
+        frame(cls, here)
+    for cls in "C D D C D C C C C D C C".split():
+        frame({"C": "cabinet", "D": "door"}[cls], there)
+    for cls in [None] * 15 + ["chair"] * 10:
+        frame(cls, here)
+    b.flush()
+    return b
+
+
+def test_a_detector_flickering_between_classes_does_not_lose_the_object():
+    """§16 "Views and stops": map building's own min_view_frames (2) keeps the short views a flicker cuts a stop
+    into, so the stop's majority (cabinet, 8 of 12 frames) is seen in min_frames. With the pipeline's 3 only a
+    4-frame view is left and the cabinet is dropped as spurious; the door frames are never a node either way."""
+    world = load_map(UC3M)
+    got = sorted(n.object for n in _flickering_stop(MapBuilder(world.objects, world.scenes)).world().nodes)
+    assert got == ["cabinet", "chair"]
+    old = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=3))).world()
+    assert sorted(n.object for n in old.nodes) == ["chair"]
+
+
+def test_the_pipelines_min_view_frames_is_refused_for_map_building():
+    from semloc.mapping.builder import refuse_pipeline_min_view
+
+    refuse_pipeline_min_view({"view_gap_s": 0.5}, "--pipeline-setting ", "--setting min_view_frames=N")
+    with pytest.raises(MappingError, match=r"^--pipeline-setting min_view_frames: map building has its own .*"
+                                           r"set --setting min_view_frames=N$"):
+        refuse_pipeline_min_view({"min_view_frames": 3}, "--pipeline-setting ", "--setting min_view_frames=N")
+
+
 def test_close_loops_finds_a_revisit_beyond_the_gate_by_its_constellation():
     """§16 "Drift: pose graph": a room seen again 3 m away and turned 0.2 rad (beyond the 1 m gate) is matched
     as a constellation onto the first visit; a room of the same classes in another arrangement is not, nor a

@@ -440,6 +440,17 @@ def test_unknown_parameter_names_the_closest_valid_one():
     assert "did you mean ~kappa" in errs[1]
 
 
+def test_mapping_node_takes_min_view_frames_from_mapping_not_pipeline():
+    """Map building has its own min_view_frames (docs/model.md §16): the mapping node's ~pipeline/ table leaves
+    it out, so setting it there stops the node naming the one to use."""
+    from semloc.ros.common import unknown_params
+    from semloc.ros.mapping_node import PARAMS
+
+    assert unknown_params(PARAMS, ["mapping/min_view_frames", "pipeline/view_gap_s"]) == []
+    errs = unknown_params(PARAMS, ["pipeline/min_view_frames"])
+    assert len(errs) == 1 and "did you mean ~mapping/min_view_frames" in errs[0]
+
+
 # ------------------------------------------------------------ edge deployment
 FW = os.path.join(ROOT, "firmware_config")
 

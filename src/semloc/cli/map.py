@@ -48,7 +48,8 @@ def add_arguments(p):
     b.add_argument("--setting", action="append", metavar="NAME=VALUE",
                    help="mapping setting (docs/mapping.md), e.g. --setting gate=0.8")
     b.add_argument("--pipeline-setting", action="append", metavar="NAME=VALUE",
-                   help="view segmentation setting (docs/pipeline.md), e.g. --pipeline-setting min_view_frames=4")
+                   help="view segmentation setting (docs/pipeline.md), e.g. --pipeline-setting view_gap_s=0.5 "
+                        "(min_view_frames is map building's own: --setting min_view_frames=N)")
     b.add_argument("--name", help="the map's name (default: the output file's stem)")
     b.add_argument("--max-frames", type=int, metavar="N", help="use at most N frames of each recording")
     b.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -89,6 +90,7 @@ def _build(args) -> int:
     from semloc.core.params import ParamError
     from semloc.drivers import DriverError
     from semloc.mapping import MappingConfig, MappingError
+    from semloc.mapping.builder import refuse_pipeline_min_view
     from semloc.mapping.tour import build_map, vocabulary
     from semloc.perception import PerceptionError
     from semloc.pipeline import PipelineConfig
@@ -108,8 +110,9 @@ def _build(args) -> int:
         raise CLIError(f"--max-frames {args.max_frames}: must be at least 1")
     try:
         cfg = MappingConfig().updated(parse_param_overrides(args.setting, MappingConfig, "--setting"))
-        pcfg = PipelineConfig().updated(parse_param_overrides(args.pipeline_setting, PipelineConfig,
-                                                              "--pipeline-setting"))
+        povr = parse_param_overrides(args.pipeline_setting, PipelineConfig, "--pipeline-setting")
+        refuse_pipeline_min_view(povr, "--pipeline-setting ", "--setting min_view_frames=N")
+        pcfg = PipelineConfig().updated(povr)
         detector = detector_of(args, args.models)
         objects, scenes = vocabulary(args.template, args.objects, args.scenes, args.models, detector)
         name = args.name or os.path.splitext(os.path.basename(args.out))[0]

@@ -48,6 +48,9 @@ class MappingConfig(ParamTable):
     max_gate: float = param(3.0, "the gate never grows beyond this (m)", "§16", low=0.0, high=100.0)
     min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§16",
                             low=1)
+    min_view_frames: int = param(2, "a view with fewer frames of its class is spurious (map building's own: the "
+                                    "pipeline's min_view_frames is not used here; min_frames guards the instance)",
+                                 "§16", low=1)
     max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§16",
                              low=0.1, high=100.0)
     correct_drift: bool = param(True, "on a re-observation of an instance seen far back, shift later positions "
@@ -156,6 +159,16 @@ class _Visit:
     t_mid: float = math.nan  # the middle of the view: the time its room mark is looked up at
 
 
+def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> None:
+    """MappingError when ``pipeline_overrides`` (names of view-segmentation settings a user gave for map
+    building) sets ``min_view_frames``: map building has its own (``MappingConfig.min_view_frames``), so the
+    pipeline's would be silently ignored. ``where``: what precedes the name in the message (a flag and a space, or a parameter prefix);
+    ``instead``: how to set mapping's own."""
+    if "min_view_frames" in (pipeline_overrides or ()):
+        raise MappingError(f"{where}min_view_frames: map building has its own min_view_frames (default "
+                           f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")
+
+
 class MapBuilder:
     """Builds a map from views, incrementally (the ROS mapping node calls it while the robot drives;
     ``semloc map build`` calls it per recording). ``objects``/``scenes``: the vocabularies of the map made;
@@ -171,7 +184,8 @@ class MapBuilder:
         self.cfg = config or MappingConfig()
         self.mount = mount
         self.door_class = door_class
-        self.segmenter = ViewSegmenter(pipeline, self.objects)
+        # the views of map building: the pipeline's rules, with mapping's own minimum length (§16)
+        self.segmenter = ViewSegmenter(pipeline.updated({"min_view_frames": self.cfg.min_view_frames}), self.objects)
         self.instances: list[_Instance] = []
         self.visits: list[_Visit] = []
         self.stops: list = []  # (stop view, its visit index, its instance) for the pose graph

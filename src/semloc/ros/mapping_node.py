@@ -16,7 +16,8 @@ serves to ``semloc monitor``) and ``~markers`` (RViz). ``save_map``
 (semloc/SaveMap) writes it atomically (the view still open included);
 ``~mark_room`` (semloc/MarkRoom) marks the room. Nothing here computes the map:
 that is :mod:`semloc.mapping`; the parameters of the builder (``~mapping/NAME``)
-and of the view segmentation (``~pipeline/NAME``) come from their tables.
+and of the view segmentation (``~pipeline/NAME``, all but ``min_view_frames``: map building has its own,
+``~mapping/min_view_frames``) come from their tables.
 """
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ PARAMS = [
                                       "none that near: the frame has no pose and locates nothing"),
     diagnostics_param(),
 ] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
-  + CONFIG_PARAMS
+  + [q for q in CONFIG_PARAMS if q.name != "pipeline/min_view_frames"]  # map building's own: ~mapping/min_view_frames
 
 INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
