@@ -17,14 +17,18 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../../../.." && pwd)"
 work="${1:-$root/.cache/default-models-v2}"
 semloc="${SEMLOC:-$root/.venv/bin/semloc}"
+# FPS=1 UC3M_S=200 BUILDING_S=450 BLOCK=18: the same frame count spread over 5x the time (docs/perception.md,
+# "Retrained at 1 Hz"). The defaults are the recipe of the shipped models, which were trained on the simulator
+# before its geometric walk (the same recipe on today's simulator gives other models). WORKDIR: one per recipe.
+fps="${FPS:-5}" uc3m_s="${UC3M_S:-40}" building_s="${BUILDING_S:-90}" block="${BLOCK:-90}"
 mkdir -p "$work"
 recs=()
 sim() {  # world seed duration
   local f="$work/$1-$2.mcap"; recs+=("$f")
-  [ -s "$f" ] || "$semloc" simulate --world "$root/worlds/$1.yaml" --seed "$2" --duration "$3" --fps 5 --out "$f" >/dev/null
+  [ -s "$f" ] || "$semloc" simulate --world "$root/worlds/$1.yaml" --seed "$2" --duration "$3" --fps "$fps" --out "$f" >/dev/null
 }
-for seed in $(seq 100 159); do sim uc3m "$seed" 40; done
-for seed in $(seq 100 129); do sim building "$seed" 90; done
+for seed in $(seq 100 159); do sim uc3m "$seed" "$uc3m_s"; done
+for seed in $(seq 100 129); do sim building "$seed" "$building_s"; done
 out="${OUT:-$here}"
 mkdir -p "$out"
-"$semloc" train --recordings "${recs[@]}" --out "$out" --seed 0 --json "$work/figures.json"
+"$semloc" train --recordings "${recs[@]}" --out "$out" --seed 0 --block "$block" --json "$work/figures.json"
