@@ -169,6 +169,11 @@ def test_floor_world_and_the_evaluation_summary(tmp_path):
     assert f["node_precision"] == {"mean": 0.75, "min": 0.5, "max": 1.0}
     assert f["node_accuracy"]["diff_mean_pp"] == pytest.approx(-10.0) and f["all_rooms_right"] == 2
     assert "| w | 300–301 (2) |" in format_summary(summarize(rows))
+    from semloc.mapping.evaluate import format_seeds
+
+    table = format_seeds(rows).splitlines()
+    assert len(table) == 4 and table[3] == ("| w | 301 | —/— | 0.50 | 1.00 | yes | 0.90 | 0.10 | 90.0 → 80.0 | "
+                                               "100.0 → 100.0 | — / — / — | — / — |")
 
 
 def test_docs_mapping_python_example_runs(capsys):

@@ -389,6 +389,31 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def format_seeds(rows: Sequence[dict]) -> str:
+    """The per-seed table of docs/mapping.md "Figures" (one row per world and seed, in the rows' order)."""
+    def f2(v):
+        return "—" if v is None else f"{v:.2f}"
+
+    def yes(v):
+        return "—" if v is None else ("yes" if v else "no")
+
+    def acc(r, lv):
+        t, b = (r.get("loc_truth") or {}).get(lv), (r.get("loc_built") or {}).get(lv)
+        return "—" if t is None or b is None else f"{100 * t:.1f} → {100 * b:.1f}"
+
+    lines = ["| world | seed | nodes built/true | precision | recall | all rooms right | edge recall | spurious | "
+             "node MAP % true → built | room MAP % true → built | each room aligned: precision / recall / rooms "
+             "right | drift floor (pose graph / odometry) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['world']} | {r['seed']} | {r.get('built_nodes', '—')}/{r.get('true_nodes', '—')} | "
+                     f"{f2(r.get('node_precision'))} | {f2(r.get('node_recall'))} | {yes(r.get('all_rooms_right'))} | "
+                     f"{f2(r.get('edge_recall'))} | {f2(r.get('edge_spurious'))} | {acc(r, 'node_accuracy')} | "
+                     f"{acc(r, 'supernode_accuracy')} | {f2(r.get('node_precision_rooms'))} / "
+                     f"{f2(r.get('node_recall_rooms'))} / {yes(r.get('all_rooms_right_rooms'))} | "
+                     f"{f2(r.get('drift_floor'))} / {f2(r.get('drift_floor_odometry'))} |")
+    return "\n".join(lines)
+
+
 def _room_aligned(built, truth) -> dict:
     """The per-room diagnostic of compare_maps (each built room aligned on its own)."""
     from semloc.mapping.compare import compare_maps
@@ -460,6 +485,7 @@ def run(args) -> int:
         atomic_write(os.path.join(args.out_dir, "summary.json"),
                      json.dumps({"rows": rows, "summary": summary}, indent=1, default=str), make_dirs=True)
         print(format_summary(summary))
+        print("\nPer seed:\n\n" + format_seeds(rows))
         return 0
     seeds = parse_seeds(args.seeds)
     rows = []
@@ -475,6 +501,7 @@ def run(args) -> int:
     atomic_write(os.path.join(args.out_dir, "results.json"),
                  json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict()}, indent=1, default=str))
     print(format_summary(summary))
+    print("\nPer seed:\n\n" + format_seeds(rows))
     return 0
 
 
