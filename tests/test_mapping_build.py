@@ -366,15 +366,19 @@ def _flickering_stop(b):
     return b
 
 
-def test_a_detector_flickering_between_classes_does_not_lose_the_object():
-    """§16 "Views and stops": map building's own min_view_frames (2) keeps the short views a flicker cuts a stop
-    into, so the stop's majority (cabinet, 8 of 12 frames) is seen in min_frames. With the pipeline's 3 only a
-    4-frame view is left and the cabinet is dropped as spurious; the door frames are never a node either way."""
+def test_a_detector_flickering_between_classes_keeps_the_object_with_min_view_frames_2():
+    """§16 "Views and stops": map building's own min_view_frames, set to 2, keeps the short views a flicker cuts
+    a stop into, so the stop's majority (cabinet, 8 of 12 frames) is seen in min_frames. With the default (the
+    pipeline's 3) only a 4-frame view is left and the cabinet is dropped as spurious; the door frames are never a
+    node either way."""
+    from semloc.pipeline import PipelineConfig
+
     world = load_map(UC3M)
-    got = sorted(n.object for n in _flickering_stop(MapBuilder(world.objects, world.scenes)).world().nodes)
-    assert got == ["cabinet", "chair"]
-    old = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=3))).world()
-    assert sorted(n.object for n in old.nodes) == ["chair"]
+    assert MappingConfig().min_view_frames == PipelineConfig().min_view_frames  # derived, not restated
+    two = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=2))).world()
+    assert sorted(n.object for n in two.nodes) == ["cabinet", "chair"]
+    default = _flickering_stop(MapBuilder(world.objects, world.scenes)).world()
+    assert sorted(n.object for n in default.nodes) == ["chair"]
 
 
 def test_the_pipelines_min_view_frames_is_refused_for_map_building():

@@ -48,8 +48,9 @@ class MappingConfig(ParamTable):
     max_gate: float = param(3.0, "the gate never grows beyond this (m)", "§16", low=0.0, high=100.0)
     min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§16",
                             low=1)
-    min_view_frames: int = param(2, "a view with fewer frames of its class is spurious (map building's own: the "
-                                    "pipeline's min_view_frames is not used here; min_frames guards the instance)",
+    min_view_frames: int = param(PipelineConfig().min_view_frames,
+                                 "a view with fewer frames of its class is spurious (map building's own; its default "
+                                 "is the pipeline's; 2 keeps the short views of a detector that flips classes)",
                                  "§16", low=1)
     max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§16",
                              low=0.1, high=100.0)
