@@ -15,12 +15,13 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../../../.." && pwd)"
-work="${1:-$root/.cache/default-models-v2}"
 semloc="${SEMLOC:-$root/.venv/bin/semloc}"
 # FPS=1 UC3M_S=200 BUILDING_S=450 BLOCK=18: the same frame count spread over 5x the time (docs/perception.md,
 # "Retrained at 1 Hz"). The defaults are the recipe of the shipped models, which were trained on the simulator
-# before its geometric walk (the same recipe on today's simulator gives other models). WORKDIR: one per recipe.
+# before its geometric walk (the same recipe on today's simulator gives other models).
 fps="${FPS:-5}" uc3m_s="${UC3M_S:-40}" building_s="${BUILDING_S:-90}" block="${BLOCK:-90}"
+# recordings are reused when present, so the default WORKDIR is one per recipe (never a mix of two)
+work="${1:-$root/.cache/default-models-v2-${fps}hz-${uc3m_s}s-${building_s}s}"
 mkdir -p "$work"
 recs=()
 sim() {  # world seed duration
