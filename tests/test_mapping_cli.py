@@ -198,6 +198,28 @@ def test_one_pass_on_two_maps_is_two_passes(built, tour):
     assert both[0]["detail"] != both[1]["detail"]  # two maps' ids: the passes are not one copied
 
 
+def test_localizing_from_a_replays_recognitions_is_the_same_as_reading_the_recording(built, tour):
+    """semloc demo hands localize_on the frames its replay already recognized, so the recording is not decoded
+    and recognized again: the same results, step for step, on both maps; a map with another vocabulary is
+    refused then."""
+    from semloc.mapping.compare import compare_maps
+    from semloc.mapping.evaluate import localize_on
+    from semloc.pipeline.replay import replay_recording
+
+    world, truth = load_map(built[0]), load_map(UC3M)
+    r = compare_maps(world, truth)
+    maps = [(truth, None, None), (world, r["match"], r["room_match"])]
+    got = []
+    replay_recording(str(tour), truth, on_frame=lambda res, f: got.append(
+        (f.t, f.seq, f.truth, f.odom_heading, res.detections, res.scene, res.p0)))
+    assert localize_on(str(tour), maps, recognized=got) == localize_on(str(tour), maps)
+    import dataclasses
+
+    other = dataclasses.replace(truth, scenes=list(truth.scenes) + ["kitchen"])
+    with pytest.raises(ValueError, match="vocabulary"):
+        localize_on(str(tour), [(truth, None, None), (other, None, None)], recognized=got)
+
+
 def test_drift_floor_of_a_tour_from_its_ground_truth(tour, semloc_cmd_m):
     """python -m semloc.mapping.evaluate --drift-floor: perfect perception and association from the ground
     truth, the recorded odometry, the pose graph: on a short tour the nodes land within the drift of their

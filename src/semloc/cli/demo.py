@@ -167,9 +167,15 @@ def run(args) -> int:
 
     _stage("2/4 replaying it through MCAPReplayDriver, the recognizers and the core")
     picker = FramePicker(world.scenes)
+    recognized = []  # each frame's recognition, for localizing on the built map without recognizing it again
+
+    def on_frame(res, frame):
+        picker(res, frame)
+        recognized.append((frame.t, frame.seq, frame.truth, frame.odom_heading, res.detections, res.scene, res.p0))
+
     try:
         result = replay_recording(rec_path, world, recognizer=recognizer, out=os.path.join(out, "run.jsonl"),
-                                  events_out=os.path.join(out, "run.events.jsonl"), on_frame=picker,
+                                  events_out=os.path.join(out, "run.events.jsonl"), on_frame=on_frame,
                                   progress=lambda it, total: progress(it, total=total, desc="replay", unit="frame"))
     except (ModelError, DriverError) as exc:
         raise CLIError(str(exc)) from None
@@ -184,7 +190,7 @@ def run(args) -> int:
         _stage(f"3/4 a map from a {tour_s:.0f} s tour (seed {args.map_tour_seed}), and the recording localized on it")
         try:
             sec = tour_section(world, out, rec_path, tour_seed=args.map_tour_seed, duration=tour_s,
-                               models_dir=args.models,
+                               models_dir=args.models, recognized=recognized,
                                progress=lambda it, total=None: progress(it, total=total, desc="tour", unit="frame"))
         except (MappingError, ModelError, DriverError) as exc:
             raise CLIError(f"building the demo's map: {exc}") from None

@@ -87,17 +87,26 @@ def localize(path: str, world: WorldMap, node_map: Optional[dict] = None, room_m
     return localize_on(path, [(world, node_map, room_map)], models_dir)[0]
 
 
-def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = None) -> list:
+def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = None,
+                recognized: Optional[Sequence[tuple]] = None) -> list:
     """:func:`localize` of one recording on several maps ``[(world, node_map, room_map), ...]`` in one pass:
     each frame is recognized once (by the first map's pipeline) and localized on every map; maps whose
     vocabulary differs from the first's get their own recognition (the models are loaded once). Returns one
-    result per map."""
+    result per map.
+
+    ``recognized``: the recording's frames already recognized with the first map's vocabulary and these
+    models (``semloc demo`` has them from its replay), in order, each ``(t, seq, truth, odom_heading,
+    detections, scene, p0)``; the recording is then not read again. Every map must share the first's
+    vocabulary then (ValueError otherwise)."""
     from semloc.drivers import recording_driver
     from semloc.pipeline import Pipeline
 
-    first = Pipeline(maps[0][0], models_dir=models_dir)
-    pipes = [first] + [Pipeline(w, recognizer=first.recognizer) for w, _, _ in maps[1:]]
     same = [w.objects == maps[0][0].objects and w.scenes == maps[0][0].scenes for w, _, _ in maps]
+    if recognized is not None and not all(same):
+        raise ValueError("localize_on: recognized frames need every map to share the first map's vocabulary")
+    first = Pipeline(maps[0][0], models_dir=models_dir, load_models=recognized is None)
+    pipes = [first] + [Pipeline(w, recognizer=first.recognizer, load_models=recognized is None)
+                       for w, _, _ in maps[1:]]
     truth_of: dict = {}
     steps: list = [[] for _ in maps]  # per map: (MAP node id, MAP supernode id, true node id, true supernode id)
 
@@ -108,18 +117,24 @@ def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = No
         ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
         steps[k].append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
 
-    with recording_driver(path, rate=0) as drv:
-        drv.start()
-        for frame in drv:
-            truth_of[frame.seq] = frame.truth
-            frame.truth = None  # the built map's ids are not the truth's
-            shared = first.recognize(frame)
+    if recognized is not None:
+        for t, seq, truth, heading, detections, scene, p0 in recognized:
+            truth_of[seq] = truth
             for k, pipe in enumerate(pipes):
-                rec = shared if same[k] else pipe.recognize(frame)
-                keep(k, pipe.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, seq=frame.seq,
-                                      p0=rec.p0))
-        for k, pipe in enumerate(pipes):
-            keep(k, pipe.flush())
+                keep(k, pipe.localize(detections, scene, heading, t, seq=seq, p0=p0))
+    else:
+        with recording_driver(path, rate=0) as drv:
+            drv.start()
+            for frame in drv:
+                truth_of[frame.seq] = frame.truth
+                frame.truth = None  # the built map's ids are not the truth's
+                shared = first.recognize(frame)
+                for k, pipe in enumerate(pipes):
+                    rec = shared if same[k] else pipe.recognize(frame)
+                    keep(k, pipe.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, seq=frame.seq,
+                                          p0=rec.p0))
+    for k, pipe in enumerate(pipes):
+        keep(k, pipe.flush())
     return [{**score_steps(st, nm, rm), "detail": [list(map(_plain, x)) for x in st]}
             for st, (_, nm, rm) in zip(steps, maps)]
 

@@ -22,11 +22,14 @@ def _pct(x) -> str:
 
 
 def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int = 307, duration: float = 600.0,
-                 fps: float = 5.0, models_dir: Optional[str] = None, progress: Optional[Callable] = None) -> dict:
+                 fps: float = 5.0, models_dir: Optional[str] = None, progress: Optional[Callable] = None,
+                 recognized: Optional[list] = None) -> dict:
     """Build a map from a simulated covering tour (``semloc simulate --walk cover``: a teleoperator mapping
     a building visits every object; ``tour_seed``, ``duration`` s at ``fps``) of ``world``, compare it
     with ``world`` and localize ``recording`` on both. Writes ``built_map.yaml`` into ``work_dir``; the tour's
-    recording is deleted. Returns the experiment-shaped dict (with ``figures`` holding the numbers)."""
+    recording is deleted. Returns the experiment-shaped dict (with ``figures`` holding the numbers).
+    ``recognized``: ``recording``'s frames already recognized (:func:`semloc.mapping.evaluate.localize_on`),
+    so that it is not decoded and recognized a second time."""
     from semloc.mapping.compare import compare_maps
     from semloc.mapping.evaluate import localize_on
     from semloc.mapping.show import maps_figure
@@ -46,7 +49,7 @@ def tour_section(world: WorldMap, work_dir: str, recording: str, tour_seed: int 
     save_map(built, os.path.join(work_dir, "built_map.yaml"))
     r = compare_maps(built, world)
     on_truth, on_built = localize_on(recording, [(world, None, None), (built, r["match"], r["room_match"])],
-                                     models_dir)
+                                     models_dir, recognized=recognized)
     figs = {k: r[k] for k in ("node_precision", "node_recall", "all_rooms_right", "edge_recall", "edge_spurious",
                               "built_nodes", "true_nodes", "built_edges", "true_edges", "built_rooms", "true_rooms")}
     figs.update(tour_seed=tour_seed, tour_seconds=duration, views=summary.get("views"),
