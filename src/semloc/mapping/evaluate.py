@@ -117,22 +117,25 @@ def localize_on(path: str, maps: Sequence[tuple], models_dir: Optional[str] = No
         ts = [truth_of.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
         steps[k].append((res.pose.node_id, res.pose.supernode_id, _majority_node(ts), _majority(ts, "supernode")))
 
-    if recognized is not None:
-        for t, seq, truth, heading, detections, scene, p0 in recognized:
-            truth_of[seq] = truth
-            for k, pipe in enumerate(pipes):
-                keep(k, pipe.localize(detections, scene, heading, t, seq=seq, p0=p0))
-    else:
+    def frames():
+        """(t, seq, truth, heading, [(detections, scene, p0) per map]) of every frame, in order."""
+        if recognized is not None:
+            for t, seq, truth, heading, detections, scene, p0 in recognized:
+                yield t, seq, truth, heading, [(detections, scene, p0)] * len(pipes)
+            return
         with recording_driver(path, rate=0) as drv:
             drv.start()
             for frame in drv:
-                truth_of[frame.seq] = frame.truth
+                truth = frame.truth
                 frame.truth = None  # the built map's ids are not the truth's
                 shared = first.recognize(frame)
-                for k, pipe in enumerate(pipes):
-                    rec = shared if same[k] else pipe.recognize(frame)
-                    keep(k, pipe.localize(rec.detections, rec.scene, frame.odom_heading, frame.t, seq=frame.seq,
-                                          p0=rec.p0))
+                recs = [shared if same[k] else pipe.recognize(frame) for k, pipe in enumerate(pipes)]
+                yield frame.t, frame.seq, truth, frame.odom_heading, [(r.detections, r.scene, r.p0) for r in recs]
+
+    for t, seq, truth, heading, recs in frames():
+        truth_of[seq] = truth
+        for k, (pipe, (detections, scene, p0)) in enumerate(zip(pipes, recs)):
+            keep(k, pipe.localize(detections, scene, heading, t, seq=seq, p0=p0))
     for k, pipe in enumerate(pipes):
         keep(k, pipe.flush())
     return [{**score_steps(st, nm, rm), "detail": [list(map(_plain, x)) for x in st]}
