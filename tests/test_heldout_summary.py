@@ -1,4 +1,6 @@
 """The findings of the held-out evaluation (make evaluate) say what the rows say."""
+import pytest
+
 from semloc.experiments.heldout import summarize
 
 
@@ -17,3 +19,17 @@ def test_findings_name_seeds_below_target_and_where_reclassification_did_not_hel
     assert "w: P0 below 85 % on seed(s) [2]." in f and "w: P(ξ|O) BELOW P0 on seed(s) [2]." in f
     f = summarize([_row(1, 1.0, 1.0)])["findings"]
     assert any("equal only where both are right on every step" in x for x in f), f
+
+
+def test_an_unwritable_out_is_refused_before_any_simulation(tmp_path, capsys):
+    """One line naming --out and exit 2, before minutes of simulation; nothing is written."""
+    from semloc.experiments.heldout import main
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(blocker), "--seeds", "1", "--worlds", "uc3m"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.endswith(f"error: --out {blocker}: exists and is not a directory")
+    assert blocker.read_text() == "x"

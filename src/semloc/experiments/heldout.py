@@ -230,6 +230,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--keep", action="store_true", help="keep the recordings")
     p.add_argument("--jobs", type=int, default=2, help="seeds evaluated in parallel (default 2)")
     a = p.parse_args(argv)
+    from semloc.util import OutputError, check_output_dir
+
+    try:  # before minutes of simulation
+        check_output_dir(a.out, "--out")
+    except OutputError as exc:
+        p.error(str(exc))
     s = evaluate(a.out, a.worlds, a.seeds, a.duration, a.fps, a.models, keep=a.keep, jobs=a.jobs)
     print(format_markdown(s))
     return 0
