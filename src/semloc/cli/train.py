@@ -62,6 +62,9 @@ def add_arguments(p) -> None:
     from semloc.cli.replay import add_detector_arguments
 
     add_detector_arguments(p)
+    p.add_argument("--no-mask-objects", action="store_true",
+                   help="scene features of the whole frame, objects included (the models before the objects were "
+                        "masked out of them; docs/model.md §7)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the training (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -207,6 +210,7 @@ def run_scenes_only(args) -> int:
     detector = rec.detector
     classes = list(getattr(detector, "model_classes", None) or detector.classes)
     settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, seed=args.seed, scene_step=1)
+    sf = _scene_features(args)
     frames, skipped, offset = [], {}, 0
     for i, path in enumerate(tours):
         try:
@@ -216,7 +220,8 @@ def run_scenes_only(args) -> int:
         if not marks:
             raise CLIError(f"tour {path}: no room marks (record /semloc/room_mark, or give --marks MARKS.yaml)")
         T.extract_scenes(_marked_frames(path, marks, args.max_frames), detector, classes, scenes, settings,
-                         frames=frames, group_offset=offset, progress=_bar(path, args.max_frames), skipped=skipped)
+                         scene_features=sf, frames=frames, group_offset=offset, progress=_bar(path, args.max_frames),
+                         skipped=skipped)
         offset = max((f.group for f in frames), default=-1) + 1
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     if skipped:
@@ -227,11 +232,13 @@ def run_scenes_only(args) -> int:
     try:
         figures = None
         if held:
-            m = T.fit_scenes(frames, classes, scenes, settings, exclude_groups=held, trained_on=trained_on, log=log)
+            m = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, exclude_groups=held,
+                             trained_on=trained_on, log=log)
             figures = T.evaluate_scenes(m[0], m[1], frames, scenes, held)
             print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
                                                   f"{args.block} frames)"))
-        ssvm, counts, sh, ch = T.fit_scenes(frames, classes, scenes, settings, trained_on=trained_on, log=log)
+        ssvm, counts, sh, ch = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf,
+                                            trained_on=trained_on, log=log)
     except (ModelError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     sh["detector"] = detector.name
@@ -241,6 +248,12 @@ def run_scenes_only(args) -> int:
     print(f"wrote {', '.join(paths)}; {len(frames)} marked frames of {len(tours)} tour(s), "
           f"{len({f.room for f in frames})} room instances, {len(scenes)} scenes, detector {detector.name}")
     return 0
+
+
+def _scene_features(args):
+    from semloc.perception.features import SceneFeatureSettings
+
+    return SceneFeatureSettings(mask_objects=not args.no_mask_objects)
 
 
 def run(args) -> int:
@@ -270,9 +283,10 @@ def run(args) -> int:
                                min_visible=args.min_visible, seed=args.seed)
     ds = None
     offset = 0
+    sf = _scene_features(args)
     for path in args.recordings:
         ds = T.extract(_frames(path, args.max_frames), objects, scenes, settings, progress=_bar(path, args.max_frames),
-                       group_offset=offset, dataset=ds, source=os.path.basename(path))
+                       scene_features=sf, group_offset=offset, dataset=ds, source=os.path.basename(path))
         offset = max((f.group for f in ds.frames), default=-1) + 1
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     if ds.unknown_classes:
@@ -284,11 +298,11 @@ def run(args) -> int:
     try:
         figures = None
         if held:
-            r = T.fit(ds, settings, exclude_groups=held, trained_on=trained_on, log=log)
+            r = T.fit(ds, settings, scene_features=sf, exclude_groups=held, trained_on=trained_on, log=log)
             figures = T.evaluate_dataset(r, ds, held)
             print(T.format_figures(figures, f"held-out figures ({len(held)} blocks of {args.block} frames)"))
         # the shipped models are fitted on every frame once the held-out figures are known
-        r = T.fit(ds, settings, trained_on=trained_on, log=log)
+        r = T.fit(ds, settings, scene_features=sf, trained_on=trained_on, log=log)
     except (ModelError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     paths = T.save(r, args.out, figures)

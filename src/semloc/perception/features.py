@@ -85,6 +85,11 @@ class SceneFeatureSettings:
     band_sat_bins: int = 3
     band_val_bins: int = 4
     band_orient_bins: int = 8
+    # bands layout: leave the detected objects' boxes out of the statistics (module docstring). Models written
+    # before this setting existed read it as False.
+    mask_objects: bool = True
+    mask_min_fraction: float = 0.1  # a band with less left than this uses the frame's remaining pixels, a
+    # frame with less left than this is described whole
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -95,6 +100,7 @@ class SceneFeatureSettings:
     def from_json(cls, d: dict) -> "SceneFeatureSettings":
         d = dict(d)
         d.setdefault("layout", "grid")  # models written before the band layout existed
+        d.setdefault("mask_objects", False)  # models written before object masking existed
         if d["layout"] not in ("grid", "bands"):
             raise ValueError(f"unknown scene feature layout {d['layout']!r} (known: grid, bands)")
         kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
@@ -224,16 +230,41 @@ def region_features(color: np.ndarray, depth: np.ndarray, boxes, masks, fx: floa
 
 # -------------------------------------------------------------------- frame
 
-def frame_features(color: np.ndarray, depth: np.ndarray, settings: SceneFeatureSettings = SceneFeatureSettings()
-                   ) -> np.ndarray:
-    """Global features of one frame (colour RGB uint8, depth mm uint16) → 1-D float32."""
+def frame_features(color: np.ndarray, depth: np.ndarray, settings: SceneFeatureSettings = SceneFeatureSettings(),
+                   boxes=None) -> np.ndarray:
+    """Global features of one frame → 1-D float32 of a length fixed by ``settings``.
+
+    color: H×W×3 uint8 RGB; depth: H×W uint16 millimetres; boxes: the frame's
+    object boxes [(x, y, w, h)] in pixels (detections at run time, the ground
+    truth's boxes in training), left out of the statistics when
+    ``settings.mask_objects`` (bands layout); None or [] = nothing masked.
+    """
     if settings.layout == "bands":
-        return _band_features(color, depth, settings)
+        return _band_features(color, depth, settings, boxes if settings.mask_objects else None)
     return _grid_features(color, depth, settings)
 
 
-def _band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings) -> np.ndarray:
-    """The ``bands`` layout (module docstring): statistics per horizontal band."""
+def object_mask(boxes, shape: tuple, size: tuple) -> np.ndarray:
+    """Boolean ``size`` = (rows, cols) image, True outside every box, of boxes given in a ``shape`` = (H, W)
+    image; each box is grown by one cell of the small image so its edges go too."""
+    rows, cols = size
+    keep = np.ones((rows, cols), bool)
+    H, W = shape
+    for b in boxes:
+        x, y, w, h = (float(v) for v in b)
+        c0 = int(np.floor(x * cols / W)) - 1
+        c1 = int(np.ceil((x + w) * cols / W)) + 1
+        r0 = int(np.floor(y * rows / H)) - 1
+        r1 = int(np.ceil((y + h) * rows / H)) + 1
+        keep[max(r0, 0):max(r1, 0), max(c0, 0):max(c1, 0)] = False
+    return keep
+
+
+def _band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings, boxes=None) -> np.ndarray:
+    """The ``bands`` layout (module docstring): statistics per horizontal band, of the pixels outside
+    ``boxes`` when given."""
+    if boxes is not None and len(boxes):
+        return _masked_band_features(color, depth, s, boxes)
     small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
     dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
                         interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
@@ -261,6 +292,55 @@ def _band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings
                 np.sqrt(oh / max(oh.sum(), 1e-6)),
                 [np.log1p(m.mean()), np.log1p(lap[band].mean()), (m > 40).mean(), (m > 120).mean()]]
         d = dsmall[drows[a]:drows[a + 1]]
+        dv = d[d > 0]
+        out.append([dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4))
+    return np.concatenate([np.asarray(x, np.float32).ravel() for x in out])
+
+
+def _masked_band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings, boxes) -> np.ndarray:
+    """:func:`_band_features` of the pixels outside the boxes (the same features, in the same order)."""
+    small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
+    dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
+                        interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
+    keep = object_mask(boxes, color.shape[:2], (s.band_height, s.band_width))
+    dkeep = object_mask(boxes, color.shape[:2], dsmall.shape)
+    if keep.mean() < s.mask_min_fraction or dkeep.mean() < s.mask_min_fraction:
+        return _band_features(color, depth, s)  # the objects fill the frame: nothing else to describe
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
+    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
+    mag = np.sqrt(gx * gx + gy * gy)
+    ang = np.mod(np.arctan2(gy, gx), np.pi)
+    lap = np.abs(cv2.Laplacian(gray, cv2.CV_32F))
+    ob = s.band_orient_bins
+    obin = np.minimum((ang / np.pi * ob).astype(np.int64), ob - 1)
+    hbin = np.minimum(hsv[..., 0].astype(np.int64) * s.hue_bins // 180, s.hue_bins - 1)
+    sbin = np.minimum(hsv[..., 1].astype(np.int64) * s.band_sat_bins // 256, s.band_sat_bins - 1)
+    vbin = np.minimum(hsv[..., 2].astype(np.int64) * s.band_val_bins // 256, s.band_val_bins - 1)
+    rows = np.linspace(0, s.band_height, s.bands + 1).astype(int)
+    drows = np.linspace(0, dsmall.shape[0], s.bands + 1).astype(int)
+    out = []
+    whole, dwhole = keep, dkeep
+    for a in range(s.bands):
+        sel = np.zeros_like(keep)
+        sel[rows[a]:rows[a + 1]] = keep[rows[a]:rows[a + 1]]
+        if sel.sum() < s.mask_min_fraction * (rows[a + 1] - rows[a]) * s.band_width:
+            sel = whole
+        dsel = np.zeros_like(dkeep)
+        dsel[drows[a]:drows[a + 1]] = dkeep[drows[a]:drows[a + 1]]
+        if dsel.sum() < s.mask_min_fraction * (drows[a + 1] - drows[a]) * dsmall.shape[1]:
+            dsel = dwhole
+        hs = np.bincount(hbin[sel] * s.band_sat_bins + sbin[sel], minlength=s.hue_bins * s.band_sat_bins)
+        v = np.bincount(vbin[sel], minlength=s.band_val_bins)
+        L = lab[sel]
+        m = mag[sel]
+        oh = np.bincount(obin[sel], weights=m, minlength=ob)
+        out += [np.sqrt(hs / max(hs.sum(), 1.0)), np.sqrt(v / max(v.sum(), 1.0)), L.mean(0), L.std(0),
+                np.sqrt(oh / max(oh.sum(), 1e-6)),
+                [np.log1p(m.mean()), np.log1p(lap[sel].mean()), (m > 40).mean(), (m > 120).mean()]]
+        d = dsmall[dsel]
         dv = d[d > 0]
         out.append([dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4))
     return np.concatenate([np.asarray(x, np.float32).ravel() for x in out])

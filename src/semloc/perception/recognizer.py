@@ -235,11 +235,14 @@ class Recognizer:
         s = p.sum()
         return p / s if s > 0 else np.full(len(p), 1.0 / len(p))
 
-    def scene_prior(self, color: np.ndarray, depth: np.ndarray, timings: Optional[dict] = None) -> np.ndarray:
-        """P0(ξ) over ``scenes`` from the frame's global features (docs/model.md §7)."""
+    def scene_prior(self, color: np.ndarray, depth: np.ndarray, timings: Optional[dict] = None,
+                    detections=None) -> np.ndarray:
+        """P0(ξ) over ``scenes`` from the frame's global features (docs/model.md §7); the boxes of
+        ``detections`` are left out of them when the model masks objects (``mask_objects``)."""
         color, depth = check_images(color, depth)
         t0 = time.perf_counter()
-        f = frame_features(color, depth, self.scene_features)
+        boxes = [d.bbox for d in detections if d.bbox is not None] if detections else None
+        f = frame_features(color, depth, self.scene_features, boxes)
         t1 = time.perf_counter()
         p = self.scene_prior_from_features(f)
         t2 = time.perf_counter()
@@ -273,7 +276,7 @@ class Recognizer:
             dets = self.detector.detect(color, depth, intrinsics, t)
         else:
             dets = self.detector.adopt(detections, check_images(color, depth)[1], intrinsics)
-        p0 = self.scene_prior(color, depth, t)
+        p0 = self.scene_prior(color, depth, t, dets)
         t0 = time.perf_counter()
         post = self.reclassify(p0, dets)
         t["classifiers"] = t.get("classifiers", 0.0) + (time.perf_counter() - t0)

@@ -174,7 +174,7 @@ def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSetti
                 labels[r] = bc + 1
             elif best < settings.iou_negative:
                 labels[r] = 0
-        sx = frame_features(color, depth, scene_features) if scene >= 0 else None
+        sx = frame_features(color, depth, scene_features, [g for _, g in gt_all]) if scene >= 0 else None
         ds.frames.append(FrameRecord(group, boxes, X, labels, gt, sx, scene,
                                      scene_train=(n % settings.scene_step == 0),
                                      region_train=(n % settings.region_step == 0), ignore=ignore,
@@ -424,9 +424,11 @@ def extract_scenes(samples: Iterable, detector, classes: list, scenes: list, set
             skipped[key] = skipped.get(key, 0) + 1
             continue
         color, depth = _check_images(color, depth)
-        dets = [(cidx[d.cls], float(d.p)) for d in detector.detect(color, depth, intrinsics) if d.cls in cidx]
+        found = [d for d in detector.detect(color, depth, intrinsics) if d.cls in cidx]
+        dets = [(cidx[d.cls], float(d.p)) for d in found]
+        boxes = [d.bbox for d in found if d.bbox is not None]
         out.append(SceneFrame(group_offset + n // settings.block, str(room), kidx[scene],
-                              frame_features(color, depth, scene_features), dets))
+                              frame_features(color, depth, scene_features, boxes), dets))
     return out
 
 
