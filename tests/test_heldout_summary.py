@@ -33,3 +33,23 @@ def test_an_unwritable_out_is_refused_before_any_simulation(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.endswith(f"error: --out {blocker}: exists and is not a directory")
     assert blocker.read_text() == "x"
+
+
+@pytest.mark.parametrize("item, says", [("unlabelled_weight=mean", "unlabelled_weight"),
+                                        ("unlabeled_weight=max", "unlabelled_weight"), ("relabel", "NAME=VALUE")])
+def test_a_bad_param_is_refused_before_any_simulation(tmp_path, capsys, item, says):
+    from semloc.experiments.heldout import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(tmp_path / "out"), "--seeds", "1", "--worlds", "uc3m", "--param", item])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) >= 1 and "error:" in err[-1] and says in err[-1]
+    assert not (tmp_path / "out").exists()
+
+
+def test_params_reach_every_worlds_map():
+    from semloc.experiments.heldout import _world
+
+    assert _world("uc3m").params.unlabelled_weight == "uniform"
+    assert _world("uc3m", {"unlabelled_weight": "max", "relabel": True}).params.unlabelled_weight == "max"

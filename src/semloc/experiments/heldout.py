@@ -169,16 +169,19 @@ def format_markdown(summary: dict, title: str = "semloc held-out evaluation") ->
     return "\n".join(L) + "\n"
 
 
-def _world(w: str):
+def _world(w: str, params: Optional[dict] = None):
     from semloc.core import load_map
 
-    return load_map(w if w.endswith(".yaml") else os.path.join(ROOT, "worlds", f"{w}.yaml"))
+    world = load_map(w if w.endswith(".yaml") else os.path.join(ROOT, "worlds", f"{w}.yaml"))
+    if params:
+        world.params = world.params.updated(params)
+    return world
 
 
-def _task(w, s, duration, fps, out_dir, models_dir, keep, rec=None) -> dict:
+def _task(w, s, duration, fps, out_dir, models_dir, keep, rec=None, params=None) -> dict:
     from semloc.perception import Recognizer
 
-    return evaluate_seed(_world(w), s, duration, fps, out_dir, rec or Recognizer.load(models_dir), keep)
+    return evaluate_seed(_world(w, params), s, duration, fps, out_dir, rec or Recognizer.load(models_dir), keep)
 
 
 def _log_row(r: dict, log: Callable) -> None:
@@ -188,8 +191,10 @@ def _log_row(r: dict, log: Callable) -> None:
 
 
 def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] = SEEDS, duration: float = DURATION_S,
-             fps: float = FPS, models_dir: Optional[str] = None, log: Callable = print, keep: bool = False, jobs: int = 1) -> dict:
-    """Every (world, seed): :func:`evaluate_seed`; then summary.json and summary.md in ``out_dir``."""
+             fps: float = FPS, models_dir: Optional[str] = None, log: Callable = print, keep: bool = False, jobs: int = 1,
+             params: Optional[dict] = None) -> dict:
+    """Every (world, seed): :func:`evaluate_seed`; then summary.json and summary.md in ``out_dir``.
+    ``params`` overrides docs/model.md parameters of every world's map (as ``--param``)."""
     from semloc.perception import Recognizer
     from semloc.util import atomic_write
 
@@ -200,7 +205,7 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            futs = [pool.submit(_task, w, s, duration, fps, out_dir, models_dir, keep) for w, s in tasks]
+            futs = [pool.submit(_task, w, s, duration, fps, out_dir, models_dir, keep, None, params) for w, s in tasks]
             rows = []
             for fu in futs:
                 rows.append(fu.result())
@@ -208,11 +213,11 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
     else:
         rows = []
         for w, s in tasks:
-            rows.append(_task(w, s, duration, fps, out_dir, models_dir, keep, rec))
+            rows.append(_task(w, s, duration, fps, out_dir, models_dir, keep, rec, params))
             _log_row(rows[-1], log)
     summary = summarize(rows)
     summary["settings"] = {"duration_s": duration, "fps": fps, "models": rec.path, "seeds": list(seeds),
-                           "worlds": list(worlds)}
+                           "worlds": list(worlds), "params": dict(params or {})}
     atomic_write(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=1, default=str))
     atomic_write(os.path.join(out_dir, "summary.md"), format_markdown(summary))
     return summary
@@ -229,14 +234,26 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--models", default=None)
     p.add_argument("--keep", action="store_true", help="keep the recordings")
     p.add_argument("--jobs", type=int, default=2, help="seeds evaluated in parallel (default 2)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a docs/model.md parameter of every map (repeatable), e.g. --param relabel=true")
     a = p.parse_args(argv)
+    from semloc.core.params import ParamError, Params
     from semloc.util import OutputError, check_output_dir
 
+    params = {}
+    for item in a.param:
+        name, eq, text = item.partition("=")
+        try:
+            if not eq:
+                raise ParamError(f"--param {item!r}: expected NAME=VALUE")
+            params[name.strip()] = Params.parse_text(name.strip(), text.strip())
+        except ParamError as exc:
+            p.error(str(exc))
     try:  # before minutes of simulation
         check_output_dir(a.out, "--out")
     except OutputError as exc:
         p.error(str(exc))
-    s = evaluate(a.out, a.worlds, a.seeds, a.duration, a.fps, a.models, keep=a.keep, jobs=a.jobs)
+    s = evaluate(a.out, a.worlds, a.seeds, a.duration, a.fps, a.models, keep=a.keep, jobs=a.jobs, params=params)
     print(format_markdown(s))
     return 0
 
