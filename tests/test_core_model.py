@@ -309,3 +309,34 @@ def test_relabel_never_touches_a_preset_label():
     assert loc.labels == [1, None]
     assert all(r.assigned is None for r in _visit(loc, [0.99, 0.01], 20))
     assert loc.labels == [1, None]
+
+
+# §9 unlabelled_weight ---------------------------------------------------------
+def _fused_once(rule, scene):
+    """One step seeing a door (in both rooms) with room A preset "lab" and B unlabelled."""
+    w = tiny_world(unlabelled_weight=rule, n_assign=1000).with_labels(["lab", None])
+    r = SemanticLocalizer(w).step([Detection("door", 0.95)], scene=np.array(scene))
+    return r.supernode, r.supernode_g
+
+
+@pytest.mark.parametrize("scene", [[0.9, 0.1], [0.2, 0.8], [0.5, 0.5]])
+@pytest.mark.parametrize("rule", ["uniform", "max"])
+def test_unlabelled_weight_is_eq5_with_the_documented_weight(rule, scene):
+    P, PG = _fused_once(rule, scene)
+    u = 1.0 / 2 if rule == "uniform" else max(scene)
+    w = np.array([scene[0], u])
+    np.testing.assert_allclose(PG, P * w / (P * w).sum())
+
+
+def test_max_rule_never_favours_a_label_over_an_unlabelled_room():
+    P, PG_uniform = _fused_once("uniform", [0.9, 0.1])
+    _, PG_max = _fused_once("max", [0.9, 0.1])
+    assert PG_uniform[0] > P[0] + 0.05  # the paper's rule: the agreeing label pulls the posterior to room A
+    np.testing.assert_allclose(PG_max, P)  # max: an agreeing label is worth no more than no label
+    _, PG_against = _fused_once("max", [0.1, 0.9])
+    assert PG_against[0] < P[0] - 0.05  # but a disagreeing label still counts against its room
+
+
+def test_unlabelled_weight_refuses_an_unknown_rule():
+    with pytest.raises(Exception, match="unlabelled_weight"):
+        tiny_world(unlabelled_weight="mean")

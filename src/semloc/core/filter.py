@@ -275,7 +275,8 @@ class SemanticLocalizer:
             scene = np.asarray(scene, dtype=float)
             assigned = self._assign(P1, scene)
             lab = self._labels
-            w = np.where(lab >= 0, scene[np.maximum(lab, 0)], 1.0 / self.world.K)
+            u = float(scene.max()) if self.params.unlabelled_weight == "max" else 1.0 / self.world.K
+            w = np.where(lab >= 0, scene[np.maximum(lab, 0)], u)
             P_SG, ok = fuse(P1, w)
             fusion = "applied" if ok else "degenerate"
             if not ok:

@@ -239,6 +239,10 @@ class Params(ParamTable):
     relabel_margin: float = param(1.0, "mean log-evidence per vector by which another scene must beat the label",
                                   "§14", "δ_r", 0.0)
     feedback: bool = param(False, "use P(s^G) as the next prior", "§9", dynamic=True)
+    unlabelled_weight: str = param("uniform", '"uniform": an unlabelled supernode is weighed 1/K in Eq. 5 (the '
+                                              'paper); "max": by the step\'s largest scene probability, so a label '
+                                              "can count against its room but never for it over an unlabelled one",
+                                   "§9", choices=("uniform", "max"))
     multi_object: str = param("single", '"single": the most confident detection (the paper); "product": every '
                                         "detection of a step multiplies its likelihood", "§4",
                               choices=("single", "product"))
