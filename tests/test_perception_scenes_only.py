@@ -67,6 +67,7 @@ def test_scenes_only_learns_from_marks_reports_held_out_figures_and_the_pipeline
     samples = dict(zip(sh["classes"], sh["samples"]))
     assert samples["garage"] == 0 and samples["classroom"] > 0 and samples["laboratory"] > 0
     assert sh["labels"] == "room marks" and sh["features"]["layout"] == "bands"
+    assert sh["features"]["mask_objects"] is True  # newly trained scene models leave the objects out (§7)
     ch, ca = read_model(str(out / "cooccurrence.slm"), "cooccurrence")
     assert ca["counts"].sum() > 0  # the detector's detections were counted
     rec = Recognizer.load(str(out))
@@ -91,11 +92,13 @@ def test_scenes_only_takes_the_marks_recorded_in_the_tour(tmp_path, capsys):
         paths.append(str(tmp_path / f"uc3m-152-{start}.mcap"))
         simulate(world, paths[-1], duration=8, fps=5, seed=152, start=start, marks="scenes")
     out = tmp_path / "models"
-    rc = main(["train", "--scenes-only", *paths, "--map", UC3M, "--out", str(out), "--holdout-every", "0"])
+    rc = main(["train", "--scenes-only", *paths, "--map", UC3M, "--out", str(out), "--holdout-every", "0",
+               "--no-mask-objects"])
     assert rc == 0, capsys.readouterr().err
     sh, _ = read_model(str(out / "scenes.slm"), "scenes")
     samples = dict(zip(sh["classes"], sh["samples"]))
     assert samples["laboratory"] > 0 and samples["garage"] > 0
+    assert sh["features"]["mask_objects"] is False  # --no-mask-objects: the whole frame, as the older models
 
 
 def test_scenes_only_needs_marks(tours, tmp_path, capsys):
