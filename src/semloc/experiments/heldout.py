@@ -237,18 +237,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a docs/model.md parameter of every map (repeatable), e.g. --param relabel=true")
     a = p.parse_args(argv)
-    from semloc.core.params import ParamError, Params
+    from semloc.cli import CLIError
+    from semloc.cli.common import parse_param_overrides
     from semloc.util import OutputError, check_output_dir
 
-    params = {}
-    for item in a.param:
-        name, eq, text = item.partition("=")
-        try:
-            if not eq:
-                raise ParamError(f"--param {item!r}: expected NAME=VALUE")
-            params[name.strip()] = Params.parse_text(name.strip(), text.strip())
-        except ParamError as exc:
-            p.error(str(exc))
+    try:
+        params = parse_param_overrides(a.param)
+    except CLIError as exc:
+        p.error(str(exc))
     try:  # before minutes of simulation
         check_output_dir(a.out, "--out")
     except OutputError as exc:
