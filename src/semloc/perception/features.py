@@ -32,6 +32,7 @@ vectorized numpy on cv2.Sobel gradients: OpenCV 5 no longer ships
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -260,89 +261,94 @@ def object_mask(boxes, shape: tuple, size: tuple) -> np.ndarray:
     return keep
 
 
+class _BandImages(NamedTuple):
+    """The reduced images the ``bands`` layout takes its statistics from."""
+    hsv: np.ndarray
+    lab: np.ndarray
+    mag: np.ndarray  # gradient magnitude
+    obin: np.ndarray  # gradient orientation bin
+    lap: np.ndarray  # |Laplacian|
+    dsmall: np.ndarray  # depth (m), half the size
+    rows: np.ndarray  # band limits in the colour images
+    drows: np.ndarray  # band limits in the depth image
+
+
+def _band_images(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings) -> _BandImages:
+    small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
+    dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
+                        interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
+    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
+    mag = np.sqrt(gx * gx + gy * gy)
+    ang = np.mod(np.arctan2(gy, gx), np.pi)
+    lap = np.abs(cv2.Laplacian(gray, cv2.CV_32F))
+    ob = s.band_orient_bins
+    obin = np.minimum((ang / np.pi * ob).astype(np.int64), ob - 1)
+    rows = np.linspace(0, s.band_height, s.bands + 1).astype(int)
+    drows = np.linspace(0, dsmall.shape[0], s.bands + 1).astype(int)
+    return _BandImages(hsv, lab, mag, obin, lap, dsmall, rows, drows)
+
+
+def _band_stats(hs, v, L, m, oh, lap_mean: float, d, s: SceneFeatureSettings) -> list:
+    """One band's features, in order, from its histograms (hue × saturation ``hs``, value ``v``, orientation
+    ``oh``), its Lab pixels ``L`` (n × 3), gradient magnitudes ``m``, mean |Laplacian| and depths ``d``."""
+    dv = d[d > 0]
+    return [np.sqrt(hs / max(hs.sum(), 1.0)), np.sqrt(v / max(v.sum(), 1.0)), L.mean(0), L.std(0),
+            np.sqrt(oh / max(oh.sum(), 1e-6)),
+            [np.log1p(m.mean()), np.log1p(lap_mean), (m > 40).mean(), (m > 120).mean()],
+            [dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4)]
+
+
 def _band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings, boxes=None) -> np.ndarray:
     """The ``bands`` layout (module docstring): statistics per horizontal band, of the pixels outside
     ``boxes`` when given."""
+    im = _band_images(color, depth, s)
     if boxes is not None and len(boxes):
-        return _masked_band_features(color, depth, s, boxes)
-    small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
-    dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
-                        interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
-    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
-    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
-    mag = np.sqrt(gx * gx + gy * gy)
-    ang = np.mod(np.arctan2(gy, gx), np.pi)
-    lap = np.abs(cv2.Laplacian(gray, cv2.CV_32F))
+        keep = object_mask(boxes, color.shape[:2], (s.band_height, s.band_width))
+        dkeep = object_mask(boxes, color.shape[:2], im.dsmall.shape)
+        if keep.mean() >= s.mask_min_fraction and dkeep.mean() >= s.mask_min_fraction:
+            return _masked_band_features(im, s, keep, dkeep)
+        # else the objects fill the frame: nothing else to describe, so it is described whole
     ob = s.band_orient_bins
-    obin = np.minimum((ang / np.pi * ob).astype(np.int64), ob - 1)
-    rows = np.linspace(0, s.band_height, s.bands + 1).astype(int)
-    drows = np.linspace(0, dsmall.shape[0], s.bands + 1).astype(int)
     out = []
     for a in range(s.bands):
-        band = slice(rows[a], rows[a + 1])
-        hs = cv2.calcHist([hsv[band]], [0, 1], None, [s.hue_bins, s.band_sat_bins], [0, 180, 0, 256]).ravel()
-        v = cv2.calcHist([hsv[band]], [2], None, [s.band_val_bins], [0, 256]).ravel()
-        L = lab[band].reshape(-1, 3)
-        m = mag[band].ravel()
-        oh = np.bincount(obin[band].ravel(), weights=m, minlength=ob)
-        out += [np.sqrt(hs / max(hs.sum(), 1.0)), np.sqrt(v / max(v.sum(), 1.0)), L.mean(0), L.std(0),
-                np.sqrt(oh / max(oh.sum(), 1e-6)),
-                [np.log1p(m.mean()), np.log1p(lap[band].mean()), (m > 40).mean(), (m > 120).mean()]]
-        d = dsmall[drows[a]:drows[a + 1]]
-        dv = d[d > 0]
-        out.append([dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4))
+        band = slice(im.rows[a], im.rows[a + 1])
+        hs = cv2.calcHist([im.hsv[band]], [0, 1], None, [s.hue_bins, s.band_sat_bins], [0, 180, 0, 256]).ravel()
+        v = cv2.calcHist([im.hsv[band]], [2], None, [s.band_val_bins], [0, 256]).ravel()
+        m = im.mag[band].ravel()
+        oh = np.bincount(im.obin[band].ravel(), weights=m, minlength=ob)
+        out += _band_stats(hs, v, im.lab[band].reshape(-1, 3), m, oh, im.lap[band].mean(),
+                           im.dsmall[im.drows[a]:im.drows[a + 1]], s)
     return np.concatenate([np.asarray(x, np.float32).ravel() for x in out])
 
 
-def _masked_band_features(color: np.ndarray, depth: np.ndarray, s: SceneFeatureSettings, boxes) -> np.ndarray:
-    """:func:`_band_features` of the pixels outside the boxes (the same features, in the same order)."""
-    small = cv2.resize(color, (s.band_width, s.band_height), interpolation=cv2.INTER_AREA)
-    dsmall = cv2.resize(depth, (s.band_width // 2, s.band_height // 2),
-                        interpolation=cv2.INTER_NEAREST).astype(np.float32) * 1e-3
-    keep = object_mask(boxes, color.shape[:2], (s.band_height, s.band_width))
-    dkeep = object_mask(boxes, color.shape[:2], dsmall.shape)
-    if keep.mean() < s.mask_min_fraction or dkeep.mean() < s.mask_min_fraction:
-        return _band_features(color, depth, s)  # the objects fill the frame: nothing else to describe
-    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-    lab = cv2.cvtColor(small, cv2.COLOR_RGB2Lab).astype(np.float32) / 255.0
-    gray = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
-    mag = np.sqrt(gx * gx + gy * gy)
-    ang = np.mod(np.arctan2(gy, gx), np.pi)
-    lap = np.abs(cv2.Laplacian(gray, cv2.CV_32F))
+def _masked_band_features(im: _BandImages, s: SceneFeatureSettings, keep: np.ndarray,
+                          dkeep: np.ndarray) -> np.ndarray:
+    """:func:`_band_features` of the pixels where ``keep`` (colour) and ``dkeep`` (depth) are True (the same
+    features, in the same order); a band with too little left uses every kept pixel of the frame."""
     ob = s.band_orient_bins
-    obin = np.minimum((ang / np.pi * ob).astype(np.int64), ob - 1)
-    hbin = np.minimum(hsv[..., 0].astype(np.int64) * s.hue_bins // 180, s.hue_bins - 1)
-    sbin = np.minimum(hsv[..., 1].astype(np.int64) * s.band_sat_bins // 256, s.band_sat_bins - 1)
-    vbin = np.minimum(hsv[..., 2].astype(np.int64) * s.band_val_bins // 256, s.band_val_bins - 1)
-    rows = np.linspace(0, s.band_height, s.bands + 1).astype(int)
-    drows = np.linspace(0, dsmall.shape[0], s.bands + 1).astype(int)
+    hbin = np.minimum(im.hsv[..., 0].astype(np.int64) * s.hue_bins // 180, s.hue_bins - 1)
+    sbin = np.minimum(im.hsv[..., 1].astype(np.int64) * s.band_sat_bins // 256, s.band_sat_bins - 1)
+    vbin = np.minimum(im.hsv[..., 2].astype(np.int64) * s.band_val_bins // 256, s.band_val_bins - 1)
+    rows, drows = im.rows, im.drows
     out = []
-    whole, dwhole = keep, dkeep
     for a in range(s.bands):
         sel = np.zeros_like(keep)
         sel[rows[a]:rows[a + 1]] = keep[rows[a]:rows[a + 1]]
         if sel.sum() < s.mask_min_fraction * (rows[a + 1] - rows[a]) * s.band_width:
-            sel = whole
+            sel = keep
         dsel = np.zeros_like(dkeep)
         dsel[drows[a]:drows[a + 1]] = dkeep[drows[a]:drows[a + 1]]
-        if dsel.sum() < s.mask_min_fraction * (drows[a + 1] - drows[a]) * dsmall.shape[1]:
-            dsel = dwhole
+        if dsel.sum() < s.mask_min_fraction * (drows[a + 1] - drows[a]) * im.dsmall.shape[1]:
+            dsel = dkeep
         hs = np.bincount(hbin[sel] * s.band_sat_bins + sbin[sel], minlength=s.hue_bins * s.band_sat_bins)
         v = np.bincount(vbin[sel], minlength=s.band_val_bins)
-        L = lab[sel]
-        m = mag[sel]
-        oh = np.bincount(obin[sel], weights=m, minlength=ob)
-        out += [np.sqrt(hs / max(hs.sum(), 1.0)), np.sqrt(v / max(v.sum(), 1.0)), L.mean(0), L.std(0),
-                np.sqrt(oh / max(oh.sum(), 1e-6)),
-                [np.log1p(m.mean()), np.log1p(lap[sel].mean()), (m > 40).mean(), (m > 120).mean()]]
-        d = dsmall[dsel]
-        dv = d[d > 0]
-        out.append([dv.size / d.size, *(np.percentile(dv, (10, 50, 90)) / s.depth_max_m)] if dv.size else np.zeros(4))
+        m = im.mag[sel]
+        oh = np.bincount(im.obin[sel], weights=m, minlength=ob)
+        out += _band_stats(hs, v, im.lab[sel], m, oh, im.lap[sel].mean(), im.dsmall[dsel], s)
     return np.concatenate([np.asarray(x, np.float32).ravel() for x in out])
 
 
