@@ -233,11 +233,13 @@ def test_a_mark_that_arrives_late_labels_the_views_it_covers():
     assert [(n.id, n.supernode) for n in a.nodes] == [(n.id, n.supernode) for n in b.nodes]
 
 
-def rotating_views(world, rng, walk, rw=0.01, bias=0.0, noise=0.05, dt=10.0):
+def rotating_views(world, rng, walk, rw=0.01, bias=0.0, noise=0.05, dt=10.0, wall_noise=None):
     """Views of the walk's nodes with their odometry poses, the odometry's heading drifting: a random walk of
     ``rw`` rad/√s (the simulator's drift model) plus ``bias`` rad/s: every later room is turned and shifted,
     not only shifted. The robot stops 1 m short of
-    each object, facing it from the previous one; depth measures the object in the robot frame."""
+    each object, facing it from the previous one; depth measures the object in the robot frame. ``wall_noise``
+    (rad): each view also carries the walls' direction in the odometry frame (the building's axis, 0.2 rad,
+    plus the heading error; mod π/2) with that noise."""
     P = world.positions()
     travelled, t, views = 0.0, 0.0, []
     err = 0.0
@@ -258,8 +260,12 @@ def rotating_views(world, rng, walk, rw=0.01, bias=0.0, noise=0.05, dt=10.0):
         c, s = math.cos(err), math.sin(err)
         obs = odom + np.array([[c, -s], [s, c]]) @ (P[i] - true) + rng.normal(0, noise, 2)
         h = float(wrap_angle(yaw + err))
+        wall = None
+        if wall_noise is not None:
+            q = math.pi / 2
+            wall = float((0.2 + err + rng.normal(0, wall_noise) + q / 2) % q - q / 2)
         views.append(View(world.nodes[i].object, t, t + 2.0, (float(obs[0]), float(obs[1])), h, 20, travelled, 0,
-                          pose=(float(odom[0]), float(odom[1]), h)))
+                          pose=(float(odom[0]), float(odom[1]), h), wall=wall))
         prev, prev_true = i, true
     return views
 

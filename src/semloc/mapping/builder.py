@@ -94,6 +94,13 @@ class MappingConfig(ParamTable):
                              low=1e-3, high=10.0)
     register_gate: float = param(1.0, "a later tour's instance is an inlier of a registration within this (m)",
                                  "§16", low=0.01, high=100.0)
+    walls: bool = param(False, "pose graph: the direction of the walls in each frame's depth gives the robot's "
+                               "heading modulo 90° (a building of right angles), which takes the odometry's "
+                               "heading drift out", "§16")
+    wall_sigma: float = param(0.03, "... error of a stop's wall heading (rad)", "§16", low=1e-4, high=1.0)
+    wall_gate: float = param(0.15, "... a stop's wall heading is used only within this (rad), plus three times the "
+                                   "heading random walk since the last one used, of what the odometry predicts",
+                             "§16", low=0.0, high=0.8)
 
 
 @dataclass
@@ -113,6 +120,7 @@ class View:
     tour: int = 0
     pose: Optional[tuple] = None  # the robot's odometry pose (x, y, yaw) over the view (None: not known)
     facing: Optional[tuple] = None  # (first, last) time a frame faced the object (within face_deg); None: not known
+    wall: Optional[float] = None  # the walls' direction in the odometry frame over the view, modulo π/2 (§16)
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -199,6 +207,7 @@ class MapBuilder:
         self._frame_pos: dict = {}  # seq -> {cls: [xy]} of the open view's frames
         self._frame_pose: dict = {}  # seq -> pose
         self._frame_face: dict = {}  # seq -> {cls: t} of the classes the frame faces
+        self._frame_wall: dict = {}  # seq -> the walls' direction in the odometry frame (mod π/2)
         self._stop: list = []  # the views of the current stop
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
@@ -229,9 +238,12 @@ class MapBuilder:
         self.correction = np.zeros(2)
         self._last_xy = None
 
-    def add_frame(self, t: float, detections, pose: Optional[tuple], seq: int = -1) -> list[View]:
+    def add_frame(self, t: float, detections, pose: Optional[tuple], seq: int = -1,
+                  wall: Optional[float] = None) -> list[View]:
         """One frame: its detections (semloc.core.Detection, the map's vocabulary, ``position`` in the
-        optical frame) and the odometry pose (x, y, yaw) of its stamp. Returns the views it completed."""
+        optical frame) and the odometry pose (x, y, yaw) of its stamp; ``wall``: the direction of the walls in
+        its depth image in the camera's horizontal frame (rad; semloc.perception.walls.wall_direction's
+        ``angle``), None when not measured. Returns the views it completed."""
         self.counts["frames"] += 1
         if pose is None:
             self.counts["frames_no_pose"] += 1
@@ -264,6 +276,11 @@ class MapBuilder:
         self._frame_pos[seq] = located
         self._frame_pose[seq] = pose
         self._frame_face[seq] = facing
+        if wall is not None and pose is not None and math.isfinite(wall):
+            from semloc.perception.walls import wrap_quarter
+
+            yaw = self.mount.yaw if self.mount is not None else 0.0
+            self._frame_wall[seq] = wrap_quarter(float(pose[2]) + yaw + float(wall))
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -318,9 +335,10 @@ class MapBuilder:
             poses = [self._frame_pose.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
             faced = [self._frame_face[s][obs.cls] for s in range(obs.seq_first, obs.seq_last + 1)
                      if obs.cls in self._frame_face.get(s, {})]
+            walls = [self._frame_wall[s] for s in range(obs.seq_first, obs.seq_last + 1) if s in self._frame_wall]
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
-                     (min(faced), max(faced)) if faced else (math.nan, math.nan))
+                     (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls))
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -329,11 +347,13 @@ class MapBuilder:
                 self._frame_pos.pop(s, None)
                 self._frame_pose.pop(s, None)
                 self._frame_face.pop(s, None)
+                self._frame_wall.pop(s, None)
         if len(self._frame_pos) > 4096:  # a long run without views: keep the recent frames only
             for s in sorted(self._frame_pos)[:-1024]:
                 self._frame_pos.pop(s, None)
                 self._frame_pose.pop(s, None)
                 self._frame_face.pop(s, None)
+                self._frame_wall.pop(s, None)
         return out
 
     def add_view(self, v: View) -> None:
@@ -373,7 +393,9 @@ class MapBuilder:
         v = View(cls, views[0].t_start, views[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),
                  circular_mean([x.heading for x in views]), frames[cls], views[-1].travelled, views[-1].tour,
                  _median_pose([x.pose for x in mine if x.pose is not None]) if all(x.pose is not None for x in mine)
-                 else None, _facing_span(mine))
+                 else None, _facing_span(mine),
+                 _quarter_median([x.wall for x in mine if x.wall is not None], [x.n_frames for x in mine
+                                                                                if x.wall is not None]))
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
@@ -527,7 +549,8 @@ class MapBuilder:
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
             return None
-        stops = [Stop(v.cls, v.pose, v.position, 0.5 * (v.t_start + v.t_end), v.travelled, v.tour)
+        stops = [Stop(v.cls, v.pose, v.position, 0.5 * (v.t_start + v.t_end), v.travelled, v.tour,
+                      v.wall if self.cfg.walls else None)
                  for v, _, _ in self.stops]
         if self.cfg.scale_fit:
             stops = rescaled(stops, {k: e["scale"] for k, e in self.scales().items()})
@@ -535,7 +558,7 @@ class MapBuilder:
         weights = [v.n_frames for v, _, _ in self.stops]
         def solved(assoc):
             P, _ = solve(stops, assoc, heading_rw=self.cfg.odom_heading_rw, scale_err=self.cfg.odom_scale_err,
-                         obs_sigma=self.cfg.obs_sigma)
+                         obs_sigma=self.cfg.obs_sigma, wall_sigma=self.cfg.wall_sigma, wall_gate=self.cfg.wall_gate)
             return P, corrected(stops, P)
 
         P, Q = solved(assoc)
@@ -744,6 +767,22 @@ def _facing_span(views) -> Optional[tuple]:
     if not spans:
         return math.nan, math.nan
     return min(a for a, _ in spans), max(b for _, b in spans)
+
+
+def _quarter_median(angles, weights=None) -> Optional[float]:
+    """The central direction of angles taken modulo π/2 (the weighted median of each one's offset from their
+    circular mean at period π/2), in [-π/4, π/4); None for none."""
+    from semloc.perception.walls import wrap_quarter
+
+    if not angles:
+        return None
+    a = np.asarray(angles, dtype=float)
+    w = np.ones(len(a)) if weights is None else np.asarray(weights, dtype=float)
+    m = math.atan2(float(np.sum(w * np.sin(4 * a))), float(np.sum(w * np.cos(4 * a)))) / 4
+    d = wrap_quarter(a - m)
+    order = np.argsort(d)
+    c = np.cumsum(w[order])
+    return float(wrap_quarter(m + d[order][int(np.searchsorted(c, 0.5 * c[-1]))]))
 
 
 def _median_pose(poses) -> Optional[tuple]:

@@ -17,13 +17,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ScaleEstimator", "Stop", "close_loops", "rescaled", "solve", "reassociate"]
+__all__ = ["ScaleEstimator", "Stop", "close_loops", "rescaled", "solve", "reassociate", "wall_drift"]
 
 
 @dataclass(frozen=True)
 class Stop:
     """One stop: its class, its odometry pose (x, y, yaw), its object's position in the odometry frame,
-    its time (s), the odometry distance driven before it (m) and its tour."""
+    its time (s), the odometry distance driven before it (m), its tour and the walls' direction in the
+    odometry frame modulo π/2 (rad, None: not measured)."""
 
     cls: str
     pose: tuple
@@ -31,6 +32,7 @@ class Stop:
     t: float
     travelled: float
     tour: int = 0
+    wall: Optional[float] = None
 
     def local(self) -> np.ndarray:
         """The observation in the robot frame at the stop (what depth measured)."""
@@ -122,7 +124,7 @@ def rescaled(stops: Sequence["Stop"], scale: dict) -> list:
         q = o + (p - o) / k
         d = q - p
         out.append(Stop(s.cls, (float(q[0]), float(q[1]), s.pose[2]), (s.obs[0] + d[0], s.obs[1] + d[1]), s.t,
-                        s.travelled / k, s.tour))
+                        s.travelled / k, s.tour, s.wall))
     return out
 
 
@@ -130,11 +132,47 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+def wall_drift(stops: Sequence[Stop], heading_rw: float = 0.01, gate: float = 0.15) -> list:
+    """Per stop, the odometry's heading error that its walls measure, relative to the tour's first stop with
+    walls (rad, unwrapped; None: no wall heading, or one outside the gate).
+
+    A stop's ``wall`` is the walls' direction in the odometry frame modulo π/2: the true direction (the same
+    everywhere in a building of right angles) plus the odometry's heading error there. Taken in time order,
+    each stop's error is the branch (k·π/2) nearest the last one used; it is used when within ``gate`` +
+    3·heading_rw·√Δt of it (Δt since that one), else left out (a wall that is not one of the building's two
+    directions, or a bad estimate)."""
+    out: list = [None] * len(stops)
+    last: dict = {}  # tour -> (time, wall, unwrapped error) of the last stop used
+    for i in sorted(range(len(stops)), key=lambda i: (stops[i].tour, stops[i].t)):
+        s = stops[i]
+        if s.wall is None or not math.isfinite(s.wall):
+            continue
+        prev = last.get(s.tour)
+        if prev is None:
+            out[i] = 0.0
+            last[s.tour] = (s.t, float(s.wall), 0.0)
+            continue
+        t0, w0, e0 = prev
+        step = float(_wrap_quarter(s.wall - w0))
+        if abs(step) <= gate + 3.0 * heading_rw * math.sqrt(max(0.0, s.t - t0)):
+            out[i] = e0 + step
+            last[s.tour] = (s.t, float(s.wall), e0 + step)
+    return out
+
+
+def _wrap_quarter(a):
+    q = math.pi / 2
+    return (a + q / 2) % q - q / 2
+
+
 def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01, heading_noise: float = 0.02,
-          scale_err: float = 0.02, step_noise: float = 0.02, obs_sigma: float = 0.15) -> tuple:
+          scale_err: float = 0.02, step_noise: float = 0.02, obs_sigma: float = 0.15, wall_sigma: float = 0.03,
+          wall_gate: float = 0.15) -> tuple:
     """The corrected poses (n×3) and instance positions ({instance: (x, y)}) of ``stops`` with ``assoc[i]``
     the instance of stop i. Odometry edge i→i+1 (same tour): σ_θ² = heading_noise² + heading_rw²·Δt,
-    σ_xy = step_noise + scale_err·(distance driven); observation: σ = obs_sigma (m)."""
+    σ_xy = step_noise + scale_err·(distance driven); observation: σ = obs_sigma (m). Stops with walls
+    (:func:`wall_drift`, gate ``wall_gate``): the corrected heading θ_i = odometry θ_i − error_i + c_tour,
+    σ = wall_sigma, with one free offset c per tour (the error of the tour's first stop with walls)."""
     from scipy.optimize import least_squares
     from scipy.sparse import lil_matrix
 
@@ -158,7 +196,12 @@ def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01,
                       1.0 / math.sqrt(heading_noise ** 2 + heading_rw ** 2 * dt)))
     anchors = [i for i in range(n) if i == 0 or stops[i].tour != stops[i - 1].tour]
     w_obs = 1.0 / obs_sigma
-    n_res = 3 * len(edges) + 2 * n + 3 * len(anchors)
+    drift = wall_drift(stops, heading_rw, wall_gate)
+    walled = [i for i in range(n) if drift[i] is not None]
+    tours = sorted({stops[i].tour for i in walled})
+    ccol = {t: 3 * n + 2 * len(inst) + j for j, t in enumerate(tours)}  # per tour: the offset c
+    w_wall = 1.0 / wall_sigma
+    n_res = 3 * len(edges) + 2 * n + 3 * len(anchors) + len(walled)
 
     def residuals(x):
         P = x[:3 * n].reshape(n, 3)
@@ -183,9 +226,12 @@ def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01,
             r[m:m + 2] = (P[i, :2] - P0[i, :2]) * 100.0
             r[m + 2] = _wrap(P[i, 2] - P0[i, 2]) * 100.0
             m += 3
+        for i in walled:
+            r[m] = _wrap(P[i, 2] - (P0[i, 2] - drift[i] + x[ccol[stops[i].tour]])) * w_wall
+            m += 1
         return r
 
-    J = lil_matrix((n_res, 3 * n + 2 * len(inst)), dtype=int)
+    J = lil_matrix((n_res, 3 * n + 2 * len(inst) + len(tours)), dtype=int)
     m = 0
     for i, *_ in edges:
         J[m:m + 3, 3 * i:3 * i + 6] = 1
@@ -198,7 +244,11 @@ def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01,
     for i in anchors:
         J[m:m + 3, 3 * i:3 * i + 3] = 1
         m += 3
-    x0 = np.concatenate([P0.ravel(), L0.ravel()])
+    for i in walled:
+        J[m, 3 * i + 2] = 1
+        J[m, ccol[stops[i].tour]] = 1
+        m += 1
+    x0 = np.concatenate([P0.ravel(), L0.ravel(), np.zeros(len(tours))])
     res = least_squares(residuals, x0, jac_sparsity=J, method="trf", max_nfev=200)
     P = res.x[:3 * n].reshape(n, 3)
     P[:, 2] = _wrap(P[:, 2])

@@ -1,0 +1,181 @@
+"""docs/model.md §16 "Wall headings": the walls' direction from one depth image (semloc.perception.walls),
+and the pose graph taking the odometry's heading drift out with it (semloc.mapping)."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from semloc.core import load_map
+from semloc.mapping import MapBuilder, MappingConfig
+from semloc.mapping.compare import compare_maps
+from semloc.mapping.posegraph import Stop, solve, wall_drift
+from semloc.perception.walls import wall_direction, wrap_quarter
+
+from test_mapping_build import _walk, build, rotating_views
+
+W, H = 320, 240
+INTR = (285.0, 285.0, 159.5, 119.5)
+
+
+def _depth_of_walls(walls, rng=None, noise=0.0):
+    """Depth (mm, uint16) seen from the origin, camera along +x, of vertical walls given as (normal angle in
+    the camera's horizontal frame, distance from the camera along it): each column's nearest wall ahead."""
+    fx, _, cx, _ = INTR
+    u = np.arange(W) + 0.0
+    ray = np.stack([np.ones(W), -(u - cx) / fx], axis=1)  # (x forward, y left) per unit of depth
+    z = np.full(W, np.inf)
+    for ang, dist in walls:
+        n = np.array([math.cos(ang), math.sin(ang)])
+        dn = ray @ n
+        with np.errstate(divide="ignore"):
+            t = np.where(dn > 1e-6, dist / dn, np.inf)
+        z = np.minimum(z, t)
+    z = np.broadcast_to(z, (H, W)).copy()
+    if rng is not None:
+        z = z + rng.normal(0, noise, z.shape) * z ** 2
+    return np.where(np.isfinite(z) & (z < 10), np.round(z * 1000), 0).astype(np.uint16)
+
+
+@pytest.mark.parametrize("ang", [0.0, 0.3, -0.6, 0.78, -0.78])
+def test_one_oblique_wall_gives_its_direction_modulo_a_right_angle(ang):
+    rng = np.random.default_rng(3)
+    w = wall_direction(_depth_of_walls([(ang, 5.0)], rng, 0.002), INTR)
+    assert w is not None
+    assert abs(wrap_quarter(w.angle - ang)) < 0.01, (w, ang)
+    assert -math.pi / 4 <= w.angle < math.pi / 4
+    assert w.support > 0.9 and w.length > 3.0
+
+
+def test_a_corner_of_two_walls_gives_one_direction():
+    w = wall_direction(_depth_of_walls([(0.5, 5.0), (0.5 - math.pi / 2, 3.0)]), INTR)
+    assert w is not None and abs(wrap_quarter(w.angle - 0.5)) < 0.01
+
+
+def test_millimetres_and_metres_agree():
+    d = _depth_of_walls([(0.25, 6.0)], np.random.default_rng(1), 0.002)
+    a, b = wall_direction(d, INTR), wall_direction(d.astype(np.float32) / 1000.0, INTR)
+    assert a is not None and b is not None and a.angle == pytest.approx(b.angle, abs=1e-6)
+
+
+def test_an_object_in_front_is_left_out_by_its_box():
+    """A fronto-parallel board 3 m ahead over most of the view would read as a wall straight ahead (angle 0);
+    its detection box leaves it out and the oblique wall behind is found."""
+    d = _depth_of_walls([(0.4, 6.0)])
+    box = (40, 0, 240, H)
+    d[:, 40:280] = 3000
+    wrong = wall_direction(d, INTR)
+    assert wrong is not None and abs(wrong.angle) < 0.02
+    right = wall_direction(d, INTR, boxes=[box])
+    assert right is not None and abs(wrap_quarter(right.angle - 0.4)) < 0.01
+
+
+def test_no_wall_in_view_is_none():
+    assert wall_direction(np.zeros((H, W), np.uint16), INTR) is None  # no depth at all
+    arc = np.full((H, W), 5000, np.uint16)
+    fx, _, cx, _ = INTR
+    a = np.arctan((np.arange(W) - cx) / fx)
+    arc[:] = (5000 * np.cos(a)).astype(np.uint16)[None, :]  # a round room: range 5 m in every direction
+    assert wall_direction(arc, INTR) is None
+    with pytest.raises(ValueError, match="H x W"):
+        wall_direction(np.zeros(10), INTR)
+
+
+def test_the_simulators_frames_give_the_true_heading_modulo_a_right_angle():
+    """Frames rendered at the stops of a simulated uc3m tour (dev seed 205, the first 60 s): the walls'
+    direction plus the robot's true heading is the rooms' axis (0 in this layout) within 0.05 rad on 90 % of
+    the frames, boxes of the objects in view left out."""
+    from semloc.sim.layout import Layout
+    from semloc.sim.record import walk_frames
+    from semloc.sim.render import Renderer
+
+    world = load_map("worlds/uc3m.yaml")
+    lay = Layout.from_world(world)
+    frames = [f for f in walk_frames(world, lay, 60.0, 5.0, 205, walk="cover")]
+    rend = Renderer(world, W, H, seed=205, layout=lay)
+    rng = np.random.default_rng([205, 4])
+    errs = []
+    for fr in frames:
+        rf = rend.render(fr, rng)
+        if fr.node is None:
+            continue
+        w = wall_direction(rf.depth, rend.intr, boxes=[o["bbox"] for o in rf.objects])
+        if w is not None:
+            errs.append(abs(wrap_quarter(fr.pose[2] + w.angle)))
+    assert len(errs) >= 60
+    assert np.median(errs) < 0.02 and np.mean(np.array(errs) < 0.05) >= 0.9, np.percentile(errs, [50, 90])
+
+
+def test_wall_drift_unwraps_across_the_quarter_turn_and_gates_outliers():
+    """The odometry's heading error grows past π/4; the walls' direction (mod π/2) wraps, the unwrapped drift
+    does not. A stop whose walls disagree with the prediction (a wall off the building's axes) is left out."""
+    err = np.linspace(0.0, 1.2, 25)  # rad over 25 stops, 10 s apart
+    walls = [float(wrap_quarter(0.3 + e)) for e in err]
+    walls[12] = float(wrap_quarter(walls[12] + 0.5))  # an outlier
+    stops = [Stop("chair", (0.0, 0.0, 0.0), (1.0, 0.0), 10.0 * i, 0.0, 0, w) for i, w in enumerate(walls)]
+    d = wall_drift(stops, heading_rw=0.01, gate=0.15)
+    assert d[12] is None
+    assert np.allclose([d[i] for i in range(25) if i != 12], [err[i] for i in range(25) if i != 12], atol=1e-9)
+    stops[0] = replace(stops[0], wall=None)  # the first with walls is the reference
+    assert wall_drift(stops)[1] == 0.0
+
+
+def test_solve_uses_wall_headings_to_undo_drift_without_a_loop():
+    """A straight out-and-back-free tour (no revisit: the pose graph alone cannot see the drift): with the
+    walls, the corrected headings follow the truth."""
+    rng = np.random.default_rng(4)
+    n, err, stops, truth = 30, 0.0, [], []
+    x = np.zeros(2)
+    ox = np.zeros(2)
+    for i in range(n):
+        th = 0.0 if i < 15 else math.pi / 2
+        if i:
+            err += 0.03 * math.sqrt(10.0) * rng.normal()
+            step = np.array([math.cos(th), math.sin(th)]) * 2.0
+            x = x + step
+            c, s = math.cos(err), math.sin(err)
+            ox = ox + np.array([[c, -s], [s, c]]) @ step
+        obs_local = np.array([1.0, 0.0])
+        c, s = math.cos(th + err), math.sin(th + err)
+        obs = ox + np.array([[c, -s], [s, c]]) @ obs_local
+        stops.append(Stop(f"c{i}", (float(ox[0]), float(ox[1]), th + err), (float(obs[0]), float(obs[1])),
+                          10.0 * i, 2.0 * i, 0, float(wrap_quarter(err + rng.normal(0, 0.01)))))
+        truth.append(th)
+    assoc = list(range(n))
+    P_plain, _ = solve([replace(s, wall=None) for s in stops], assoc, heading_rw=0.03)
+    P_wall, _ = solve(stops, assoc, heading_rw=0.03)
+    e_plain = np.abs(np.angle(np.exp(1j * (P_plain[:, 2] - truth))))
+    e_wall = np.abs(np.angle(np.exp(1j * (P_wall[:, 2] - truth))))
+    assert e_wall.max() < 0.05 and e_plain.max() > 0.2, (e_wall.max(), e_plain.max())
+
+
+def test_the_builder_with_walls_maps_tours_the_pose_graph_alone_cannot():
+    """Synthetic uc3m tours (seeds 204-211, all of them) with twice the simulator's heading drift; each view
+    carries the walls' direction the odometry sees (0.01 rad noise). With ``walls`` at least three more of
+    the eight tours are mapped within 0.5 m and the mean recall is higher (one tour, 205, loses two nodes)."""
+    world = load_map("worlds/uc3m.yaml")
+    ok_plain = ok_walls = 0
+    rec_plain = rec_walls = 0.0
+    for seed in range(204, 212):
+        rng = np.random.default_rng(seed)
+        views = rotating_views(world, rng, _walk(world, rng), rw=0.02, wall_noise=0.01)
+        plain = compare_maps(build(world, views).world(), world)
+        walls = compare_maps(build(world, views, MappingConfig(walls=True)).world(), world)
+        ok_plain += plain["node_recall"] >= 0.95 and plain["node_precision"] >= 0.95
+        ok_walls += walls["node_recall"] >= 0.95 and walls["node_precision"] >= 0.95
+        rec_plain += plain["node_recall"] / 8
+        rec_walls += walls["node_recall"] / 8
+    assert ok_walls >= ok_plain + 3 and rec_walls > rec_plain + 0.05, (ok_plain, ok_walls, rec_plain, rec_walls)
+
+
+def test_a_frames_walls_reach_its_view_and_stop():
+    """add_frame's ``wall`` (camera frame) plus the odometry yaw is the view's walls direction (mod π/2)."""
+    from semloc.core import Detection
+
+    b = MapBuilder(["chair", "table"], ["office"])
+    for k in range(10):
+        b.add_frame(0.1 * k, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], (0.0, 0.0, 1.0), k,
+                    wall=-0.2 + 0.001 * k)
+    b.flush()
+    assert b.views[0].wall == pytest.approx(wrap_quarter(0.8 + 0.0045), abs=0.001)
+    assert b.stops[0][0].wall == pytest.approx(b.views[0].wall)
