@@ -22,6 +22,9 @@ convolutions at strides 2–16 of about 0.28 / 1.1 GMAC (320 / 640), against
 ~4.4 GMAC for YOLOv8n at 640; its figures scale the network stage, not what a
 trained model detects.
 
+And the walls' direction that map building measures in every frame's depth
+(semloc.perception.walls), against the svm pipeline's time per frame.
+
     .venv/bin/python benchmarks/bench_perception.py [--frames 60] [--models DIR] [--no-onnx]
 """
 from __future__ import annotations
@@ -143,9 +146,33 @@ def main(argv=None) -> int:
               f"({naive[0] / max(per['regions'], 1e-9):.1f}x faster); {naive[2]:.1f} candidates a frame "
               f"vs {naive[3]:.1f} with one per component ({naive[1] * 1e3:.2f} ms, candidates cost "
               f"{per['regions'] / max(naive[1], 1e-9):.2f}x in the region stage)")
+    bench_walls(rendered, rows, a.repeats)
     if not a.no_onnx:
         bench_onnx(rendered, rows, world, a)
     return 0
+
+
+def bench_walls(rendered: dict, svm_rows: list, repeats: int) -> None:
+    """The walls' direction of map building (docs/model.md §16 "Wall headings") on the same frames, against
+    the svm pipeline's end-to-end time measured above (what map building pays per frame anyway)."""
+    from semloc.drivers.base import CameraIntrinsics
+    from semloc.perception.walls import wall_direction
+
+    print("\nwall direction (map building, semloc.perception.walls), per frame:")
+    for name, per, _ in svm_rows:
+        frames = rendered[name]
+        h, w = frames[0][1].shape
+        intr = CameraIntrinsics.xtion(w, h)
+        found = 0
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            for _, depth in frames:
+                found += wall_direction(depth, intr) is not None
+        dt = (time.perf_counter() - t0) / (repeats * len(frames))
+        tot = sum(per.values())
+        print(f"  {name}: {dt * 1e3:.2f} ms ({dt / tot:.2f}x the svm pipeline's {tot * 1e3:.2f} ms; "
+              f"{found} of {repeats * len(frames)} frames gave one: these frames face their objects from close, "
+              f"no boxes left out)")
 
 
 def bench_onnx(rendered: dict, svm_rows: list, world, a) -> None:

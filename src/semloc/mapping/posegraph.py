@@ -132,7 +132,7 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def wall_drift(stops: Sequence[Stop], heading_rw: float = 0.01, gate: float = 0.15) -> list:
+def wall_drift(stops: Sequence[Stop], heading_rw: Optional[float] = None, gate: Optional[float] = None) -> list:
     """Per stop, the odometry's heading error that its walls measure, relative to the tour's first stop with
     walls (rad, unwrapped; None: no wall heading, or one outside the gate).
 
@@ -140,7 +140,9 @@ def wall_drift(stops: Sequence[Stop], heading_rw: float = 0.01, gate: float = 0.
     everywhere in a building of right angles) plus the odometry's heading error there. Taken in time order,
     each stop's error is the branch (k·π/2) nearest the last one used; it is used when within ``gate`` +
     3·heading_rw·√Δt of it (Δt since that one), else left out (a wall that is not one of the building's two
-    directions, or a bad estimate)."""
+    directions, or a bad estimate). Defaults: MappingConfig's ``odom_heading_rw`` and ``wall_gate``."""
+    heading_rw = _default("odom_heading_rw") if heading_rw is None else heading_rw
+    gate = _default("wall_gate") if gate is None else gate
     out: list = [None] * len(stops)
     last: dict = {}  # tour -> (time, wall, unwrapped error) of the last stop used
     for i in sorted(range(len(stops)), key=lambda i: (stops[i].tour, stops[i].t)):
@@ -160,22 +162,36 @@ def wall_drift(stops: Sequence[Stop], heading_rw: float = 0.01, gate: float = 0.
     return out
 
 
+def _default(name: str):
+    """The default of a MappingConfig setting (one table: semloc.mapping.builder)."""
+    from semloc.mapping.builder import MappingConfig
+
+    return getattr(MappingConfig(), name)
+
+
 def _wrap_quarter(a):
     q = math.pi / 2
     return (a + q / 2) % q - q / 2
 
 
-def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: float = 0.01, heading_noise: float = 0.02,
-          scale_err: float = 0.02, step_noise: float = 0.02, obs_sigma: float = 0.15, wall_sigma: float = 0.03,
-          wall_gate: float = 0.15) -> tuple:
+def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: Optional[float] = None,
+          heading_noise: float = 0.02, scale_err: Optional[float] = None, step_noise: float = 0.02,
+          obs_sigma: Optional[float] = None, wall_sigma: Optional[float] = None,
+          wall_gate: Optional[float] = None) -> tuple:
     """The corrected poses (n×3) and instance positions ({instance: (x, y)}) of ``stops`` with ``assoc[i]``
     the instance of stop i. Odometry edge i→i+1 (same tour): σ_θ² = heading_noise² + heading_rw²·Δt,
     σ_xy = step_noise + scale_err·(distance driven); observation: σ = obs_sigma (m). Stops with walls
     (:func:`wall_drift`, gate ``wall_gate``): the corrected heading θ_i = odometry θ_i − error_i + c_tour,
-    σ = wall_sigma, with one free offset c per tour (the error of the tour's first stop with walls)."""
+    σ = wall_sigma, with one free offset c per tour (the error of the tour's first stop with walls).
+    A setting left None is MappingConfig's (odom_heading_rw, odom_scale_err, obs_sigma, wall_sigma, wall_gate)."""
     from scipy.optimize import least_squares
     from scipy.sparse import lil_matrix
 
+    heading_rw = _default("odom_heading_rw") if heading_rw is None else heading_rw
+    scale_err = _default("odom_scale_err") if scale_err is None else scale_err
+    obs_sigma = _default("obs_sigma") if obs_sigma is None else obs_sigma
+    wall_sigma = _default("wall_sigma") if wall_sigma is None else wall_sigma
+    wall_gate = _default("wall_gate") if wall_gate is None else wall_gate
     n = len(stops)
     P0 = np.array([s.pose for s in stops], dtype=float)
     Z = np.array([s.local() for s in stops])
