@@ -73,6 +73,8 @@ def test_build_summary_and_map(built):
     assert summary["frames"] == 450 and summary["frames_no_pose"] == 0
     assert set(w.objects) == set(load_map(UC3M).objects)
     assert all(s.scene is None for s in w.supernodes)  # no marks: labels are learned on the first visit
+    wl = summary["walls"]  # wall headings (on by default): most frames and stops have the walls' direction
+    assert wl["on"] and wl["frames"] > 0.5 * 450 and wl["stops_with_walls"] >= wl["stops_used"] > 0.5 * wl["stops"]
 
 
 def test_show_and_compare(built, semloc_cmd_m, tmp_path):

@@ -146,6 +146,11 @@ def format_summary(s: dict) -> str:
     per = ", ".join(f"{c} {n}" for c, n in sorted(s["per_class"].items()))
     lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")
+    wl = s.get("walls")
+    if wl:
+        lines.append(f"wall headings: {wl['frames']} frames gave the walls' direction; {wl['stops_with_walls']} of "
+                     f"{wl['stops']} stops have one, {wl['stops_used']} used" if wl["on"] else
+                     "wall headings: off (--setting walls=true to use them)")
     lines.append(f"frames used: {s['frames'] - s['frames_no_pose']} of {s['frames']}; detections located "
                  f"{s['detections_located']}, not located {s['detections_unlocated']}; views without a "
                  f"position {s['views_unlocated']}; drift corrections {s['corrections']}")

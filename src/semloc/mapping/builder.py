@@ -213,7 +213,7 @@ class MapBuilder:
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
-                       "corrections": 0}
+                       "corrections": 0, "frames_with_walls": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -282,6 +282,7 @@ class MapBuilder:
 
             yaw = self.mount.yaw if self.mount is not None else 0.0
             self._frame_wall[seq] = wrap_quarter(float(pose[2]) + yaw + float(wall))
+            self.counts["frames_with_walls"] += 1
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -747,7 +748,20 @@ class MapBuilder:
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(self.instances) - w.N, tours=len({v.tour for v in self.visits}))
+        out["walls"] = self.walls_summary()
         return out
+
+    def walls_summary(self) -> dict:
+        """The wall headings of the pose graph (§16): on or off, the stops with a wall direction and those the
+        unwrapping used (the rest disagreed with the odometry beyond the gate)."""
+        from semloc.mapping.posegraph import Stop, wall_drift
+
+        stops = [Stop(v.cls, v.pose or (0.0, 0.0, 0.0), v.position or (0.0, 0.0), 0.5 * (v.t_start + v.t_end),
+                      v.travelled, v.tour, v.wall) for v, _, _ in self.stops]
+        used = wall_drift(stops, self.cfg.odom_heading_rw, self.cfg.wall_gate)
+        return {"on": bool(self.cfg.walls), "frames": self.counts["frames_with_walls"], "stops": len(stops),
+                "stops_with_walls": sum(st.wall is not None for st in stops),
+                "stops_used": sum(u is not None for u in used)}
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
