@@ -231,7 +231,8 @@ def drift_floor(path: str, truth: WorldMap, config: Optional[MappingConfig] = No
     ground truth (each run of frames facing one node is a stop observing that node exactly where it is,
     from the true pose), with the recorded odometry divided by its scale error (known exactly here: odometry
     distance over true distance; the builder estimates it from depth, §16 "Odometry scale"); then the pose
-    graph of docs/model.md §16. Returns the
+    graph of docs/model.md §16, without wall headings (the ground truth's stops carry no depth image; the
+    builder's walls can do better than this "floor" where a tour does not come back). Returns the
     share of nodes within 0.5 m of their true place after one rigid alignment (as ``compare``), the median
     error, the same per room (each room aligned on its own), and the same without the pose graph."""
     from semloc.drivers import recording_driver
@@ -397,7 +398,7 @@ def format_summary(s: dict) -> str:
     lines.append("")
     lines.append("| world | node precision, scale fitted | node recall, scale fitted | edge recall, scale fitted | "
                  "scale left in the built map | position error of matches (m) | drift floor: nodes within 0.5 m (pose "
-                 "graph; each room aligned; odometry alone) |")
+                 "graph without wall headings; each room aligned; odometry alone) |")
     lines.append("|---|---|---|---|---|---|---|")
     for key, f in s.items():
         lines.append(f"| {key} | {mm(f.get('node_precision_scaled'))} | {mm(f.get('node_recall_scaled'))} | "
@@ -421,7 +422,7 @@ def format_seeds(rows: Sequence[dict]) -> str:
 
     lines = ["| world | seed | nodes built/true | precision | recall | all rooms right | edge recall | spurious | "
              "node MAP % true → built | room MAP % true → built | each room aligned: precision / recall / rooms "
-             "right | drift floor (pose graph / odometry) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "right | drift floor (pose graph without walls / odometry) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['world']} | {r['seed']} | {r.get('built_nodes', '—')}/{r.get('true_nodes', '—')} | "
                      f"{f2(r.get('node_precision'))} | {f2(r.get('node_recall'))} | {yes(r.get('all_rooms_right'))} | "
