@@ -116,6 +116,18 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
         said = _wait(scale_said, 10, "mapping_node's diagnostics")
         assert said.startswith(("not measured", "1 (estimate")) or float(said.split()[0]) > 0.5, said
 
+        # ... and how many frames' depth images gave the walls' direction (§16 "Wall headings", on by default)
+        def walls_said():
+            for _, arr in diags.snapshot()[::-1]:
+                for st in arr.status:
+                    if "mapping" in st.name:
+                        v = {kv.key: kv.value for kv in st.values}.get("wall headings", "")
+                        if v.endswith("frames") and int(v.split()[0]) > 0:
+                            return v
+            return None
+
+        _wait(walls_said, 10, "wall headings in mapping_node's diagnostics")
+
         # the bridge serves the map so far; a teleop's mark goes the whole way round
         session = open_session(make_config(mode="client", connect=[endpoint]), "test laptop")
         mon = MonitorClient(session)

@@ -59,7 +59,8 @@ def _peaks(P: np.ndarray, angles: np.ndarray, bin_m: float, width: int) -> np.nd
 
 
 def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15, 0.5), min_columns: float = 0.2,
-                   min_support: float = 0.7, min_length: float = 1.5, box_margin: int = 4, bin_m: float = 0.12) -> Optional[WallDirection]:
+                   min_support: float = 0.7, min_length: float = 1.5, box_margin: int = 4,
+                   bin_m: float = 0.12) -> Optional[WallDirection]:
     """The direction of the walls in one depth image, or None when too little wall is in view.
 
     Parameters

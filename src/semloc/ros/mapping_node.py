@@ -6,6 +6,9 @@ Subscribes
     odom              nav_msgs/Odometry       the pose (x, y, yaw) of each frame
     /semloc/room_mark semloc/RoomMark         room marks (semloc teleop's m key through zenoh_bridge,
                                               ``~mark_room``, rostopic pub)
+    camera/depth/image_raw, camera/depth/camera_info   raw depth images and their intrinsics (with
+                                              ``~mapping/walls``, the default: the walls' direction of each
+                                              detections message's image, docs/model.md §16 "Wall headings")
 
 and feeds every detections message, with the odometry pose of its stamp, to
 :class:`semloc.mapping.MapBuilder` (docs/model.md §16: views located from depth
@@ -20,6 +23,8 @@ and of the view segmentation (``~pipeline/NAME``, all but ``min_view_frames``: m
 ``~mapping/min_view_frames``) come from their tables.
 """
 from __future__ import annotations
+
+import collections
 
 import copy
 import sys
@@ -53,6 +58,11 @@ INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
     Iface("sub", "odom", "nav_msgs/Odometry", "the robot's pose for each frame (x, y, yaw)"),
     Iface("sub", "/semloc/room_mark", "semloc/RoomMark", "room marks: the room of the views from its stamp on"),
+    Iface("sub", "camera/depth/image_raw", "sensor_msgs/Image",
+          "raw depth images (16UC1 mm / 32FC1 m) with the detections' stamps: the walls' direction "
+          "(docs/model.md §16 \"Wall headings\")", "~mapping/walls"),
+    Iface("sub", "camera/depth/camera_info", "sensor_msgs/CameraInfo", "the depth images' intrinsics",
+          "~mapping/walls"),
     Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the marks of ~mark_room, stamped now (latched)"),
     Iface("pub", "~map", "std_msgs/String", "the map so far, as the map file's YAML (latched; zenoh_bridge "
           "serves it to semloc monitor)"),
@@ -105,6 +115,16 @@ class MappingNode:
         self.sub_det = rospy.Subscriber("detections", DetectionArray, self.on_detections, queue_size=100)
         self.sub_odom = rospy.Subscriber("odom", Odometry, self.on_odom, queue_size=200)
         self.sub_mark = rospy.Subscriber(MARK_TOPIC, RoomMark, self.on_mark, queue_size=50)
+        # wall headings (§16): the depth image of each detections message, by stamp
+        self.depths: "collections.OrderedDict[int, object]" = collections.OrderedDict()
+        self.info = None
+        self.sub_depth = self.sub_info = None
+        if self.builder.cfg.walls:
+            from sensor_msgs.msg import CameraInfo, Image
+
+            self.sub_depth = rospy.Subscriber("camera/depth/image_raw", Image, self.on_depth, queue_size=5,
+                                              buff_size=2 ** 24)
+            self.sub_info = rospy.Subscriber("camera/depth/camera_info", CameraInfo, self.on_info, queue_size=5)
         self.srv_save = rospy.Service("save_map", SaveMap, self.on_save)
         self.diag = Diagnostics(f"semloc mapping {p['name'] or ''}".strip())
         self.diag.add("mapping", self.diag_mapping)
@@ -123,6 +143,42 @@ class MappingNode:
             return
         self.odom.add(stamp, (pose.x, pose.y, pose.heading))  # time going back (a replay restarted) clears it
 
+    def on_depth(self, msg):
+        from semloc.ros import convert
+
+        try:
+            stamp = convert.stamp_to_ns(msg.header.stamp)
+        except convert.BadMessage as exc:
+            self.bad.drop(self.sub_depth.name, exc)
+            return
+        with self.lock:
+            self.depths[stamp] = msg  # decoded only when its detections come
+            while len(self.depths) > 60:
+                self.depths.popitem(last=False)
+
+    def on_info(self, msg):
+        self.info = msg
+
+    def wall_at(self, stamp_ns: int, dets):
+        """The walls' direction (camera frame, rad) in the depth image of ``stamp_ns``, the detections' boxes
+        left out; None without that image, its intrinsics, or walls in view."""
+        from semloc.drivers import ros_images
+        from semloc.perception.walls import wall_direction
+        from semloc.ros import convert
+
+        with self.lock:
+            msg = self.depths.pop(stamp_ns, None)
+        if msg is None or self.info is None:
+            return None
+        try:
+            depth = ros_images.decode_depth_image(msg)
+            intr = convert.intrinsics_from_msg(self.info, depth.shape[1], depth.shape[0])
+        except (ros_images.BadMessage, ValueError) as exc:
+            self.bad.drop(self.sub_depth.name, exc)
+            return None
+        w = wall_direction(depth, intr, boxes=[d.bbox for d in dets if d.bbox is not None])
+        return None if w is None else w.angle
+
     def pose_at(self, stamp_ns: int):
         """The odometry pose nearest ``stamp_ns`` within ~odom_max_age, else None."""
         return self.odom.nearest(stamp_ns, self.p["odom_max_age"])
@@ -140,9 +196,10 @@ class MappingNode:
             self.bad.drop(topic, exc)
             return
         pose = self.pose_at(stamp)
+        wall = self.wall_at(stamp, dets) if self.sub_depth is not None and pose is not None else None
         try:
             with self.lock:
-                views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq))
+                views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq), wall=wall)
                 if views:
                     self.changed = True
         except MappingError as exc:
@@ -261,6 +318,8 @@ class MappingNode:
         else:
             stat.add("odometry scale", f"1 (estimate {scale['estimate']:.4f} from {scale['runs']} runs not "
                                        f"trusted yet: too little motion or beyond scale_max)")
+        # docs/model.md §16 "Wall headings": frames whose depth gave the walls' direction
+        stat.add("wall headings", f"{s.get('frames_with_walls', 0)} frames" if self.builder.cfg.walls else "off")
         w = self.last_world
         stat.add("nodes", str(0 if w is None else w.N))
         stat.add("rooms", str(0 if w is None else w.M))
