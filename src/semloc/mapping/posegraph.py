@@ -141,6 +141,8 @@ def wall_drift(stops: Sequence[Stop], heading_rw: Optional[float] = None, gate: 
     each stop's error is the branch (k·π/2) nearest the last one used; it is used when within ``gate`` +
     3·heading_rw·√Δt of it (Δt since that one), else left out (a wall that is not one of the building's two
     directions, or a bad estimate). Defaults: MappingConfig's ``odom_heading_rw`` and ``wall_gate``."""
+    from semloc.perception.walls import wrap_quarter
+
     heading_rw = _default("odom_heading_rw") if heading_rw is None else heading_rw
     gate = _default("wall_gate") if gate is None else gate
     out: list = [None] * len(stops)
@@ -155,7 +157,7 @@ def wall_drift(stops: Sequence[Stop], heading_rw: Optional[float] = None, gate: 
             last[s.tour] = (s.t, float(s.wall), 0.0)
             continue
         t0, w0, e0 = prev
-        step = float(_wrap_quarter(s.wall - w0))
+        step = float(wrap_quarter(s.wall - w0))
         if abs(step) <= gate + 3.0 * heading_rw * math.sqrt(max(0.0, s.t - t0)):
             out[i] = e0 + step
             last[s.tour] = (s.t, float(s.wall), e0 + step)
@@ -167,11 +169,6 @@ def _default(name: str):
     from semloc.mapping.builder import MappingConfig
 
     return getattr(MappingConfig(), name)
-
-
-def _wrap_quarter(a):
-    q = math.pi / 2
-    return (a + q / 2) % q - q / 2
 
 
 def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: Optional[float] = None,
