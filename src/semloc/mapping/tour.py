@@ -84,7 +84,7 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
     mount = default_mount() if mount == "default" else mount
     rec = Recognizer.load(models_dir, detector).for_world(list(objects), list(scenes), "the map being built")
     det = rec.detector
-    from semloc.perception.walls import wall_direction
+    from semloc.perception.walls import frame_wall_angle
 
     main: Optional[MapBuilder] = None
     per_tour = []
@@ -110,10 +110,8 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
                 if frame.odom_xy is not None and frame.odom_heading is not None:
                     pose = (frame.odom_xy[0], frame.odom_xy[1], frame.odom_heading)
                 wall = None
-                if b.cfg.walls and frame.depth is not None and pose is not None:
-                    w = wall_direction(frame.depth, frame.intrinsics,
-                                       boxes=[d.bbox for d in r.detections if d.bbox is not None])
-                    wall = None if w is None else w.angle
+                if b.cfg.walls and pose is not None:
+                    wall = frame_wall_angle(frame.depth, frame.intrinsics, r.detections)
                 b.add_frame(frame.t, r.detections, pose, frame.seq, wall=wall)
                 n += 1
                 if max_frames and n >= max_frames:

@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["WallDirection", "wall_direction", "wrap_quarter"]
+__all__ = ["WallDirection", "frame_wall_angle", "wall_direction", "wrap_quarter"]
 
 
 @dataclass(frozen=True)
@@ -144,3 +144,13 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
     if support < min_support or longest < min_length:
         return None
     return WallDirection(wrap_quarter(a), support, int(len(P)), longest)
+
+
+def frame_wall_angle(depth, intrinsics, detections) -> Optional[float]:
+    """What map building takes from a frame (``semloc map build`` and the live mapping node alike): the walls'
+    :attr:`WallDirection.angle` in ``depth`` with the boxes of ``detections`` (semloc.core.Detection) left
+    out, or None when there is no depth or no wall direction."""
+    if depth is None:
+        return None
+    w = wall_direction(depth, intrinsics, boxes=[d.bbox for d in detections if d.bbox is not None])
+    return None if w is None else w.angle

@@ -163,7 +163,7 @@ class MappingNode:
         """The walls' direction (camera frame, rad) in the depth image of ``stamp_ns``, the detections' boxes
         left out; None without that image, its intrinsics, or walls in view."""
         from semloc.drivers import ros_images
-        from semloc.perception.walls import wall_direction
+        from semloc.perception.walls import frame_wall_angle
         from semloc.ros import convert
 
         with self.lock:
@@ -176,8 +176,7 @@ class MappingNode:
         except (ros_images.BadMessage, ValueError) as exc:
             self.bad.drop(self.sub_depth.name, exc)
             return None
-        w = wall_direction(depth, intr, boxes=[d.bbox for d in dets if d.bbox is not None])
-        return None if w is None else w.angle
+        return frame_wall_angle(depth, intr, dets)
 
     def pose_at(self, stamp_ns: int):
         """The odometry pose nearest ``stamp_ns`` within ~odom_max_age, else None."""
