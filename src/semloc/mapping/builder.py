@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Optional, Sequence
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -124,6 +124,17 @@ class View:
     wall: Optional[float] = None  # the walls' direction in the odometry frame over the view, modulo π/2 (§16)
 
 
+class _FrameRecord(NamedTuple):
+    """What a frame of the open view keeps until its view closes: ``located`` {cls: [xy]} (odometry frame),
+    the odometry ``pose`` (None: none), ``facing`` {cls: t} of the classes it faces, and ``wall``, the walls'
+    direction in the odometry frame (mod π/2; None: not measured)."""
+
+    located: dict
+    pose: Optional[tuple]
+    facing: dict
+    wall: Optional[float]
+
+
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
     """docs/model.md §16: a detection's optical-frame point (x right, y down, z forward, m) to (x, y) in the
     odometry frame, given the robot's odometry ``pose`` (x, y, yaw) and the camera ``mount``
@@ -205,10 +216,7 @@ class MapBuilder:
         self.correction = np.zeros(2)
         self.travelled = 0.0
         self._last_xy: Optional[tuple] = None
-        self._frame_pos: dict = {}  # seq -> {cls: [xy]} of the open view's frames
-        self._frame_pose: dict = {}  # seq -> pose
-        self._frame_face: dict = {}  # seq -> {cls: t} of the classes the frame faces
-        self._frame_wall: dict = {}  # seq -> the walls' direction in the odometry frame (mod π/2)
+        self._frames: dict = {}  # seq -> _FrameRecord of the open view's frames
         self._stop: list = []  # the views of the current stop
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
@@ -274,15 +282,14 @@ class MapBuilder:
             located.setdefault(d.cls, []).append(xy)
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
-        self._frame_pos[seq] = located
-        self._frame_pose[seq] = pose
-        self._frame_face[seq] = facing
+        wall_odom = None
         if wall is not None and pose is not None and math.isfinite(wall):
             from semloc.perception.walls import wrap_quarter
 
             yaw = self.mount.yaw if self.mount is not None else 0.0
-            self._frame_wall[seq] = wrap_quarter(float(pose[2]) + yaw + float(wall))
+            wall_odom = wrap_quarter(float(pose[2]) + yaw + float(wall))
             self.counts["frames_with_walls"] += 1
+        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom)
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -328,16 +335,15 @@ class MapBuilder:
     def _views(self, obs_list) -> list[View]:
         out = []
         for obs in obs_list:
-            pts = [xy for s in range(obs.seq_first, obs.seq_last + 1)
-                   for xy in self._frame_pos.get(s, {}).get(obs.cls, [])]
+            recs = [self._frames[s] for s in range(obs.seq_first, obs.seq_last + 1) if s in self._frames]
+            pts = [xy for r in recs for xy in r.located.get(obs.cls, [])]
             pos = None
             if pts:
                 a = np.array(pts)
                 pos = (float(np.median(a[:, 0])), float(np.median(a[:, 1])))
-            poses = [self._frame_pose.get(s) for s in range(obs.seq_first, obs.seq_last + 1)]
-            faced = [self._frame_face[s][obs.cls] for s in range(obs.seq_first, obs.seq_last + 1)
-                     if obs.cls in self._frame_face.get(s, {})]
-            walls = [self._frame_wall[s] for s in range(obs.seq_first, obs.seq_last + 1) if s in self._frame_wall]
+            poses = [r.pose for r in recs]
+            faced = [r.facing[obs.cls] for r in recs if obs.cls in r.facing]
+            walls = [r.wall for r in recs if r.wall is not None]
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
                      (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls))
@@ -345,17 +351,11 @@ class MapBuilder:
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
             last = obs_list[-1].seq_last
-            for s in [s for s in self._frame_pos if s <= last]:
-                self._frame_pos.pop(s, None)
-                self._frame_pose.pop(s, None)
-                self._frame_face.pop(s, None)
-                self._frame_wall.pop(s, None)
-        if len(self._frame_pos) > 4096:  # a long run without views: keep the recent frames only
-            for s in sorted(self._frame_pos)[:-1024]:
-                self._frame_pos.pop(s, None)
-                self._frame_pose.pop(s, None)
-                self._frame_face.pop(s, None)
-                self._frame_wall.pop(s, None)
+            for s in [s for s in self._frames if s <= last]:
+                del self._frames[s]
+        if len(self._frames) > 4096:  # a long run without views: keep the recent frames only
+            for s in sorted(self._frames)[:-1024]:
+                del self._frames[s]
         return out
 
     def add_view(self, v: View) -> None:
