@@ -422,7 +422,8 @@ def format_seeds(rows: Sequence[dict]) -> str:
 
     lines = ["| world | seed | nodes built/true | precision | recall | all rooms right | edge recall | spurious | "
              "node MAP % true → built | room MAP % true → built | each room aligned: precision / recall / rooms "
-             "right | drift floor (pose graph without walls / odometry) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "right | drift floor (pose graph without walls / odometry) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['world']} | {r['seed']} | {r.get('built_nodes', '—')}/{r.get('true_nodes', '—')} | "
                      f"{f2(r.get('node_precision'))} | {f2(r.get('node_recall'))} | {yes(r.get('all_rooms_right'))} | "
@@ -527,7 +528,15 @@ def run(args) -> int:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m semloc.mapping.evaluate", description=__doc__.splitlines()[0])
     add_arguments(p)
-    return run(p.parse_args(argv))
+    args = p.parse_args(argv)
+    from semloc.cli import CLIError
+    from semloc.core.params import ParamError
+
+    try:
+        return run(args)
+    except (MappingError, ParamError, CLIError) as exc:  # one line, exit 2, as `semloc map evaluate`
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
