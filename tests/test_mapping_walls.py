@@ -173,10 +173,96 @@ def test_a_frames_walls_reach_its_view_and_stop():
     """add_frame's ``wall`` (camera frame) plus the odometry yaw is the view's walls direction (mod π/2)."""
     from semloc.core import Detection
 
-    b = MapBuilder(["chair", "table"], ["office"])
+    b = MapBuilder(["chair", "table"], ["office"], MappingConfig(wall_odometry=False))
     for k in range(10):
         b.add_frame(0.1 * k, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], (0.0, 0.0, 1.0), k,
                     wall=-0.2 + 0.001 * k)
     b.flush()
     assert b.views[0].wall == pytest.approx(wrap_quarter(0.8 + 0.0045), abs=0.001)
     assert b.stops[0][0].wall == pytest.approx(b.views[0].wall)
+
+
+def _drifting_tour(seed, n=3000, dt=0.2, rw=0.01, wall_every=1, gap=None):
+    """A robot driving a square loop 20 m a side at 0.5 m/s in a right-angled building: true poses, odometry
+    whose heading error is a random walk (translation integrated along it, as semloc.sim.motion does), and
+    each frame's walls in the odometry frame (mod π/2, 0.005 rad noise; None inside ``gap`` (t0, t1))."""
+    rng = np.random.default_rng(seed)
+    x = y = th = 0.0
+    ox = oy = 0.0
+    bias = 0.0
+    out = []
+    for k in range(n):
+        t = k * dt
+        if k:
+            bias += rw * math.sqrt(dt) * rng.standard_normal()
+            if (k % 200) == 0:
+                th += math.pi / 2  # a corner
+            step = 0.5 * dt
+            x, y = x + step * math.cos(th), y + step * math.sin(th)
+            ox, oy = ox + step * math.cos(th + bias), oy + step * math.sin(th + bias)
+        wall = None
+        if k % wall_every == 0 and not (gap and gap[0] <= t <= gap[1]):
+            wall = wrap_quarter(th + bias + 0.005 * rng.standard_normal() - th)  # the walls: along x and y
+        out.append((t, (x, y, th), (ox, oy, th + bias), wall))
+    return out
+
+
+def _traj_error(est, true):
+    from semloc.mapping.register import fit_rigid
+
+    E, T = np.asarray(est)[:, :2], np.asarray(true)[:, :2]
+    R, t = fit_rigid(E, T)
+    return float(np.median(np.hypot(*(E @ R.T + t - T).T)))
+
+
+def test_wall_odometry_straightens_a_drifting_tour_and_the_smoother_bridges_gaps():
+    """The frame-by-frame filter takes the heading drift out of the odometry and the translation it bent; with
+    80 s without walls, smoothing (the walls after the stretch count too) does better than the filter."""
+    from semloc.mapping.posegraph import WallOdometry
+
+    filt_gap = smooth_gap = 0.0
+    for seed in range(1, 7):
+        tour = _drifting_tour(seed)
+        wo = WallOdometry(heading_rw=0.01)
+        causal = [wo.step(t, odo, wall) for t, _, odo, wall in tour]
+        true = [p for _, p, _, _ in tour]
+        raw = _traj_error([odo for _, _, odo, _ in tour], true)
+        _, again, smooth, _ = wo.smoothed()
+        assert np.allclose(again, causal)
+        assert _traj_error(causal, true) < 0.1 * raw and _traj_error(smooth, true) < 0.1 * raw
+        assert wo.used > 0.95 * len(tour) and wo.relocks == 0
+        tour = _drifting_tour(seed, gap=(150.0, 230.0))
+        wo = WallOdometry(heading_rw=0.01)
+        causal = [wo.step(t, odo, wall) for t, _, odo, wall in tour]
+        filt_gap += _traj_error(causal, true) / 6
+        smooth_gap += _traj_error(wo.smoothed()[2], true) / 6
+    assert smooth_gap < 0.7 * filt_gap, (filt_gap, smooth_gap)
+
+
+def test_wall_odometry_relocks_after_a_first_value_that_was_no_wall():
+    from semloc.mapping.posegraph import WallOdometry
+
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    wo.step(0.0, (0.0, 0.0, 0.0), 0.3)  # the first frame's "walls" were a sofa's face
+    for k in range(1, 20):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), 0.0)
+    assert wo.relocks == 1 and abs(wo.error - (-0.3)) < 0.02  # relative to the bad axis; constant offset only
+    pose = wo.step(4.0, (2.0, 0.0, 0.0), 0.0)
+    assert abs(pose[2] - 0.3) < 0.02
+
+
+def test_map_building_uses_the_wall_odometry_and_reports_it():
+    """With walls on (the default), add_frame's poses are corrected; the summary counts the frames."""
+    from semloc.core import Detection
+
+    cfg = MappingConfig()
+    assert cfg.walls and cfg.wall_odometry and cfg.wall_smooth
+    b = MapBuilder(["chair", "table"], ["office"])
+    for k in range(30):  # the odometry's yaw drifts 0.003 rad a frame while the walls stay put in the camera
+        b.add_frame(0.2 * k, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], (0.0, 0.0, 0.003 * k), k,
+                    wall=0.0)
+    b.flush()
+    v = b.views[0]
+    assert abs(v.pose[2]) < 0.02  # the corrected yaw: the drift taken out (0.045 in the middle of it)
+    wo = b.walls_summary()["odometry"]
+    assert wo["on"] and wo["frames_used"] == 29 and wo["relocks"] == 0

@@ -151,6 +151,10 @@ def format_summary(s: dict) -> str:
         lines.append(f"wall headings: {wl['frames']} frames gave the walls' direction; {wl['stops_with_walls']} of "
                      f"{wl['stops']} stops have one, {wl['stops_used']} used" if wl["on"] else
                      "wall headings: off (--setting walls=true to use them)")
+        wo = wl.get("odometry") or {}
+        if wl["on"] and wo.get("on"):
+            lines.append(f"wall odometry: {wo['frames_used']} frames corrected the heading, {wo['frames_rejected']} "
+                         f"outside the gate, {wo['relocks']} relocks")
     lines.append(f"frames used: {s['frames'] - s['frames_no_pose']} of {s['frames']}; detections located "
                  f"{s['detections_located']}, not located {s['detections_unlocated']}; views without a "
                  f"position {s['views_unlocated']}; drift corrections {s['corrections']}")

@@ -102,6 +102,20 @@ class MappingConfig(ParamTable):
     wall_gate: float = param(0.15, "... a stop's wall heading is used only within this (rad), plus three times the "
                                    "heading random walk since the last one used, of what the odometry predicts",
                              "§16", low=0.0, high=0.8)
+    wall_odometry: bool = param(True, "with walls: while the tour is read, every frame's walls correct the "
+                                      "odometry's heading error (a Kalman filter on its random walk) and each "
+                                      "odometry step is turned by that estimate before it is added up, so "
+                                      "the translation a drifting heading bent is straightened too", "§16")
+    wall_smooth: bool = param(True, "... and when the map is made, the heading error is smoothed over the whole "
+                                    "tour (the walls seen after a stretch without them count too) and the stops "
+                                    "are moved onto that trajectory before the pose graph", "§16")
+    wall_frame_sigma: float = param(0.012, "... error of one frame's walls against the odometry's heading (rad; "
+                                           "the reported yaw's own noise included)", "§16", low=1e-4, high=1.0)
+    wall_frame_gate: float = param(0.05, "... a frame's walls are used only within this (rad), plus three of the "
+                                         "filter's standard deviations, of its estimate", "§16",
+                                   low=0.0, high=0.8)
+    wall_relock: int = param(5, "... this many frames in a row outside the gate that agree among themselves "
+                                "(within twice it) reset the estimate to them (0: never)", "§16", low=0, high=1000)
 
 
 @dataclass
@@ -219,6 +233,7 @@ class MapBuilder:
         self._frames: dict = {}  # seq -> _FrameRecord of the open view's frames
         self._stop: list = []  # the views of the current stop
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
+        self.wall_odom: dict = {}  # tour -> posegraph.WallOdometry (§16 "Wall odometry")
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0}
@@ -261,6 +276,27 @@ class MapBuilder:
             if self._last_xy is not None:
                 self.travelled += math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
             self._last_xy = xy
+        wall_odom = None
+        if wall is not None and pose is not None and math.isfinite(wall):
+            from semloc.perception.walls import wrap_quarter
+
+            yaw = self.mount.yaw if self.mount is not None else 0.0
+            wall_odom = wrap_quarter(float(pose[2]) + yaw + float(wall))
+            self.counts["frames_with_walls"] += 1
+        if pose is not None and self.cfg.walls and self.cfg.wall_odometry:
+            # §16 "Wall odometry": the pose with the heading drift the walls measure taken out; everything
+            # below (located objects, views, stops, the scale estimate) uses it
+            wo = self.wall_odom.get(self.tour)
+            if wo is None:
+                from semloc.mapping.posegraph import WallOdometry
+
+                wo = self.wall_odom[self.tour] = WallOdometry(self.cfg.odom_heading_rw, self.cfg.wall_frame_sigma,
+                                                              self.cfg.wall_frame_gate, self.cfg.wall_relock)
+            pose = wo.step(float(t), pose, wall_odom)
+            if wall_odom is not None:
+                from semloc.perception.walls import wrap_quarter
+
+                wall_odom = wrap_quarter(wall_odom - wo.error)  # the walls in the corrected frame
         dets = [d for d in detections if d.cls in self.segmenter.objects]
         if dets:
             self.counts["frames_with_detections"] += 1
@@ -282,13 +318,6 @@ class MapBuilder:
             located.setdefault(d.cls, []).append(xy)
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
-        wall_odom = None
-        if wall is not None and pose is not None and math.isfinite(wall):
-            from semloc.perception.walls import wrap_quarter
-
-            yaw = self.mount.yaw if self.mount is not None else 0.0
-            wall_odom = wrap_quarter(float(pose[2]) + yaw + float(wall))
-            self.counts["frames_with_walls"] += 1
         self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom)
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
@@ -499,6 +528,8 @@ class MapBuilder:
                                        heading=None if vis.heading is None else float(wrap_angle(vis.heading + yaw))))
         for key, n in other.counts.items():
             self.counts[key] = self.counts.get(key, 0) + n
+        for k, w in other.wall_odom.items():
+            self.wall_odom[(tour, k)] = w  # its counts, for the summary
         self.views += other.views
         self.tour = tour
         reg["yaw"] = yaw
@@ -551,9 +582,7 @@ class MapBuilder:
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
             return None
-        stops = [Stop(v.cls, v.pose, v.position, 0.5 * (v.t_start + v.t_end), v.travelled, v.tour,
-                      v.wall if self.cfg.walls else None)
-                 for v, _, _ in self.stops]
+        stops = [self._stop_of(v) for v, _, _ in self.stops]
         if self.cfg.scale_fit:
             stops = rescaled(stops, {k: e["scale"] for k, e in self.scales().items()})
         assoc = [k for _, _, k in self.stops]
@@ -589,6 +618,22 @@ class MapBuilder:
         order = sorted(instances)
         index = {k: j for j, k in enumerate(order)}
         return [instances[k] for k in order], [replace(x, inst=index[x.inst]) for x in visits]
+
+    def _stop_of(self, v: View):
+        """The pose graph's stop of view ``v``; with ``wall_smooth``, its pose and object moved onto the tour's
+        smoothed wall odometry (§16 "Wall odometry")."""
+        from semloc.mapping.posegraph import Stop
+
+        t = 0.5 * (v.t_start + v.t_end)
+        pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
+        wo = self.wall_odom.get(v.tour)
+        if wo is not None and self.cfg.walls and self.cfg.wall_odometry and self.cfg.wall_smooth:
+            from semloc.perception.walls import wrap_quarter
+
+            pose, xy = wo.resmoothed(t, pose, xy)
+            if wall is not None:
+                wall = wo.smoothed_wall(v.t_start, v.t_end)
+        return Stop(v.cls, pose, xy, t, v.travelled, v.tour, wall)
 
     def _apply_solution(self) -> None:
         """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
@@ -759,9 +804,13 @@ class MapBuilder:
         stops = [Stop(v.cls, v.pose or (0.0, 0.0, 0.0), v.position or (0.0, 0.0), 0.5 * (v.t_start + v.t_end),
                       v.travelled, v.tour, v.wall) for v, _, _ in self.stops]
         used = wall_drift(stops, self.cfg.odom_heading_rw, self.cfg.wall_gate)
+        wo = list(self.wall_odom.values())
         return {"on": bool(self.cfg.walls), "frames": self.counts["frames_with_walls"], "stops": len(stops),
                 "stops_with_walls": sum(st.wall is not None for st in stops),
-                "stops_used": sum(u is not None for u in used)}
+                "stops_used": sum(u is not None for u in used),
+                "odometry": {"on": bool(self.cfg.walls and self.cfg.wall_odometry),
+                             "frames_used": sum(w.used for w in wo), "frames_rejected": sum(w.rejected for w in wo),
+                             "relocks": sum(w.relocks for w in wo)}}
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:

@@ -17,7 +17,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ScaleEstimator", "Stop", "close_loops", "rescaled", "solve", "reassociate", "wall_drift"]
+__all__ = ["ScaleEstimator", "Stop", "WallOdometry", "close_loops", "rescaled", "solve", "reassociate",
+           "wall_drift"]
 
 
 @dataclass(frozen=True)
@@ -162,6 +163,161 @@ def wall_drift(stops: Sequence[Stop], heading_rw: Optional[float] = None, gate: 
             out[i] = e0 + step
             last[s.tour] = (s.t, float(s.wall), e0 + step)
     return out
+
+
+class WallOdometry:
+    """The odometry of one tour with its heading drift taken out frame by frame by the walls (docs/model.md §16
+    "Wall odometry"), while the tour is read (causal: the live mapping node needs it too).
+
+    The state is the odometry's heading error b (rad, relative to the tour's first frame with walls), a random
+    walk (``heading_rw`` rad/√s). A frame's walls, their direction in the odometry frame modulo π/2
+    (``wall``), measure b: ``wrap_quarter(wall − axis − b)`` is the innovation, ``axis`` the first frame's
+    value. It is used (Kalman update, measurement σ ``sigma``) when within ``gate`` + 3 of its standard
+    deviations; after ``relock`` frames in a row outside the gate that agree among themselves (within
+    2·``gate``), b is reset to their median (a first value that was no wall, or a long stretch without walls).
+    Each odometry step (the change of (x, y) since the last frame) is turned by −b (the mean of b before and
+    after the frame) and added up; the heading is yaw − b. Distances are unchanged. Before the first frame
+    with walls b is 0 (the odometry as it is).
+
+    Defaults: MappingConfig's ``odom_heading_rw``, ``wall_frame_sigma``, ``wall_frame_gate`` and
+    ``wall_relock``. :meth:`step` gives the corrected pose of each frame, in order."""
+
+    def __init__(self, heading_rw: Optional[float] = None, sigma: Optional[float] = None,
+                 gate: Optional[float] = None, relock: Optional[int] = None):
+        self.heading_rw = _default("odom_heading_rw") if heading_rw is None else float(heading_rw)
+        self.sigma = _default("wall_frame_sigma") if sigma is None else float(sigma)
+        self.gate = _default("wall_frame_gate") if gate is None else float(gate)
+        self.relock = _default("wall_relock") if relock is None else int(relock)
+        self.axis: Optional[float] = None
+        self.b = 0.0  # heading error estimate (rad)
+        self.var = 0.0  # its variance (rad²)
+        self._t: Optional[float] = None
+        self._odom_xy: Optional[np.ndarray] = None
+        self._xy: Optional[np.ndarray] = None
+        self._outside: list = []
+        self.used = self.rejected = self.relocks = 0
+        # per frame, for the smoother: time, odometry step, forward estimate and variance, predicted variance
+        # (inf: no smoothing across this frame: the first value or a relock), the corrected pose
+        self._hist: dict = {k: [] for k in ("t", "dx", "dy", "b", "var", "pred", "pose", "wall")}
+        self._smooth: Optional[tuple] = None
+
+    @property
+    def error(self) -> float:
+        """The current estimate of the odometry's heading error (rad)."""
+        return self.b
+
+    def step(self, t: float, pose: Sequence[float], wall: Optional[float] = None) -> tuple:
+        """The corrected (x, y, yaw) of the frame at time ``t`` (s) with odometry ``pose`` (x, y, yaw) and the
+        walls' direction in the odometry frame ``wall`` (rad, mod π/2; None: not measured)."""
+        from semloc.perception.walls import wrap_quarter
+
+        x, y, yaw = (float(v) for v in pose)
+        if self._t is not None:
+            self.var += self.heading_rw ** 2 * max(0.0, float(t) - self._t)
+        self._t = float(t)
+        before = self.b
+        pred = self.var
+        if wall is not None and math.isfinite(wall):
+            r = self.sigma ** 2
+            if self.axis is None:
+                self.axis, self.b, self.var = float(wrap_quarter(wall)), 0.0, r
+                before, pred = 0.0, math.inf
+            else:
+                innov = float(wrap_quarter(wall - self.axis - self.b))
+                spread = self.var + r
+                if abs(innov) <= self.gate + 3.0 * math.sqrt(spread):
+                    k = self.var / spread
+                    self.b += k * innov
+                    self.var *= 1.0 - k
+                    self._outside = []
+                    self.used += 1
+                else:
+                    self.rejected += 1
+                    self._outside.append(self.b + innov)
+                    if self.relock > 0 and len(self._outside) >= self.relock:
+                        last = np.array(self._outside[-self.relock:])
+                        if float(np.ptp(last)) <= 2.0 * self.gate:
+                            self.b, self.var = float(np.median(last)), r
+                            self._outside = []
+                            self.relocks += 1
+                            pred = math.inf
+        odom = np.array([x, y])
+        d = np.zeros(2) if self._xy is None else odom - self._odom_xy
+        if self._xy is None:
+            self._xy = odom.copy()
+        else:
+            a = -0.5 * (before + self.b)
+            c, s = math.cos(a), math.sin(a)
+            self._xy = self._xy + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+        self._odom_xy = odom
+        out = (float(self._xy[0]), float(self._xy[1]), float(_wrap(yaw - self.b)))
+        h = self._hist
+        for key, v in (("t", float(t)), ("dx", float(d[0])), ("dy", float(d[1])), ("b", self.b),
+                       ("var", self.var), ("pred", pred), ("pose", out),
+                       ("wall", float(wall) if wall is not None and math.isfinite(wall) else math.nan)):
+            h[key].append(v)
+        self._smooth = None
+        return out
+
+    def smoothed(self) -> tuple:
+        """The whole tour again with the heading error smoothed (Rauch–Tung–Striebel: every frame's estimate
+        also uses the walls seen after it, so a stretch without walls is bridged from both ends): (t (n,),
+        the corrected poses :meth:`step` gave (n×3), the smoothed poses (n×3)), re-integrated from the same
+        odometry steps and the same start."""
+        if self._smooth is not None:
+            return self._smooth
+        h = self._hist
+        n = len(h["t"])
+        bf, var, pred = np.array(h["b"]), np.array(h["var"]), np.array(h["pred"])
+        bs = bf.copy()
+        for k in range(n - 2, -1, -1):
+            gain = var[k] / pred[k + 1] if np.isfinite(pred[k + 1]) and pred[k + 1] > 0 else 0.0
+            bs[k] = bf[k] + gain * (bs[k + 1] - bf[k])
+        causal = np.array(h["pose"], dtype=float).reshape(n, 3)
+        smooth = causal.copy()
+        if n:
+            a = -0.5 * (bs[:-1] + bs[1:])
+            dx, dy = np.array(h["dx"][1:]), np.array(h["dy"][1:])
+            steps = np.stack([np.cos(a) * dx - np.sin(a) * dy, np.sin(a) * dx + np.cos(a) * dy], axis=1)
+            smooth[1:, :2] = causal[0, :2] + np.cumsum(steps, axis=0)
+            smooth[:, 2] = _wrap(causal[:, 2] + bf - bs)
+        walls = np.array(h["wall"], dtype=float)
+        self._smooth = (np.array(h["t"]), causal, smooth, walls - bs)
+        return self._smooth
+
+    def smoothed_wall(self, t0: float, t1: float) -> Optional[float]:
+        """The walls' direction (mod π/2) in the smoothed frame over the frames from ``t0`` to ``t1`` (s): the
+        quarter-circular median of each frame's walls less its smoothed heading error; None without walls."""
+        from semloc.perception.walls import wrap_quarter
+
+        ts, _, _, walls = self.smoothed()
+        w = walls[(ts >= t0 - 1e-9) & (ts <= t1 + 1e-9)]
+        w = w[np.isfinite(w)]
+        if not len(w):
+            return None
+        ang = 4.0 * w  # quarter-circular: mod π/2 as a full circle
+        ref = math.atan2(float(np.sin(ang).sum()), float(np.cos(ang).sum())) / 4.0
+        return float(wrap_quarter(ref + float(np.median(wrap_quarter(w - ref)))))
+
+    def resmoothed(self, t: float, pose: Sequence[float], xy: Optional[Sequence[float]] = None) -> tuple:
+        """A pose given in :meth:`step`'s corrected frame at time ``t`` (and a point ``xy`` in that frame, e.g.
+        an object located then), moved as the smoothed trajectory moves the frame nearest ``t``: (pose, xy)."""
+        ts, causal, smooth, _ = self.smoothed()
+        if not len(ts):
+            return tuple(pose), None if xy is None else tuple(xy)
+        k = int(np.clip(np.searchsorted(ts, t), 0, len(ts) - 1))
+        if k > 0 and abs(ts[k - 1] - t) < abs(ts[k] - t):
+            k -= 1
+        rot = float(_wrap(smooth[k, 2] - causal[k, 2]))
+        c, s = math.cos(rot), math.sin(rot)
+
+        def move(p):
+            d = np.asarray(p[:2], dtype=float) - causal[k, :2]
+            return smooth[k, 0] + c * d[0] - s * d[1], smooth[k, 1] + s * d[0] + c * d[1]
+
+        px, py = move(pose)
+        new_pose = (float(px), float(py), float(_wrap(float(pose[2]) + rot)))
+        return new_pose, None if xy is None else tuple(float(v) for v in move(xy))
 
 
 def _default(name: str):
