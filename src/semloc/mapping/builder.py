@@ -71,6 +71,9 @@ class MappingConfig(ParamTable):
                                   "the optical axis", "§16", low=0.0, high=90.0)
     pose_graph: bool = param(True, "when the map is made, correct drift by a pose graph with landmarks (robot pose at "
                                    "each stop, object positions; least squares), then re-associate", "§16")
+    final_gate: float = param(1.0, "pose graph: after each solve, a stop joins an instance of its class within this "
+                                   "distance (m) of it (the drift taken out, no growing gate), and two kept "
+                                   "instances of a class this close are one", "§16", low=0.0, high=100.0)
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -543,6 +546,7 @@ class MapBuilder:
         e.g. first seen in too few frames to get the drift gate). Its visits go to the stronger (_sequences)."""
         cand = [k for k, inst in enumerate(self.instances)
                 if inst.frames >= self.cfg.min_frames and inst.position is not None]
+        same = self.cfg.final_gate if self.cfg.pose_graph else self.cfg.gate
         self._alias = {}
         for k in sorted(cand, key=lambda k: -self.instances[k].frames):
             if k in self._alias:
@@ -551,7 +555,7 @@ class MapBuilder:
             for j in cand:
                 if j != k and j not in self._alias and self.instances[j].frames <= self.instances[k].frames \
                         and float(np.hypot(*(np.array(self.instances[j].position) - pk))) <= (
-                            self.cfg.stop_m if self.instances[j].cls != self.instances[k].cls else self.cfg.gate):
+                            self.cfg.stop_m if self.instances[j].cls != self.instances[k].cls else same):
                     self._alias[j] = k
         return [k for k in cand if k not in self._alias]
 
@@ -594,9 +598,9 @@ class MapBuilder:
 
         P, Q = solved(assoc)
         for _ in range(self.cfg.pose_graph_iters):
-            new = reassociate(stops, Q, self.cfg.gate, weights)
+            new = reassociate(stops, Q, self.cfg.final_gate, weights)
             if self.cfg.loop_search > 0:
-                new = close_loops(stops, Q, new, self.cfg.gate, self.cfg.loop_search, self.cfg.loop_max_yaw)
+                new = close_loops(stops, Q, new, self.cfg.final_gate, self.cfg.loop_search, self.cfg.loop_max_yaw)
             if new == assoc:
                 break
             assoc = new
