@@ -100,8 +100,8 @@ class MappingConfig(ParamTable):
     walls: bool = param(True, "pose graph: the direction of the walls in each frame's depth gives the robot's "
                                "heading modulo 90° (a building of right angles), which takes the odometry's "
                                "heading drift out", "§16")
-    wall_sigma: float = param(0.1, "... error of a stop's wall heading (rad; 0.1 on development tours: 0.03 "
-                                   "mapped floor 0 better and lost uc3m 211)", "§16", low=1e-4, high=1.0)
+    wall_sigma: float = param(0.1, "... error of a stop's wall heading (rad; with wall_odometry, 0.1 mapped the "
+                                   "development tours of floor 0 better than 0.03)", "§16", low=1e-4, high=1.0)
     wall_gate: float = param(0.15, "... a stop's wall heading is used only within this (rad), plus three times the "
                                    "heading random walk since the last one used, of what the odometry predicts",
                              "§16", low=0.0, high=0.8)
