@@ -173,6 +173,20 @@ def bench_walls(rendered: dict, svm_rows: list, repeats: int) -> None:
         print(f"  {name}: {dt * 1e3:.2f} ms ({dt / tot:.2f}x the svm pipeline's {tot * 1e3:.2f} ms; "
               f"{found} of {repeats * len(frames)} frames gave one: these frames face their objects from close, "
               f"no boxes left out)")
+    # the wall odometry's filter runs on every frame too, and its smoother once per map (docs/model.md §16)
+    from semloc.mapping.posegraph import WallOdometry
+
+    wo, n = WallOdometry(), 10000
+    t0 = time.perf_counter()
+    for k in range(n):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.001 * k), 0.001 * k if k % 3 else None)
+    step = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    wo.smoothed()
+    smooth = time.perf_counter() - t0
+    print(f"  wall odometry (semloc.mapping.posegraph.WallOdometry): {step * 1e6:.1f} us a frame "
+          f"({step / dt:.3f}x the wall direction's at {name}); its smoother over a {n}-frame tour (2000 s at "
+          f"5 Hz), once when the map is made: {smooth * 1e3:.0f} ms")
 
 
 def bench_onnx(rendered: dict, svm_rows: list, world, a) -> None:

@@ -121,12 +121,16 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
             for _, arr in diags.snapshot()[::-1]:
                 for st in arr.status:
                     if "mapping" in st.name:
-                        v = {kv.key: kv.value for kv in st.values}.get("wall headings", "")
-                        if v.endswith("frames") and int(v.split()[0]) > 0:
-                            return v
+                        vals = {kv.key: kv.value for kv in st.values}
+                        v = vals.get("wall headings", "")
+                        # the frames' walls correct the odometry too (§16 "Wall odometry", on by default)
+                        odo = vals.get("wall odometry", "")
+                        if v.endswith("frames") and int(v.split()[0]) > 0 and odo.startswith("heading error ") \
+                                and int(odo.split("(")[1].split()[0]) > 0:
+                            return v, odo
             return None
 
-        _wait(walls_said, 10, "wall headings in mapping_node's diagnostics")
+        _wait(walls_said, 10, "wall headings and wall odometry in mapping_node's diagnostics")
 
         # the bridge serves the map so far; a teleop's mark goes the whole way round
         session = open_session(make_config(mode="client", connect=[endpoint]), "test laptop")

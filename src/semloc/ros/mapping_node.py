@@ -319,6 +319,15 @@ class MappingNode:
                                        f"trusted yet: too little motion or beyond scale_max)")
         # docs/model.md §16 "Wall headings": frames whose depth gave the walls' direction
         stat.add("wall headings", f"{s.get('frames_with_walls', 0)} frames" if self.builder.cfg.walls else "off")
+        # ... and the wall odometry's current estimate of the odometry's heading error (§16 "Wall odometry")
+        cfg, wo = self.builder.cfg, self.builder.wall_odom.get(self.builder.tour)
+        if not (cfg.walls and cfg.wall_odometry):
+            stat.add("wall odometry", "off")
+        elif wo is None or wo.axis is None:
+            stat.add("wall odometry", "no walls seen yet")
+        else:
+            stat.add("wall odometry", f"heading error {wo.error:+.3f} rad ({wo.used} frames used, "
+                                      f"{wo.relocks} relocks)")
         w = self.last_world
         stat.add("nodes", str(0 if w is None else w.N))
         stat.add("rooms", str(0 if w is None else w.M))
