@@ -81,6 +81,38 @@ def test_no_wall_in_view_is_none():
         wall_direction(np.zeros(10), INTR)
 
 
+def _quantized(z_m):
+    """Depth as a structured-light camera reports it: 1/8 px disparity steps at VGA (0.17 m at 7.7 m)."""
+    k = 0.075 * 570.0 * 8.0
+    return k / np.maximum(np.round(k / z_m), 1.0)
+
+
+def test_a_far_wall_on_one_depth_step_is_not_a_wall():
+    """Looking down a corridor: only the image's edges see its end wall, 7.7 m off and turned 0.13 rad, and at
+    that range the depth has 0.17 m steps, so the points lie on one step and look like a wall square to the
+    optical axis. Found on a held-out floor 0 tour, where it read 0.13 rad off for 40 s; now no direction."""
+    fx, _, cx, _ = INTR
+    d = _depth_of_walls([(0.13, 7.6)]).astype(float) / 1000.0
+    d = np.where(d > 0, _quantized(np.where(d > 0, d, 1.0)), 0.0)
+    d[:, 60:300] = 0.0  # beyond the range in the middle
+    assert wall_direction(d, INTR) is None
+    near = _depth_of_walls([(0.13, 3.0)]).astype(float) / 1000.0  # the same wall 3 m off is found
+    w = wall_direction(np.where(near > 0, _quantized(np.where(near > 0, near, 1.0)), 0.0), INTR)
+    assert w is not None and abs(wrap_quarter(w.angle - 0.13)) < 0.02
+
+
+def test_a_ceiling_is_not_a_wall():
+    """Only a ceiling 1.2 m above the camera in the rows above the horizon (a low ceiling, or the underside of
+    a shelf): its column medians line up square to the optical axis, but its depth changes down each column,
+    so it is no wall."""
+    fx, fy, cx, cy = INTR
+    v = np.arange(H, dtype=float)[:, None]
+    with np.errstate(divide="ignore"):
+        z = np.where(v < cy, 1.2 * fy / np.maximum(cy - v, 1e-6), 0.0)
+    z = np.where(z < 8.0, z, 0.0)
+    assert wall_direction(np.broadcast_to(z, (H, W)).copy(), INTR) is None
+
+
 def test_the_simulators_frames_give_the_true_heading_modulo_a_right_angle():
     """Frames rendered at the stops of a simulated uc3m tour (dev seed 205, the first 60 s): the walls'
     direction plus the robot's true heading is the rooms' axis (0 in this layout) within 0.05 rad on 90 % of

@@ -60,7 +60,8 @@ def _peaks(P: np.ndarray, angles: np.ndarray, bin_m: float, width: int) -> np.nd
 
 def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15, 0.5), min_columns: float = 0.2,
                    min_support: float = 0.7, min_length: float = 1.5, box_margin: int = 4,
-                   bin_m: float = 0.12) -> Optional[WallDirection]:
+                   bin_m: float = 0.12, vertical_tol: float = 0.03, max_gap: float = 0.15,
+                   max_angle_err: float = 0.05, depth_step: float = 2.9e-3) -> Optional[WallDirection]:
     """The direction of the walls in one depth image, or None when too little wall is in view.
 
     Parameters
@@ -76,11 +77,30 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
     rows : (float, float)
         The band of rows used, as fractions of H from the top (above the horizon: walls, not floor).
     min_columns : float
-        The fraction of columns that must have a reading in at least 30 % of the band's rows.
+        The fraction of columns that must have a reading in at least 30 % of the band's rows, and be vertical
+        (see ``vertical_tol``).
     min_support : float
         The fraction of those columns that must lie on the two dominant walls.
     min_length : float
         How long (m) the longer of the two walls found must run in view.
+    box_margin : int
+        Pixels each box is grown by.
+    bin_m : float
+        The histogram bin (m) of the direction search.
+    vertical_tol : float
+        A column is a vertical surface (a wall) when at least 30 % of the band's rows lie within this fraction
+        of its median depth; only those rows count. A ceiling's depth changes down the column, and its column
+        medians would line up as a false wall square to the optical axis.
+    max_gap : float
+        A wall is one unbroken run of columns: where more than this fraction of the columns (not counting
+        boxed ones) lies between two of its points, it is split and its largest run kept.
+    max_angle_err : float
+        A wall counts only when its direction is fixed to about this (rad): the rms spread of its points
+        across the fitted line, times √12, but at least ``depth_step``·Z², over its length.
+    depth_step : float
+        The sensor's depth step at range Z is ``depth_step``·Z² (m; a structured-light camera such as the
+        Xtion resolves 1/8 px of disparity: Z²/(8·f·B) = 2.9e-3·Z² at VGA, 0.17 m at 7.7 m). Points of a far
+        wall sit on one or two steps and look straight whatever its direction.
 
     Returns
     -------
@@ -97,17 +117,28 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
     if np.issubdtype(d.dtype, np.integer):
         z *= 1e-3
     z[~np.isfinite(z) | (z <= 0)] = np.nan
+    boxed = np.zeros(W, bool)  # columns a box covers (a gap there is an object in front of the wall)
     for b in boxes:
         x, y, w, h = (int(round(v)) for v in b)
         ya, yb = max(0, y - box_margin - r0), min(r1 - r0, y + h + box_margin - r0)
         if yb > ya:
             z[ya:yb, max(0, x - box_margin):max(0, x + w + box_margin)] = np.nan
+            boxed[max(0, x - box_margin):max(0, x + w + box_margin)] = True
+    free = np.cumsum(~boxed)  # free[c]: columns not boxed up to c
     good = np.isfinite(z)
     ok = good.sum(axis=0) >= 0.3 * (r1 - r0)
     if ok.sum() < max(3, min_columns * W):
         return None
     u = np.flatnonzero(ok)
     Z = np.nanmedian(z[:, u], axis=0)
+    # a wall is vertical: down a column its depth stays put; a ceiling's (or floor's) changes row by row, and
+    # its column medians would line up as a false wall square to the optical axis
+    near = np.abs(z[:, u] - Z) <= vertical_tol * Z
+    vertical = near.sum(axis=0) >= 0.3 * (r1 - r0)
+    if vertical.sum() < max(3, min_columns * W):
+        return None
+    u = u[vertical]
+    Z = np.nanmedian(np.where(near[:, vertical], z[:, u], np.nan), axis=0)
     P = np.stack([Z, -(u - float(cx)) * Z / float(fx)], axis=1)  # floor plane: x forward, y left (m)
     coarse = np.deg2rad(np.arange(0.0, 90.0, 1.0))
     s = _peaks(P, coarse, bin_m, 2)
@@ -126,22 +157,35 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
             lo = pr.min() + k * band
             inl = (pr >= lo) & (pr < lo + 2 * band)
             on |= inl
-            if inl.sum() < 5:
+            # one wall is one unbroken run of columns: split where more than max_gap of the image's columns
+            # (not boxed) lie between two of its points, keep the run with the most points
+            idx = np.flatnonzero(inl)
+            if len(idx) >= 2:
+                cut = np.flatnonzero(np.diff(free[u[idx]]) > max_gap * W) + 1
+                runs = np.split(idx, cut)
+                idx = max(runs, key=len)
+            if len(idx) < 5:
                 continue
-            Q = P[inl] - P[inl].mean(axis=0)
+            Q = P[idx] - P[idx].mean(axis=0)
             along = Q @ np.array([-n[1], n[0]])
             length = float(along.max() - along.min())
+            _, sv, vt = np.linalg.svd(Q, full_matrices=False)
+            # how well the line's direction is fixed: the points' spread across it (depth noise and the
+            # Xtion's depth steps, 0.17 m at 7.7 m) over its length; a short, far wall is left out
+            zmid = float(np.mean(P[idx, 0]))
+            across = max(sv[1] / math.sqrt(len(idx)) * math.sqrt(12.0), depth_step * zmid ** 2)
+            if length <= 0 or across / length > max_angle_err:
+                continue
             longest = max(longest, length)
-            _, _, vt = np.linalg.svd(Q, full_matrices=False)
             normal = math.atan2(vt[1, 1], vt[1, 0])  # the least-variance axis: the wall's normal
             off = wrap_quarter(normal - a)
-            wgt = inl.sum() * length ** 2
+            wgt = len(idx) * length ** 2
             num += wgt * off
             den += wgt
         if den > 0:
             a = a + num / den
     support = float(on.mean())
-    if support < min_support or longest < min_length:
+    if support < min_support or longest < min_length or den == 0:
         return None
     return WallDirection(wrap_quarter(a), support, int(len(P)), longest)
 
