@@ -591,6 +591,11 @@ class MapBuilder:
             stops = rescaled(stops, {k: e["scale"] for k, e in self.scales().items()})
         assoc = [k for _, _, k in self.stops]
         weights = [v.n_frames for v, _, _ in self.stops]
+        if self._smoothing():
+            # the stops are on the smoothed wall odometry: associate them afresh there, with the plain gate,
+            # rather than start the solve from the reading-time association (made on the causal poses, its gate
+            # grown with the distance driven: in look-alike rooms it merges what the solve then bends to fit)
+            assoc = reassociate(stops, np.array([st.obs for st in stops], dtype=float), self.cfg.final_gate, weights)
         def solved(assoc):
             P, _ = solve(stops, assoc, heading_rw=self.cfg.odom_heading_rw, scale_err=self.cfg.odom_scale_err,
                          obs_sigma=self.cfg.obs_sigma, wall_sigma=self.cfg.wall_sigma, wall_gate=self.cfg.wall_gate)
@@ -623,6 +628,10 @@ class MapBuilder:
         index = {k: j for j, k in enumerate(order)}
         return [instances[k] for k in order], [replace(x, inst=index[x.inst]) for x in visits]
 
+    def _smoothing(self) -> bool:
+        """Whether the pose graph's stops are moved onto the smoothed wall odometry (§16 "Wall odometry")."""
+        return bool(self.cfg.walls and self.cfg.wall_odometry and self.cfg.wall_smooth and self.wall_odom)
+
     def _stop_of(self, v: View):
         """The pose graph's stop of view ``v``; with ``wall_smooth``, its pose and object moved onto the tour's
         smoothed wall odometry (§16 "Wall odometry")."""
@@ -631,7 +640,7 @@ class MapBuilder:
         t = 0.5 * (v.t_start + v.t_end)
         pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
         wo = self.wall_odom.get(v.tour)
-        if wo is not None and self.cfg.walls and self.cfg.wall_odometry and self.cfg.wall_smooth:
+        if wo is not None and self._smoothing():
             from semloc.perception.walls import wrap_quarter
 
             pose, xy = wo.resmoothed(t, pose, xy)
