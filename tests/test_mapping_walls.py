@@ -281,6 +281,11 @@ def test_wall_odometry_relocks_after_a_first_value_that_was_no_wall():
     assert wo.relocks == 1 and abs(wo.error - (-0.3)) < 0.02  # relative to the bad axis; constant offset only
     pose = wo.step(4.0, (2.0, 0.0, 0.0), 0.0)
     assert abs(pose[2] - 0.3) < 0.02
+    # a 0.3 rad jump in 1 s is no drift: the first value was the wrong reference, so when the tour is smoothed
+    # the frames before the relock are re-based too and the whole tour is turned alike (straight, as driven)
+    _, causal, smooth, _ = wo.smoothed()
+    assert abs(causal[0, 2]) < 1e-9 and np.ptp(smooth[:, 2]) < 0.02 and abs(smooth[0, 2] - 0.3) < 0.02
+    assert np.ptp(np.arctan2(np.diff(smooth[:, 1]), np.diff(smooth[:, 0]))) < 0.02
 
 
 def test_map_building_uses_the_wall_odometry_and_reports_it():

@@ -199,6 +199,8 @@ class WallOdometry:
         # per frame, for the smoother: time, odometry step, forward estimate and variance, predicted variance
         # (inf: no smoothing across this frame: the first value or a relock), the corrected pose
         self._hist: dict = {k: [] for k in ("t", "dx", "dy", "b", "var", "pred", "pose", "wall")}
+        self._rebase: list = []  # (frame index, jump): the frames since the previous reference are off by it
+        self._t_used = 0.0
         self._smooth: Optional[tuple] = None
 
     @property
@@ -222,6 +224,7 @@ class WallOdometry:
             if self.axis is None:
                 self.axis, self.b, self.var = float(wrap_quarter(wall)), 0.0, r
                 before, pred = 0.0, math.inf
+                self._t_used = float(t)
             else:
                 innov = float(wrap_quarter(wall - self.axis - self.b))
                 spread = self.var + r
@@ -231,16 +234,25 @@ class WallOdometry:
                     self.var *= 1.0 - k
                     self._outside = []
                     self.used += 1
+                    self._t_used = float(t)
                 else:
                     self.rejected += 1
                     self._outside.append(self.b + innov)
                     if self.relock > 0 and len(self._outside) >= self.relock:
                         last = np.array(self._outside[-self.relock:])
                         if float(np.ptp(last)) <= 2.0 * self.gate:
-                            self.b, self.var = float(np.median(last)), r
+                            jump = float(np.median(last)) - self.b
+                            # a jump the heading's random walk cannot have made since the last value used:
+                            # the reference (the first frame's walls, or the last relock's) was no wall, so
+                            # the frames since it are re-based by the jump when the tour is smoothed
+                            if abs(jump) > self.gate + 3.0 * self.heading_rw * math.sqrt(
+                                    max(0.0, float(t) - self._t_used)):
+                                self._rebase.append((len(self._hist["t"]), jump))
+                            self.b, self.var = self.b + jump, r
                             self._outside = []
                             self.relocks += 1
                             pred = math.inf
+                            self._t_used = float(t)
         odom = np.array([x, y])
         d = np.zeros(2) if self._xy is None else odom - self._odom_xy
         if self._xy is None:
@@ -269,6 +281,10 @@ class WallOdometry:
         h = self._hist
         n = len(h["t"])
         bf, var, pred = np.array(h["b"]), np.array(h["var"]), np.array(h["pred"])
+        start = 0
+        for k, jump in self._rebase:  # a wrong reference: its frames take the relock's correction
+            bf[start:k] += jump
+            start = k
         bs = bf.copy()
         for k in range(n - 2, -1, -1):
             gain = var[k] / pred[k + 1] if np.isfinite(pred[k + 1]) and pred[k + 1] > 0 else 0.0
@@ -280,7 +296,7 @@ class WallOdometry:
             dx, dy = np.array(h["dx"][1:]), np.array(h["dy"][1:])
             steps = np.stack([np.cos(a) * dx - np.sin(a) * dy, np.sin(a) * dx + np.cos(a) * dy], axis=1)
             smooth[1:, :2] = causal[0, :2] + np.cumsum(steps, axis=0)
-            smooth[:, 2] = _wrap(causal[:, 2] + bf - bs)
+            smooth[:, 2] = _wrap(causal[:, 2] + np.array(h["b"]) - bs)  # the yaw less b_s instead of b_f
         walls = np.array(h["wall"], dtype=float)
         self._smooth = (np.array(h["t"]), causal, smooth, walls - bs)
         return self._smooth
