@@ -296,9 +296,7 @@ class MapBuilder:
                 wo = self.wall_odom[self.tour] = WallOdometry(self.cfg.odom_heading_rw, self.cfg.wall_frame_sigma,
                                                               self.cfg.wall_frame_gate, self.cfg.wall_relock)
             pose = wo.step(float(t), pose, wall_odom)
-            if wall_odom is not None:
-                from semloc.perception.walls import wrap_quarter
-
+            if wall_odom is not None:  # (wrap_quarter was imported above, where wall_odom was made)
                 wall_odom = wrap_quarter(wall_odom - wo.error)  # the walls in the corrected frame
         dets = [d for d in detections if d.cls in self.segmenter.objects]
         if dets:
@@ -641,8 +639,6 @@ class MapBuilder:
         pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
         wo = self.wall_odom.get(v.tour)
         if wo is not None and self._smoothing():
-            from semloc.perception.walls import wrap_quarter
-
             pose, xy = wo.resmoothed(t, pose, xy)
             if wall is not None:
                 wall = wo.smoothed_wall(v.t_start, v.t_end)
