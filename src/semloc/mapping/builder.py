@@ -25,6 +25,7 @@ import numpy as np
 from semloc.core.maps import Edge, Node, Supernode, WorldMap
 from semloc.core.model import wrap_angle
 from semloc.core.params import ParamTable, param
+from semloc.mapping.posegraph import covisible_points, distinct
 from semloc.errors import SemlocError
 from semloc.pipeline.segment import FrameObs, PipelineConfig, ViewSegmenter, circular_mean
 
@@ -74,6 +75,13 @@ class MappingConfig(ParamTable):
     final_gate: float = param(1.0, "pose graph: after each solve, a stop joins an instance of its class within this "
                                    "distance (m) of it (the drift taken out, no growing gate), and two kept "
                                    "instances of a class this close are one", "§16", low=0.0, high=100.0)
+    covisible: bool = param(True, "two detections of a class at least covisible_min_m apart in one frame are two "
+                                  "objects: a stop does not join an instance when the other one seen beside it "
+                                  "(or beside the instance's stops) lies nearer than the instance", "§16")
+    covisible_min_m: float = param(0.5, "... this far apart (m; closer: one object detected twice)", "§16",
+                                   low=0.0, high=10.0)
+    covisible_frames: int = param(3, "... in at least this many frames of the stop (fewer: a false detection)",
+                                  "§16", low=1, high=1000)
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -139,17 +147,20 @@ class View:
     pose: Optional[tuple] = None  # the robot's odometry pose (x, y, yaw) over the view (None: not known)
     facing: Optional[tuple] = None  # (first, last) time a frame faced the object (within face_deg); None: not known
     wall: Optional[float] = None  # the walls' direction in the odometry frame over the view, modulo π/2 (§16)
+    others: tuple = ()  # points (odometry frame) where another object of its class was seen beside it (§16)
 
 
 class _FrameRecord(NamedTuple):
     """What a frame of the open view keeps until its view closes: ``located`` {cls: [xy]} (odometry frame),
-    the odometry ``pose`` (None: none), ``facing`` {cls: t} of the classes it faces, and ``wall``, the walls'
-    direction in the odometry frame (mod π/2; None: not measured)."""
+    the odometry ``pose`` (None: none), ``facing`` {cls: t} of the classes it faces, ``wall``, the walls'
+    direction in the odometry frame (mod π/2; None: not measured), and ``others`` {cls: [xy]}: where the
+    frame saw another object of a class beside the one a view would follow (§16 "Co-visible objects")."""
 
     located: dict
     pose: Optional[tuple]
     facing: dict
     wall: Optional[float]
+    others: dict = {}  # {cls: [xy]}: its other located detections of a class, apart from the followed one
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -176,6 +187,7 @@ class _Instance:
     last_travelled: float = 0.0
     first_t: float = 0.0
     tours: set = field(default_factory=set)
+    others: list = field(default_factory=list)  # points where its stops saw another object of its class
 
     @property
     def position(self) -> Optional[tuple]:
@@ -317,11 +329,34 @@ class MapBuilder:
                 continue
             self.counts["detections_located"] += 1
             located.setdefault(d.cls, []).append(xy)
+        if self.cfg.covisible:  # each class's detection nearest the optical axis first (the one a view follows)
+            located = {c: [xy for _, xy in sorted(((off, xy) for d, off, xy in placed if d.cls == c and xy is not None),
+                                                  key=lambda e: e[0])] for c in located}
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
-        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom)
+        others = self._others(placed) if self.cfg.covisible else {}
+        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others)
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
+
+    def _others(self, placed) -> dict:
+        """§16 "Co-visible objects": per class with two or more located detections in the frame, the positions
+        of those at least ``covisible_min_m`` from the one nearest the optical axis (the one a view follows)
+        whose image box is apart from its box (boxes that overlap or touch may be parts of one object)."""
+        by: dict = {}
+        for d, off, xy in placed:
+            if xy is not None:
+                by.setdefault(d.cls, []).append((off, xy, d.bbox))
+        out = {}
+        for c, lst in by.items():
+            if len(lst) < 2:
+                continue
+            _, f, fb = min(lst, key=lambda e: e[0])
+            far = [xy for _, xy, b in lst if math.hypot(xy[0] - f[0], xy[1] - f[1]) >= self.cfg.covisible_min_m
+                   and _boxes_apart(fb, b)]
+            if far:
+                out[c] = far
+        return out
 
     def _track_scale(self, t: float, placed, pose) -> None:
         """Feed the tour's odometry-scale estimate (§16 "Odometry scale") with the frame's ``placed``
@@ -366,7 +401,10 @@ class MapBuilder:
         out = []
         for obs in obs_list:
             recs = [self._frames[s] for s in range(obs.seq_first, obs.seq_last + 1) if s in self._frames]
-            pts = [xy for r in recs for xy in r.located.get(obs.cls, [])]
+            if self.cfg.covisible:  # the object the view follows, not the others of its class beside it
+                pts = [r.located[obs.cls][0] for r in recs if obs.cls in r.located]
+            else:
+                pts = [xy for r in recs for xy in r.located.get(obs.cls, [])]
             pos = None
             if pts:
                 a = np.array(pts)
@@ -374,9 +412,10 @@ class MapBuilder:
             poses = [r.pose for r in recs]
             faced = [r.facing[obs.cls] for r in recs if obs.cls in r.facing]
             walls = [r.wall for r in recs if r.wall is not None]
+            others = tuple(xy for r in recs for xy in r.others.get(obs.cls, ()))
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
-                     (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls))
+                     (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others)
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -427,13 +466,16 @@ class MapBuilder:
                  _median_pose([x.pose for x in mine if x.pose is not None]) if all(x.pose is not None for x in mine)
                  else None, _facing_span(mine),
                  _quarter_median([x.wall for x in mine if x.wall is not None], [x.n_frames for x in mine
-                                                                                if x.wall is not None]))
+                                                                                if x.wall is not None]),
+                 covisible_points([p for x in mine for p in x.others], 0.5 * self.cfg.covisible_min_m,
+                                  self.cfg.covisible_frames))
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
         """Associate one stop (§16 "Associate"); returns its instance index."""
         pos = np.array(v.position, dtype=float) + self.correction
-        k = self._associate(v.cls, pos, v.travelled, v.tour)
+        others = [tuple(np.asarray(o, dtype=float) + self.correction) for o in v.others] if self.cfg.covisible else []
+        k = self._associate(v.cls, pos, v.travelled, v.tour, others)
         if k is None:
             self.instances.append(_Instance(v.cls, first_t=v.t_start))
             k = len(self.instances) - 1
@@ -449,6 +491,7 @@ class MapBuilder:
                 self.counts["corrections"] += 1
         inst = self.instances[k]
         inst.positions.append((float(pos[0]), float(pos[1])))
+        inst.others.extend((float(o[0]), float(o[1])) for o in others)
         if v.heading is not None:
             inst.headings.append(float(v.heading))
         inst.frames += v.n_frames
@@ -463,7 +506,7 @@ class MapBuilder:
         self.stops.append((v, len(self.visits) - 1, k))
         return k
 
-    def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int) -> Optional[int]:
+    def _associate(self, cls: str, pos: np.ndarray, travelled: float, tour: int, others=()) -> Optional[int]:
         best, best_d = None, math.inf
         for k, inst in enumerate(self.instances):
             if inst.cls != cls or inst.position is None:
@@ -474,7 +517,7 @@ class MapBuilder:
             gap = max(0.0, travelled - inst.last_travelled) if (tour in inst.tours and est) else 0.0
             g = min(self.cfg.gate + self.cfg.drift_gate * gap, self.cfg.max_gate)
             d = float(np.hypot(*(np.array(inst.position) - pos)))
-            if d <= g and d < best_d:
+            if d <= g and d < best_d and not (self.cfg.covisible and distinct(inst.position, pos, inst.others, others)):
                 best, best_d = k, d
         return best
 
@@ -510,13 +553,16 @@ class MapBuilder:
             inst = other.instances[k]
             pts = [tuple(R @ np.array(p) + t) for p in inst.positions]
             hs = [float(wrap_angle(h + yaw)) for h in inst.headings]
+            oth = [tuple(R @ np.array(p) + t) for p in inst.others]
             med = np.median(np.array(pts), axis=0) if pts else None
-            j = self._associate(inst.cls, med, 0.0, tour) if med is not None else None
+            j = self._associate(inst.cls, med, 0.0, tour, oth if self.cfg.covisible else ()) if med is not None \
+                else None
             if j is None:
                 self.instances.append(_Instance(inst.cls, first_t=inst.first_t))
                 j = len(self.instances) - 1
             tgt = self.instances[j]
             tgt.positions += pts
+            tgt.others += oth
             tgt.headings += hs
             tgt.frames += inst.frames
             tgt.views += inst.views
@@ -549,11 +595,15 @@ class MapBuilder:
         for k in sorted(cand, key=lambda k: -self.instances[k].frames):
             if k in self._alias:
                 continue
-            pk = np.array(self.instances[k].position)
+            ik = self.instances[k]
+            pk = np.array(ik.position)
             for j in cand:
-                if j != k and j not in self._alias and self.instances[j].frames <= self.instances[k].frames \
-                        and float(np.hypot(*(np.array(self.instances[j].position) - pk))) <= (
-                            self.cfg.stop_m if self.instances[j].cls != self.instances[k].cls else same):
+                ij = self.instances[j]
+                if j != k and j not in self._alias and ij.frames <= ik.frames \
+                        and float(np.hypot(*(np.array(ij.position) - pk))) <= (
+                            self.cfg.stop_m if ij.cls != ik.cls else same) \
+                        and not (ij.cls == ik.cls and self.cfg.covisible
+                                 and distinct(pk, ij.position, ik.others, ij.others)):
                     self._alias[j] = k
         return [k for k in cand if k not in self._alias]
 
@@ -579,7 +629,7 @@ class MapBuilder:
         every stop's observation with its corrected pose, re-associate the stops, ``pose_graph_iters`` rounds.
         None when it does not apply (switched off, no stops, a stop without odometry pose, visits merged from
         another tour)."""
-        from semloc.mapping.posegraph import Stop, close_loops, corrected, reassociate, rescaled, solve
+        from semloc.mapping.posegraph import close_loops, corrected, corrected_others, reassociate, rescaled, solve
 
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
@@ -593,7 +643,9 @@ class MapBuilder:
             # the stops are on the smoothed wall odometry: associate them afresh there, with the plain gate,
             # rather than start the solve from the reading-time association (made on the causal poses, its gate
             # grown with the distance driven: in look-alike rooms it merges what the solve then bends to fit)
-            assoc = reassociate(stops, np.array([st.obs for st in stops], dtype=float), self.cfg.final_gate, weights)
+            own = [np.asarray(st.others, dtype=float).reshape(-1, 2) for st in stops] if self.cfg.covisible else None
+            assoc = reassociate(stops, np.array([st.obs for st in stops], dtype=float), self.cfg.final_gate, weights,
+                                own)
         def solved(assoc):
             P, _ = solve(stops, assoc, heading_rw=self.cfg.odom_heading_rw, scale_err=self.cfg.odom_scale_err,
                          obs_sigma=self.cfg.obs_sigma, wall_sigma=self.cfg.wall_sigma, wall_gate=self.cfg.wall_gate)
@@ -601,7 +653,8 @@ class MapBuilder:
 
         P, Q = solved(assoc)
         for _ in range(self.cfg.pose_graph_iters):
-            new = reassociate(stops, Q, self.cfg.final_gate, weights)
+            new = reassociate(stops, Q, self.cfg.final_gate, weights,
+                              corrected_others(stops, P) if self.cfg.covisible else None)
             if self.cfg.loop_search > 0:
                 new = close_loops(stops, Q, new, self.cfg.final_gate, self.cfg.loop_search, self.cfg.loop_max_yaw)
             if new == assoc:
@@ -610,10 +663,12 @@ class MapBuilder:
             P, Q = solved(assoc)
         instances: dict = {}
         visits = list(self.visits)
+        placed_others = corrected_others(stops, P)
         for i, (v, vi, _) in enumerate(self.stops):
             k = assoc[i]
             inst = instances.setdefault(k, _Instance(v.cls, first_t=v.t_start))
             inst.positions.append((float(Q[i, 0]), float(Q[i, 1])))
+            inst.others.extend((float(o[0]), float(o[1])) for o in placed_others[i])
             h = None if v.heading is None else float(wrap_angle(v.heading + P[i, 2] - v.pose[2]))
             if h is not None:
                 inst.headings.append(h)
@@ -637,12 +692,14 @@ class MapBuilder:
 
         t = 0.5 * (v.t_start + v.t_end)
         pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
+        others = v.others if self.cfg.covisible else ()
         wo = self.wall_odom.get(v.tour)
         if wo is not None and self._smoothing():
+            others = tuple(wo.resmoothed(t, pose, o)[1] for o in others)
             pose, xy = wo.resmoothed(t, pose, xy)
             if wall is not None:
                 wall = wo.smoothed_wall(v.t_start, v.t_end)
-        return Stop(v.cls, pose, xy, t, v.travelled, v.tour, wall)
+        return Stop(v.cls, pose, xy, t, v.travelled, v.tour, wall, others)
 
     def _apply_solution(self) -> None:
         """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
@@ -824,6 +881,14 @@ class MapBuilder:
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
     return None if x is None else round(float(x), nd) + 0.0  # never -0.0
+
+
+def _boxes_apart(a, b) -> bool:
+    """Whether two image boxes (x, y, w, h) are apart left to right (a gap between them); True when either is
+    not known."""
+    if a is None or b is None:
+        return True
+    return max(a[0], b[0]) - min(a[0] + a[2], b[0] + b[2]) > 0
 
 
 def _off_axis(d) -> float:

@@ -17,15 +17,16 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ScaleEstimator", "Stop", "WallOdometry", "close_loops", "rescaled", "solve", "reassociate",
-           "wall_drift"]
+__all__ = ["ScaleEstimator", "Stop", "WallOdometry", "close_loops", "corrected_others", "covisible_points",
+           "distinct", "rescaled", "solve", "reassociate", "wall_drift"]
 
 
 @dataclass(frozen=True)
 class Stop:
     """One stop: its class, its odometry pose (x, y, yaw), its object's position in the odometry frame,
     its time (s), the odometry distance driven before it (m), its tour and the walls' direction in the
-    odometry frame modulo π/2 (rad, None: not measured)."""
+    odometry frame modulo π/2 (rad, None: not measured); ``others``: points in the odometry frame where another
+    object of its class was seen beside its own (§16 "Co-visible objects")."""
 
     cls: str
     pose: tuple
@@ -34,6 +35,7 @@ class Stop:
     travelled: float
     tour: int = 0
     wall: Optional[float] = None
+    others: tuple = ()
 
     def local(self) -> np.ndarray:
         """The observation in the robot frame at the stop (what depth measured)."""
@@ -125,7 +127,7 @@ def rescaled(stops: Sequence["Stop"], scale: dict) -> list:
         q = o + (p - o) / k
         d = q - p
         out.append(Stop(s.cls, (float(q[0]), float(q[1]), s.pose[2]), (s.obs[0] + d[0], s.obs[1] + d[1]), s.t,
-                        s.travelled / k, s.tour, s.wall))
+                        s.travelled / k, s.tour, s.wall, tuple((o_[0] + d[0], o_[1] + d[1]) for o_ in s.others)))
     return out
 
 
@@ -448,28 +450,83 @@ def corrected(stops: Sequence[Stop], P: np.ndarray) -> np.ndarray:
     return np.stack([P[:, 0] + c * Z[:, 0] - s * Z[:, 1], P[:, 1] + s * Z[:, 0] + c * Z[:, 1]], axis=1)
 
 
-def reassociate(stops: Sequence[Stop], Q: np.ndarray, gate: float, weights: Optional[Sequence[float]] = None
-                ) -> list[int]:
+def corrected_others(stops: Sequence[Stop], P: np.ndarray) -> list:
+    """Each stop's co-visible points (``Stop.others``) placed with its corrected pose, as :func:`corrected`
+    places its observation: a list of (m×2) arrays."""
+    out = []
+    for s, p in zip(stops, P):
+        if not s.others:
+            out.append(np.zeros((0, 2)))
+            continue
+        x, y, th = s.pose
+        d = np.asarray(s.others, dtype=float) - (x, y)
+        c, sn = math.cos(th), math.sin(th)
+        loc = np.stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1]], axis=1)
+        c, sn = math.cos(p[2]), math.sin(p[2])
+        out.append(np.stack([p[0] + c * loc[:, 0] - sn * loc[:, 1], p[1] + sn * loc[:, 0] + c * loc[:, 1]], axis=1))
+    return out
+
+
+def covisible_points(points: Sequence, radius: float, min_count: int) -> tuple:
+    """§16 "Co-visible objects": the places where a stop's frames saw another object of its class. ``points``
+    (one per frame and detection, odometry frame) are grouped greedily in order, each joining the first group
+    whose mean is within ``radius``; the means of groups of at least ``min_count`` points, as a tuple of (x, y)
+    (fewer: a false detection)."""
+    groups: list = []  # [sum x, sum y, n]
+    for x, y in points:
+        for g in groups:
+            if math.hypot(g[0] / g[2] - x, g[1] / g[2] - y) <= radius:
+                g[0] += x
+                g[1] += y
+                g[2] += 1
+                break
+        else:
+            groups.append([float(x), float(y), 1])
+    return tuple((g[0] / g[2], g[1] / g[2]) for g in groups if g[2] >= min_count)
+
+
+def distinct(p, q, others_p=(), others_q=()) -> bool:
+    """§16 "Co-visible objects": whether the objects at ``p`` and ``q`` (one class) are two, by what was seen
+    beside them: a point where another object of the class was seen beside ``p`` (``others_p``) lies nearer
+    to ``q`` than ``p`` does, or one seen beside ``q`` lies nearer to ``p`` than ``q`` does."""
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    d = float(np.hypot(*(p - q)))
+    for o in others_p:
+        if float(np.hypot(*(np.asarray(o, dtype=float) - q))) < d:
+            return True
+    for o in others_q:
+        if float(np.hypot(*(np.asarray(o, dtype=float) - p))) < d:
+            return True
+    return False
+
+
+def reassociate(stops: Sequence[Stop], Q: np.ndarray, gate: float, weights: Optional[Sequence[float]] = None,
+                others: Optional[Sequence] = None) -> list[int]:
     """Stops (in order) into instances again from their corrected positions ``Q``: nearest instance of the
     class within ``gate`` of its (weighted) mean, else a new one. After correction the drift no longer needs
-    a growing gate, and revisits the drift hid become one instance."""
+    a growing gate, and revisits the drift hid become one instance. ``others``: per stop, its co-visible
+    points placed like ``Q`` (:func:`corrected_others`); a stop does not join an instance from which it is
+    :func:`distinct` (None: no such test)."""
     w = np.ones(len(stops)) if weights is None else np.asarray(weights, dtype=float)
-    sums: list = []  # [cls, weighted sum, weight]
+    sums: list = []  # [cls, weighted sum, weight, co-visible points of its stops]
     out = []
     for i, s in enumerate(stops):
+        mine = () if others is None else others[i]
         best, best_d = None, math.inf
-        for k, (cls, acc, tot) in enumerate(sums):
+        for k, (cls, acc, tot, near) in enumerate(sums):
             if cls != s.cls:
                 continue
-            d = float(np.hypot(*(acc / tot - Q[i])))
-            if d <= gate and d < best_d:
+            m = acc / tot
+            d = float(np.hypot(*(m - Q[i])))
+            if d <= gate and d < best_d and not (others is not None and distinct(m, Q[i], near, mine)):
                 best, best_d = k, d
         if best is None:
-            sums.append([s.cls, Q[i] * w[i], w[i]])
+            sums.append([s.cls, Q[i] * w[i], w[i], list(mine)])
             best = len(sums) - 1
         else:
             sums[best][1] = sums[best][1] + Q[i] * w[i]
             sums[best][2] += w[i]
+            sums[best][3].extend(mine)
         out.append(best)
     return out
 
