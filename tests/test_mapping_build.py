@@ -420,3 +420,72 @@ def test_close_loops_finds_a_revisit_beyond_the_gate_by_its_constellation():
     assert run(moved(room, 0.2, (3.0, 0.5)))[6:] == [0, 1, 2, 3]
     assert run(moved(other, 0.2, (3.0, 0.5)))[6:] == [6, 7, 8, 9]
     assert run(moved(room, 1.2, (3.0, 0.5)))[6:] == [6, 7, 8, 9]
+
+
+def _side_by_side(b, apart=0.9, touching=False, cls="monitor"):
+    """Frames at 5 Hz: facing object A for 2 s with a second object of its class ``apart`` m to the right in
+    view (its own box, a gap between the boxes; ``touching``: the boxes touch, as two fragments of one object
+    would); a transit; facing the second one (A now on the left) for 2 s; a transit; A again."""
+    from semloc.core import Detection
+
+    t, seq = 0.0, 0
+    gap = 0 if touching else 60
+
+    def frames(n, dets, pose):
+        nonlocal t, seq
+        for _ in range(n):
+            b.add_frame(t, dets, pose, seq)
+            t, seq = t + 0.2, seq + 1
+
+    def pair(x_a, first):  # A at optical x_a, the other `apart` to its right; boxes 100 px wide
+        a = Detection(cls, 0.9, bbox=(100, 60, 100, 100), position=(x_a, 0.0, 2.0))
+        o = Detection(cls, 0.9, bbox=(200 + gap, 60, 100, 100), position=(x_a + apart, 0.0, 2.0))
+        return [a, o] if first else [o, a]
+
+    frames(10, pair(0.0, True), (0.0, 0.0, 0.0))
+    frames(15, [], (0.0, 0.0, 0.0))
+    frames(10, pair(-apart, False), (0.0, -apart, 0.0))  # moved right: the second object straight ahead
+    frames(15, [], (0.0, 0.0, 0.0))
+    frames(10, pair(0.0, True), (0.0, 0.0, 0.0))
+    b.flush()
+    return b
+
+
+def test_two_objects_of_a_class_seen_side_by_side_stay_two():
+    """§16 "Co-visible objects": two monitors 0.9 m apart (within the 1.0 m gate) seen in the same frames are two
+    nodes; the revisit of the first still joins it. Without the rule (covisible off) they were one node, which is
+    what floor 0's laboratories suffered (monitors 1.05-1.13 m apart merged on every development tour)."""
+    world = load_map(UC3M)
+    w = _side_by_side(MapBuilder(world.objects, world.scenes)).world()
+    mon = sorted(n.position for n in w.nodes if n.object == "monitor")
+    assert len(mon) == 2, mon
+    assert math.dist(mon[0], mon[1]) == pytest.approx(0.9, abs=0.1)
+    assert len(w.edges) == 1  # A - B - A: one edge, the revisit is the same node
+    off = _side_by_side(MapBuilder(world.objects, world.scenes, MappingConfig(covisible=False))).world()
+    assert [n.object for n in off.nodes] == ["monitor"]
+
+
+def test_two_fragments_of_one_object_in_one_frame_are_one_object():
+    """§16 "Co-visible objects": a large table the detector boxes as two touching halves 0.6 m apart is one
+    object (boxes that touch or overlap are not two objects), however often the fragments come back."""
+    world = load_map(UC3M)
+    w = _side_by_side(MapBuilder(world.objects, world.scenes), apart=0.6, touching=True, cls="table").world()
+    assert [n.object for n in w.nodes] == ["table"]
+
+
+def test_covisible_points_and_distinct():
+    from semloc.mapping.posegraph import covisible_points, distinct, reassociate, Stop
+
+    pts = [(1.0, 0.0), (1.05, 0.02), (0.98, -0.01), (5.0, 5.0), (1.02, 0.0)]
+    (c,) = covisible_points(pts, 0.25, 3)  # the lone (5, 5) is a false detection
+    assert c == pytest.approx((1.0125, 0.0025))
+    assert covisible_points(pts, 0.25, 5) == ()
+    # beside p a second object was seen at (1, 0): q near it is that one, a q beside p is p again
+    assert distinct((0.0, 0.0), (0.8, 0.0), others_p=[(1.0, 0.0)])
+    assert distinct((0.8, 0.0), (0.0, 0.0), others_q=[(1.0, 0.0)])
+    assert not distinct((0.0, 0.0), (0.2, 0.0), others_p=[(1.0, 0.0)])
+    assert not distinct((0.0, 0.0), (0.8, 0.0))
+    stops = [Stop("monitor", (0.0, -2.0, 1.57), (0.0, 0.0), 0.0, 0.0), Stop("monitor", (0.8, -2.0, 1.57), (0.8, 0.0), 5.0, 1.0)]
+    Q = np.array([[0.0, 0.0], [0.8, 0.0]])
+    assert reassociate(stops, Q, 1.0) == [0, 0]
+    assert reassociate(stops, Q, 1.0, others=[np.array([[1.0, 0.0]]), np.zeros((0, 2))]) == [0, 1]
