@@ -288,6 +288,23 @@ def test_wall_odometry_relocks_after_a_first_value_that_was_no_wall():
     assert np.ptp(np.arctan2(np.diff(smooth[:, 1]), np.diff(smooth[:, 0]))) < 0.02
 
 
+def test_wall_odometry_rebases_every_frame_on_a_wrong_reference_even_after_an_earlier_rebase():
+    """Two wrong references in a row (the first frame's "walls" 0.3 rad off, then 2 s of another non-wall
+    0.15 rad off, then the walls): each relock is a jump no drift explains, and every frame before it shares the
+    reference it corrects (the first re-base moved the first frames onto the second reference), so the smoothed
+    tour is turned alike throughout. Re-basing only the frames since the previous re-base left the first ones
+    0.15 rad apart."""
+    from semloc.mapping.posegraph import WallOdometry
+
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    walls = [0.3] + [0.15] * 10 + [0.0] * 20
+    for k, w in enumerate(walls):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), w)
+    assert wo.relocks == 2 and len(wo._rebase) == 2
+    _, _, smooth, _ = wo.smoothed()
+    assert np.ptp(smooth[:, 2]) < 0.02 and abs(smooth[0, 2] - 0.3) < 0.02
+
+
 def test_map_building_uses_the_wall_odometry_and_reports_it():
     """With walls on (the default), add_frame's poses are corrected; the summary counts the frames."""
     from semloc.core import Detection

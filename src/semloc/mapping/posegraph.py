@@ -201,7 +201,7 @@ class WallOdometry:
         # per frame, for the smoother: time, odometry step, forward estimate and variance, predicted variance
         # (inf: no smoothing across this frame: the first value or a relock), the corrected pose
         self._hist: dict = {k: [] for k in ("t", "dx", "dy", "b", "var", "pred", "pose", "wall")}
-        self._rebase: list = []  # (frame index, jump): the frames since the previous reference are off by it
+        self._rebase: list = []  # (frame index, jump): the frames before it are off by the jump
         self._t_used = 0.0
         self._smooth: Optional[tuple] = None
 
@@ -245,8 +245,10 @@ class WallOdometry:
                         if float(np.ptp(last)) <= 2.0 * self.gate:
                             jump = float(np.median(last)) - self.b
                             # a jump the heading's random walk cannot have made since the last value used:
-                            # the reference (the first frame's walls, or the last relock's) was no wall, so
-                            # the frames since it are re-based by the jump when the tour is smoothed
+                            # the reference (the first frame's walls, or those of the last relock of this
+                            # kind) was no wall, so every frame on it (all before this one: an earlier re-base
+                            # moved its frames onto it; a relock that drift explains keeps the reference) is
+                            # re-based by the jump when the tour is smoothed
                             if abs(jump) > self.gate + 3.0 * self.heading_rw * math.sqrt(
                                     max(0.0, float(t) - self._t_used)):
                                 self._rebase.append((len(self._hist["t"]), jump))
@@ -283,10 +285,8 @@ class WallOdometry:
         h = self._hist
         n = len(h["t"])
         bf, var, pred = np.array(h["b"]), np.array(h["var"]), np.array(h["pred"])
-        start = 0
-        for k, jump in self._rebase:  # a wrong reference: its frames take the relock's correction
-            bf[start:k] += jump
-            start = k
+        for k, jump in self._rebase:  # a wrong reference: every frame on it takes the relock's correction (the
+            bf[:k] += jump            # frames an earlier re-base moved onto it too: they share that reference)
         bs = bf.copy()
         for k in range(n - 2, -1, -1):
             gain = var[k] / pred[k + 1] if np.isfinite(pred[k + 1]) and pred[k + 1] > 0 else 0.0
