@@ -320,3 +320,24 @@ def test_map_building_uses_the_wall_odometry_and_reports_it():
     assert abs(v.pose[2]) < 0.02  # the corrected yaw: the drift taken out (0.045 in the middle of it)
     wo = b.walls_summary()["odometry"]
     assert wo["on"] and wo["frames_used"] == 29 and wo["relocks"] == 0
+
+
+def test_the_wall_odometry_summary_of_merged_tours_counts_both():
+    """A later tour merged in (MapBuilder.merge) brings its wall-odometry counts to the summary; they are kept
+    apart from the builder's own per-tour filters (whose keys are its tours)."""
+    from semloc.core import Detection
+
+    def tour():
+        b = MapBuilder(["chair", "table"], ["office"])
+        for k in range(30):
+            dets = [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))] if k < 12 else \
+                [Detection("table", 0.9, position=(0.0, 0.0, 2.0))] if k >= 18 else []
+            b.add_frame(0.2 * k, dets, (0.0, 0.0, 1.5708 * (k >= 15)), k, wall=0.0)
+        b.flush()
+        return b
+
+    a = tour()
+    a.merge(tour())
+    assert list(a.wall_odom) == [0]
+    wo = a.walls_summary()["odometry"]
+    assert wo["frames_used"] == 2 * tour().walls_summary()["odometry"]["frames_used"] > 0

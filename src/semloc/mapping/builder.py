@@ -249,6 +249,7 @@ class MapBuilder:
         self._stop: list = []  # the views of the current stop
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.wall_odom: dict = {}  # tour -> posegraph.WallOdometry (§16 "Wall odometry")
+        self.merged_wall_odom: list = []  # the WallOdometry of tours merged in (merge): for the summary only
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0}
@@ -575,8 +576,7 @@ class MapBuilder:
                                        heading=None if vis.heading is None else float(wrap_angle(vis.heading + yaw))))
         for key, n in other.counts.items():
             self.counts[key] = self.counts.get(key, 0) + n
-        for k, w in other.wall_odom.items():
-            self.wall_odom[(tour, k)] = w  # its counts, for the summary
+        self.merged_wall_odom += list(other.wall_odom.values()) + other.merged_wall_odom
         self.views += other.views
         self.tour = tour
         reg["yaw"] = yaw
@@ -870,7 +870,7 @@ class MapBuilder:
         stops = [Stop(v.cls, v.pose or (0.0, 0.0, 0.0), v.position or (0.0, 0.0), 0.5 * (v.t_start + v.t_end),
                       v.travelled, v.tour, v.wall) for v, _, _ in self.stops]
         used = wall_drift(stops, self.cfg.odom_heading_rw, self.cfg.wall_gate)
-        wo = list(self.wall_odom.values())
+        wo = list(self.wall_odom.values()) + self.merged_wall_odom
         return {"on": bool(self.cfg.walls), "frames": self.counts["frames_with_walls"], "stops": len(stops),
                 "stops_with_walls": sum(st.wall is not None for st in stops),
                 "stops_used": sum(u is not None for u in used),
