@@ -289,20 +289,36 @@ def test_wall_odometry_relocks_after_a_first_value_that_was_no_wall():
 
 
 def test_wall_odometry_rebases_every_frame_on_a_wrong_reference_even_after_an_earlier_rebase():
-    """Two wrong references in a row (the first frame's "walls" 0.3 rad off, then 2 s of another non-wall
-    0.15 rad off, then the walls): each relock is a jump no drift explains, and every frame before it shares the
-    reference it corrects (the first re-base moved the first frames onto the second reference), so the smoothed
-    tour is turned alike throughout. Re-basing only the frames since the previous re-base left the first ones
-    0.15 rad apart."""
+    """Two wrong references in a row (the first frame's "walls" 0.3 rad off, then 1.4 s of another non-wall
+    0.15 rad off, then the walls): each relock is a jump no drift explains over a reference that fewer frames
+    agreed with than a relock needs, and every frame before it shares the reference it corrects (the first
+    re-base moved the first frames onto the second reference), so the smoothed tour is turned alike
+    throughout. Re-basing only the frames since the previous re-base left the first ones 0.15 rad apart."""
     from semloc.mapping.posegraph import WallOdometry
 
     wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
-    walls = [0.3] + [0.15] * 10 + [0.0] * 20
+    walls = [0.3] + [0.15] * 7 + [0.0] * 20
     for k, w in enumerate(walls):
         wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), w)
     assert wo.relocks == 2 and len(wo._rebase) == 2
     _, _, smooth, _ = wo.smoothed()
     assert np.ptp(smooth[:, 2]) < 0.02 and abs(smooth[0, 2] - 0.3) < 0.02
+
+
+def test_wall_odometry_keeps_a_well_supported_reference_when_a_few_wrong_walls_relock_it():
+    """Development tour floor 0 204: the filter had followed the walls for 2400 frames when five corridor frames
+    of wrong "walls" relocked it (a jump no drift explains), and the walls soon pulled it back. The reference was
+    right: more frames had agreed with it than a relock needs, so the frames before the relock are not re-based
+    (that turned the first 8 minutes 0.14 rad and built the tour at 0.21)."""
+    from semloc.mapping.posegraph import WallOdometry
+
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    walls = [0.0] * 50 + [-0.15] * 5 + [math.nan] * 250 + [0.0] * 50
+    for k, w in enumerate(walls):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), None if math.isnan(w) else w)
+    assert wo.relocks == 1 and wo._rebase == []
+    _, _, smooth, _ = wo.smoothed()
+    assert np.abs(smooth[:50, 2]).max() < 0.02 and np.abs(smooth[-40:, 2]).max() < 0.02
 
 
 def test_map_building_uses_the_wall_odometry_and_reports_it():

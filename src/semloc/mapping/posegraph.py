@@ -203,6 +203,7 @@ class WallOdometry:
         self._hist: dict = {k: [] for k in ("t", "dx", "dy", "b", "var", "pred", "pose", "wall")}
         self._rebase: list = []  # (frame index, jump): the frames before it are off by the jump
         self._t_used = 0.0
+        self._ref_used = 0  # frames used since the reference (the first value or the last relock) was set
         self._smooth: Optional[tuple] = None
 
     @property
@@ -236,6 +237,7 @@ class WallOdometry:
                     self.var *= 1.0 - k
                     self._outside = []
                     self.used += 1
+                    self._ref_used += 1
                     self._t_used = float(t)
                 else:
                     self.rejected += 1
@@ -250,8 +252,9 @@ class WallOdometry:
                             # moved its frames onto it; a relock that drift explains keeps the reference) is
                             # re-based by the jump when the tour is smoothed
                             if abs(jump) > self.gate + 3.0 * self.heading_rw * math.sqrt(
-                                    max(0.0, float(t) - self._t_used)):
+                                    max(0.0, float(t) - self._t_used)) and self._ref_used < self.relock:
                                 self._rebase.append((len(self._hist["t"]), jump))
+                            self._ref_used = 0
                             self.b, self.var = self.b + jump, r
                             self._outside = []
                             self.relocks += 1
