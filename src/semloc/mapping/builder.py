@@ -25,7 +25,8 @@ import numpy as np
 from semloc.core.maps import Edge, Node, Supernode, WorldMap
 from semloc.core.model import wrap_angle
 from semloc.core.params import ParamTable, param
-from semloc.mapping.posegraph import covisible_points, distinct
+from semloc.mapping.posegraph import (ScaleEstimator, Stop, WallOdometry, close_loops, corrected, corrected_others,
+                                      covisible_points, distinct, reassociate, rescaled, solve, wall_drift)
 from semloc.errors import SemlocError
 from semloc.pipeline.segment import FrameObs, PipelineConfig, ViewSegmenter, circular_mean
 
@@ -304,8 +305,6 @@ class MapBuilder:
             # below (located objects, views, stops, the scale estimate) uses it
             wo = self.wall_odom.get(self.tour)
             if wo is None:
-                from semloc.mapping.posegraph import WallOdometry
-
                 wo = self.wall_odom[self.tour] = WallOdometry(self.cfg.odom_heading_rw, self.cfg.wall_frame_sigma,
                                                               self.cfg.wall_frame_gate, self.cfg.wall_relock)
             pose = wo.step(float(t), pose, wall_odom)
@@ -315,7 +314,7 @@ class MapBuilder:
         if dets:
             self.counts["frames_with_detections"] += 1
         seq = self.counts["frames"] if seq is None or seq < 0 else int(seq)
-        located: dict = {}
+        by_cls: dict = {}  # cls -> [(off-axis angle, odometry-frame xy, box)] of its located detections
         facing: dict = {}
         placed = []  # (detection, off-axis angle, odometry-frame xy or None)
         face = math.radians(self.cfg.face_deg)
@@ -329,31 +328,29 @@ class MapBuilder:
                 self.counts["detections_unlocated"] += 1
                 continue
             self.counts["detections_located"] += 1
-            located.setdefault(d.cls, []).append(xy)
+            by_cls.setdefault(d.cls, []).append((off, xy, d.bbox))
         if self.cfg.covisible:  # each class's detection nearest the optical axis first (the one a view follows)
-            located = {c: [xy for _, xy in sorted(((off, xy) for d, off, xy in placed if d.cls == c and xy is not None),
-                                                  key=lambda e: e[0])] for c in located}
+            for lst in by_cls.values():
+                lst.sort(key=lambda e: e[0])
+        located = {c: [xy for _, xy, _ in lst] for c, lst in by_cls.items()}
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
-        others = self._others(placed) if self.cfg.covisible else {}
+        others = self._others(by_cls) if self.cfg.covisible else {}
         self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others)
         fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
-    def _others(self, placed) -> dict:
-        """§16 "Co-visible objects": per class with two or more located detections in the frame, the positions
-        of those at least ``covisible_min_m`` from the one nearest the optical axis (the one a view follows)
-        whose image box is apart from its box (boxes that overlap or touch may be parts of one object)."""
-        by: dict = {}
-        for d, off, xy in placed:
-            if xy is not None:
-                by.setdefault(d.cls, []).append((off, xy, d.bbox))
+    def _others(self, by_cls: dict) -> dict:
+        """§16 "Co-visible objects": per class with two or more located detections in the frame (``by_cls``:
+        cls -> [(off-axis angle, xy, box)], nearest the optical axis first: the one a view follows), the
+        positions of the others at least ``covisible_min_m`` from it whose image box is apart from its box
+        (boxes that overlap or touch may be parts of one object)."""
         out = {}
-        for c, lst in by.items():
+        for c, lst in by_cls.items():
             if len(lst) < 2:
                 continue
-            _, f, fb = min(lst, key=lambda e: e[0])
-            far = [xy for _, xy, b in lst if math.hypot(xy[0] - f[0], xy[1] - f[1]) >= self.cfg.covisible_min_m
+            _, f, fb = lst[0]
+            far = [xy for _, xy, b in lst[1:] if math.hypot(xy[0] - f[0], xy[1] - f[1]) >= self.cfg.covisible_min_m
                    and _boxes_apart(fb, b)]
             if far:
                 out[c] = far
@@ -363,8 +360,6 @@ class MapBuilder:
         """Feed the tour's odometry-scale estimate (§16 "Odometry scale") with the frame's ``placed``
         detections (detection, off-axis angle, located xy or None): per class, the one confident detection
         within ``scale_face_deg`` of the optical axis (two of a class in a frame: ambiguous, none)."""
-        from semloc.mapping.posegraph import ScaleEstimator
-
         near = math.radians(self.cfg.scale_face_deg)
         by: dict = {}
         for d, off, xy in placed:
@@ -629,8 +624,6 @@ class MapBuilder:
         every stop's observation with its corrected pose, re-associate the stops, ``pose_graph_iters`` rounds.
         None when it does not apply (switched off, no stops, a stop without odometry pose, visits merged from
         another tour)."""
-        from semloc.mapping.posegraph import close_loops, corrected, corrected_others, reassociate, rescaled, solve
-
         if not self.cfg.pose_graph or not self.stops or len(self.stops) != len(self.visits) \
                 or any(v.pose is None or v.position is None for v, _, _ in self.stops):
             return None
@@ -688,8 +681,6 @@ class MapBuilder:
     def _stop_of(self, v: View):
         """The pose graph's stop of view ``v``; with ``wall_smooth``, its pose and object moved onto the tour's
         smoothed wall odometry (§16 "Wall odometry")."""
-        from semloc.mapping.posegraph import Stop
-
         t = 0.5 * (v.t_start + v.t_end)
         pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
         others = v.others if self.cfg.covisible else ()
@@ -865,8 +856,6 @@ class MapBuilder:
     def walls_summary(self) -> dict:
         """The wall headings of the pose graph (§16): on or off, the stops with a wall direction and those the
         unwrapping used (the rest disagreed with the odometry beyond the gate)."""
-        from semloc.mapping.posegraph import Stop, wall_drift
-
         stops = [Stop(v.cls, v.pose or (0.0, 0.0, 0.0), v.position or (0.0, 0.0), 0.5 * (v.t_start + v.t_end),
                       v.travelled, v.tour, v.wall) for v, _, _ in self.stops]
         used = wall_drift(stops, self.cfg.odom_heading_rw, self.cfg.wall_gate)
