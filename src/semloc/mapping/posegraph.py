@@ -39,10 +39,21 @@ class Stop:
 
     def local(self) -> np.ndarray:
         """The observation in the robot frame at the stop (what depth measured)."""
-        x, y, th = self.pose
-        c, s = math.cos(th), math.sin(th)
-        d = np.array(self.obs, dtype=float) - (x, y)
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+        return _to_robot(np.array([self.obs], dtype=float), self.pose)[0]
+
+
+def _to_robot(points: np.ndarray, pose) -> np.ndarray:
+    """Points (m×2) of the odometry frame in the robot frame of ``pose`` (x, y, yaw)."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    d = points - (x, y)
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+
+def _placed(P: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Robot-frame points ``Z`` (n×2) placed with the poses ``P`` (n×3, one per point)."""
+    c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+    return np.stack([P[:, 0] + c * Z[:, 0] - s * Z[:, 1], P[:, 1] + s * Z[:, 0] + c * Z[:, 1]], axis=1)
 
 
 class ScaleEstimator:
@@ -448,9 +459,7 @@ def solve(stops: Sequence[Stop], assoc: Sequence[int], heading_rw: Optional[floa
 
 def corrected(stops: Sequence[Stop], P: np.ndarray) -> np.ndarray:
     """Each stop's observation placed with its corrected pose (n×2)."""
-    Z = np.array([s.local() for s in stops])
-    c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
-    return np.stack([P[:, 0] + c * Z[:, 0] - s * Z[:, 1], P[:, 1] + s * Z[:, 0] + c * Z[:, 1]], axis=1)
+    return _placed(P, np.array([s.local() for s in stops]))
 
 
 def corrected_others(stops: Sequence[Stop], P: np.ndarray) -> list:
@@ -461,12 +470,8 @@ def corrected_others(stops: Sequence[Stop], P: np.ndarray) -> list:
         if not s.others:
             out.append(np.zeros((0, 2)))
             continue
-        x, y, th = s.pose
-        d = np.asarray(s.others, dtype=float) - (x, y)
-        c, sn = math.cos(th), math.sin(th)
-        loc = np.stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1]], axis=1)
-        c, sn = math.cos(p[2]), math.sin(p[2])
-        out.append(np.stack([p[0] + c * loc[:, 0] - sn * loc[:, 1], p[1] + sn * loc[:, 0] + c * loc[:, 1]], axis=1))
+        loc = _to_robot(np.asarray(s.others, dtype=float), s.pose)
+        out.append(_placed(np.repeat(np.asarray(p, dtype=float)[None, :], len(loc), axis=0), loc))
     return out
 
 
