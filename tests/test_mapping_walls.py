@@ -10,7 +10,7 @@ from semloc.core import load_map
 from semloc.mapping import MapBuilder, MappingConfig
 from semloc.mapping.compare import compare_maps
 from semloc.mapping.posegraph import Stop, solve, wall_drift
-from semloc.perception.walls import wall_direction, wrap_quarter
+from semloc.perception.walls import frame_wall_angle, vanishing_direction, wall_direction, wrap_quarter
 
 from test_mapping_build import _walk, build, rotating_views
 
@@ -136,6 +136,108 @@ def test_the_simulators_frames_give_the_true_heading_modulo_a_right_angle():
             errs.append(abs(wrap_quarter(fr.pose[2] + w.angle)))
     assert len(errs) >= 60
     assert np.median(errs) < 0.02 and np.mean(np.array(errs) < 0.05) >= 0.9, np.percentile(errs, [50, 90])
+
+
+def _corridor_image(yaw, width=2.4, cam_h=0.8, ceiling=2.8, step=1.5, n_cross=6):
+    """A grey image (H x W uint8) of the edges of a corridor seen by a level camera at the origin, the
+    corridor's axis at ``yaw`` to the left of the optical axis: its floor–wall and ceiling–wall lines (4 lines
+    along it, from 1 m to 40 m ahead) and ``n_cross`` door tops across it every ``step`` m (lines of the
+    other direction), drawn 1 px wide, white on grey."""
+    import cv2
+
+    fx, fy, cx, cy = INTR
+    img = np.full((H, W), 90, np.uint8)
+    c, s = math.cos(yaw), math.sin(yaw)
+    along, across = np.array([c, s]), np.array([-s, c])  # horizontal (x forward, y left)
+
+    def px(p):  # (x forward, y left, z up) -> pixel
+        return (cx - fx * p[1] / p[0], cy - fy * p[2] / p[0])
+
+    def draw(a, b):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        if a[0] < 0.3 and b[0] < 0.3:
+            return
+        if a[0] < 0.3 or b[0] < 0.3:  # clip at 0.3 m in front of the camera
+            t = (0.3 - a[0]) / (b[0] - a[0])
+            a, b = (a + t * (b - a), b) if a[0] < 0.3 else (a, a + t * (b - a))
+        cv2.line(img, tuple(int(round(v)) for v in px(a)), tuple(int(round(v)) for v in px(b)), 250, 1,
+                 cv2.LINE_AA)
+
+    for side in (-0.5 * width, 0.5 * width):
+        for z in (-cam_h, ceiling - cam_h):
+            p0, p1 = side * across + 1.0 * along, side * across + 40.0 * along
+            draw([*p0, z], [*p1, z])
+    for k in range(n_cross):  # door tops across the corridor, 2.0 m above the floor
+        m = (2.0 + k * step) * along
+        draw([*(m - 0.5 * width * across), 2.0 - cam_h], [*(m + 0.5 * width * across), 2.0 - cam_h])
+    return img
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.05, -0.2, 0.35, -0.6, 0.75])
+def test_the_vanishing_points_of_a_corridor_give_its_direction_modulo_a_right_angle(yaw):
+    v = vanishing_direction(_corridor_image(yaw), INTR)
+    assert v is not None
+    assert abs(wrap_quarter(v.angle - yaw)) < 0.01, (v, yaw)
+    assert v.support > 0.5 and v.segments >= 3
+
+
+def test_a_colour_image_twice_the_size_of_the_depth_is_brought_onto_its_grid():
+    import cv2
+
+    yaw = 0.2
+    big = cv2.resize(_corridor_image(yaw), (2 * W, 2 * H), interpolation=cv2.INTER_LINEAR)
+    a = frame_wall_angle(np.zeros((H, W), np.uint16), INTR, [], np.dstack([big] * 3))
+    assert a is not None and abs(wrap_quarter(a - yaw)) < 0.01
+
+
+def test_no_edges_or_edges_under_a_box_give_no_vanishing_direction():
+    assert vanishing_direction(np.full((H, W), 128, np.uint8), INTR) is None
+    img = _corridor_image(0.3)
+    assert vanishing_direction(img, INTR, boxes=[(0, 0, W, H)]) is None
+
+
+def test_frame_wall_angle_takes_depth_first_then_the_vanishing_points():
+    from semloc.core import Detection
+
+    img = np.dstack([_corridor_image(0.3)] * 3)
+    walls = _depth_of_walls([(0.1, 2.0), (0.1 + math.pi / 2, 1.5)])
+    # depth sees walls: its direction, whatever the image says
+    assert frame_wall_angle(walls, INTR, [], img) == pytest.approx(wall_direction(walls, INTR).angle)
+    nothing = np.zeros((H, W), np.uint16)  # a corridor beyond the depth range
+    assert abs(wrap_quarter(frame_wall_angle(nothing, INTR, [], img) - 0.3)) < 0.01
+    assert frame_wall_angle(nothing, INTR, [], img, vanishing=False) is None
+    assert frame_wall_angle(nothing, INTR, [], None) is None
+    everything = Detection("chair", 0.9, bbox=(0, 0, W, H))  # an object's box covers every edge
+    assert frame_wall_angle(nothing, INTR, [everything], img) is None
+
+
+def test_the_simulators_corridors_give_the_true_heading_by_their_vanishing_points():
+    """Frames rendered along a simulated tour of building floor 0 (dev seed 203, 60 s from t = 1240 s, the
+    corridor stretch where depth sees no wall): the colour image's vanishing direction plus the robot's true
+    heading is the floor's axis (0) within 0.03 rad on 90 % of the frames depth gives no direction in."""
+    from semloc.sim.layout import Layout
+    from semloc.sim.record import walk_frames
+    from semloc.sim.render import Renderer
+
+    from semloc.mapping.evaluate import truth_world
+
+    world = truth_world("floor0")
+    lay = Layout.from_world(world)
+    frames = [f for f in walk_frames(world, lay, 1300.0, 5.0, 203, walk="cover") if f.t >= 1240.0]
+    rend = Renderer(world, W, H, seed=203, layout=lay)
+    rng = np.random.default_rng([203, 4])
+    errs, n = [], 0
+    for fr in frames:
+        rf = rend.render(fr, rng)
+        boxes = [o["bbox"] for o in rf.objects]
+        if wall_direction(rf.depth, rend.intr, boxes=boxes) is not None:
+            continue
+        n += 1
+        v = vanishing_direction(rf.color, rend.intr, boxes=boxes)
+        if v is not None:
+            errs.append(abs(wrap_quarter(fr.pose[2] + v.angle)))
+    assert n >= 30 and len(errs) >= 0.9 * n, (n, len(errs))
+    assert np.median(errs) < 0.01 and np.mean(np.array(errs) < 0.03) >= 0.9, np.percentile(errs, [50, 90])
 
 
 def test_wall_drift_unwraps_across_the_quarter_turn_and_gates_outliers():
@@ -319,6 +421,53 @@ def test_wall_odometry_keeps_a_well_supported_reference_when_a_few_wrong_walls_r
     assert wo.relocks == 1 and wo._rebase == []
     _, _, smooth, _ = wo.smoothed()
     assert np.abs(smooth[:50, 2]).max() < 0.02 and np.abs(smooth[-40:, 2]).max() < 0.02
+
+
+def test_vanishing_point_walls_are_used_within_the_gate_but_never_relock():
+    """Development tour floor 0 205: the camera faced a sofa turned 0.3 rad against the walls, which the
+    detector missed, for 5-15 frames at a time; its edges gave a consistent wrong vanishing direction, and
+    with depth's rule they relocked the filter 12 times (the map fell from 0.82 to 0.64). A vanishing-point
+    frame outside the gate is only rejected: a run of them changes nothing, and does not break a run of depth
+    frames either; inside the gate it corrects the estimate like a depth frame."""
+    from semloc.mapping.posegraph import WallOdometry
+
+    def run(source):
+        wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+        for k in range(50):
+            wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), 0.0)
+        for k in range(50, 65):  # 15 frames of a wrong direction
+            wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), -0.3, relock=source == "depth")
+        return wo
+
+    depth, vanish = run("depth"), run("vanishing")
+    assert depth.relocks == 1 and abs(depth.error + 0.3) < 0.01
+    assert vanish.relocks == 0 and abs(vanish.error) < 0.01 and vanish.rejected == 15
+    # they do not break a run of depth frames: 3 depth, 4 vanishing, 2 depth frames outside still relock
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    for k in range(50):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), 0.0)
+    for k, relock in enumerate([True] * 3 + [False] * 4 + [True] * 2):
+        wo.step(10.0 + 0.2 * k, (5.0 + 0.1 * k, 0.0, 0.0), -0.3, relock=relock)
+    assert wo.relocks == 1
+    # within the gate they correct the estimate
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    wo.step(0.0, (0.0, 0.0, 0.0), 0.0)
+    for k in range(1, 40):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), 0.03, relock=False)
+    assert wo.used == 39 and abs(wo.error - 0.03) < 0.005
+
+
+def test_the_builder_counts_vanishing_point_frames_and_keeps_them_from_relocking():
+    from semloc.core import Detection
+
+    b = MapBuilder(["chair", "table"], ["office"])
+    for k in range(30):
+        b.add_frame(0.2 * k, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], (0.0, 0.0, 0.0), k,
+                    wall=0.0 if k < 20 else 0.3, wall_source="depth" if k < 20 else "vanishing")
+    b.flush()
+    w = b.walls_summary()
+    assert w["frames"] == 30 and w["frames_vanishing"] == 10
+    assert w["odometry"]["relocks"] == 0 and w["odometry"]["frames_rejected"] == 10
 
 
 def test_map_building_uses_the_wall_odometry_and_reports_it():

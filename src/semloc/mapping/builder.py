@@ -114,6 +114,9 @@ class MappingConfig(ParamTable):
     wall_gate: float = param(0.15, "... a stop's wall heading is used only within this (rad), plus three times the "
                                    "heading random walk since the last one used, of what the odometry predicts",
                              "§16", low=0.0, high=0.8)
+    wall_vanishing: bool = param(True, "... where depth sees no wall (beyond its range: a long corridor), the "
+                                       "colour image's straight edges give the walls' direction instead: their "
+                                       "vanishing points on the horizon of the level camera", "§16")
     wall_odometry: bool = param(True, "with walls: while the tour is read, every frame's walls correct the "
                                       "odometry's heading error (a Kalman filter on its random walk) and each "
                                       "odometry step is turned by that estimate before it is added up, so "
@@ -253,7 +256,7 @@ class MapBuilder:
         self.merged_wall_odom: list = []  # the WallOdometry of tours merged in (merge): for the summary only
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
-                       "corrections": 0, "frames_with_walls": 0}
+                       "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -280,11 +283,13 @@ class MapBuilder:
         self._last_xy = None
 
     def add_frame(self, t: float, detections, pose: Optional[tuple], seq: int = -1,
-                  wall: Optional[float] = None) -> list[View]:
+                  wall: Optional[float] = None, wall_source: str = "depth") -> list[View]:
         """One frame: its detections (semloc.core.Detection, the map's vocabulary, ``position`` in the
         optical frame) and the odometry pose (x, y, yaw) of its stamp; ``wall``: the direction of the walls in
         its depth image in the camera's horizontal frame (rad; semloc.perception.walls.wall_direction's
-        ``angle``), None when not measured. Returns the views it completed."""
+        ``angle``), None when not measured; ``wall_source``: ``"depth"``, or ``"vanishing"`` when it came from
+        the colour image's vanishing points (semloc.perception.walls.frame_walls: it never relocks the wall
+        odometry). Returns the views it completed."""
         self.counts["frames"] += 1
         if pose is None:
             self.counts["frames_no_pose"] += 1
@@ -300,6 +305,8 @@ class MapBuilder:
             yaw = self.mount.yaw if self.mount is not None else 0.0
             wall_odom = wrap_quarter(float(pose[2]) + yaw + float(wall))
             self.counts["frames_with_walls"] += 1
+            if wall_source == "vanishing":
+                self.counts["frames_with_vanishing_walls"] += 1
         if pose is not None and self.cfg.walls and self.cfg.wall_odometry:
             # §16 "Wall odometry": the pose with the heading drift the walls measure taken out; everything
             # below (located objects, views, stops, the scale estimate) uses it
@@ -307,7 +314,7 @@ class MapBuilder:
             if wo is None:
                 wo = self.wall_odom[self.tour] = WallOdometry(self.cfg.odom_heading_rw, self.cfg.wall_frame_sigma,
                                                               self.cfg.wall_frame_gate, self.cfg.wall_relock)
-            pose = wo.step(float(t), pose, wall_odom)
+            pose = wo.step(float(t), pose, wall_odom, relock=wall_source != "vanishing")
             if wall_odom is not None:  # (wrap_quarter was imported above, where wall_odom was made)
                 wall_odom = wrap_quarter(wall_odom - wo.error)  # the walls in the corrected frame
         dets = [d for d in detections if d.cls in self.segmenter.objects]
@@ -860,7 +867,8 @@ class MapBuilder:
                       v.travelled, v.tour, v.wall) for v, _, _ in self.stops]
         used = wall_drift(stops, self.cfg.odom_heading_rw, self.cfg.wall_gate)
         wo = list(self.wall_odom.values()) + self.merged_wall_odom
-        return {"on": bool(self.cfg.walls), "frames": self.counts["frames_with_walls"], "stops": len(stops),
+        return {"on": bool(self.cfg.walls), "frames": self.counts["frames_with_walls"],
+                "frames_vanishing": self.counts.get("frames_with_vanishing_walls", 0), "stops": len(stops),
                 "stops_with_walls": sum(st.wall is not None for st in stops),
                 "stops_used": sum(u is not None for u in used),
                 "odometry": {"on": bool(self.cfg.walls and self.cfg.wall_odometry),

@@ -188,7 +188,8 @@ class WallOdometry:
     value. It is used (Kalman update, measurement σ ``sigma``) when within ``gate`` + 3 of its standard
     deviations; after ``relock`` frames in a row outside the gate that agree among themselves (within
     2·``gate``), b is reset to their median (a first value that was no wall, or a long stretch without walls).
-    Each odometry step (the change of (x, y) since the last frame) is turned by −b (the mean of b before and
+    Frames whose walls came from the image's vanishing points (``relock=False``) are used within the gate
+    but, outside it, only rejected: relocks come from depth walls. Each odometry step (the change of (x, y) since the last frame) is turned by −b (the mean of b before and
     after the frame) and added up; the heading is yaw − b. Distances are unchanged. Before the first frame
     with walls b is 0 (the odometry as it is).
 
@@ -222,9 +223,11 @@ class WallOdometry:
         """The current estimate of the odometry's heading error (rad)."""
         return self.b
 
-    def step(self, t: float, pose: Sequence[float], wall: Optional[float] = None) -> tuple:
+    def step(self, t: float, pose: Sequence[float], wall: Optional[float] = None, relock: bool = True) -> tuple:
         """The corrected (x, y, yaw) of the frame at time ``t`` (s) with odometry ``pose`` (x, y, yaw) and the
-        walls' direction in the odometry frame ``wall`` (rad, mod π/2; None: not measured)."""
+        walls' direction in the odometry frame ``wall`` (rad, mod π/2; None: not measured). ``relock``
+        False: a weaker measurement (the image's vanishing points, not depth) that is used within the gate
+        but, outside it, only rejected: it neither counts towards a relock nor breaks a run of them."""
         from semloc.perception.walls import wrap_quarter
 
         x, y, yaw = (float(v) for v in pose)
@@ -242,7 +245,10 @@ class WallOdometry:
             else:
                 innov = float(wrap_quarter(wall - self.axis - self.b))
                 spread = self.var + r
-                if abs(innov) <= self.gate + 3.0 * math.sqrt(spread):
+                inside = abs(innov) <= self.gate + 3.0 * math.sqrt(spread)
+                if not inside and not relock:
+                    self.rejected += 1  # a weaker measurement outside the gate: neither a relock nor a break
+                elif inside:
                     k = self.var / spread
                     self.b += k * innov
                     self.var *= 1.0 - k

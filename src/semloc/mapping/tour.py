@@ -84,7 +84,7 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
     mount = default_mount() if mount == "default" else mount
     rec = Recognizer.load(models_dir, detector).for_world(list(objects), list(scenes), "the map being built")
     det = rec.detector
-    from semloc.perception.walls import frame_wall_angle
+    from semloc.perception.walls import frame_walls
 
     main: Optional[MapBuilder] = None
     per_tour = []
@@ -109,10 +109,11 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
                 pose = None
                 if frame.odom_xy is not None and frame.odom_heading is not None:
                     pose = (frame.odom_xy[0], frame.odom_xy[1], frame.odom_heading)
-                wall = None
+                wall, source = None, "depth"
                 if b.cfg.walls and pose is not None:
-                    wall = frame_wall_angle(frame.depth, frame.intrinsics, r.detections)
-                b.add_frame(frame.t, r.detections, pose, frame.seq, wall=wall)
+                    wall, source = frame_walls(frame.depth, frame.intrinsics, r.detections, frame.color,
+                                               b.cfg.wall_vanishing)
+                b.add_frame(frame.t, r.detections, pose, frame.seq, wall=wall, wall_source=source or "depth")
                 n += 1
                 if max_frames and n >= max_frames:
                     break

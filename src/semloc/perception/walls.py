@@ -13,6 +13,12 @@ column's median depth back-projected to a point on the floor plane; the detectio
 (objects are not walls). For each candidate direction (1° apart over 90°) the points are projected onto it
 and onto its perpendicular; a wall is many points at one offset, so the direction whose two histograms
 have the highest peaks wins; it is refined by a straight line fitted to the points of each of the two walls.
+
+Where the walls are beyond the depth camera's range (a long corridor: the band above the horizon reads
+nothing) the colour image still shows them: :func:`vanishing_direction` finds the same angle from the
+image's straight edges (the floor–wall and ceiling–wall lines, skirtings, door frames, ceiling lights), which
+in a building of right angles run towards one of two vanishing points on the horizon of a level camera.
+:func:`frame_wall_angle` uses it when depth gives no direction.
 """
 from __future__ import annotations
 
@@ -22,7 +28,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["WallDirection", "frame_wall_angle", "wall_direction", "wrap_quarter"]
+__all__ = ["VanishingDirection", "WallDirection", "frame_wall_angle", "frame_walls", "vanishing_direction",
+           "wall_direction", "wrap_quarter"]
 
 
 @dataclass(frozen=True)
@@ -190,11 +197,157 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
     return WallDirection(wrap_quarter(a), support, int(len(P)), longest)
 
 
-def frame_wall_angle(depth, intrinsics, detections) -> Optional[float]:
-    """What map building takes from a frame (``semloc map build`` and the live mapping node alike): the walls'
-    :attr:`WallDirection.angle` in ``depth`` with the boxes of ``detections`` (semloc.core.Detection) left
-    out, or None when there is no depth or no wall direction."""
-    if depth is None:
+@dataclass(frozen=True)
+class VanishingDirection:
+    """``angle``: the walls' direction in the camera's horizontal frame, as :attr:`WallDirection.angle`
+    (radians in [-π/4, π/4)); ``support``: the fraction of the line segments' length that runs towards one of
+    its two vanishing points; ``segments``: how many segments do; ``used``: how many segments were voted."""
+
+    angle: float
+    support: float
+    segments: int
+    used: int
+
+
+_LSD = None
+
+
+def _segments(gray: np.ndarray) -> np.ndarray:
+    """The image's straight line segments (OpenCV's LSD line segment detector): (N, 4) x1, y1, x2, y2."""
+    global _LSD
+    import cv2
+
+    if _LSD is None:
+        _LSD = cv2.createLineSegmentDetector()
+    s = _LSD.detect(gray)[0]
+    return np.zeros((0, 4)) if s is None else s.reshape(-1, 4).astype(float)
+
+
+def _vp_weights(a: float, mid: np.ndarray, unit: np.ndarray, fx: float, cx: float, cy: float,
+                tol: float) -> np.ndarray:
+    """Per segment, how well it runs towards the vanishing point of direction ``a`` or of ``a`` + π/2 (both
+    horizontal, camera level): 1 − (sin of the angle off / sin ``tol``)², at least 0 (N,)."""
+    out = np.zeros(len(mid))
+    st = math.sin(tol)
+    for b in (a, a + math.pi / 2):
+        # a horizontal direction at angle b to the left of the optical axis is, in the optical frame (x right,
+        # y down, z forward), (−sin b, 0, cos b); its vanishing point is K·d (homogeneous: at infinity when
+        # the direction is parallel to the image)
+        v = np.array([cx * math.cos(b) - fx * math.sin(b), cy * math.cos(b), math.cos(b)])
+        t = v[None, :2] - mid * v[2]
+        t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+        off = np.abs(unit[:, 0] * t[:, 1] - unit[:, 1] * t[:, 0])
+        out = np.maximum(out, np.clip(1.0 - (off / st) ** 2, 0.0, None))
+    return out
+
+
+def vanishing_direction(image, intrinsics, boxes: Sequence = (), min_length: float = 0.05,
+                        tol_deg: float = 1.5, vertical_deg: float = 15.0, horizon_px: float = 4.0,
+                        min_segments: int = 3, min_support: float = 0.3) -> Optional[VanishingDirection]:
+    """The direction of the walls from the straight edges of one image of a level camera, or None.
+
+    Every horizontal edge of a building of right angles (floor–wall and ceiling–wall lines, skirtings, door
+    and window frames, ceiling lights) runs along one of two perpendicular directions; in the image of a
+    level camera it points at one of their two vanishing points, both on the horizon row ``cy``. For each
+    candidate angle (0.5° apart over 90°, then 0.05° within 1° of the best) the segments are scored by how
+    well they point at the nearer of the two (within ``tol_deg``), weighted by length; the best wins.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3)
+        Grey or colour (RGB or BGR: only edges count), uint8.
+    intrinsics : CameraIntrinsics or (fx, fy, cx, cy)
+        The camera's pinhole intrinsics at this image size. The optical axis must be horizontal (the mount
+        has no pitch or roll, semloc.core.geometry.CameraMount).
+    boxes : sequence of (x, y, w, h)
+        Pixel boxes whose segments are left out (the frame's detections: an object's edges need not run
+        along the walls).
+    min_length : float
+        Segments shorter than this fraction of the image width are left out.
+    tol_deg : float
+        How far (degrees) a segment may point off a vanishing point and still count.
+    vertical_deg : float
+        Segments within this of vertical (vertical edges, which say nothing of the heading) are left out.
+    horizon_px : float
+        A segment whose both ends lie within this of the horizon row points at every candidate: left out.
+    min_segments : int
+        At least this many segments must be voted, and this many must run towards the winner.
+    min_support : float
+        The fraction of the voted segments' length that must run towards the winner.
+
+    Returns
+    -------
+    VanishingDirection or None
+    """
+    img = np.asarray(image)
+    if img.ndim not in (2, 3):
+        raise ValueError(f"image: expected an H x W or H x W x 3 image, got shape {img.shape}")
+    fx, _, cx, cy = ((intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy) if hasattr(intrinsics, "fx")
+                     else tuple(intrinsics))
+    fx, cx, cy = float(fx), float(cx), float(cy)
+    if img.ndim == 3:
+        import cv2
+
+        img = cv2.cvtColor(np.ascontiguousarray(img[..., :3]), cv2.COLOR_RGB2GRAY)
+    if img.dtype != np.uint8:
+        img = np.clip(img, 0, 255).astype(np.uint8)
+    W = img.shape[1]
+    S = _segments(np.ascontiguousarray(img))
+    p, q = S[:, :2], S[:, 2:]
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    mid = 0.5 * (p + q)
+    keep = length >= min_length * W
+    keep &= np.degrees(np.arctan2(np.abs(d[:, 0]), np.abs(d[:, 1]))) > vertical_deg
+    keep &= np.maximum(np.abs(p[:, 1] - cy), np.abs(q[:, 1] - cy)) > horizon_px
+    for b in boxes:
+        x, y, w, h = (float(v) for v in b)
+        keep &= ~((mid[:, 0] >= x) & (mid[:, 0] <= x + w) & (mid[:, 1] >= y) & (mid[:, 1] <= y + h))
+    if int(keep.sum()) < min_segments:
         return None
-    w = wall_direction(depth, intrinsics, boxes=[d.bbox for d in detections if d.bbox is not None])
-    return None if w is None else w.angle
+    d, length, mid = d[keep], length[keep], mid[keep]
+    unit = d / length[:, None]
+    tol = math.radians(tol_deg)
+
+    def score(a):
+        return float((_vp_weights(a, mid, unit, fx, cx, cy, tol) * length).sum())
+
+    coarse = np.radians(np.arange(-45.0, 45.0, 0.5))
+    a = float(coarse[int(np.argmax([score(x) for x in coarse]))])
+    fine = a + np.radians(np.arange(-1.0, 1.0 + 1e-9, 0.05))
+    a = float(fine[int(np.argmax([score(x) for x in fine]))])
+    w = _vp_weights(a, mid, unit, fx, cx, cy, tol)
+    support = float((w * length).sum() / length.sum())
+    n = int((w > 0).sum())
+    if n < min_segments or support < min_support:
+        return None
+    return VanishingDirection(wrap_quarter(a), support, n, int(len(length)))
+
+
+def frame_walls(depth, intrinsics, detections, color=None, vanishing: bool = True) -> tuple:
+    """What map building takes from a frame (``semloc map build`` and the live mapping node alike):
+    ``(angle, source)``. The walls' :attr:`WallDirection.angle` in ``depth`` with the boxes of ``detections``
+    (semloc.core.Detection) left out, source ``"depth"``; where depth gives none (no depth, or no wall within
+    its range) and ``vanishing`` is on, the :func:`vanishing_direction` of ``color`` (the same camera's image,
+    registered to the depth; brought onto the depth's pixel grid when its size differs) with the same boxes
+    left out, source ``"vanishing"``; ``(None, None)`` when neither gives a direction."""
+    boxes = [d.bbox for d in detections if d.bbox is not None]
+    if depth is not None:
+        w = wall_direction(depth, intrinsics, boxes=boxes)
+        if w is not None:
+            return w.angle, "depth"
+    if vanishing and color is not None:
+        color = np.asarray(color)
+        if depth is not None and color.shape[:2] != np.shape(depth)[:2]:
+            import cv2  # the intrinsics, boxes and depth share one pixel grid: bring the image onto it
+
+            color = cv2.resize(color, (np.shape(depth)[1], np.shape(depth)[0]), interpolation=cv2.INTER_AREA)
+        v = vanishing_direction(color, intrinsics, boxes=boxes)
+        if v is not None:
+            return v.angle, "vanishing"
+    return None, None
+
+
+def frame_wall_angle(depth, intrinsics, detections, color=None, vanishing: bool = True) -> Optional[float]:
+    """The angle of :func:`frame_walls` (None when neither depth nor the image gives a direction)."""
+    return frame_walls(depth, intrinsics, detections, color, vanishing)[0]

@@ -9,6 +9,8 @@ Subscribes
     camera/depth/image_raw, camera/depth/camera_info   raw depth images and their intrinsics (with
                                               ``~mapping/walls``, the default: the walls' direction of each
                                               detections message's image, docs/model.md §16 "Wall headings")
+    camera/rgb/image_raw                       colour images (with ``~mapping/wall_vanishing``, the default:
+                                              where depth sees no wall, the image's vanishing points)
 
 and feeds every detections message, with the odometry pose of its stamp, to
 :class:`semloc.mapping.MapBuilder` (docs/model.md §16: views located from depth
@@ -63,6 +65,10 @@ INTERFACE = COMMON_INTERFACE + [
           "(docs/model.md §16 \"Wall headings\")", "~mapping/walls"),
     Iface("sub", "camera/depth/camera_info", "sensor_msgs/CameraInfo", "the depth images' intrinsics",
           "~mapping/walls"),
+    Iface("sub", "camera/rgb/image_raw", "sensor_msgs/Image",
+          "colour images (rgb8/bgr8/mono8) with the detections' stamps: where depth sees no wall, the walls' "
+          "direction from the image's vanishing points (docs/model.md §16 \"Wall headings\")",
+          "~mapping/wall_vanishing"),
     Iface("pub", "/semloc/room_mark", "semloc/RoomMark", "the marks of ~mark_room, stamped now (latched)"),
     Iface("pub", "~map", "std_msgs/String", "the map so far, as the map file's YAML (latched; zenoh_bridge "
           "serves it to semloc monitor)"),
@@ -117,14 +123,18 @@ class MappingNode:
         self.sub_mark = rospy.Subscriber(MARK_TOPIC, RoomMark, self.on_mark, queue_size=50)
         # wall headings (§16): the depth image of each detections message, by stamp
         self.depths: "collections.OrderedDict[int, object]" = collections.OrderedDict()
+        self.colors: "collections.OrderedDict[int, object]" = collections.OrderedDict()
         self.info = None
-        self.sub_depth = self.sub_info = None
+        self.sub_depth = self.sub_info = self.sub_color = None
         if self.builder.cfg.walls:
             from sensor_msgs.msg import CameraInfo, Image
 
             self.sub_depth = rospy.Subscriber("camera/depth/image_raw", Image, self.on_depth, queue_size=5,
                                               buff_size=2 ** 24)
             self.sub_info = rospy.Subscriber("camera/depth/camera_info", CameraInfo, self.on_info, queue_size=5)
+            if self.builder.cfg.wall_vanishing:
+                self.sub_color = rospy.Subscriber("camera/rgb/image_raw", Image, self.on_color, queue_size=5,
+                                                  buff_size=2 ** 24)
         self.srv_save = rospy.Service("save_map", SaveMap, self.on_save)
         self.diag = Diagnostics(f"semloc mapping {p['name'] or ''}".strip())
         self.diag.add("mapping", self.diag_mapping)
@@ -144,39 +154,55 @@ class MappingNode:
         self.odom.add(stamp, (pose.x, pose.y, pose.heading))  # time going back (a replay restarted) clears it
 
     def on_depth(self, msg):
+        self._keep(msg, self.depths, self.sub_depth)
+
+    def on_color(self, msg):
+        self._keep(msg, self.colors, self.sub_color)
+
+    def _keep(self, msg, cache, sub) -> None:
+        """Keep an image message by stamp (the last 60), decoded only when its detections come."""
         from semloc.ros import convert
 
         try:
             stamp = convert.stamp_to_ns(msg.header.stamp)
         except convert.BadMessage as exc:
-            self.bad.drop(self.sub_depth.name, exc)
+            self.bad.drop(sub.name, exc)
             return
         with self.lock:
-            self.depths[stamp] = msg  # decoded only when its detections come
-            while len(self.depths) > 60:
-                self.depths.popitem(last=False)
+            cache[stamp] = msg
+            while len(cache) > 60:
+                cache.popitem(last=False)
 
     def on_info(self, msg):
         self.info = msg
 
     def wall_at(self, stamp_ns: int, dets):
-        """The walls' direction (camera frame, rad) in the depth image of ``stamp_ns``, the detections' boxes
-        left out; None without that image, its intrinsics, or walls in view."""
+        """(angle, source): the walls' direction (camera frame, rad) in the depth image of ``stamp_ns``, the
+        detections' boxes left out, or where it sees none the colour image's vanishing direction
+        (semloc.perception.walls.frame_walls); (None, None) without those images, the intrinsics, or walls in
+        view."""
         from semloc.drivers import ros_images
-        from semloc.perception.walls import frame_wall_angle
+        from semloc.perception.walls import frame_walls
         from semloc.ros import convert
 
         with self.lock:
             msg = self.depths.pop(stamp_ns, None)
+            cmsg = self.colors.pop(stamp_ns, None)
         if msg is None or self.info is None:
-            return None
+            return None, None
         try:
             depth = ros_images.decode_depth_image(msg)
             intr = convert.intrinsics_from_msg(self.info, depth.shape[1], depth.shape[0])
         except (ros_images.BadMessage, ValueError) as exc:
             self.bad.drop(self.sub_depth.name, exc)
-            return None
-        return frame_wall_angle(depth, intr, dets)
+            return None, None
+        color = None
+        if cmsg is not None:
+            try:
+                color = ros_images.decode_color_image(cmsg)
+            except (ros_images.BadMessage, ValueError) as exc:
+                self.bad.drop(self.sub_color.name, exc)
+        return frame_walls(depth, intr, dets, color, self.builder.cfg.wall_vanishing)
 
     def pose_at(self, stamp_ns: int):
         """The odometry pose nearest ``stamp_ns`` within ~odom_max_age, else None."""
@@ -195,10 +221,11 @@ class MappingNode:
             self.bad.drop(topic, exc)
             return
         pose = self.pose_at(stamp)
-        wall = self.wall_at(stamp, dets) if self.sub_depth is not None and pose is not None else None
+        wall, source = self.wall_at(stamp, dets) if self.sub_depth is not None and pose is not None else (None, None)
         try:
             with self.lock:
-                views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq), wall=wall)
+                views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq), wall=wall,
+                                               wall_source=source or "depth")
                 if views:
                     self.changed = True
         except MappingError as exc:
