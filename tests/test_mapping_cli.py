@@ -77,6 +77,7 @@ def test_build_summary_and_map(built):
     assert wl["on"] and wl["frames"] > 0.5 * 450 and wl["stops_with_walls"] >= wl["stops_used"] > 0.5 * wl["stops"]
     wo = wl["odometry"]  # ... and corrected the odometry frame by frame (almost every frame with walls used)
     assert wo["on"] and wl["frames"] - 1 >= wo["frames_used"] > 0.9 * wl["frames"] and wo["relocks"] == 0
+    assert 0 <= wl["frames_vanishing"] < wl["frames"]  # where depth saw no wall, the image's vanishing points
 
 
 def test_show_and_compare(built, semloc_cmd_m, tmp_path):

@@ -148,7 +148,8 @@ def format_summary(s: dict) -> str:
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")
     wl = s.get("walls")
     if wl:
-        lines.append(f"wall headings: {wl['frames']} frames gave the walls' direction; {wl['stops_with_walls']} of "
+        vp = f" ({wl['frames_vanishing']} by vanishing points)" if wl.get("frames_vanishing") else ""
+        lines.append(f"wall headings: {wl['frames']} frames gave the walls' direction{vp}; {wl['stops_with_walls']} of "
                      f"{wl['stops']} stops have one, {wl['stops_used']} used" if wl["on"] else
                      "wall headings: off (--setting walls=true to use them)")
         wo = wl.get("odometry") or {}

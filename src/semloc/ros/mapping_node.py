@@ -346,6 +346,10 @@ class MappingNode:
                                        f"trusted yet: too little motion or beyond scale_max)")
         # docs/model.md §16 "Wall headings": frames whose depth gave the walls' direction
         stat.add("wall headings", f"{s.get('frames_with_walls', 0)} frames" if self.builder.cfg.walls else "off")
+        # ... of which the colour image's vanishing points gave (where depth saw no wall)
+        stat.add("wall headings from vanishing points",
+                 f"{s.get('frames_with_vanishing_walls', 0)} frames" if self.builder.cfg.walls
+                 and self.builder.cfg.wall_vanishing else "off")
         # ... and the wall odometry's current estimate of the odometry's heading error (§16 "Wall odometry")
         cfg, wo = self.builder.cfg, self.builder.wall_odom.get(self.builder.tour)
         if not (cfg.walls and cfg.wall_odometry):
