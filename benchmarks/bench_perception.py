@@ -173,6 +173,29 @@ def bench_walls(rendered: dict, svm_rows: list, repeats: int) -> None:
         print(f"  {name}: {dt * 1e3:.2f} ms ({dt / tot:.2f}x the svm pipeline's {tot * 1e3:.2f} ms; "
               f"{found} of {repeats * len(frames)} frames gave one: these frames face their objects from close, "
               f"no boxes left out)")
+    # where depth gives no direction, the colour image's vanishing points (§16 "Vanishing points")
+    from semloc.perception.walls import vanishing_direction
+
+    for name, per, _ in svm_rows:
+        frames = rendered[name]
+        h, w = frames[0][1].shape
+        intr = CameraIntrinsics.xtion(w, h)
+        found = 0
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            for color, depth in frames:
+                found += wall_direction(depth, intr) is not None
+        base = (time.perf_counter() - t0) / (repeats * len(frames))
+        found_v = 0
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            for color, _ in frames:
+                found_v += vanishing_direction(color, intr) is not None
+        vp = (time.perf_counter() - t0) / (repeats * len(frames))
+        tot = sum(per.values())
+        print(f"  vanishing points at {name}: {vp * 1e3:.2f} ms ({vp / base:.2f}x the depth wall direction's "
+              f"{base * 1e3:.2f} ms measured with it, {vp / tot:.2f}x the svm pipeline's; {found_v} of "
+              f"{repeats * len(frames)} frames gave one; map building runs it only where depth gave none)")
     # the wall odometry's filter runs on every frame too, and its smoother once per map (docs/model.md §16)
     from semloc.mapping.posegraph import WallOdometry
 

@@ -223,20 +223,23 @@ def _segments(gray: np.ndarray) -> np.ndarray:
     return np.zeros((0, 4)) if s is None else s.reshape(-1, 4).astype(float)
 
 
-def _vp_weights(a: float, mid: np.ndarray, unit: np.ndarray, fx: float, cx: float, cy: float,
+def _vp_weights(angles, mid: np.ndarray, unit: np.ndarray, fx: float, cx: float, cy: float,
                 tol: float) -> np.ndarray:
-    """Per segment, how well it runs towards the vanishing point of direction ``a`` or of ``a`` + π/2 (both
-    horizontal, camera level): 1 − (sin of the angle off / sin ``tol``)², at least 0 (N,)."""
-    out = np.zeros(len(mid))
+    """Per candidate angle a and segment, how well the segment runs towards the vanishing point of direction
+    a or of a + π/2 (both horizontal, camera level): 1 − (sin of the angle off / sin ``tol``)², at least 0
+    (len(angles), N)."""
+    angles = np.asarray(angles, dtype=float).reshape(-1)
+    out = np.zeros((len(angles), len(mid)))
     st = math.sin(tol)
-    for b in (a, a + math.pi / 2):
+    for b in (angles, angles + math.pi / 2):
         # a horizontal direction at angle b to the left of the optical axis is, in the optical frame (x right,
         # y down, z forward), (−sin b, 0, cos b); its vanishing point is K·d (homogeneous: at infinity when
         # the direction is parallel to the image)
-        v = np.array([cx * math.cos(b) - fx * math.sin(b), cy * math.cos(b), math.cos(b)])
-        t = v[None, :2] - mid * v[2]
-        t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
-        off = np.abs(unit[:, 0] * t[:, 1] - unit[:, 1] * t[:, 0])
+        c, s = np.cos(b)[:, None], np.sin(b)[:, None]
+        tx = (cx * c - fx * s) - mid[None, :, 0] * c
+        ty = cy * c - mid[None, :, 1] * c
+        norm = np.maximum(np.hypot(tx, ty), 1e-12)
+        off = np.abs(unit[None, :, 0] * ty - unit[None, :, 1] * tx) / norm
         out = np.maximum(out, np.clip(1.0 - (off / st) ** 2, 0.0, None))
     return out
 
@@ -309,14 +312,12 @@ def vanishing_direction(image, intrinsics, boxes: Sequence = (), min_length: flo
     unit = d / length[:, None]
     tol = math.radians(tol_deg)
 
-    def score(a):
-        return float((_vp_weights(a, mid, unit, fx, cx, cy, tol) * length).sum())
+    def best(angles):
+        return float(angles[int(np.argmax(_vp_weights(angles, mid, unit, fx, cx, cy, tol) @ length))])
 
-    coarse = np.radians(np.arange(-45.0, 45.0, 0.5))
-    a = float(coarse[int(np.argmax([score(x) for x in coarse]))])
-    fine = a + np.radians(np.arange(-1.0, 1.0 + 1e-9, 0.05))
-    a = float(fine[int(np.argmax([score(x) for x in fine]))])
-    w = _vp_weights(a, mid, unit, fx, cx, cy, tol)
+    a = best(np.radians(np.arange(-45.0, 45.0, 0.5)))
+    a = best(a + np.radians(np.arange(-1.0, 1.0 + 1e-9, 0.05)))
+    w = _vp_weights(a, mid, unit, fx, cx, cy, tol)[0]
     support = float((w * length).sum() / length.sum())
     n = int((w > 0).sum())
     if n < min_segments or support < min_support:
