@@ -81,6 +81,47 @@ def test_synthetic_tour_gives_the_true_graph():
     assert len(built.supernode_edges()) == 2
 
 
+_TWO_DOORS = """\
+semloc_map: 2
+objects: [door, chair, table, shelf, sofa, bed]
+scenes: [office, corridor, bedroom]
+supernodes: [{id: A}, {id: C}, {id: B}]
+nodes:
+- {id: 0, supernode: A, object: chair, kind: object, heading: 0.0, position: [0.0, 0.0]}
+- {id: 1, supernode: A, object: table, kind: object, heading: 0.0, position: [2.0, 0.0]}
+- {id: 2, supernode: A, object: door, kind: door, heading: 0.0, position: [4.0, 0.0]}
+- {id: 3, supernode: C, object: shelf, kind: object, heading: 0.0, position: [5.0, 2.0]}
+- {id: 4, supernode: B, object: door, kind: door, heading: 0.0, position: [6.0, 0.0]}
+- {id: 5, supernode: B, object: sofa, kind: object, heading: 0.0, position: [8.0, 0.0]}
+- {id: 6, supernode: B, object: bed, kind: object, heading: 0.0, position: [10.0, 0.0]}
+edges:
+- {from: 0, to: 1}
+- {from: 1, to: 2}
+- {from: 2, to: 3}
+- {from: 3, to: 4}
+- {from: 4, to: 5}
+- {from: 5, to: 6}
+"""
+
+
+def test_a_door_faced_straight_after_another_door_takes_the_room_it_leads_into(tmp_path):
+    """Out of room A through its door, straight to room B's door across the corridor (the corridor's shelf
+    visited only later): the last object before B's door is A's table, a room that door does not join. With
+    ``door_neighbour`` (the default) it takes the room of the visit after it, B's sofa (floor 0 dev 200, 205:
+    every room right with it). The true map has no door-to-door edge: B's door joins B and the corridor."""
+    p = tmp_path / "two_doors.yaml"
+    p.write_text(_TWO_DOORS)
+    world = load_map(str(p))
+    walk = [0, 1, 2, 4, 5, 6, 5, 4, 3, 2, 1, 0]
+    views = synthetic_views(world, np.random.default_rng(3), walk, noise=0.02)
+    built = build(world, views).world()
+    r = compare_maps(built, world)
+    assert r["node_precision"] == 1.0 and r["node_recall"] == 1.0, r
+    assert r["all_rooms_right"], r["rooms"]
+    old = build(world, views, MappingConfig(door_neighbour=False)).world()
+    assert not compare_maps(old, world)["all_rooms_right"]
+
+
 def test_spurious_and_weak_views_are_dropped_and_revisits_merged():
     world = load_map(UC3M)
     rng = np.random.default_rng(201)

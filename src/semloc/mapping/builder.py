@@ -69,6 +69,9 @@ class MappingConfig(ParamTable):
                                     "than this is a glimpse (a neighbour swept past while turning to another "
                                     "object): it supports its object but is no step of the tour's sequence (edges)",
                                "§16", low=0.0, high=3600.0)
+    door_neighbour: bool = param(True, "rooms: a door reached straight from another door (out of one room, "
+                                       "across a corridor) takes the room of the visit after it, not of the "
+                                       "last object before it", "§16")
     face_deg: float = param(15.0, "a frame faces an object when its detection is within this angle (degrees) of "
                                   "the optical axis", "§16", low=0.0, high=90.0)
     pose_graph: bool = param(True, "when the map is made, correct drift by a pose graph with landmarks (robot pose at "
@@ -807,7 +810,13 @@ class MapBuilder:
                     continue
                 before = [ids[v.inst] for v in seq[:j] if not is_door[ids[v.inst]]]
                 after = [ids[v.inst] for v in seq[j + 1:] if not is_door[ids[v.inst]]]
-                if before:
+                prev = ids[seq[j - 1].inst] if j > 0 else None
+                nxt = ids[seq[j + 1].inst] if j + 1 < len(seq) else None
+                if self.cfg.door_neighbour and prev is not None and not is_door[prev]:
+                    door_room[d] = prev
+                elif self.cfg.door_neighbour and nxt is not None and not is_door[nxt]:
+                    door_room[d] = nxt  # came from another door: the room it leads into
+                elif before:
                     door_room[d] = before[-1]
                 elif after:
                     door_room[d] = after[0]
