@@ -468,6 +468,8 @@ def test_the_builder_counts_vanishing_point_frames_and_keeps_them_from_relocking
     w = b.walls_summary()
     assert w["frames"] == 30 and w["frames_vanishing"] == 10
     assert w["odometry"]["relocks"] == 0 and w["odometry"]["frames_rejected"] == 10
+    with pytest.raises(ValueError, match="wall_source"):
+        b.add_frame(7.0, [], (0.0, 0.0, 0.0), 99, wall=0.0, wall_source="image")
 
 
 def test_map_building_uses_the_wall_odometry_and_reports_it():

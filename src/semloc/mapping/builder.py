@@ -293,6 +293,8 @@ class MapBuilder:
         ``angle``), None when not measured; ``wall_source``: ``"depth"``, or ``"vanishing"`` when it came from
         the colour image's vanishing points (semloc.perception.walls.frame_walls: it never relocks the wall
         odometry). Returns the views it completed."""
+        if wall_source not in ("depth", "vanishing"):
+            raise ValueError(f"wall_source: {wall_source!r} is neither 'depth' nor 'vanishing'")
         self.counts["frames"] += 1
         if pose is None:
             self.counts["frames_no_pose"] += 1

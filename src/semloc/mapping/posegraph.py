@@ -189,9 +189,10 @@ class WallOdometry:
     deviations; after ``relock`` frames in a row outside the gate that agree among themselves (within
     2·``gate``), b is reset to their median (a first value that was no wall, or a long stretch without walls).
     Frames whose walls came from the image's vanishing points (``relock=False``) are used within the gate
-    but, outside it, only rejected: relocks come from depth walls. Each odometry step (the change of (x, y) since the last frame) is turned by −b (the mean of b before and
-    after the frame) and added up; the heading is yaw − b. Distances are unchanged. Before the first frame
-    with walls b is 0 (the odometry as it is).
+    but, outside it, only rejected: relocks come from depth walls. Each odometry step (the change of (x, y)
+    since the last frame) is turned by −b (the mean of b before and after the frame) and added up; the
+    heading is yaw − b. Distances are unchanged. Before the first frame with walls b is 0 (the odometry as it
+    is).
 
     Defaults: MappingConfig's ``odom_heading_rw``, ``wall_frame_sigma``, ``wall_frame_gate`` and
     ``wall_relock``. :meth:`step` gives the corrected pose of each frame, in order."""

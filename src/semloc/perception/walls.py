@@ -18,7 +18,7 @@ Where the walls are beyond the depth camera's range (a long corridor: the band a
 nothing) the colour image still shows them: :func:`vanishing_direction` finds the same angle from the
 image's straight edges (the floor–wall and ceiling–wall lines, skirtings, door frames, ceiling lights), which
 in a building of right angles run towards one of two vanishing points on the horizon of a level camera.
-:func:`frame_wall_angle` uses it when depth gives no direction.
+:func:`frame_walls` (what map building calls per frame) uses it when depth gives no direction.
 """
 from __future__ import annotations
 
