@@ -5,9 +5,9 @@
 
 Renders a frame of a simulated covering tour of building floor 0 (development seed 203 by default, the
 corridor stretch where the walls were beyond the depth range) and draws, side by side: the colour image
-with the line segments semloc.perception.walls.vanishing_direction kept (green: towards one of the two
-vanishing points of the angle it found, red: towards neither, or vertical and so left out), its two vanishing points where they fall in
-the picture, and the depth image (black: no reading). Prints what the depth and the image each say, and the
+with the line segments of semloc.perception.walls.vanishing_direction (green: towards one of the two
+vanishing points of the angle it found; red: towards neither, or vertical and so left out), its two
+vanishing points where they fall in the picture, and the depth image (black: no reading). Prints what the depth and the image each say, and the
 true answer (the robot's true heading; the floor's walls run along 0 and 90°).
 """
 from __future__ import annotations
