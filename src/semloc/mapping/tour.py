@@ -109,7 +109,7 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
                 pose = None
                 if frame.odom_xy is not None and frame.odom_heading is not None:
                     pose = (frame.odom_xy[0], frame.odom_xy[1], frame.odom_heading)
-                wall, source = None, "depth"
+                wall, source = None, None
                 if b.cfg.walls and pose is not None:
                     wall, source = frame_walls(frame.depth, frame.intrinsics, r.detections, frame.color,
                                                b.cfg.wall_vanishing)

@@ -28,6 +28,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from semloc.core.geometry import _intr
+
 __all__ = ["VanishingDirection", "WallDirection", "frame_wall_angle", "frame_walls", "vanishing_direction",
            "wall_direction", "wrap_quarter"]
 
@@ -116,8 +118,7 @@ def wall_direction(depth, intrinsics, boxes: Sequence = (), rows: tuple = (0.15,
     d = np.asarray(depth)
     if d.ndim != 2:
         raise ValueError(f"depth: expected an H x W image, got shape {d.shape}")
-    fx, _, cx, _ = ((intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy) if hasattr(intrinsics, "fx")
-                    else tuple(intrinsics))
+    fx, _, cx, _ = _intr(intrinsics)
     H, W = d.shape
     r0, r1 = int(rows[0] * H), max(int(rows[0] * H) + 1, int(rows[1] * H))
     z = d[r0:r1].astype(np.float32)
@@ -285,9 +286,7 @@ def vanishing_direction(image, intrinsics, boxes: Sequence = (), min_length: flo
     img = np.asarray(image)
     if img.ndim not in (2, 3):
         raise ValueError(f"image: expected an H x W or H x W x 3 image, got shape {img.shape}")
-    fx, _, cx, cy = ((intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy) if hasattr(intrinsics, "fx")
-                     else tuple(intrinsics))
-    fx, cx, cy = float(fx), float(cx), float(cy)
+    fx, _, cx, cy = _intr(intrinsics)
     if img.ndim == 3:
         import cv2
 
