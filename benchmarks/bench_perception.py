@@ -156,46 +156,33 @@ def bench_walls(rendered: dict, svm_rows: list, repeats: int) -> None:
     """The walls' direction of map building (docs/model.md §16 "Wall headings") on the same frames, against
     the svm pipeline's end-to-end time measured above (what map building pays per frame anyway)."""
     from semloc.drivers.base import CameraIntrinsics
-    from semloc.perception.walls import wall_direction
+    from semloc.perception.walls import vanishing_direction, wall_direction
+
+    def per_frame(fn, items) -> tuple:
+        """(seconds a call, calls that gave a direction) of ``fn`` over ``items``, ``repeats`` passes."""
+        found = 0
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            for x in items:
+                found += fn(x) is not None
+        return (time.perf_counter() - t0) / (repeats * len(items)), found
 
     print("\nwall direction (map building, semloc.perception.walls), per frame:")
     for name, per, _ in svm_rows:
         frames = rendered[name]
         h, w = frames[0][1].shape
         intr = CameraIntrinsics.xtion(w, h)
-        found = 0
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            for _, depth in frames:
-                found += wall_direction(depth, intr) is not None
-        dt = (time.perf_counter() - t0) / (repeats * len(frames))
+        dt, found = per_frame(lambda depth: wall_direction(depth, intr), [depth for _, depth in frames])
+        # where depth gives no direction, the colour image's vanishing points (§16 "Vanishing points")
+        vp, found_v = per_frame(lambda color: vanishing_direction(color, intr), [color for color, _ in frames])
         tot = sum(per.values())
+        calls = repeats * len(frames)
         print(f"  {name}: {dt * 1e3:.2f} ms ({dt / tot:.2f}x the svm pipeline's {tot * 1e3:.2f} ms; "
-              f"{found} of {repeats * len(frames)} frames gave one: these frames face their objects from close, "
+              f"{found} of {calls} frames gave one: these frames face their objects from close, "
               f"no boxes left out)")
-    # where depth gives no direction, the colour image's vanishing points (§16 "Vanishing points")
-    from semloc.perception.walls import vanishing_direction
-
-    for name, per, _ in svm_rows:
-        frames = rendered[name]
-        h, w = frames[0][1].shape
-        intr = CameraIntrinsics.xtion(w, h)
-        found = 0
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            for color, depth in frames:
-                found += wall_direction(depth, intr) is not None
-        base = (time.perf_counter() - t0) / (repeats * len(frames))
-        found_v = 0
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            for color, _ in frames:
-                found_v += vanishing_direction(color, intr) is not None
-        vp = (time.perf_counter() - t0) / (repeats * len(frames))
-        tot = sum(per.values())
-        print(f"  vanishing points at {name}: {vp * 1e3:.2f} ms ({vp / base:.2f}x the depth wall direction's "
-              f"{base * 1e3:.2f} ms measured with it, {vp / tot:.2f}x the svm pipeline's; {found_v} of "
-              f"{repeats * len(frames)} frames gave one; map building runs it only where depth gave none)")
+        print(f"  vanishing points at {name}: {vp * 1e3:.2f} ms ({vp / dt:.2f}x the depth wall direction's "
+              f"{dt * 1e3:.2f} ms measured with it, {vp / tot:.2f}x the svm pipeline's; {found_v} of "
+              f"{calls} frames gave one; map building runs it only where depth gave none)")
     # the wall odometry's filter runs on every frame too, and its smoother once per map (docs/model.md §16)
     from semloc.mapping.posegraph import WallOdometry
 
