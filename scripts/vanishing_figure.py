@@ -13,6 +13,7 @@ true answer (the robot's true heading; the floor's walls run along 0 and 90°).
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import os
 import sys
@@ -29,6 +30,9 @@ def main(argv=None) -> int:
     ap.add_argument("--figure", default=os.path.join(ROOT, "docs", "img", "vanishing.png"),
                     help="PNG to write (default docs/img/vanishing.png)")
     a = ap.parse_args(argv)
+    if not (math.isfinite(a.t) and a.t >= 0):
+        print(f"--t {a.t}: must be a time in the tour, >= 0 s", file=sys.stderr)
+        return 2
     import cv2
 
     from semloc.mapping.evaluate import truth_world
@@ -62,9 +66,12 @@ def main(argv=None) -> int:
         d = S[:, 2:] - S[:, :2]
         length = np.hypot(d[:, 0], d[:, 1])
         unit = d / np.maximum(length, 1e-9)[:, None]
-        w = W._vp_weights(v.angle, mid, unit, fx, cx, cy, math.radians(1.5))[0]
+        # the tolerance and the shortest segment of vanishing_direction's own defaults, not restated here
+        defaults = {k: p.default for k, p in inspect.signature(W.vanishing_direction).parameters.items()}
+        width = rf.color.shape[1]
+        w = W._vp_weights(v.angle, mid, unit, fx, cx, cy, math.radians(defaults["tol_deg"]))[0]
         for (x1, y1, x2, y2), wi, li in zip(S, w, length):
-            if li < 0.05 * 320:
+            if li < defaults["min_length"] * width:
                 continue
             cv2.line(img, (int(x1), int(y1)), (int(x2), int(y2)), (0, 200, 0) if wi > 0 else (0, 0, 220), 1,
                      cv2.LINE_AA)
@@ -72,13 +79,19 @@ def main(argv=None) -> int:
             c = math.cos(b)
             if abs(c) > 1e-6:
                 u = (cx * c - fx * math.sin(b)) / c
-                if -20 <= u <= 340:
+                if -20 <= u <= width + 20:
                     cv2.circle(img, (int(round(u)), int(round(cy))), 5, (0, 255, 255), 2)
     z = rf.depth.astype(np.float32) * (1e-3 if rf.depth.dtype.kind in "ui" else 1.0)
     dv = cv2.applyColorMap(np.clip(z / 8.0 * 255, 0, 255).astype(np.uint8), cv2.COLORMAP_JET)
     dv[z <= 0] = 0
-    out = np.hstack([img, np.full((240, 6, 3), 255, np.uint8), dv])
-    cv2.imwrite(a.figure, out)
+    out = np.hstack([img, np.full((img.shape[0], 6, 3), 255, np.uint8), dv])
+    try:
+        written = cv2.imwrite(a.figure, out)
+    except cv2.error:
+        written = False
+    if not written:
+        print(f"--figure {a.figure}: cannot write a PNG there", file=sys.stderr)
+        return 2
     print(f"figure: {a.figure}")
     return 0
 
