@@ -423,6 +423,24 @@ def test_wall_odometry_keeps_a_well_supported_reference_when_a_few_wrong_walls_r
     assert np.abs(smooth[:50, 2]).max() < 0.02 and np.abs(smooth[-40:, 2]).max() < 0.02
 
 
+def test_wall_odometry_rebases_only_the_frames_on_a_wrong_reference_left_soon_after():
+    """Development tour floor 0 207: after 3800 frames on the walls, five wrong "walls" relocked the filter
+    0.43 rad away (the old reference kept, rightly), and seven frames later the walls relocked it back: a jump
+    no drift explains over a reference that fewer frames used than a relock needs. Only the frames since the
+    wrong reference was set are re-based; re-basing every frame before the relock turned the first 12 minutes
+    0.42 rad and built the tour at 0.77/0.80."""
+    from semloc.mapping.posegraph import WallOdometry
+
+    wo = WallOdometry(heading_rw=0.01, sigma=0.01, gate=0.05, relock=5)
+    walls = [0.0] * 50 + [0.4] * 7 + [0.0] * 30
+    for k, w in enumerate(walls):
+        wo.step(0.2 * k, (0.1 * k, 0.0, 0.0), w)
+    assert wo.relocks == 2 and [(a, b) for a, b, _ in wo._rebase] == [(54, 61)]
+    _, _, smooth, _ = wo.smoothed()
+    assert np.abs(smooth[:, 2]).max() < 0.02
+    assert np.ptp(np.arctan2(np.diff(smooth[:, 1]), np.diff(smooth[:, 0]))) < 0.02
+
+
 def test_vanishing_point_walls_are_used_within_the_gate_but_never_relock():
     """Development tour floor 0 205: the camera faced a sofa turned 0.3 rad against the walls, which the
     detector missed, for 5-15 frames at a time; its edges gave a consistent wrong vanishing direction, and

@@ -26,7 +26,8 @@ class Stop:
     """One stop: its class, its odometry pose (x, y, yaw), its object's position in the odometry frame,
     its time (s), the odometry distance driven before it (m), its tour and the walls' direction in the
     odometry frame modulo π/2 (rad, None: not measured); ``others``: points in the odometry frame where another
-    object of its class was seen beside its own (§16 "Co-visible objects")."""
+    object of its class was seen beside its own (§16 "Co-visible objects"); ``beside``: (cls, x, y) in the
+    odometry frame, its frames' other located detections (§16 "Seen beside")."""
 
     cls: str
     pose: tuple
@@ -36,6 +37,7 @@ class Stop:
     tour: int = 0
     wall: Optional[float] = None
     others: tuple = ()
+    beside: tuple = ()
 
     def local(self) -> np.ndarray:
         """The observation in the robot frame at the stop (what depth measured)."""
@@ -138,7 +140,8 @@ def rescaled(stops: Sequence["Stop"], scale: dict) -> list:
         q = o + (p - o) / k
         d = q - p
         out.append(Stop(s.cls, (float(q[0]), float(q[1]), s.pose[2]), (s.obs[0] + d[0], s.obs[1] + d[1]), s.t,
-                        s.travelled / k, s.tour, s.wall, tuple((o_[0] + d[0], o_[1] + d[1]) for o_ in s.others)))
+                        s.travelled / k, s.tour, s.wall, tuple((o_[0] + d[0], o_[1] + d[1]) for o_ in s.others),
+                        tuple((c, x + d[0], y + d[1]) for c, x, y in s.beside)))
     return out
 
 
@@ -214,7 +217,8 @@ class WallOdometry:
         # per frame, for the smoother: time, odometry step, forward estimate and variance, predicted variance
         # (inf: no smoothing across this frame: the first value or a relock), the corrected pose
         self._hist: dict = {k: [] for k in ("t", "dx", "dy", "b", "var", "pred", "pose", "wall")}
-        self._rebase: list = []  # (frame index, jump): the frames before it are off by the jump
+        self._rebase: list = []  # (first, end, jump): frames first..end-1 are off by the jump
+        self._ref_from = 0  # the first frame on the current reference (an earlier re-base moved frames onto it)
         self._t_used = 0.0
         self._ref_used = 0  # frames used since the reference (the first value or the last relock) was set
         self._smooth: Optional[tuple] = None
@@ -266,12 +270,17 @@ class WallOdometry:
                             jump = float(np.median(last)) - self.b
                             # a jump the heading's random walk cannot have made since the last value used:
                             # the reference (the first frame's walls, or those of the last relock of this
-                            # kind) was no wall, so every frame on it (all before this one: an earlier re-base
-                            # moved its frames onto it; a relock that drift explains keeps the reference) is
-                            # re-based by the jump when the tour is smoothed
+                            # kind) was no wall when fewer than `relock` frames were used on it, so every frame
+                            # on it (since it was set; an earlier re-base moved its frames onto it, and a relock
+                            # that drift explains keeps it) is re-based by the jump when the tour is smoothed;
+                            # a jump away from a reference that many frames used leaves those frames on it
+                            here = len(self._hist["t"])
                             if abs(jump) > self.gate + 3.0 * self.heading_rw * math.sqrt(
-                                    max(0.0, float(t) - self._t_used)) and self._ref_used < self.relock:
-                                self._rebase.append((len(self._hist["t"]), jump))
+                                    max(0.0, float(t) - self._t_used)):
+                                if self._ref_used < self.relock:
+                                    self._rebase.append((self._ref_from, here, jump))
+                                else:  # a supported reference left: the frames on it stay where they are
+                                    self._ref_from = here
                             self._ref_used = 0
                             self.b, self.var = self.b + jump, r
                             self._outside = []
@@ -306,8 +315,8 @@ class WallOdometry:
         h = self._hist
         n = len(h["t"])
         bf, var, pred = np.array(h["b"]), np.array(h["var"]), np.array(h["pred"])
-        for k, jump in self._rebase:  # a wrong reference: every frame on it takes the relock's correction (the
-            bf[:k] += jump            # frames an earlier re-base moved onto it too: they share that reference)
+        for k0, k, jump in self._rebase:  # a wrong reference: every frame on it takes the relock's correction
+            bf[k0:k] += jump                # (the frames an earlier re-base moved onto it too: they share it)
         bs = bf.copy()
         for k in range(n - 2, -1, -1):
             gain = var[k] / pred[k + 1] if np.isfinite(pred[k + 1]) and pred[k + 1] > 0 else 0.0
