@@ -530,3 +530,49 @@ def test_covisible_points_and_distinct():
     Q = np.array([[0.0, 0.0], [0.8, 0.0]])
     assert reassociate(stops, Q, 1.0) == [0, 0]
     assert reassociate(stops, Q, 1.0, others=[np.array([[1.0, 0.0]]), np.zeros((0, 2))]) == [0, 1]
+
+
+def _seen_beside(b, beside_at=0.8, own=3):
+    """Frames at 5 Hz: facing a cabinet for 2 s with a table ``beside_at`` m to its right in view (its own box);
+    a transit; the robot moved to face the table, which the detector misses for 4 frames and then sees in
+    ``own`` (the approach to development tour floor 0 203's kitchen table: 3 frames, below min_frames); a
+    transit; the cabinet again."""
+    from semloc.core import Detection
+
+    t, seq = 0.0, 0
+
+    def frames(n, dets, pose):
+        nonlocal t, seq
+        for _ in range(n):
+            b.add_frame(t, dets, pose, seq)
+            t, seq = t + 0.2, seq + 1
+
+    cab = Detection("cabinet", 0.9, bbox=(100, 60, 100, 100), position=(0.0, 0.0, 2.0))
+    tab = Detection("table", 0.9, bbox=(260, 60, 60, 100), position=(beside_at, 0.0, 2.0))
+    frames(10, [cab, tab], (0.0, 0.0, 0.0))
+    frames(15, [], (0.0, 0.0, 0.0))
+    frames(4, [], (0.0, -0.8, 0.0))
+    frames(own, [Detection("table", 0.9, bbox=(130, 60, 60, 100), position=(0.0, 0.0, 2.0))], (0.0, -0.8, 0.0))
+    frames(15, [], (0.0, 0.0, 0.0))
+    frames(10, [cab], (0.0, 0.0, 0.0))
+    b.flush()
+    return b
+
+
+def test_an_object_seen_beside_its_neighbour_counts_those_frames():
+    """§16 "Seen beside": a table faced in only 3 frames (min_frames is 5) is built because 10 frames facing the
+    cabinet saw it beside, where that stop's view placed it; without the rule, or when the frames beside saw a
+    table elsewhere (1.5 m off), or when its own views have fewer frames than beside_min_frames, it is dropped."""
+    world = load_map(UC3M)
+
+    def objects(cfg=None, **kw):
+        w = _seen_beside(MapBuilder(world.objects, world.scenes, cfg), **kw).world()
+        return sorted(n.object for n in w.nodes)
+
+    assert objects() == ["cabinet", "table"]
+    assert objects(MappingConfig(beside=False)) == ["cabinet"]
+    assert objects(beside_at=2.3) == ["cabinet"]
+    assert objects(MappingConfig(beside_min_frames=4)) == ["cabinet"]
+    assert objects(MappingConfig(beside_min_frames=2, min_view_frames=2), own=2) == ["cabinet", "table"]
+    b = _seen_beside(MapBuilder(world.objects, world.scenes))
+    assert [len(v.beside) for v in b.views if v.cls == "cabinet"] == [10, 0]  # the first stop saw it, each frame

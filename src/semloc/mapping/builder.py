@@ -86,6 +86,11 @@ class MappingConfig(ParamTable):
                                    low=0.0, high=10.0)
     covisible_frames: int = param(3, "... in at least this many frames of the stop (fewer: a false detection)",
                                   "§16", low=1, high=1000)
+    beside: bool = param(True, "an instance seen in fewer than min_frames frames of its own views (a short stop the "
+                               "detector missed or misread) also counts the frames in which it was detected beside "
+                               "another object the robot faced, within beside_m of it", "§16")
+    beside_m: float = param(0.5, "... this near (m)", "§16", low=0.0, high=10.0)
+    beside_min_frames: int = param(3, "... when its own views have at least this many frames", "§16", low=1)
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -155,6 +160,7 @@ class View:
     facing: Optional[tuple] = None  # (first, last) time a frame faced the object (within face_deg); None: not known
     wall: Optional[float] = None  # the walls' direction in the odometry frame over the view, modulo π/2 (§16)
     others: tuple = ()  # points (odometry frame) where another object of its class was seen beside it (§16)
+    beside: tuple = ()  # (cls, x, y) (odometry frame): its frames' other located detections (§16 "Seen beside")
 
 
 class _FrameRecord(NamedTuple):
@@ -168,6 +174,7 @@ class _FrameRecord(NamedTuple):
     facing: dict
     wall: Optional[float]
     others: dict = {}  # {cls: [xy]}: its other located detections of a class, apart from the followed one
+    beside: tuple = ()  # (cls, x, y): its located detections other than the one a view follows
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -195,6 +202,7 @@ class _Instance:
     first_t: float = 0.0
     tours: set = field(default_factory=set)
     others: list = field(default_factory=list)  # points where its stops saw another object of its class
+    beside: list = field(default_factory=list)  # (cls, x, y): other detections its stops' frames located
 
     @property
     def position(self) -> Optional[tuple]:
@@ -330,6 +338,8 @@ class MapBuilder:
         facing: dict = {}
         placed = []  # (detection, off-axis angle, odometry-frame xy or None)
         face = math.radians(self.cfg.face_deg)
+        followed = self._faced(dets)
+        beside = []
         for d in dets:
             off = _off_axis(d)
             if off <= face:
@@ -341,6 +351,8 @@ class MapBuilder:
                 continue
             self.counts["detections_located"] += 1
             by_cls.setdefault(d.cls, []).append((off, xy, d.bbox))
+            if self.cfg.beside and d.p >= self.segmenter.cfg.min_detection_p and not any(d is f for f in followed):
+                beside.append((d.cls, xy[0], xy[1]))
         if self.cfg.covisible:  # each class's detection nearest the optical axis first (the one a view follows)
             for lst in by_cls.values():
                 lst.sort(key=lambda e: e[0])
@@ -348,8 +360,8 @@ class MapBuilder:
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
         others = self._others(by_cls) if self.cfg.covisible else {}
-        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others)
-        fo = FrameObs(float(t), seq, self._faced(dets), None, None, None if pose is None else float(pose[2]), None)
+        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others, tuple(beside))
+        fo = FrameObs(float(t), seq, followed, None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
     def _others(self, by_cls: dict) -> dict:
@@ -421,9 +433,11 @@ class MapBuilder:
             faced = [r.facing[obs.cls] for r in recs if obs.cls in r.facing]
             walls = [r.wall for r in recs if r.wall is not None]
             others = tuple(xy for r in recs for xy in r.others.get(obs.cls, ()))
+            beside = tuple(b for r in recs for b in r.beside)
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
-                     (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others)
+                     (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others,
+                     beside)
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -476,7 +490,7 @@ class MapBuilder:
                  _quarter_median([x.wall for x in mine if x.wall is not None], [x.n_frames for x in mine
                                                                                 if x.wall is not None]),
                  covisible_points([p for x in mine for p in x.others], 0.5 * self.cfg.covisible_min_m,
-                                  self.cfg.covisible_frames))
+                                  self.cfg.covisible_frames), tuple(b for x in views for b in x.beside))
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
@@ -500,6 +514,7 @@ class MapBuilder:
         inst = self.instances[k]
         inst.positions.append((float(pos[0]), float(pos[1])))
         inst.others.extend((float(o[0]), float(o[1])) for o in others)
+        inst.beside.extend((c, float(x + self.correction[0]), float(y + self.correction[1])) for c, x, y in v.beside)
         if v.heading is not None:
             inst.headings.append(float(v.heading))
         inst.frames += v.n_frames
@@ -562,6 +577,7 @@ class MapBuilder:
             pts = [tuple(R @ np.array(p) + t) for p in inst.positions]
             hs = [float(wrap_angle(h + yaw)) for h in inst.headings]
             oth = [tuple(R @ np.array(p) + t) for p in inst.others]
+            bes = [(c, *map(float, R @ np.array((x, y)) + t)) for c, x, y in inst.beside]
             med = np.median(np.array(pts), axis=0) if pts else None
             j = self._associate(inst.cls, med, 0.0, tour, oth if self.cfg.covisible else ()) if med is not None \
                 else None
@@ -571,6 +587,7 @@ class MapBuilder:
             tgt = self.instances[j]
             tgt.positions += pts
             tgt.others += oth
+            tgt.beside += bes
             tgt.headings += hs
             tgt.frames += inst.frames
             tgt.views += inst.views
@@ -595,8 +612,9 @@ class MapBuilder:
         seen in more frames: of another class within ``stop_m`` (two objects do not stand that close: the
         weaker is a misclassification of the stronger), of its class within ``gate`` (one object found twice,
         e.g. first seen in too few frames to get the drift gate). Its visits go to the stronger (_sequences)."""
+        seen = self._frames_seen()
         cand = [k for k, inst in enumerate(self.instances)
-                if inst.frames >= self.cfg.min_frames and inst.position is not None]
+                if inst.position is not None and seen[k] >= self.cfg.min_frames]
         same = self.cfg.final_gate if self.cfg.pose_graph else self.cfg.gate
         self._alias = {}
         for k in sorted(cand, key=lambda k: -self.instances[k].frames):
@@ -613,6 +631,31 @@ class MapBuilder:
                                  and distinct(pk, ij.position, ik.others, ij.others)):
                     self._alias[j] = k
         return [k for k in cand if k not in self._alias]
+
+    def _frames_seen(self) -> list[int]:
+        """Per instance, the frames it was seen in (§16 "Seen beside"): its views' frames; when fewer than
+        ``min_frames`` but at least ``beside_min_frames``, plus the points where other instances' stops located a
+        detection of its class beside the object they faced, within ``beside_m`` of it."""
+        out = [inst.frames for inst in self.instances]
+        weak = [k for k, inst in enumerate(self.instances) if self.cfg.beside and inst.position is not None
+                and self.cfg.beside_min_frames <= inst.frames < self.cfg.min_frames]
+        if not weak:
+            return out
+        pts: dict = {}  # cls -> ([x, y] list, [owner] list)
+        for j, o in enumerate(self.instances):
+            for c, x, y in o.beside:
+                e = pts.setdefault(c, ([], []))
+                e[0].append((x, y))
+                e[1].append(j)
+        arr = {c: (np.array(xy, dtype=float), np.array(own)) for c, (xy, own) in pts.items()}
+        for k in weak:
+            inst = self.instances[k]
+            if inst.cls not in arr:
+                continue
+            xy, own = arr[inst.cls]
+            d2 = ((xy - np.array(inst.position)) ** 2).sum(axis=1)
+            out[k] += int(((d2 <= self.cfg.beside_m ** 2) & (own != k)).sum())
+        return out
 
     def _sequences(self, kept: set) -> list[list[_Visit]]:
         """Per tour, the visits of kept instances with repeats of one instance collapsed."""
@@ -669,11 +712,13 @@ class MapBuilder:
         instances: dict = {}
         visits = list(self.visits)
         placed_others = corrected_others(stops, P)
+        placed_beside = corrected_others([replace(st, others=tuple((x, y) for _, x, y in st.beside)) for st in stops], P)
         for i, (v, vi, _) in enumerate(self.stops):
             k = assoc[i]
             inst = instances.setdefault(k, _Instance(v.cls, first_t=v.t_start))
             inst.positions.append((float(Q[i, 0]), float(Q[i, 1])))
             inst.others.extend((float(o[0]), float(o[1])) for o in placed_others[i])
+            inst.beside.extend((c, float(o[0]), float(o[1])) for (c, _, _), o in zip(stops[i].beside, placed_beside[i]))
             h = None if v.heading is None else float(wrap_angle(v.heading + P[i, 2] - v.pose[2]))
             if h is not None:
                 inst.headings.append(h)
@@ -696,13 +741,15 @@ class MapBuilder:
         t = 0.5 * (v.t_start + v.t_end)
         pose, xy, wall = v.pose, v.position, v.wall if self.cfg.walls else None
         others = v.others if self.cfg.covisible else ()
+        beside = v.beside
         wo = self.wall_odom.get(v.tour)
         if wo is not None and self._smoothing():
             others = tuple(wo.resmoothed(t, pose, o)[1] for o in others)
+            beside = tuple((c, *wo.resmoothed(t, pose, (x, y))[1]) for c, x, y in beside)
             pose, xy = wo.resmoothed(t, pose, xy)
             if wall is not None:
                 wall = wo.smoothed_wall(v.t_start, v.t_end)
-        return Stop(v.cls, pose, xy, t, v.travelled, v.tour, wall, others)
+        return Stop(v.cls, pose, xy, t, v.travelled, v.tour, wall, others, beside)
 
     def _apply_solution(self) -> None:
         """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
