@@ -576,3 +576,6 @@ def test_an_object_seen_beside_its_neighbour_counts_those_frames():
     assert objects(MappingConfig(beside_min_frames=2, min_view_frames=2), own=2) == ["cabinet", "table"]
     b = _seen_beside(MapBuilder(world.objects, world.scenes))
     assert [len(v.beside) for v in b.views if v.cls == "cabinet"] == [10, 0]  # the first stop saw it, each frame
+    assert b.summary()["nodes_seen_beside"] == 1  # `semloc map build` says how many nodes the rule kept
+    assert _seen_beside(MapBuilder(world.objects, world.scenes, MappingConfig(beside=False))).summary()[
+        "nodes_seen_beside"] == 0

@@ -144,7 +144,9 @@ def format_summary(s: dict) -> str:
         lines.append(f"{t['path']}: {t['frames']} frames ({t['frames_no_pose']} without odometry, skipped), "
                      f"{t['views']} views, {t['marks']} room marks{extra}")
     per = ", ".join(f"{c} {n}" for c, n in sorted(s["per_class"].items()))
-    lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped")
+    beside = (f"; {s['nodes_seen_beside']} kept by the frames that saw them beside another object"
+              if s.get("nodes_seen_beside") else "")
+    lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")
     wl = s.get("walls")
     if wl:

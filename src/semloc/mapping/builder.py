@@ -630,7 +630,9 @@ class MapBuilder:
                         and not (ij.cls == ik.cls and self.cfg.covisible
                                  and distinct(pk, ij.position, ik.others, ij.others)):
                     self._alias[j] = k
-        return [k for k in cand if k not in self._alias]
+        kept = [k for k in cand if k not in self._alias]
+        self._kept_beside = sum(1 for k in kept if self.instances[k].frames < self.cfg.min_frames)
+        return kept
 
     def _frames_seen(self) -> list[int]:
         """Per instance, the frames it was seen in (§16 "Seen beside"): its views' frames; when fewer than
@@ -915,6 +917,7 @@ class MapBuilder:
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(self.instances) - w.N, tours=len({v.tour for v in self.visits}))
+        out["nodes_seen_beside"] = getattr(self, "_kept_beside", 0)  # kept by frames seen beside (§16)
         out["walls"] = self.walls_summary()
         return out
 
