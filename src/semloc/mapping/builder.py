@@ -903,6 +903,12 @@ class MapBuilder:
                     f"{self.cfg.max_range:g} m")
         return f"{len(self.instances)} candidate object(s), each seen in fewer than {self.cfg.min_frames} frames"
 
+    @property
+    def nodes_seen_beside(self) -> int:
+        """Of the nodes of the map last made (:meth:`world`), how many are there only because of the frames that
+        saw them beside another object (§16 "Seen beside": fewer than ``min_frames`` frames of their own)."""
+        return getattr(self, "_kept_beside", 0)
+
     def summary(self) -> dict:
         """What was found: counts of frames and views, and of the map's nodes per class, rooms, edges, doors."""
         out = dict(self.counts)
@@ -917,7 +923,7 @@ class MapBuilder:
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(self.instances) - w.N, tours=len({v.tour for v in self.visits}))
-        out["nodes_seen_beside"] = getattr(self, "_kept_beside", 0)  # kept by frames seen beside (§16)
+        out["nodes_seen_beside"] = self.nodes_seen_beside
         out["walls"] = self.walls_summary()
         return out
 

@@ -361,6 +361,10 @@ class MappingNode:
                                       f"{wo.relocks} relocks)")
         w = self.last_world
         stat.add("nodes", str(0 if w is None else w.N))
+        # ... of which kept only by the frames that saw them beside another object (§16 "Seen beside")
+        with self.lock:
+            beside = self.builder.nodes_seen_beside
+        stat.add("nodes seen beside", str(beside) if cfg.beside else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
         if self.saved:
