@@ -714,7 +714,7 @@ class MapBuilder:
         instances: dict = {}
         visits = list(self.visits)
         placed_others = corrected_others(stops, P)
-        placed_beside = corrected_others([replace(st, others=tuple((x, y) for _, x, y in st.beside)) for st in stops], P)
+        placed_beside = corrected_others(stops, P, [[(x, y) for _, x, y in st.beside] for st in stops])
         for i, (v, vi, _) in enumerate(self.stops):
             k = assoc[i]
             inst = instances.setdefault(k, _Instance(v.cls, first_t=v.t_start))

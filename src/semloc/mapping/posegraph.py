@@ -478,15 +478,17 @@ def corrected(stops: Sequence[Stop], P: np.ndarray) -> np.ndarray:
     return _placed(P, np.array([s.local() for s in stops]))
 
 
-def corrected_others(stops: Sequence[Stop], P: np.ndarray) -> list:
-    """Each stop's co-visible points (``Stop.others``) placed with its corrected pose, as :func:`corrected`
-    places its observation: a list of (m×2) arrays."""
+def corrected_others(stops: Sequence[Stop], P: np.ndarray, points: Optional[Sequence] = None) -> list:
+    """Each stop's co-visible points (``Stop.others``; or ``points[i]``, any (x, y) points of stop i in the
+    odometry frame, e.g. its beside points) placed with its corrected pose, as :func:`corrected` places its
+    observation: a list of (m×2) arrays."""
     out = []
-    for s, p in zip(stops, P):
-        if not s.others:
+    for i, (s, p) in enumerate(zip(stops, P)):
+        pts = s.others if points is None else points[i]
+        if not len(pts):
             out.append(np.zeros((0, 2)))
             continue
-        loc = _to_robot(np.asarray(s.others, dtype=float), s.pose)
+        loc = _to_robot(np.asarray(pts, dtype=float).reshape(-1, 2), s.pose)
         out.append(_placed(np.repeat(np.asarray(p, dtype=float)[None, :], len(loc), axis=0), loc))
     return out
 

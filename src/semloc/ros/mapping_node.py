@@ -331,6 +331,7 @@ class MappingNode:
         with self.lock:
             s = dict(self.builder.counts)
             instances = len(self.builder.instances)
+            beside = self.builder.nodes_seen_beside  # §16 "Seen beside": of the map last made
             scale = self.builder.scales().get(self.builder.tour)
         for k in ("frames", "frames_no_pose", "views", "views_unlocated", "detections_located"):
             stat.add(k.replace("_", " "), str(s.get(k, 0)))
@@ -362,8 +363,6 @@ class MappingNode:
         w = self.last_world
         stat.add("nodes", str(0 if w is None else w.N))
         # ... of which kept only by the frames that saw them beside another object (§16 "Seen beside")
-        with self.lock:
-            beside = self.builder.nodes_seen_beside
         stat.add("nodes seen beside", str(beside) if cfg.beside else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
