@@ -351,18 +351,26 @@ def test_pose_graph_needs_poses_and_keeps_the_incremental_state():
     assert compare_maps(half.world(), world)["node_recall"] >= 0.95
 
 
+def _feeder(b):
+    """``frames(n, dets, pose)``: n frames at 5 Hz with those detections and that odometry pose, fed to builder
+    ``b`` (time and sequence numbers go on from call to call)."""
+    clock = {"t": 0.0, "seq": 0}
+
+    def frames(n, dets, pose):
+        for _ in range(n):
+            b.add_frame(clock["t"], dets, pose, clock["seq"])
+            clock["t"] += 0.2
+            clock["seq"] += 1
+
+    return frames
+
+
 def _facing_tour(b):
     """Frames at 5 Hz: facing a chair (2 s); a transit; turning to a monitor, a table sweeps past 27° off the
     image centre for 1 s, then the monitor is faced for 1.5 s; a transit; the chair again."""
     from semloc.core import Detection
 
-    t, seq = 0.0, 0
-
-    def frames(n, dets, pose):
-        nonlocal t, seq
-        for _ in range(n):
-            b.add_frame(t, dets, pose, seq)
-            t, seq = t + 0.2, seq + 1
+    frames = _feeder(b)
 
     here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
     frames(10, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], here)
@@ -395,12 +403,10 @@ def _flickering_stop(b):
     door on 4 of its 12 frames (the flips of development tour uc3m 201); a transit; the chair again."""
     from semloc.core import Detection
 
-    t, seq = 0.0, 0
+    frames = _feeder(b)
 
     def frame(cls, pose):
-        nonlocal t, seq
-        b.add_frame(t, [Detection(cls, 0.9, position=(0.0, 0.0, 2.0))] if cls else [], pose, seq)
-        t, seq = t + 0.2, seq + 1
+        frames(1, [Detection(cls, 0.9, position=(0.0, 0.0, 2.0))] if cls else [], pose)
 
     here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
     for cls in ["chair"] * 10 + [None] * 15:
@@ -469,14 +475,8 @@ def _side_by_side(b, apart=0.9, touching=False, cls="monitor"):
     would); a transit; facing the second one (A now on the left) for 2 s; a transit; A again."""
     from semloc.core import Detection
 
-    t, seq = 0.0, 0
+    frames = _feeder(b)
     gap = 0 if touching else 60
-
-    def frames(n, dets, pose):
-        nonlocal t, seq
-        for _ in range(n):
-            b.add_frame(t, dets, pose, seq)
-            t, seq = t + 0.2, seq + 1
 
     def pair(x_a, first):  # A at optical x_a, the other `apart` to its right; boxes 100 px wide
         a = Detection(cls, 0.9, bbox=(100, 60, 100, 100), position=(x_a, 0.0, 2.0))
@@ -539,13 +539,7 @@ def _seen_beside(b, beside_at=0.8, own=3):
     transit; the cabinet again."""
     from semloc.core import Detection
 
-    t, seq = 0.0, 0
-
-    def frames(n, dets, pose):
-        nonlocal t, seq
-        for _ in range(n):
-            b.add_frame(t, dets, pose, seq)
-            t, seq = t + 0.2, seq + 1
+    frames = _feeder(b)
 
     cab = Detection("cabinet", 0.9, bbox=(100, 60, 100, 100), position=(0.0, 0.0, 2.0))
     tab = Detection("table", 0.9, bbox=(260, 60, 60, 100), position=(beside_at, 0.0, 2.0))
