@@ -421,17 +421,82 @@ def _flickering_stop(b):
 
 def test_a_detector_flickering_between_classes_keeps_the_object_with_min_view_frames_2():
     """§16 "Views and stops": map building's own min_view_frames, set to 2, keeps the short views a flicker cuts
-    a stop into, so the stop's majority (cabinet, 8 of 12 frames) is seen in min_frames. With the default (the
-    pipeline's 3) only a 4-frame view is left and the cabinet is dropped as spurious; the door frames are never a
-    node either way."""
+    a stop into, so the stop's majority (cabinet, 8 of 12 frames) is seen in min_frames. With 3 (the pipeline's)
+    and no pooling only a 4-frame view is left and the cabinet is dropped as spurious; pooling (§16 "Flicker", on
+    by default) keeps it at 3. The door frames are never a node."""
     from semloc.pipeline import PipelineConfig
 
     world = load_map(UC3M)
     assert MappingConfig().min_view_frames == PipelineConfig().min_view_frames  # derived, not restated
-    two = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=2))).world()
+    two = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=2,
+                                                                                 flicker=False))).world()
     assert sorted(n.object for n in two.nodes) == ["cabinet", "chair"]
-    default = _flickering_stop(MapBuilder(world.objects, world.scenes)).world()
-    assert sorted(n.object for n in default.nodes) == ["chair"]
+    unpooled = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False))).world()
+    assert sorted(n.object for n in unpooled.nodes) == ["chair"]
+    b = _flickering_stop(MapBuilder(world.objects, world.scenes))
+    assert sorted(n.object for n in b.world().nodes) == ["cabinet", "chair"]
+    assert b.counts["views_pooled"] == 2  # C D D C D before the 4-frame view, D C C after it
+
+
+def _flicker_run(b, seq, at=((0.0, 0.0, 2.0),), gap=0):
+    """Frames at 5 Hz: a chair faced for 2 s, a transit, then ``seq`` (class, p, {class: probability}) one frame
+    each, located at ``at[k % len(at)]`` (optical frame), with ``gap`` empty frames after each; a transit; the chair
+    again."""
+    from semloc.core import Detection
+
+    frames = _feeder(b)
+    here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
+    for cls in ["chair"] * 10 + [None] * 15:
+        frames(1, [Detection(cls, 0.9, position=(0.0, 0.0, 2.0))] if cls else [], here)
+    for k, (cls, p, probs) in enumerate(seq):
+        frames(1, [Detection(cls, p, probs=probs, position=at[k % len(at)])], there)
+        for _ in range(gap):
+            frames(1, [], there)
+    for cls in [None] * 15 + ["chair"] * 10:
+        frames(1, [Detection(cls, 0.9, position=(0.0, 0.0, 2.0))] if cls else [], here)
+    b.flush()
+    return b
+
+
+# development tour floor 0 207's laboratory cabinet (truth node 17): its only approach, frame by frame
+_FLOOR0_207_CABINET = [("door", 0.83, {"door": 0.83, "cabinet": 0.17}), ("cabinet", 0.82, {"door": 0.18, "cabinet": 0.82}),
+                       ("door", 0.58, {"door": 0.58, "cabinet": 0.42}), ("door", 0.78, {"door": 0.78, "cabinet": 0.21}),
+                       ("cabinet", 0.99, {"cabinet": 0.99}), ("cabinet", 0.92, {"door": 0.05, "cabinet": 0.92}),
+                       ("door", 0.67, {"door": 0.67, "cabinet": 0.32}), ("cabinet", 0.92, {"door": 0.04, "cabinet": 0.92})]
+
+
+def test_a_flicker_of_views_too_short_to_count_is_one_view_of_the_class_with_the_most_probability():
+    """§16 "Flicker": eight frames in a row, read door and cabinet by turns in views of 1-2 frames (none reaches
+    min_view_frames 3): pooled, they are one 8-frame view of the class whose summed probability is largest
+    (cabinet 4.77 against door 3.13, though door has 4 frames of 8 and its views are as many). Without pooling
+    every view is dropped and the cabinet is lost."""
+    world = load_map(UC3M)
+    b = _flicker_run(MapBuilder(world.objects, world.scenes), _FLOOR0_207_CABINET)
+    built = b.world()
+    assert sorted(n.object for n in built.nodes) == ["cabinet", "chair"]
+    assert b.counts["views_pooled"] == 1 and b.counts["views_short_dropped"] == 0
+    cab = next(n for n in built.nodes if n.object == "cabinet")
+    assert cab.position == pytest.approx((0.0, 2.0), abs=1e-6)  # 2 m ahead of the robot turned to +y
+    off = _flicker_run(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False)), _FLOOR0_207_CABINET)
+    assert sorted(n.object for n in off.world().nodes) == ["chair"]
+    # the same frames with the probabilities the other way round: the pool is a door
+    swapped = [(c, p, {"door": q.get("cabinet", 0.0), "cabinet": q.get("door", 0.0)}) for c, p, q in _FLOOR0_207_CABINET]
+    assert sorted(n.object for n in _flicker_run(MapBuilder(world.objects, world.scenes), swapped).world().nodes) \
+        == ["chair", "door"]
+
+
+def test_short_views_apart_in_time_or_place_are_not_pooled():
+    """§16 "Flicker": a run needs its short views one straight after the other (within the pipeline's view_gap_s)
+    and at one place (within stop_m of the first): the same eight frames with an empty frame after each (0.4 s
+    apart at 5 Hz), or alternating between two points 1.5 m apart, are short views dropped one by one."""
+    world = load_map(UC3M)
+    gaps = _flicker_run(MapBuilder(world.objects, world.scenes), _FLOOR0_207_CABINET, gap=1)
+    assert sorted(n.object for n in gaps.world().nodes) == ["chair"]
+    assert gaps.counts["views_pooled"] == 0 and gaps.counts["views_short_dropped"] == 8
+    apart = _flicker_run(MapBuilder(world.objects, world.scenes), _FLOOR0_207_CABINET,
+                         at=((0.0, 0.0, 2.0), (0.0, 0.0, 2.0), (1.5, 0.0, 2.0), (1.5, 0.0, 2.0)))
+    assert sorted(n.object for n in apart.world().nodes) == ["chair"]
+    assert apart.counts["views_pooled"] == 0
 
 
 def test_the_pipelines_min_view_frames_is_refused_for_map_building():

@@ -91,6 +91,10 @@ class MappingConfig(ParamTable):
                                "another object the robot faced, within beside_m of it", "§16")
     beside_m: float = param(0.5, "... this near (m)", "§16", low=0.0, high=10.0)
     beside_min_frames: int = param(3, "... when its own views have at least this many frames", "§16", low=1)
+    flicker: bool = param(True, "views shorter than min_view_frames one straight after the other at one place (a "
+                                "detector flipping between two classes on one object) are pooled into one view, "
+                                "of the class with the most summed class probability, when together they have "
+                                "min_view_frames frames", "§16")
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -161,6 +165,8 @@ class View:
     wall: Optional[float] = None  # the walls' direction in the odometry frame over the view, modulo π/2 (§16)
     others: tuple = ()  # points (odometry frame) where another object of its class was seen beside it (§16)
     beside: tuple = ()  # (cls, x, y) (odometry frame): its frames' other located detections (§16 "Seen beside")
+    votes: Optional[dict] = None  # {cls: summed class probability of its frames' followed detections} (§16 "Flicker")
+    seen: Optional[int] = None  # frames in which its class was the followed detection (None: n_frames)
 
 
 class _FrameRecord(NamedTuple):
@@ -175,6 +181,7 @@ class _FrameRecord(NamedTuple):
     wall: Optional[float]
     others: dict = {}  # {cls: [xy]}: its other located detections of a class, apart from the followed one
     beside: tuple = ()  # (cls, x, y): its located detections other than the one a view follows
+    followed: Optional[tuple] = None  # (cls, {cls: probability}) of the detection a view follows (None: none)
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -250,7 +257,10 @@ class MapBuilder:
         self.mount = mount
         self.door_class = door_class
         # the views of map building: the pipeline's rules, with mapping's own minimum length (§16)
-        self.segmenter = ViewSegmenter(pipeline.updated({"min_view_frames": self.cfg.min_view_frames}), self.objects)
+        # (with ``flicker`` the segmenter keeps every view and the builder applies min_view_frames: §16 "Flicker")
+        self.segmenter = ViewSegmenter(pipeline.updated(
+            {"min_view_frames": 1 if self.cfg.flicker else self.cfg.min_view_frames}), self.objects)
+        self._short: list = []  # the short views of the current flicker run (§16 "Flicker")
         self.instances: list[_Instance] = []
         self.visits: list[_Visit] = []
         self.stops: list = []  # (stop view, its visit index, its instance) for the pose graph
@@ -267,7 +277,8 @@ class MapBuilder:
         self.merged_wall_odom: list = []  # the WallOdometry of tours merged in (merge): for the summary only
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
-                       "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0}
+                       "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0,
+                       "views_short_dropped": 0, "views_pooled": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -360,7 +371,9 @@ class MapBuilder:
         if pose is not None and self.cfg.scale_fit:
             self._track_scale(float(t), placed, pose)
         others = self._others(by_cls) if self.cfg.covisible else {}
-        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others, tuple(beside))
+        fd = followed[0] if followed else None
+        self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others, tuple(beside),
+                                         None if fd is None else (fd.cls, dict(fd.probs) if fd.probs else {fd.cls: fd.p}))
         fo = FrameObs(float(t), seq, followed, None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -414,6 +427,7 @@ class MapBuilder:
     def flush(self) -> list[View]:
         """End of the stream: the open view and stop are closed."""
         out = self._views(self.segmenter.flush())
+        out += self._end_flicker()
         self._close_stop()
         return out
 
@@ -434,10 +448,20 @@ class MapBuilder:
             walls = [r.wall for r in recs if r.wall is not None]
             others = tuple(xy for r in recs for xy in r.others.get(obs.cls, ()))
             beside = tuple(b for r in recs for b in r.beside)
+            seen = sum(1 for r in recs if r.followed is not None and r.followed[0] == obs.cls)
+            votes: dict = {}
+            for r in recs:
+                if r.followed is not None:
+                    for c, q in r.followed[1].items():
+                        votes[c] = votes.get(c, 0.0) + float(q)
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
                      (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others,
-                     beside)
+                     beside, votes, seen)
+            if self.cfg.flicker and seen < self.cfg.min_view_frames:
+                out += self._flicker(v)
+                continue
+            out += self._end_flicker()
             self.add_view(v)
             out.append(v)
         if obs_list:  # frames before the last closed view are no longer needed
@@ -448,6 +472,51 @@ class MapBuilder:
             for s in sorted(self._frames)[:-1024]:
                 del self._frames[s]
         return out
+
+    def _flicker(self, v: View) -> list[View]:
+        """A view shorter than ``min_view_frames`` (§16 "Flicker"): it continues the current run of short views
+        when it starts within the pipeline's ``view_gap_s`` of the run's last view and lies within ``stop_m`` of its
+        first; otherwise the run ends and a new one starts with it. Returns the views the run made."""
+        out = []
+        run = self._short
+        if run and not (v.tour == run[-1].tour and v.t_start - run[-1].t_end <= self.segmenter.cfg.view_gap_s
+                        and v.position is not None and run[0].position is not None
+                        and math.hypot(v.position[0] - run[0].position[0], v.position[1] - run[0].position[1])
+                        <= self.cfg.stop_m):
+            out = self._end_flicker()
+        self._short.append(v)
+        return out
+
+    def _end_flicker(self) -> list[View]:
+        """End the run of short views: two or more with ``min_view_frames`` frames of their own classes between
+        them are one view (its class: the largest sum of class probabilities over the run's frames, first in the
+        map's order on a tie; its frames: all of the run's); anything less is dropped."""
+        run, self._short = self._short, []
+        if not run:
+            return []
+        if len(run) < 2 or sum(x.seen for x in run) < self.cfg.min_view_frames or run[0].position is None:
+            self.counts["views_short_dropped"] += len(run)
+            return []
+        votes: dict = {}
+        for x in run:
+            for c, q in (x.votes or {}).items():
+                votes[c] = votes.get(c, 0.0) + q
+        rank = {c: k for k, c in enumerate(self.objects)}
+        cls = max((c for c in votes if c in rank), key=lambda c: (votes[c], -rank[c]))
+        at = [x for x in run if x.position is not None]
+        a = np.array([x.position for x in at for _ in range(max(1, x.n_frames))])
+        mine = [x for x in run if x.cls == cls]
+        span = _facing_span(run)
+        v = View(cls, run[0].t_start, run[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),
+                 circular_mean([x.heading for x in run]), sum(x.n_frames for x in run), run[-1].travelled, run[-1].tour,
+                 _median_pose([x.pose for x in run if x.pose is not None]),
+                 span if span is not None else (math.nan, math.nan),
+                 _quarter_median([x.wall for x in run if x.wall is not None]),
+                 tuple(p for x in mine for p in x.others), tuple(b for x in run for b in x.beside), votes,
+                 sum(x.n_frames for x in run))
+        self.counts["views_pooled"] += 1
+        self.add_view(v)
+        return [v]
 
     def add_view(self, v: View) -> None:
         """One located view (§16 "Stops"): views one after the other at one place (within ``stop_m``, at most
@@ -755,6 +824,7 @@ class MapBuilder:
 
     def _apply_solution(self) -> None:
         """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
+        self._end_flicker()
         self._close_stop()
         sol = self._solved()
         if sol is not None:
@@ -764,6 +834,7 @@ class MapBuilder:
     def world(self, name: Optional[str] = None) -> WorldMap:
         """The map so far (format 2: positions in the frame ``odom`` of the first tour), drift-corrected by the
         pose graph (§16). MappingError when no instance has been seen yet."""
+        self._end_flicker()
         self._close_stop()
         sol = self._solved()
         if sol is None:
