@@ -431,11 +431,17 @@ def test_a_detector_flickering_between_classes_keeps_the_object_with_min_view_fr
     two = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(min_view_frames=2,
                                                                                  flicker=False))).world()
     assert sorted(n.object for n in two.nodes) == ["cabinet", "chair"]
-    unpooled = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False))).world()
+    unpooled_b = _flickering_stop(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False)))
+    unpooled = unpooled_b.world()
     assert sorted(n.object for n in unpooled.nodes) == ["chair"]
     b = _flickering_stop(MapBuilder(world.objects, world.scenes))
     assert sorted(n.object for n in b.world().nodes) == ["cabinet", "chair"]
     assert b.counts["views_pooled"] == 2  # C D D C D before the 4-frame view, D C C after it
+    from semloc.cli.map import format_summary
+
+    s = dict(b.summary(), tours=[])  # what `semloc map build` prints (its per-recording lines aside)
+    assert s["views_pooled"] == 2 and "; 2 views pooled from a detector flipping between classes" in format_summary(s)
+    assert "pooled" not in format_summary(dict(unpooled_b.summary(), tours=[]))
 
 
 def _flicker_run(b, seq, at=((0.0, 0.0, 2.0),), gap=0):

@@ -128,6 +128,8 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
                         vp = vals.get("wall headings from vanishing points", "")  # §16 "Vanishing points"
                         if not vals.get("nodes seen beside", "").isdigit():  # §16 "Seen beside", on
                             continue
+                        if not vals.get("views pooled", "").isdigit():  # §16 "Flicker", on
+                            continue
                         if v.endswith("frames") and int(v.split()[0]) > 0 and odo.startswith("heading error ") \
                                 and int(odo.split("(")[1].split()[0]) > 0 and vp.endswith("frames") \
                                 and int(vp.split()[0]) <= int(v.split()[0]):

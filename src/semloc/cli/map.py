@@ -146,7 +146,10 @@ def format_summary(s: dict) -> str:
     per = ", ".join(f"{c} {n}" for c, n in sorted(s["per_class"].items()))
     beside = (f"; {s['nodes_seen_beside']} kept by the frames that saw them beside another object"
               if s.get("nodes_seen_beside") else "")
-    lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}")
+    pooled = (f"; {s['views_pooled']} views pooled from a detector flipping between classes"
+              if s.get("views_pooled") else "")
+    lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}"
+                 f"{pooled}")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")
     wl = s.get("walls")
     if wl:

@@ -51,8 +51,8 @@ class MappingConfig(ParamTable):
     min_frames: int = param(5, "an instance seen in fewer frames (all its views) is spurious and dropped", "§16",
                             low=1)
     min_view_frames: int = param(PipelineConfig().min_view_frames,
-                                 "a view with fewer frames of its class is spurious (map building's own; its default "
-                                 "is the pipeline's; 2 keeps the short views of a detector that flips classes)",
+                                 "a view with fewer frames of its class is short: dropped, or pooled with the short "
+                                 "views next to it (flicker) (map building's own; its default is the pipeline's)",
                                  "§16", low=1)
     max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§16",
                              low=0.1, high=100.0)

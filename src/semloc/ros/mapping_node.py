@@ -364,6 +364,8 @@ class MappingNode:
         stat.add("nodes", str(0 if w is None else w.N))
         # ... of which kept only by the frames that saw them beside another object (§16 "Seen beside")
         stat.add("nodes seen beside", str(beside) if cfg.beside else "off")
+        # short views pooled into one (a detector flipping between two classes on one object: §16 "Flicker")
+        stat.add("views pooled", str(s.get("views_pooled", 0)) if cfg.flicker else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
         if self.saved:
