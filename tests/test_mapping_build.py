@@ -398,6 +398,28 @@ def test_a_neighbour_swept_past_is_a_glimpse_not_a_visit():
         ("chair", "monitor"), ("chair", "table"), ("monitor", "table")]
 
 
+@pytest.mark.parametrize("t0", [0.0, 1700000939.2, 1700000000.2, 1700000201.6, 1700000000.0])
+def test_a_visit_faced_for_min_visit_s_counts_whatever_the_clock(t0):
+    """§16 "Glimpses": a table faced in 3 frames at 5 Hz (0.4 s, min_visit_s) between a chair and a monitor is a
+    visit: chair–table–monitor. On stamps like a recording's (the nearest double to each 0.2 s tick of a 1.7e9 s
+    clock), that span is 0.39999986 s from 1700000939.2 and 0.40000010 s from 1700000201.6; compared without a
+    tolerance, whether the table was a visit (and the map's edges) hung on the clock's offset."""
+    from semloc.core import Detection
+
+    world = load_map(UC3M)
+    b = MapBuilder(world.objects, world.scenes, MappingConfig(min_frames=3))
+    at = (0.0, 0.0, 2.0)
+    tour = ([("chair", 0.0)] * 10 + [(None, 0.0)] * 10 + [("table", 1.5708)] * 3 + [(None, 1.5708)] * 10
+            + [("monitor", 3.1416)] * 10)
+    for k, (cls, yaw) in enumerate(tour):
+        t = float(f"{t0 + 0.2 * k:.1f}")  # a stamp written to 0.1 s and read back
+        b.add_frame(t, [Detection(cls, 0.9, position=at)] if cls else [], (0.0, 0.0, yaw), k)
+    b.flush()
+    w = b.world()
+    cls = {n.id: n.object for n in w.nodes}
+    assert sorted(tuple(sorted((cls[e.a], cls[e.b]))) for e in w.edges) == [("chair", "table"), ("monitor", "table")]
+
+
 def _flickering_stop(b):
     """Frames at 5 Hz: a chair faced for 2 s; a transit; a cabinet faced for 2.4 s that the detector calls a
     door on 4 of its 12 frames (the flips of development tour uc3m 201); a transit; the chair again."""

@@ -735,7 +735,7 @@ class MapBuilder:
         for vis in self.visits:
             if vis.inst in alias:
                 vis = replace(vis, inst=alias[vis.inst])
-            if vis.inst not in kept or vis.seconds < self.cfg.min_visit_s:
+            if vis.inst not in kept or vis.seconds < self.cfg.min_visit_s - STAMP_TOL_S:
                 continue  # a glimpse of a neighbour while facing another object is not a visit
             seq = tours.setdefault(vis.tour, [])
             if seq and seq[-1].inst == vis.inst:
@@ -1012,6 +1012,11 @@ class MapBuilder:
                 "odometry": {"on": bool(self.cfg.walls and self.cfg.wall_odometry),
                              "frames_used": sum(w.used for w in wo), "frames_rejected": sum(w.rejected for w in wo),
                              "relocks": sum(w.relocks for w in wo)}}
+
+
+# s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Glimpses"): a
+# stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s by the float64 rounding of 1.7e9 s stamps
+STAMP_TOL_S = 1e-3
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
