@@ -400,14 +400,14 @@ def test_a_neighbour_swept_past_is_a_glimpse_not_a_visit():
 
 @pytest.mark.parametrize("t0", [0.0, 1700000939.2, 1700000000.2, 1700000201.6, 1700000000.0])
 def test_a_visit_faced_for_min_visit_s_counts_whatever_the_clock(t0):
-    """§16 "Glimpses": a table faced in 3 frames at 5 Hz (0.4 s, min_visit_s) between a chair and a monitor is a
-    visit: chair–table–monitor. On stamps like a recording's (the nearest double to each 0.2 s tick of a 1.7e9 s
+    """§16 "Glimpses": a table faced in 3 frames at 5 Hz (0.4 s) between a chair and a monitor is a visit with
+    min_visit_s 0.4 (the default is 0.5, which needs 4): chair–table–monitor. On stamps like a recording's (the nearest double to each 0.2 s tick of a 1.7e9 s
     clock), that span is 0.39999986 s from 1700000939.2 and 0.40000010 s from 1700000201.6; compared without a
     tolerance, whether the table was a visit (and the map's edges) hung on the clock's offset."""
     from semloc.core import Detection
 
     world = load_map(UC3M)
-    b = MapBuilder(world.objects, world.scenes, MappingConfig(min_frames=3))
+    b = MapBuilder(world.objects, world.scenes, MappingConfig(min_frames=3, min_visit_s=0.4))
     at = (0.0, 0.0, 2.0)
     tour = ([("chair", 0.0)] * 10 + [(None, 0.0)] * 10 + [("table", 1.5708)] * 3 + [(None, 1.5708)] * 10
             + [("monitor", 3.1416)] * 10)
@@ -418,6 +418,29 @@ def test_a_visit_faced_for_min_visit_s_counts_whatever_the_clock(t0):
     w = b.world()
     cls = {n.id: n.object for n in w.nodes}
     assert sorted(tuple(sorted((cls[e.a], cls[e.b]))) for e in w.edges) == [("chair", "table"), ("monitor", "table")]
+
+
+def test_a_node_seen_only_in_glimpses_joins_the_room_of_the_visit_next_to_them():
+    """§16 "Rooms": a table faced in 3 frames (0.4 s, under min_visit_s 0.5: a glimpse) between two visits is a
+    node with no edge; without marks it joins the room of the visit nearest in time to its glimpse instead of
+    being a room of its own (development tour floor 0 207's kitchen sink, with min_visit_s 0.5)."""
+    from semloc.core import Detection
+
+    world = load_map(UC3M)
+    b = MapBuilder(world.objects, world.scenes, MappingConfig(min_frames=3))
+    frames = _feeder(b)
+    at = (0.0, 0.0, 2.0)
+    frames(10, [Detection("chair", 0.9, position=at)], (0.0, 0.0, 0.0))
+    frames(10, [], (0.0, 0.0, 0.0))
+    frames(3, [Detection("table", 0.9, position=at)], (0.0, 0.0, 1.5708))
+    frames(5, [], (0.0, 0.0, 1.5708))
+    frames(10, [Detection("monitor", 0.9, position=at)], (0.0, 0.0, 3.1416))
+    b.flush()
+    w = b.world()
+    cls = {n.id: n.object for n in w.nodes}
+    assert sorted(cls.values()) == ["chair", "monitor", "table"]
+    assert [tuple(sorted((cls[e.a], cls[e.b]))) for e in w.edges] == [("chair", "monitor")]
+    assert len({n.supernode for n in w.nodes}) == 1
 
 
 def _flickering_stop(b):

@@ -65,7 +65,7 @@ class MappingConfig(ParamTable):
     stop_m: float = param(0.6, "views one after the other within this distance (m) are one stop in front of "
                                "one object (its class: the one seen in most frames)", "§16", low=0.0, high=10.0)
     stop_gap_s: float = param(1.5, "... and at most this far apart in time (s)", "§16", low=0.0, high=3600.0)
-    min_visit_s: float = param(0.4, "a stop that faces its object (within face_deg of the image centre) for less "
+    min_visit_s: float = param(0.5, "a stop that faces its object (within face_deg of the image centre) for less "
                                     "than this is a glimpse (a neighbour swept past while turning to another "
                                     "object): it supports its object but is no step of the tour's sequence (edges)",
                                "§16", low=0.0, high=3600.0)
@@ -923,6 +923,20 @@ class MapBuilder:
         for a, b in pairs:
             if not is_door[a] and not is_door[b] and not (a in marked and b in marked):
                 parent[find(a)] = find(b)
+        # a node seen only in glimpses has no edge: it joins the room of the visit nearest in time to its first
+        # glimpse (the one before on a tie; §16 "Rooms"; with marks it took its glimpses' marks above)
+        linked = {i for p in pairs for i in p}
+        first: dict = {}
+        for vis in self.visits:
+            k = alias.get(vis.inst, vis.inst)
+            if k in ids and ids[k] not in linked and ids[k] not in marked and not is_door[ids[k]] \
+                    and ids[k] not in first:
+                first[ids[k]] = vis
+        for i, g in first.items():
+            near = [(abs(v.t - g.t), v.t > g.t, ids[v.inst]) for seq in seqs for v in seq
+                    if v.tour == g.tour and ids[v.inst] != i and not is_door[ids[v.inst]]]
+            if near:
+                parent[find(i)] = find(min(near)[2])
         # doors: the room of the node visited just before the door's first visit (else just after)
         door_room: dict = {}
         for seq in seqs:
