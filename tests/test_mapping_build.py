@@ -536,6 +536,16 @@ def test_a_flicker_of_views_too_short_to_count_is_one_view_of_the_class_with_the
         == ["chair", "door"]
 
 
+def test_a_flicker_whose_probabilities_name_no_class_of_the_map_takes_the_frames_own_classes():
+    """§16 "Flicker": probabilities over classes the map lacks (a detector's own label set) do not vote; with none
+    left, the pool takes the class of the most frames of its views (not a crash on an empty vote)."""
+    world = load_map(UC3M)
+    seq = [(c, p, {"gate": p, "shed": 1.0 - p}) for c, p, _ in _FLOOR0_207_CABINET[1:]]  # cabinet 4, door 3
+    b = _flicker_run(MapBuilder(world.objects, world.scenes), seq)
+    assert sorted(n.object for n in b.world().nodes) == ["cabinet", "chair"]  # door comes first in the map's order
+    assert b.counts["views_pooled"] == 1
+
+
 def test_short_views_apart_in_time_or_place_are_not_pooled():
     """§16 "Flicker": a run needs its short views one straight after the other (within the pipeline's view_gap_s)
     and at one place (within stop_m of the first): the same eight frames with an empty frame after each (0.4 s

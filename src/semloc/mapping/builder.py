@@ -502,7 +502,11 @@ class MapBuilder:
             for c, q in (x.votes or {}).items():
                 votes[c] = votes.get(c, 0.0) + q
         rank = {c: k for k, c in enumerate(self.objects)}
-        cls = max((c for c in votes if c in rank), key=lambda c: (votes[c], -rank[c]))
+        votes = {c: q for c, q in votes.items() if c in rank}  # classes the map lacks do not vote
+        if not votes:  # ... none left: each view's frames vote for its own class
+            for x in run:
+                votes[x.cls] = votes.get(x.cls, 0.0) + float(x.seen)
+        cls = max(votes, key=lambda c: (votes[c], -rank.get(c, len(rank))))
         at = [x for x in run if x.position is not None]
         a = np.array([x.position for x in at for _ in range(max(1, x.n_frames))])
         mine = [x for x in run if x.cls == cls]
@@ -1028,7 +1032,7 @@ class MapBuilder:
                              "relocks": sum(w.relocks for w in wo)}}
 
 
-# s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Glimpses"): a
+# s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Edges"): a
 # stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s by the float64 rounding of 1.7e9 s stamps
 STAMP_TOL_S = 1e-3
 
