@@ -166,7 +166,7 @@ class View:
     others: tuple = ()  # points (odometry frame) where another object of its class was seen beside it (§16)
     beside: tuple = ()  # (cls, x, y) (odometry frame): its frames' other located detections (§16 "Seen beside")
     votes: Optional[dict] = None  # {cls: summed class probability of its frames' followed detections} (§16 "Flicker")
-    seen: Optional[int] = None  # frames in which its class was the followed detection (None: n_frames)
+    seen: Optional[int] = None  # frames in which its class was the followed detection (None: not known)
 
 
 class _FrameRecord(NamedTuple):
@@ -181,7 +181,7 @@ class _FrameRecord(NamedTuple):
     wall: Optional[float]
     others: dict = {}  # {cls: [xy]}: its other located detections of a class, apart from the followed one
     beside: tuple = ()  # (cls, x, y): its located detections other than the one a view follows
-    followed: Optional[tuple] = None  # (cls, {cls: probability}) of the detection a view follows (None: none)
+    followed: Optional[dict] = None  # {cls: probability} of the detection a view follows (None: none)
 
 
 def locate(position, pose, cfg: MappingConfig = MappingConfig(), mount=None) -> Optional[tuple]:
@@ -373,7 +373,7 @@ class MapBuilder:
         others = self._others(by_cls) if self.cfg.covisible else {}
         fd = followed[0] if followed else None
         self._frames[seq] = _FrameRecord(located, pose, facing, wall_odom, others, tuple(beside),
-                                         None if fd is None else (fd.cls, dict(fd.probs) if fd.probs else {fd.cls: fd.p}))
+                                         None if fd is None else (fd.probs or {fd.cls: fd.p}))
         fo = FrameObs(float(t), seq, followed, None, None, None if pose is None else float(pose[2]), None)
         return self._views(self.segmenter.add(fo))
 
@@ -448,17 +448,15 @@ class MapBuilder:
             walls = [r.wall for r in recs if r.wall is not None]
             others = tuple(xy for r in recs for xy in r.others.get(obs.cls, ()))
             beside = tuple(b for r in recs for b in r.beside)
-            seen = sum(1 for r in recs if r.followed is not None and r.followed[0] == obs.cls)
             votes: dict = {}
             for r in recs:
-                if r.followed is not None:
-                    for c, q in r.followed[1].items():
-                        votes[c] = votes.get(c, 0.0) + float(q)
+                for c, q in (r.followed or {}).items():
+                    votes[c] = votes.get(c, 0.0) + float(q)
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
                      (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others,
-                     beside, votes, seen)
-            if self.cfg.flicker and seen < self.cfg.min_view_frames:
+                     beside, votes, obs.n_seen)
+            if self.cfg.flicker and obs.n_seen < self.cfg.min_view_frames:
                 out += self._flicker(v)
                 continue
             out += self._end_flicker()
@@ -507,8 +505,7 @@ class MapBuilder:
             for x in run:
                 votes[x.cls] = votes.get(x.cls, 0.0) + float(x.seen)
         cls = max(votes, key=lambda c: (votes[c], -rank.get(c, len(rank))))
-        at = [x for x in run if x.position is not None]
-        a = np.array([x.position for x in at for _ in range(max(1, x.n_frames))])
+        a = np.array([x.position for x in run for _ in range(max(1, x.n_frames))])  # every view of a run has one
         mine = [x for x in run if x.cls == cls]
         span = _facing_span(run)
         v = View(cls, run[0].t_start, run[-1].t_end, (float(np.median(a[:, 0])), float(np.median(a[:, 1]))),

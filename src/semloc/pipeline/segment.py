@@ -78,6 +78,7 @@ class Observation:
     scene: Optional[np.ndarray]
     heading: Optional[float]
     truth: Optional[dict]
+    n_seen: int = 0  # frames in which its class was detected (the count min_view_frames is checked against)
 
 
 def circular_mean(angles) -> Optional[float]:
@@ -142,7 +143,7 @@ class ViewSegmenter:
             self.frames = [fo]
             top = self.top(fo)
             self.cls = top.cls if top is not None else None
-            return [self._emit()]
+            return [self._emit(0 if top is None else 1)]
         out: list[Observation] = []
         top = self.top(fo)
         if self.cls is not None and self.last_seen is not None and fo.t - self.last_seen > self.cfg.view_gap_s:
@@ -173,7 +174,7 @@ class ViewSegmenter:
         while self.frames and self.cls is not None and not self._seen(self.frames[-1]):
             self.frames.pop()
         seen = sum(1 for f in self.frames if self._seen(f))
-        obs = [self._emit()] if seen >= self.cfg.min_view_frames else []
+        obs = [self._emit(seen)] if seen >= self.cfg.min_view_frames else []
         if not obs and self.frames:
             self.dropped_views += 1
         self.frames, self.cls, self.last_seen = [], None, None
@@ -184,7 +185,7 @@ class ViewSegmenter:
             return None
         return np.array([float(d.probs.get(c, 0.0)) for c in self.objects])
 
-    def _emit(self) -> Observation:
+    def _emit(self, seen: int) -> Observation:
         fr = self.frames
         per_class: dict[str, list] = {}
         for f in fr:
@@ -209,4 +210,5 @@ class ViewSegmenter:
         return Observation(
             t=fr[-1].t, t_start=fr[0].t, seq_first=fr[0].seq, seq_last=fr[-1].seq, n_frames=n, cls=self.cls,
             detections=dets, p0=_mean_vec([f.p0 for f in fr]), scene=_mean_vec([f.scene for f in fr]),
-            heading=circular_mean([f.heading for f in fr]), truth=_majority_truth([f.truth for f in fr]))
+            heading=circular_mean([f.heading for f in fr]), truth=_majority_truth([f.truth for f in fr]),
+            n_seen=seen)
