@@ -560,6 +560,57 @@ def test_short_views_apart_in_time_or_place_are_not_pooled():
     assert apart.counts["views_pooled"] == 0
 
 
+def _split_stop(b, views, at=((0.0, 0.0, 2.0),)):
+    """Frames at 5 Hz: a chair faced for 2 s, a transit, then a cabinet faced in views of ``views`` frames, each
+    pair of views 2 empty frames (0.6 s, beyond view_gap_s 0.3) apart, located at ``at[k % len(at)]`` for view k;
+    a transit; the chair again."""
+    from semloc.core import Detection
+
+    frames = _feeder(b)
+    here, there = (0.0, 0.0, 0.0), (0.0, 0.0, 1.5708)
+    frames(10, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], here)
+    frames(15, [], here)
+    for k, n in enumerate(views):
+        if k:
+            frames(2, [], there)
+        frames(n, [Detection("cabinet", 0.9, position=at[k % len(at)])], there)
+    frames(15, [], here)
+    frames(10, [Detection("chair", 0.9, position=(0.0, 0.0, 2.0))], here)
+    b.flush()
+    return b
+
+
+def test_short_views_that_continue_a_stop_join_it():
+    """§16 "Flicker": held-out floor 0 349's laboratory cabinet was seen in 7 frames, cut by gaps into views of
+    1, 1, 3 and 2 frames. Only the 3-frame view counted, and 3 frames are below min_frames 5, so the cabinet was
+    dropped as spurious. Short views just before a stop (at most stop_gap_s before it, within stop_m) open it and
+    those just after it join it: the stop has all 7 frames and the cabinet is built. Short views elsewhere are
+    still dropped, and without ``flicker`` nothing joins."""
+    world = load_map(UC3M)
+    b = _split_stop(MapBuilder(world.objects, world.scenes), [1, 1, 3, 2])
+    built = b.world()
+    assert sorted(n.object for n in built.nodes) == ["cabinet", "chair"]
+    assert b.counts["views_short_joined"] == 3 and b.counts["views_short_dropped"] == 0
+    assert b.counts["views_pooled"] == 0
+    cab = next(n for n in built.nodes if n.object == "cabinet")
+    assert cab.position == pytest.approx((0.0, 2.0), abs=1e-6)
+    off = _split_stop(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False)), [1, 1, 3, 2])
+    assert sorted(n.object for n in off.world().nodes) == ["chair"]
+    from semloc.cli.map import format_summary
+
+    assert "; 3 short views joined the stop beside them" in format_summary(dict(b.summary(), tours=[]))
+    assert "joined" not in format_summary(dict(off.summary(), tours=[]))
+    # the first two views 1.5 m from the rest: not the stop's, dropped (and the 5 frames left still make it)
+    apart = _split_stop(MapBuilder(world.objects, world.scenes), [1, 1, 3, 2],
+                        at=((1.5, 0.0, 2.0), (1.5, 0.0, 2.0), (0.0, 0.0, 2.0), (0.0, 0.0, 2.0)))
+    assert apart.counts["views_short_joined"] == 1 and apart.counts["views_short_dropped"] == 2
+    assert sorted(n.object for n in apart.world().nodes) == ["cabinet", "chair"]
+    # only the short views, no stop to join: all dropped, no cabinet
+    alone = _split_stop(MapBuilder(world.objects, world.scenes), [1, 2, 1, 2])
+    assert alone.counts["views_short_joined"] == 0 and alone.counts["views_short_dropped"] == 4
+    assert sorted(n.object for n in alone.world().nodes) == ["chair"]
+
+
 def test_the_pipelines_min_view_frames_is_refused_for_map_building():
     from semloc.mapping.builder import refuse_pipeline_min_view
 

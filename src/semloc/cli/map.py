@@ -148,6 +148,8 @@ def format_summary(s: dict) -> str:
               if s.get("nodes_seen_beside") else "")
     pooled = (f"; {s['views_pooled']} views pooled from a detector flipping between classes"
               if s.get("views_pooled") else "")
+    pooled += (f"; {s['views_short_joined']} short views joined the stop beside them"
+               if s.get("views_short_joined") else "")
     lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}"
                  f"{pooled}")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")

@@ -261,6 +261,7 @@ class MapBuilder:
         self.segmenter = ViewSegmenter(pipeline.updated(
             {"min_view_frames": 1 if self.cfg.flicker else self.cfg.min_view_frames}), self.objects)
         self._short: list = []  # the short views of the current flicker run (§16 "Flicker")
+        self._front: list = []  # ... of a run too short to pool, kept for the front of the next stop
         self.instances: list[_Instance] = []
         self.visits: list[_Visit] = []
         self.stops: list = []  # (stop view, its visit index, its instance) for the pose graph
@@ -278,7 +279,7 @@ class MapBuilder:
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0,
-                       "views_short_dropped": 0, "views_pooled": 0}
+                       "views_short_dropped": 0, "views_pooled": 0, "views_short_joined": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -428,6 +429,7 @@ class MapBuilder:
         """End of the stream: the open view and stop are closed."""
         out = self._views(self.segmenter.flush())
         out += self._end_flicker()
+        self._drop_front()
         self._close_stop()
         return out
 
@@ -493,7 +495,17 @@ class MapBuilder:
         if not run:
             return []
         if len(run) < 2 or sum(x.seen for x in run) < self.cfg.min_view_frames or run[0].position is None:
-            self.counts["views_short_dropped"] += len(run)
+            # too short to pool: a view that continues the open stop joins it, the rest wait for the next stop
+            for x in run:
+                if self._stop and self._continues(self._stop[-1], x):
+                    self._stop.append(x)
+                    self.counts["views_short_joined"] += 1
+                elif x.position is not None:
+                    if self._front and not self._continues(self._front[-1], x):
+                        self._drop_front()
+                    self._front.append(x)
+                else:
+                    self.counts["views_short_dropped"] += 1
             return []
         votes: dict = {}
         for x in run:
@@ -529,17 +541,32 @@ class MapBuilder:
         if v.cls not in self.segmenter.objects:
             raise MappingError(f"view of class {v.cls!r}, which is not one of the map's objects "
                                f"({', '.join(self.objects)})")
+        front, self._front = self._front, []
         if v.position is None:
             self.counts["views_unlocated"] += 1
+            self.counts["views_short_dropped"] += len(front)
             return
         p = self._stop
-        if (p and p[-1].tour == v.tour and v.t_start - p[-1].t_end <= self.cfg.stop_gap_s
-                and math.hypot(v.position[0] - p[-1].position[0], v.position[1] - p[-1].position[1])
-                <= self.cfg.stop_m):
+        if p and self._continues(p[-1], v):
             p.append(v)
+            self.counts["views_short_dropped"] += len(front)
             return
         self._close_stop()
         self._stop = [v]
+        while front and self._continues(front[-1], self._stop[0]):  # short views just before it open the stop
+            self._stop.insert(0, front.pop())
+            self.counts["views_short_joined"] += 1
+        self.counts["views_short_dropped"] += len(front)
+
+    def _continues(self, a: View, b: View) -> bool:
+        """Whether located view ``b`` continues the stop whose last view is ``a``: same tour, at most
+        ``stop_gap_s`` after it ends, within ``stop_m`` of it (§16 "Stops")."""
+        return (a.tour == b.tour and b.t_start - a.t_end <= self.cfg.stop_gap_s and b.position is not None
+                and math.hypot(b.position[0] - a.position[0], b.position[1] - a.position[1]) <= self.cfg.stop_m)
+
+    def _drop_front(self) -> None:
+        self.counts["views_short_dropped"] += len(self._front)
+        self._front = []
 
     def _close_stop(self) -> Optional[int]:
         views, self._stop = self._stop, []
@@ -826,6 +853,7 @@ class MapBuilder:
     def _apply_solution(self) -> None:
         """Make the pose graph's correction the builder's state (before a merge: positions are final)."""
         self._end_flicker()
+        self._drop_front()
         self._close_stop()
         sol = self._solved()
         if sol is not None:
@@ -836,6 +864,7 @@ class MapBuilder:
         """The map so far (format 2: positions in the frame ``odom`` of the first tour), drift-corrected by the
         pose graph (§16). MappingError when no instance has been seen yet."""
         self._end_flicker()
+        self._drop_front()
         self._close_stop()
         sol = self._solved()
         if sol is None:

@@ -366,6 +366,8 @@ class MappingNode:
         stat.add("nodes seen beside", str(beside) if cfg.beside else "off")
         # short views pooled into one (a detector flipping between two classes on one object: §16 "Flicker")
         stat.add("views pooled", str(s.get("views_pooled", 0)) if cfg.flicker else "off")
+        # ... and short views joined to the stop they continue (§16 "Flicker")
+        stat.add("views joined", str(s.get("views_short_joined", 0)) if cfg.flicker else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
         if self.saved:
