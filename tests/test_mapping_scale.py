@@ -54,6 +54,36 @@ def test_a_jump_to_another_object_of_the_class_is_not_read_as_scale():
     assert abs(e2.scale()[0] - 1.0) > 0.1  # what the split prevents
 
 
+def test_a_few_runs_on_a_moving_point_do_not_skew_the_estimate():
+    """The median of the runs' slopes, not the pooled sums: nine approaches at k = 1.04, then two long runs
+    whose point slides 0.5 m per metre driven (depth on a wrong surface; 0.05 m per frame, within max_jump).
+    Pooled sums follow the two long runs; the median keeps the nine."""
+    rng = np.random.default_rng(5)
+    e = ScaleEstimator()
+    runs: dict = {}
+    t = 0.0
+    for t, tp, op, cls, obj, noise in _approaches(1.04, rng, n_obj=9):
+        q = np.array(op[:2]) + (obj - np.array(tp[:2])) + noise
+        e.add(t, {cls: (op[:2], tuple(q))})
+        runs.setdefault((cls, round(t // 10.0)), []).append((*op[:2], *q))
+    for j in range(2):
+        t += 5.0
+        for i in range(60):  # 6 m of odometry each
+            p, q = (100.0 + 0.1 * i, 10.0 * j), (104.0 + 0.05 * i, 10.0 * j)
+            e.add(t, {"table": (p, q)})
+            runs.setdefault(("slide", j), []).append((*p, *q))
+            t += 0.2
+    est, _, n = e.scale()
+    assert n == 11 and len(runs) == 11
+    assert est == pytest.approx(1.04, abs=0.005)
+    sxy = sxx = 0.0  # the pooled sums over the same eleven runs
+    for r in runs.values():
+        a = np.array(r)
+        pc, qc = a[:, :2] - a[:, :2].mean(axis=0), a[:, 2:] - a[:, 2:].mean(axis=0)
+        sxy, sxx = sxy + float((pc * qc).sum()), sxx + float((pc * pc).sum())
+    assert 1.0 / (1.0 - sxy / sxx) > 1.5
+
+
 def test_without_motion_there_is_no_estimate():
     e = ScaleEstimator()
     for i in range(50):  # turning in place

@@ -65,9 +65,10 @@ class ScaleEstimator:
     toward (or past) it does not stay put in the odometry frame: its located position q moves with the
     robot's odometry position p, q = c + β·(p − p̄) with β = (k − 1)/k, c the object's place. Per *run* (one
     class, one located detection per frame, frames at most ``max_gap`` s apart, consecutive positions q at
-    most ``max_jump`` m apart: a jump is another object of the class or a bad depth), the centred sums of
-    (p − p̄)·(q − q̄) and |p − p̄|² are pooled over the runs; β = Σ/Σ and k = 1/(1 − β). A run counts with at
-    least ``min_frames`` frames and ``min_motion`` m between its extreme positions.
+    most ``max_jump`` m apart: a jump is another object of the class or a bad depth), the run's slope
+    β_r = Σ(p − p̄)·(q − q̄) / Σ|p − p̄|²; β is the median of the runs' slopes and k = 1/(1 − β) (a median, not
+    the sums pooled over runs: a few runs on a wrong object or a bad depth skew pooled sums by up to 1 %). A run
+    counts with at least ``min_frames`` frames and ``min_motion`` m between its extreme positions.
 
     >>> e = ScaleEstimator()
     >>> for i in range(10):  # odometry 5 % long: the object seems to move 0.05/1.05 m per odometry metre
@@ -79,7 +80,8 @@ class ScaleEstimator:
     def __init__(self, max_gap: float = 0.5, min_frames: int = 3, min_motion: float = 0.3, max_jump: float = 0.15):
         self.max_gap, self.min_frames, self.min_motion, self.max_jump = max_gap, min_frames, min_motion, max_jump
         self.runs: dict = {}  # class -> (last t, [(p, q)])
-        self.sxy = self.sxx = 0.0
+        self.slopes: list = []  # β_r of each closed run that counts
+        self.sxx = 0.0
         self.n_runs = 0
 
     def add(self, t: float, points: dict) -> None:
@@ -114,18 +116,18 @@ class ScaleEstimator:
     def _fold(self, run) -> None:
         s = self._sums(run)
         if s is not None:
-            self.sxy += s[0]
+            self.slopes.append(s[0] / s[1])
             self.sxx += s[1]
             self.n_runs += 1
 
     def scale(self) -> tuple:
-        """(k, Σ|p − p̄|² in m², runs) so far, open runs included; k = 1.0 without motion."""
-        sxy, sxx, n = self.sxy, self.sxx, self.n_runs
+        """(k, Σ|p − p̄|² in m² over the runs, runs) so far, open runs included; k = 1.0 without motion."""
+        slopes, sxx, n = list(self.slopes), self.sxx, self.n_runs
         for _, run in self.runs.values():
             s = self._sums(run)
             if s is not None:
-                sxy, sxx, n = sxy + s[0], sxx + s[1], n + 1
-        beta = sxy / sxx if sxx > 0 else 0.0
+                slopes, sxx, n = slopes + [s[0] / s[1]], sxx + s[1], n + 1
+        beta = float(np.median(slopes)) if slopes else 0.0
         return (1.0 / (1.0 - beta) if beta < 1.0 else math.inf), sxx, n
 
 
