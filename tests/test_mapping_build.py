@@ -611,6 +611,37 @@ def test_short_views_that_continue_a_stop_join_it():
     assert sorted(n.object for n in alone.world().nodes) == ["chair"]
 
 
+class _AskedEveryFrame(MapBuilder):
+    """A builder whose map is asked for after every frame, as mapping_node's publisher does every second."""
+
+    def add_frame(self, *args, **kwargs):
+        super().add_frame(*args, **kwargs)
+        try:
+            self.world()
+            self.summary()
+        except MappingError:  # nothing located yet
+            pass
+
+
+@pytest.mark.parametrize("tour", ["split", "flicker", "facing"])
+def test_asking_for_the_map_mid_stream_does_not_change_the_map(tour):
+    """world() and summary() close the open stop, run of short views and waiting short views on a copy: a
+    live node publishing the map every second builds the same map as the same frames built in one go (asked
+    for on the builder itself, they broke up the flicker run and the split stop, and the cabinet was lost)."""
+    from semloc.core.maps import dump_map
+
+    world = load_map(UC3M)
+    feed = {"split": lambda b: _split_stop(b, [1, 1, 3, 2]),
+            "flicker": lambda b: _flicker_run(b, _FLOOR0_207_CABINET), "facing": _facing_tour}[tour]
+    once = feed(MapBuilder(world.objects, world.scenes))
+    live = feed(_AskedEveryFrame(world.objects, world.scenes))
+    assert dump_map(live.world()) == dump_map(once.world())
+    assert live.summary() == once.summary()
+    assert len(live.visits) == len(once.visits)
+    if tour != "facing":
+        assert "cabinet" in {n.object for n in live.world().nodes}
+
+
 def test_the_pipelines_min_view_frames_is_refused_for_map_building():
     from semloc.mapping.builder import refuse_pipeline_min_view
 

@@ -16,6 +16,7 @@ sequence of instances visited gives the edges, their bearings and the rooms.
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple, Optional, Sequence
@@ -862,10 +863,18 @@ class MapBuilder:
 
     def world(self, name: Optional[str] = None) -> WorldMap:
         """The map so far (format 2: positions in the frame ``odom`` of the first tour), drift-corrected by the
-        pose graph (§16). MappingError when no instance has been seen yet."""
-        self._end_flicker()
-        self._drop_front()
-        self._close_stop()
+        pose graph (§16). MappingError when no instance has been seen yet.
+
+        The builder's stream is not changed: the open stop, run of short views and waiting short views are
+        closed on a copy, so a map asked for while a stop is being faced (a live node publishing every second)
+        does not split that stop or break up its flicker; the views of the open segmenter view are not in it
+        (:meth:`flush` first for those)."""
+        closed = self._closed()
+        if closed is not self:
+            try:
+                return closed.world(name)
+            finally:
+                self._kept_beside = closed.nodes_seen_beside
         sol = self._solved()
         if sol is None:
             return self._world(name)
@@ -875,6 +884,21 @@ class MapBuilder:
             return self._world(name)
         finally:
             self.instances, self.visits = keep
+
+    def _closed(self) -> "MapBuilder":
+        """This builder when no stop, run of short views or waiting short view is open; else a copy with them
+        closed (as at the end of the stream), the builder itself unchanged."""
+        if not (self._short or self._front or self._stop):
+            return self
+        frames, self._frames = self._frames, {}  # the open view's frames: not needed to close the rest
+        try:
+            closed = copy.deepcopy(self)
+        finally:
+            self._frames = frames
+        closed._end_flicker()
+        closed._drop_front()
+        closed._close_stop()
+        return closed
 
     def _world(self, name: Optional[str]) -> WorldMap:
         kept = self._kept()
@@ -1026,20 +1050,21 @@ class MapBuilder:
 
     def summary(self) -> dict:
         """What was found: counts of frames and views, and of the map's nodes per class, rooms, edges, doors."""
-        out = dict(self.counts)
+        b = self._closed()  # the figures of the map so far (world), the stream left as it is
+        out = dict(b.counts)
         try:
-            w = self.world()
+            w = b.world()
         except MappingError:
-            out.update(nodes=0, per_class={}, rooms=0, edges=0, doors=0, instances_dropped=len(self.instances))
+            out.update(nodes=0, per_class={}, rooms=0, edges=0, doors=0, instances_dropped=len(b.instances))
             return out
         per: dict = {}
         for nd in w.nodes:
             per[nd.object] = per.get(nd.object, 0) + 1
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
-                   instances_dropped=len(self.instances) - w.N, tours=len({v.tour for v in self.visits}))
-        out["nodes_seen_beside"] = self.nodes_seen_beside
-        out["walls"] = self.walls_summary()
+                   instances_dropped=len(b.instances) - w.N, tours=len({v.tour for v in b.visits}))
+        out["nodes_seen_beside"] = b.nodes_seen_beside
+        out["walls"] = b.walls_summary()
         return out
 
     def walls_summary(self) -> dict:
