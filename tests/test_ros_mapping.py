@@ -132,6 +132,8 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
                             continue
                         if not vals.get("views joined", "").isdigit():  # ... and its short views joining stops
                             continue
+                        if not vals.get("nodes relabelled by context", "").isdigit():  # §16 "Room context", on
+                            continue
                         if v.endswith("frames") and int(v.split()[0]) > 0 and odo.startswith("heading error ") \
                                 and int(odo.split("(")[1].split()[0]) > 0 and vp.endswith("frames") \
                                 and int(vp.split()[0]) <= int(v.split()[0]):

@@ -150,6 +150,9 @@ def format_summary(s: dict) -> str:
               if s.get("views_pooled") else "")
     pooled += (f"; {s['views_short_joined']} short views joined the stop beside them"
                if s.get("views_short_joined") else "")
+    pooled += (f"; {s['nodes_context_relabelled']} node{'s' if s['nodes_context_relabelled'] != 1 else ''} "
+               f"given the class its room's other objects make likelier"
+               if s.get("nodes_context_relabelled") else "")
     lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}"
                  f"{pooled}")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")

@@ -47,3 +47,30 @@ def reclassify(P0: np.ndarray, Cm: np.ndarray, detections: Sequence[tuple[int, f
     if not np.isfinite(z) or z <= 0.0:
         return P0.copy()
     return num / z
+
+
+def context_factor(Cm: np.ndarray, others: Sequence[int]) -> np.ndarray:
+    """docs/model.md §16 "Room context": how much the other objects of a room make each class more or less
+    likely than it is anywhere, f[c] = P(c | O') / P(c).
+
+    Parameters
+    ----------
+    Cm : ndarray, shape (C, K)
+        The co-occurrence matrix P(O_c | ξ_k) (:func:`cooccurrence`).
+    others : sequence of int
+        Class indices of the room's other objects O' (repeats count).
+
+    Returns
+    -------
+    f : ndarray, shape (C,)
+        With P(ξ_k | O') ∝ Π_{o ∈ O'} Cm[o, k] (a uniform scene prior), P(c | O') = Σ_k Cm[c, k]·P(ξ_k | O')
+        and P(c) = mean_k Cm[c, k]. With no others, every f[c] = 1.
+    """
+    Cm = np.asarray(Cm, dtype=float)
+    C, K = Cm.shape
+    logp = np.zeros(K)
+    for o in others:
+        logp += np.log(Cm[o])
+    pk = np.exp(logp - logp.max())
+    pk /= pk.sum()
+    return (Cm @ pk) / Cm.mean(axis=1)

@@ -25,6 +25,7 @@ import numpy as np
 
 from semloc.core.maps import Edge, Node, Supernode, WorldMap
 from semloc.core.model import wrap_angle
+from semloc.core.scene import context_factor
 from semloc.core.params import ParamTable, param
 from semloc.mapping.posegraph import (ScaleEstimator, Stop, WallOdometry, close_loops, corrected, corrected_others,
                                       covisible_points, distinct, reassociate, rescaled, solve, wall_drift)
@@ -96,6 +97,11 @@ class MappingConfig(ParamTable):
                                 "detector flipping between two classes on one object) are pooled into one view, "
                                 "of the class with the most summed class probability, when together they have "
                                 "min_view_frames frames", "§16")
+    context: bool = param(True, "a node whose frames were read as more than one class (doors apart) takes the "
+                                "one its room's other objects make likelier (the co-occurrence of the "
+                                "models, §7), when that one's summed class probability times the factor "
+                                "is the larger: a kitchen's sink read as a whiteboard in its only stop",
+                          "§16")
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -211,6 +217,7 @@ class _Instance:
     tours: set = field(default_factory=set)
     others: list = field(default_factory=list)  # points where its stops saw another object of its class
     beside: list = field(default_factory=list)  # (cls, x, y): other detections its stops' frames located
+    votes: dict = field(default_factory=dict)  # {cls: summed class probability} of its stops' frames (§16 "Room context")
 
     @property
     def position(self) -> Optional[tuple]:
@@ -245,10 +252,13 @@ def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> No
 class MapBuilder:
     """Builds a map from views, incrementally (the ROS mapping node calls it while the robot drives;
     ``semloc map build`` calls it per recording). ``objects``/``scenes``: the vocabularies of the map made;
-    ``door`` (if in ``objects``) makes door nodes, which split rooms without marks."""
+    ``door`` (if in ``objects``) makes door nodes, which split rooms without marks. ``cooccurrence``: the
+    co-occurrence matrix P(O_c | ξ_k) of the models, shape (len(objects), K), rows in ``objects``' order
+    (``Recognizer.Cm`` of a recognizer made ``for_world``), for §16 "Room context"; None: no room context."""
 
     def __init__(self, objects: Sequence[str], scenes: Sequence[str], config: Optional[MappingConfig] = None,
-                 pipeline: PipelineConfig = PipelineConfig(), mount=None, door_class: str = "door"):
+                 pipeline: PipelineConfig = PipelineConfig(), mount=None, door_class: str = "door",
+                 cooccurrence=None):
         if not objects:
             raise MappingError("no object classes: give --objects or a --template map")
         if not scenes:
@@ -257,6 +267,13 @@ class MapBuilder:
         self.cfg = config or MappingConfig()
         self.mount = mount
         self.door_class = door_class
+        self.cooccurrence = None
+        if cooccurrence is not None:
+            cm = np.asarray(cooccurrence, dtype=float)
+            if cm.ndim != 2 or cm.shape[0] != len(self.objects) or not np.isfinite(cm).all() or (cm <= 0).any():
+                raise MappingError(f"co-occurrence matrix of shape {cm.shape}: room context needs one positive row "
+                                   f"per object class ({len(self.objects)})")
+            self.cooccurrence = cm
         # the views of map building: the pipeline's rules, with mapping's own minimum length (§16)
         # (with ``flicker`` the segmenter keeps every view and the builder applies min_view_frames: §16 "Flicker")
         self.segmenter = ViewSegmenter(pipeline.updated(
@@ -280,7 +297,8 @@ class MapBuilder:
         self.counts = {"frames": 0, "frames_no_pose": 0, "frames_with_detections": 0, "detections_located": 0,
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0,
-                       "views_short_dropped": 0, "views_pooled": 0, "views_short_joined": 0}
+                       "views_short_dropped": 0, "views_pooled": 0, "views_short_joined": 0,
+                       "nodes_context_relabelled": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -588,7 +606,8 @@ class MapBuilder:
                  _quarter_median([x.wall for x in mine if x.wall is not None], [x.n_frames for x in mine
                                                                                 if x.wall is not None]),
                  covisible_points([p for x in mine for p in x.others], 0.5 * self.cfg.covisible_min_m,
-                                  self.cfg.covisible_frames), tuple(b for x in views for b in x.beside))
+                                  self.cfg.covisible_frames), tuple(b for x in views for b in x.beside),
+                 _summed([x.votes for x in views]))
         return self._associate_view(v)
 
     def _associate_view(self, v: View) -> int:
@@ -617,6 +636,7 @@ class MapBuilder:
             inst.headings.append(float(v.heading))
         inst.frames += v.n_frames
         inst.views += 1
+        inst.votes = _summed([inst.votes, v.votes])
         inst.last_travelled = v.travelled
         inst.tours.add(v.tour)
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
@@ -689,6 +709,7 @@ class MapBuilder:
             tgt.headings += hs
             tgt.frames += inst.frames
             tgt.views += inst.views
+            tgt.votes = _summed([tgt.votes, inst.votes])
             tgt.tours.add(tour)
             remap[k] = j
         for vis in other.visits:
@@ -824,6 +845,7 @@ class MapBuilder:
                 inst.headings.append(h)
             inst.frames += v.n_frames
             inst.views += 1
+            inst.votes = _summed([inst.votes, v.votes])
             inst.last_travelled = v.travelled
             inst.tours.add(v.tour)
             visits[vi] = replace(visits[vi], inst=k, heading=h)
@@ -875,6 +897,7 @@ class MapBuilder:
                 return closed.world(name)
             finally:
                 self._kept_beside = closed.nodes_seen_beside
+                self.counts["nodes_context_relabelled"] = closed.counts["nodes_context_relabelled"]
         sol = self._solved()
         if sol is None:
             return self._world(name)
@@ -925,11 +948,12 @@ class MapBuilder:
                 bearing_back = -bearing
             edges.append(Edge(a, b, _r(bearing), _r(bearing_back)))
         rooms, scene_of = self._rooms(kept, ids, seqs, pairs)
+        classes = self._in_context(kept, ids, rooms)
         nodes = []
         for k in kept:
             inst = self.instances[k]
             kind = "door" if inst.cls == self.door_class else "object"
-            nodes.append(Node(ids[k], rooms[ids[k]], inst.cls, kind, _r(circular_mean(inst.headings)), None,
+            nodes.append(Node(ids[k], rooms[ids[k]], classes[k], kind, _r(circular_mean(inst.headings)), None,
                               tuple(round(c, 3) + 0.0 for c in inst.position)))
         # a door that joins nothing (seen only at the end of a tour, or inside one room) is an ordinary node
         room_of = {n.id: n.supernode for n in nodes}
@@ -942,6 +966,42 @@ class MapBuilder:
                 order.append(n.supernode)
         sups = [Supernode(r, scene_of.get(r)) for r in order]
         return WorldMap(list(self.objects), list(self.scenes), sups, nodes, edges, name=name, frame="odom")
+
+    def _in_context(self, kept, ids, rooms) -> dict:
+        """The class of every kept instance (§16 "Room context"): its own, unless ``context`` is on, the
+        builder has a co-occurrence matrix, and another non-door class c its stops' frames were read as, which
+        none of the other non-door objects of its room has, has
+        votes(c)·f(c) > votes(own)·f(own) with f(c) > f(own), f the factor of :func:`context_factor` for the
+        other non-door objects of its room (their own classes). Doors are never changed nor counted."""
+        out = {k: self.instances[k].cls for k in kept}
+        self.counts["nodes_context_relabelled"] = 0
+        if not self.cfg.context or self.cooccurrence is None:
+            return out
+        # a class never counted in any scene (one the models lack) has no context: no candidate, no other
+        cm = self.cooccurrence
+        index = {c: j for j, c in enumerate(self.objects)
+                 if not np.allclose(cm[j], cm.min(axis=0), rtol=1e-12, atol=0.0)}
+        members: dict = {}
+        for k in kept:
+            if self.instances[k].cls != self.door_class and self.instances[k].cls in index:
+                members.setdefault(rooms[ids[k]], []).append(k)
+        for room, ks in members.items():
+            for k in ks:
+                inst = self.instances[k]
+                others = [self.instances[j].cls for j in ks if j != k]
+                # a class the room already has is no candidate: the co-occurrence says whether a class is in a
+                # scene, not how many (the kitchen's sink does not make its table a second sink)
+                cand = [c for c, q in inst.votes.items() if q > 0 and c != inst.cls and c != self.door_class
+                        and c in index and c not in others]
+                if not cand:
+                    continue
+                f = context_factor(self.cooccurrence, [index[c] for c in others])
+                own = inst.votes.get(inst.cls, 0.0) * f[index[inst.cls]]
+                best = max(cand, key=lambda c: (inst.votes[c] * f[index[c]], -index[c]))
+                if f[index[best]] > f[index[inst.cls]] and inst.votes[best] * f[index[best]] > own:
+                    out[k] = best
+                    self.counts["nodes_context_relabelled"] += 1
+        return out
 
     def _rooms(self, kept, ids, seqs, pairs) -> tuple[dict, dict]:
         """Room of every node (§16 "Rooms"): the majority mark of its visits when marks are given, else the
@@ -1060,6 +1120,7 @@ class MapBuilder:
         per: dict = {}
         for nd in w.nodes:
             per[nd.object] = per.get(nd.object, 0) + 1
+        out["nodes_context_relabelled"] = b.counts["nodes_context_relabelled"]  # of this world()
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(b.instances) - w.N, tours=len({v.tour for v in b.visits}))
@@ -1086,6 +1147,15 @@ class MapBuilder:
 # s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Edges"): a
 # stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s by the float64 rounding of 1.7e9 s stamps
 STAMP_TOL_S = 1e-3
+
+
+def _summed(votes) -> dict:
+    """The sum of class-probability dicts (None: nothing)."""
+    out: dict = {}
+    for d in votes:
+        for c, q in (d or {}).items():
+            out[c] = out.get(c, 0.0) + float(q)
+    return out
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:

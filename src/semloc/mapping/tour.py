@@ -90,7 +90,7 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
     per_tour = []
     marks = list(marks or [])
     for k, path in enumerate(paths):
-        b = MapBuilder(objects, scenes, config, pipeline=pipeline, mount=mount)
+        b = MapBuilder(objects, scenes, config, pipeline=pipeline, mount=mount, cooccurrence=rec.Cm)
         yaml_marks = marks[k] if k < len(marks) else None
         if yaml_marks or read_recorded_marks:
             for m in tour_marks(path, yaml_marks, scenes):

@@ -305,3 +305,28 @@ def world_name(world) -> str:
     """How errors name a map: its file, else its name."""
     where = getattr(world, "path", None) or getattr(world, "name", None)
     return f"the map {where}" if where else "the map"
+
+
+def load_cooccurrence(models_dir: Optional[str], objects, scenes) -> np.ndarray:
+    """Cm[c, k] = P(O_c | ξ_k) (docs/model.md §7) of the models in ``models_dir`` (None = the shipped defaults)
+    over ``objects`` × ``scenes``, in their order: a class or scene the counts lack counts zero (the smoothing
+    then gives it the same small probability everywhere). Only cooccurrence.slm is read (map building's room
+    context, §16, needs no detector). ModelError when the file is missing or corrupt."""
+    d = models_directory(models_dir)
+    path = os.path.join(d, FILES["cooccurrence"])
+    h, a = read_model(path, "cooccurrence")
+    for key in ("classes", "scenes"):
+        check_names(h, key, path)
+    counts = a.get("counts")
+    if counts is None or counts.shape != (len(h["classes"]), len(h["scenes"])) or counts.dtype.kind not in "iuf" \
+            or (counts < 0).any():
+        raise ModelError(f"model file {path} is corrupt: its counts are not {len(h['classes'])} × "
+                         f"{len(h['scenes'])} non-negative numbers")
+    out = np.zeros((len(objects), len(scenes)))
+    for r, c in enumerate(objects):
+        if c in h["classes"]:
+            i = h["classes"].index(c)
+            for j, s in enumerate(scenes):
+                if s in h["scenes"]:
+                    out[r, j] = counts[i, h["scenes"].index(s)]
+    return cooccurrence(out)

@@ -47,6 +47,9 @@ PARAMS = [
                                "recognition_node reads the same file for its vocabulary)", path=True),
     Param("map_out", "", str, "where save_map writes when its request has no path", path=True),
     Param("name", "", str, "the built map's name (default: none)"),
+    Param("models", "", str, "directory of trained recognizers whose co-occurrence gives each node's room "
+                             "context (~mapping/context; default: the models shipped with semloc, as "
+                             "recognition_node's ~models)", path=True),
     Param("door_class", "door", str, "the object class of doors (door nodes split rooms where no mark is given)"),
     Param("publish_period", 1.0, float, "seconds between two publications of the map so far (~map, ~markers), "
                                         "when it changed"),
@@ -85,6 +88,19 @@ def mapping_config_of(p: dict):
                                     if p.get("mapping/" + k) is not None})
 
 
+def room_context(models: str, objects, scenes):
+    """The co-occurrence matrix of ``models`` (empty: the shipped models) over the template's vocabulary, for
+    §16 "Room context" (a class or scene the models lack: no context for it); ParamError naming ``~models``
+    when it cannot be read."""
+    from semloc.perception import PerceptionError
+    from semloc.perception.recognizer import load_cooccurrence
+
+    try:
+        return load_cooccurrence(models or None, objects, scenes)
+    except PerceptionError as exc:
+        raise ParamError(f"parameter ~models={models!r} (room context, ~mapping/context): {exc}") from None
+
+
 class MappingNode:
     def __init__(self, p: dict, objects, scenes):
         import rospy
@@ -103,8 +119,10 @@ class MappingNode:
                 raise ParamError(f"parameter ~{name}={p[name]!r} must be > 0")
         self.p = p
         self.objects, self.scenes = list(objects), list(scenes)
-        self.builder = MapBuilder(self.objects, self.scenes, mapping_config_of(p), pipeline=config_of(p),
-                                  mount=default_mount(), door_class=p["door_class"])
+        cfg = mapping_config_of(p)
+        cm = room_context(p["models"], self.objects, self.scenes) if cfg.context else None
+        self.builder = MapBuilder(self.objects, self.scenes, cfg, pipeline=config_of(p),
+                                  mount=default_mount(), door_class=p["door_class"], cooccurrence=cm)
         self.lock = threading.RLock()  # the builder: callbacks vs the publishing timer and the services
         self.bad = BadMessages()
         self.odom = OdomBuffer(2000)  # (x, y, yaw) by stamp
@@ -368,6 +386,8 @@ class MappingNode:
         stat.add("views pooled", str(s.get("views_pooled", 0)) if cfg.flicker else "off")
         # ... and short views joined to the stop they continue (§16 "Flicker")
         stat.add("views joined", str(s.get("views_short_joined", 0)) if cfg.flicker else "off")
+        # ... and nodes whose class their room's other objects changed (§16 "Room context")
+        stat.add("nodes relabelled by context", str(s.get("nodes_context_relabelled", 0)) if cfg.context else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
         if self.saved:
