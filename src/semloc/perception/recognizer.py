@@ -309,8 +309,8 @@ def world_name(world) -> str:
 
 def load_cooccurrence(models_dir: Optional[str], objects, scenes) -> np.ndarray:
     """Cm[c, k] = P(O_c | ξ_k) (docs/model.md §7) of the models in ``models_dir`` (None = the shipped defaults)
-    over ``objects`` × ``scenes``, in their order: a class or scene the counts lack counts zero (the smoothing
-    then gives it the same small probability everywhere). Only cooccurrence.slm is read (map building's room
+    over ``objects`` × ``scenes``, in their order: a class or scene the counts lack counts zero (a class then gets
+    each scene's smallest probability, which map building reads as "no context"). Only cooccurrence.slm is read (map building's room
     context, §16, needs no detector). ModelError when the file is missing or corrupt."""
     d = models_directory(models_dir)
     path = os.path.join(d, FILES["cooccurrence"])
