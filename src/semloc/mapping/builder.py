@@ -469,10 +469,7 @@ class MapBuilder:
             walls = [r.wall for r in recs if r.wall is not None]
             others = tuple(xy for r in recs for xy in r.others.get(obs.cls, ()))
             beside = tuple(b for r in recs for b in r.beside)
-            votes: dict = {}
-            for r in recs:
-                for c, q in (r.followed or {}).items():
-                    votes[c] = votes.get(c, 0.0) + float(q)
+            votes = _summed(r.followed for r in recs)
             v = View(obs.cls, obs.t_start, obs.t, pos, obs.heading, obs.n_frames, self.travelled, self.tour,
                      _median_pose([q for q in poses if q is not None]),
                      (min(faced), max(faced)) if faced else (math.nan, math.nan), _quarter_median(walls), others,
@@ -526,10 +523,7 @@ class MapBuilder:
                 else:
                     self.counts["views_short_dropped"] += 1
             return []
-        votes: dict = {}
-        for x in run:
-            for c, q in (x.votes or {}).items():
-                votes[c] = votes.get(c, 0.0) + q
+        votes = _summed(x.votes for x in run)
         rank = {c: k for k, c in enumerate(self.objects)}
         votes = {c: q for c, q in votes.items() if c in rank}  # classes the map lacks do not vote
         if not votes:  # ... none left: each view's frames vote for its own class
@@ -1150,7 +1144,7 @@ STAMP_TOL_S = 1e-3
 
 
 def _summed(votes) -> dict:
-    """The sum of class-probability dicts (None: nothing)."""
+    """The sum of class-probability dicts {cls: p}, by class (None adds nothing)."""
     out: dict = {}
     for d in votes:
         for c, q in (d or {}).items():

@@ -152,13 +152,7 @@ class Recognizer:
                              f"{count_classes} × {ch.get('scenes')} differs from the "
                              + (f"object model's {detector.model_classes} and the " if svm else "")
                              + f"scene model's {sh['classes']}")
-        cpath = os.path.join(d, FILES["cooccurrence"])
-        if "counts" not in ca:
-            raise ModelError(f"model file {cpath} is corrupt: no counts")
-        counts = ca["counts"]
-        if counts.dtype.kind not in "iuf" or (counts < 0).any():
-            raise ModelError(f"model file {cpath}: co-occurrence counts must be non-negative numbers "
-                             f"({int((counts < 0).sum()) if counts.dtype.kind in 'iuf' else 'not numbers'} are not)")
+        counts = _cooccurrence_counts(ca, os.path.join(d, FILES["cooccurrence"]))
         try:
             if svm:
                 return cls(detector.objects_header, detector.object_svm, sh, ssvm, counts, ch, path=d)
@@ -216,13 +210,8 @@ class Recognizer:
 
     def _restrict(self, objects: list, scenes: list) -> None:
         self._classes, self._scenes = objects, scenes
-        counts = np.zeros((len(objects), len(scenes)))
-        ki = [self.model_scenes.index(s) for s in scenes]
-        for r, c in enumerate(objects):
-            if c in self.model_classes:
-                counts[r] = self.counts_all[self.model_classes.index(c), ki]
-        self._scene_cols = np.array(ki, int)
-        self._Cm = cooccurrence(counts)
+        self._scene_cols = np.array([self.model_scenes.index(s) for s in scenes], int)
+        self._Cm = cooccurrence(_restricted(self.counts_all, self.model_classes, self.model_scenes, objects, scenes))
 
     # --------------------------------------------------------- recognition
     def detect(self, color: np.ndarray, depth: np.ndarray, intrinsics=None, timings: Optional[dict] = None
@@ -310,23 +299,38 @@ def world_name(world) -> str:
 def load_cooccurrence(models_dir: Optional[str], objects, scenes) -> np.ndarray:
     """Cm[c, k] = P(O_c | ξ_k) (docs/model.md §7) of the models in ``models_dir`` (None = the shipped defaults)
     over ``objects`` × ``scenes``, in their order: a class or scene the counts lack counts zero (a class then gets
-    each scene's smallest probability, which map building reads as "no context"). Only cooccurrence.slm is read (map building's room
-    context, §16, needs no detector). ModelError when the file is missing or corrupt."""
-    d = models_directory(models_dir)
-    path = os.path.join(d, FILES["cooccurrence"])
+    each scene's smallest probability, which map building reads as "no context"). Only cooccurrence.slm is read
+    (map building's room context, §16, needs no detector). ModelError when the file is missing or corrupt."""
+    path = os.path.join(models_directory(models_dir), FILES["cooccurrence"])
     h, a = read_model(path, "cooccurrence")
     for key in ("classes", "scenes"):
         check_names(h, key, path)
-    counts = a.get("counts")
-    if counts is None or counts.shape != (len(h["classes"]), len(h["scenes"])) or counts.dtype.kind not in "iuf" \
-            or (counts < 0).any():
-        raise ModelError(f"model file {path} is corrupt: its counts are not {len(h['classes'])} × "
-                         f"{len(h['scenes'])} non-negative numbers")
-    out = np.zeros((len(objects), len(scenes)))
+    counts = _cooccurrence_counts(a, path)
+    if counts.shape != (len(h["classes"]), len(h["scenes"])):
+        raise ModelError(f"model file {path} is corrupt: its counts are {counts.shape[0]} × {counts.shape[1]}, "
+                         f"not {len(h['classes'])} classes × {len(h['scenes'])} scenes")
+    return cooccurrence(_restricted(counts, h["classes"], h["scenes"], objects, scenes))
+
+
+def _cooccurrence_counts(arrays: dict, path: str) -> np.ndarray:
+    """The counts array of a cooccurrence.slm's ``arrays``; ModelError when absent, not numbers or negative."""
+    if "counts" not in arrays:
+        raise ModelError(f"model file {path} is corrupt: no counts")
+    counts = arrays["counts"]
+    if counts.dtype.kind not in "iuf" or (counts < 0).any():
+        raise ModelError(f"model file {path}: co-occurrence counts must be non-negative numbers "
+                         f"({int((counts < 0).sum()) if counts.dtype.kind in 'iuf' else 'not numbers'} are not)")
+    return counts
+
+
+def _restricted(counts: np.ndarray, classes, scenes, objects, wanted) -> np.ndarray:
+    """Counts over ``classes`` × ``scenes`` → over ``objects`` × ``wanted``, in their order (0 where a class or
+    scene is not counted)."""
+    out = np.zeros((len(objects), len(wanted)))
+    cols = [(j, list(scenes).index(s)) for j, s in enumerate(wanted) if s in scenes]
     for r, c in enumerate(objects):
-        if c in h["classes"]:
-            i = h["classes"].index(c)
-            for j, s in enumerate(scenes):
-                if s in h["scenes"]:
-                    out[r, j] = counts[i, h["scenes"].index(s)]
-    return cooccurrence(out)
+        if c in classes:
+            i = list(classes).index(c)
+            for j, k in cols:
+                out[r, j] = counts[i, k]
+    return out
