@@ -530,10 +530,11 @@ def test_a_flicker_of_views_too_short_to_count_is_one_view_of_the_class_with_the
     assert cab.position == pytest.approx((0.0, 2.0), abs=1e-6)  # 2 m ahead of the robot turned to +y
     off = _flicker_run(MapBuilder(world.objects, world.scenes, MappingConfig(flicker=False)), _FLOOR0_207_CABINET)
     assert sorted(n.object for n in off.world().nodes) == ["chair"]
-    # the same frames with the probabilities the other way round: the pool is a door
+    # the same frames with the probabilities the other way round: the pool is a door (the robot never drives
+    # through it, so §16 "Doors are passages" is off here: it would make it a cabinet, test_mapping_doors.py)
     swapped = [(c, p, {"door": q.get("cabinet", 0.0), "cabinet": q.get("door", 0.0)}) for c, p, q in _FLOOR0_207_CABINET]
-    assert sorted(n.object for n in _flicker_run(MapBuilder(world.objects, world.scenes), swapped).world().nodes) \
-        == ["chair", "door"]
+    b = _flicker_run(MapBuilder(world.objects, world.scenes, MappingConfig(door_passage=False)), swapped)
+    assert sorted(n.object for n in b.world().nodes) == ["chair", "door"]
 
 
 def test_a_flicker_whose_probabilities_name_no_class_of_the_map_takes_the_frames_own_classes():

@@ -11,6 +11,7 @@ from semloc.mapping import MapBuilder, MappingConfig, MappingError
 
 BUILDING = "worlds/building.yaml"
 SCENES = ["classroom", "kitchen"]
+NO_PASSAGE = MappingConfig(door_passage=False)
 
 
 def _cm(objects):
@@ -148,15 +149,16 @@ def test_doors_are_never_relabelled():
 
     w = load_map(BUILDING)
     cm = load_cooccurrence(None, w.objects, w.scenes)
+    # the robot never drives through these doors: §16 "Doors are passages" (test_mapping_doors.py) is off
     read = ({"door": 0.52, "cabinet": 0.47}, 10)
-    inside = _line(MapBuilder(w.objects, w.scenes, cooccurrence=cm), LAB + [read, ({"monitor": 0.9}, 10, 0)])
+    inside = _line(MapBuilder(w.objects, w.scenes, NO_PASSAGE, cooccurrence=cm), LAB + [read, ({"monitor": 0.9}, 10, 0)])
     assert sorted(n.object for n in inside.world().nodes) == ["chair", "door", "monitor", "table"]
-    between = _line(MapBuilder(w.objects, w.scenes, cooccurrence=cm),
+    between = _line(MapBuilder(w.objects, w.scenes, NO_PASSAGE, cooccurrence=cm),
                     LAB + [read, ({"sofa": 0.9}, 10), ({"shelf": 0.9}, 10)]).world()
     door = [n for n in between.nodes if n.object == "door"]
     assert len(door) == 1 and door[0].kind == "door" and between.M == 2
     # a door read as a sink in a kitchen that has no sink node yet (sinks: kitchens only) stays a door
-    kitchen = _room(MapBuilder(w.objects, w.scenes, cooccurrence=cm), ("whiteboard", "sink"),
+    kitchen = _room(MapBuilder(w.objects, w.scenes, NO_PASSAGE, cooccurrence=cm), ("whiteboard", "sink"),
                     others=("chair", "cabinet", "cabinet"), door={"door": 0.55, "sink": 0.45})
     assert _classes(kitchen).count("door") == 1
 

@@ -134,6 +134,9 @@ def test_mapping_launch_builds_and_saves_the_map_of_a_replayed_tour(ros, tour):
                             continue
                         if not vals.get("nodes relabelled by context", "").isdigit():  # §16 "Room context", on
                             continue
+                        if not (vals.get("doors not driven through", "").isdigit()  # §16 "Doors are passages"
+                                and vals.get("doors relabelled", "").isdigit()):
+                            continue
                         if v.endswith("frames") and int(v.split()[0]) > 0 and odo.startswith("heading error ") \
                                 and int(odo.split("(")[1].split()[0]) > 0 and vp.endswith("frames") \
                                 and int(vp.split()[0]) <= int(v.split()[0]):

@@ -153,6 +153,8 @@ def format_summary(s: dict) -> str:
     pooled += (f"; {s['nodes_context_relabelled']} node{'s' if s['nodes_context_relabelled'] != 1 else ''} "
                f"given the class its room's other objects make likelier"
                if s.get("nodes_context_relabelled") else "")
+    pooled += (f"; {s['nodes_passage_relabelled']} read as a door the robot never drove through, given the class "
+               f"its frames also read" if s.get("nodes_passage_relabelled") else "")
     lines.append(f"nodes: {s['nodes']} ({per}); {s['instances_dropped']} candidates seen too little, dropped{beside}"
                  f"{pooled}")
     lines.append(f"rooms: {s['rooms']}; doors: {s['doors']}; edges: {s['edges']}; detector {s.get('detector')}")

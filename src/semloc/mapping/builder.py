@@ -16,6 +16,7 @@ sequence of instances visited gives the edges, their bearings and the rooms.
 """
 from __future__ import annotations
 
+import bisect
 import copy
 import math
 from dataclasses import dataclass, field, replace
@@ -102,6 +103,19 @@ class MappingConfig(ParamTable):
                                 "models, §7), when that one's summed class probability times the factor "
                                 "is the larger: a kitchen's sink read as a whiteboard in its only stop",
                           "§16")
+    door_passage: bool = param(True, "a node read as a door that the robot never drove through (its path, within "
+                                     "door_pass_s of a stop in front of it, crosses the door's plane no farther "
+                                     "than door_pass_m from it) is no door when its frames also read another "
+                                     "class enough (door_unpassed_share): a cabinet against a wall read as a door",
+                               "§16")
+    door_pass_m: float = param(0.55, "... this far (m) beside the door's centre (half a doorway)", "§16",
+                               low=0.0, high=10.0)
+    door_pass_s: float = param(20.0, "... within this long (s) before or after a stop in front of it", "§16",
+                               low=0.0, high=3600.0)
+    door_unpassed_share: float = param(0.3, "... it takes the non-door class with the most summed class "
+                                            "probability over its frames when that is more than this share of "
+                                            "the door's (development tours: 0.13 at most on true doors, 0.67 "
+                                            "at least on cabinets)", "§16", low=0.0, high=1e6)
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
@@ -218,6 +232,8 @@ class _Instance:
     others: list = field(default_factory=list)  # points where its stops saw another object of its class
     beside: list = field(default_factory=list)  # (cls, x, y): other detections its stops' frames located
     votes: dict = field(default_factory=dict)  # {cls: summed class probability} of its stops' frames (§16 "Room context")
+    door_stops: list = field(default_factory=list)  # (tour, t_start, t_end, xy, pose) of its door stops, raw (§16 "Doors are passages")
+    passed: bool = False  # driven through in a tour merged in (§16 "Doors are passages")
 
     @property
     def position(self) -> Optional[tuple]:
@@ -290,6 +306,7 @@ class MapBuilder:
         self.travelled = 0.0
         self._last_xy: Optional[tuple] = None
         self._frames: dict = {}  # seq -> _FrameRecord of the open view's frames
+        self._track: dict = {}  # tour -> ([t], [x], [y]): the robot's path, on the odometry the views use
         self._stop: list = []  # the views of the current stop
         self.scale_est: dict = {}  # tour -> ScaleEstimator (§16 "Odometry scale")
         self.wall_odom: dict = {}  # tour -> posegraph.WallOdometry (§16 "Wall odometry")
@@ -298,7 +315,7 @@ class MapBuilder:
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0,
                        "views_short_dropped": 0, "views_pooled": 0, "views_short_joined": 0,
-                       "nodes_context_relabelled": 0}
+                       "nodes_context_relabelled": 0, "doors_not_passed": 0, "nodes_passage_relabelled": 0}
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -361,6 +378,9 @@ class MapBuilder:
             pose = wo.step(float(t), pose, wall_odom, relock=wall_source != "vanishing")
             if wall_odom is not None:  # (wrap_quarter was imported above, where wall_odom was made)
                 wall_odom = wrap_quarter(wall_odom - wo.error)  # the walls in the corrected frame
+        if pose is not None:
+            tr = self._track.setdefault(self.tour, ([], [], []))
+            tr[0].append(float(t)), tr[1].append(float(pose[0])), tr[2].append(float(pose[1]))
         dets = [d for d in detections if d.cls in self.segmenter.objects]
         if dets:
             self.counts["frames_with_detections"] += 1
@@ -633,6 +653,8 @@ class MapBuilder:
         inst.votes = _summed([inst.votes, v.votes])
         inst.last_travelled = v.travelled
         inst.tours.add(v.tour)
+        if v.cls == self.door_class:
+            inst.door_stops.append(_door_stop(v))
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
         faced = v.t_end - v.t_start if v.facing is None else (
             0.0 if math.isnan(v.facing[0]) else v.facing[1] - v.facing[0])
@@ -704,6 +726,7 @@ class MapBuilder:
             tgt.frames += inst.frames
             tgt.views += inst.views
             tgt.votes = _summed([tgt.votes, inst.votes])
+            tgt.passed = tgt.passed or other.driven_through(inst)  # its stops' times are on the other's path
             tgt.tours.add(tour)
             remap[k] = j
         for vis in other.visits:
@@ -842,6 +865,8 @@ class MapBuilder:
             inst.votes = _summed([inst.votes, v.votes])
             inst.last_travelled = v.travelled
             inst.tours.add(v.tour)
+            if v.cls == self.door_class:
+                inst.door_stops.append(_door_stop(v))
             visits[vi] = replace(visits[vi], inst=k, heading=h)
         order = sorted(instances)
         index = {k: j for j, k in enumerate(order)}
@@ -891,7 +916,8 @@ class MapBuilder:
                 return closed.world(name)
             finally:
                 self._kept_beside = closed.nodes_seen_beside
-                self.counts["nodes_context_relabelled"] = closed.counts["nodes_context_relabelled"]
+                for key in _OF_WORLD:
+                    self.counts[key] = closed.counts[key]
         sol = self._solved()
         if sol is None:
             return self._world(name)
@@ -941,12 +967,13 @@ class MapBuilder:
             elif bearing_back is None and bearing is not None:
                 bearing_back = -bearing
             edges.append(Edge(a, b, _r(bearing), _r(bearing_back)))
-        rooms, scene_of = self._rooms(kept, ids, seqs, pairs)
-        classes = self._in_context(kept, ids, rooms)
+        doors, own = self._passages(kept)
+        rooms, scene_of = self._rooms(kept, ids, seqs, pairs, doors)
+        classes = self._in_context(kept, ids, rooms, own)
         nodes = []
         for k in kept:
             inst = self.instances[k]
-            kind = "door" if inst.cls == self.door_class else "object"
+            kind = "door" if k in doors else "object"
             nodes.append(Node(ids[k], rooms[ids[k]], classes[k], kind, _r(circular_mean(inst.headings)), None,
                               tuple(round(c, 3) + 0.0 for c in inst.position)))
         # a door that joins nothing (seen only at the end of a tour, or inside one room) is an ordinary node
@@ -961,13 +988,65 @@ class MapBuilder:
         sups = [Supernode(r, scene_of.get(r)) for r in order]
         return WorldMap(list(self.objects), list(self.scenes), sups, nodes, edges, name=name, frame="odom")
 
-    def _in_context(self, kept, ids, rooms) -> dict:
-        """The class of every kept instance (§16 "Room context"): its own, unless ``context`` is on, the
+    def _passages(self, kept) -> tuple[set, dict]:
+        """§16 "Doors are passages": (the kept instances that are doors, the class of every kept instance before
+        room context). A door-class instance the robot never drove through (:meth:`driven_through`) is no door
+        when ``door_passage`` is on: it takes the non-door class its stops' frames were read as most (summed
+        class probability; first in the map's objects on a tie), or keeps its class when there is none."""
+        own = {k: self.instances[k].cls for k in kept}
+        doors = {k for k in kept if own[k] == self.door_class}
+        self.counts["doors_not_passed"] = self.counts["nodes_passage_relabelled"] = 0
+        if not self.cfg.door_passage:
+            return doors, own
+        index = {c: j for j, c in enumerate(self.objects)}
+        for k in sorted(doors):
+            inst = self.instances[k]
+            if self.driven_through(inst):
+                continue
+            self.counts["doors_not_passed"] += 1
+            other = [c for c, q in inst.votes.items() if c != self.door_class and c in index
+                     and q > self.cfg.door_unpassed_share * inst.votes.get(self.door_class, 0.0)]
+            if other:
+                own[k] = max(other, key=lambda c: (inst.votes[c], -index[c]))
+                doors.discard(k)
+                self.counts["nodes_passage_relabelled"] += 1
+        return doors, own
+
+    def driven_through(self, inst: "_Instance") -> bool:
+        """Whether the robot drove through door-class instance ``inst`` (§16 "Doors are passages"): within
+        ``door_pass_s`` before or after one of its stops, its path (the odometry the stop was located on)
+        crosses the door's plane (through the door as that stop located it, facing the robot's position at the
+        stop) no farther than ``door_pass_m`` from it. True when a stop's pose or its tour's path is not known
+        (the door is taken as read)."""
+        if inst.passed:
+            return True
+        w = self.cfg.door_pass_s
+        for tour, t0, t1, xy, pose in inst.door_stops:
+            tr = self._track.get(tour)
+            if pose is None or xy is None or tr is None:
+                return True
+            i0, i1 = bisect.bisect_left(tr[0], t0 - w), bisect.bisect_right(tr[0], t1 + w)
+            if i1 - i0 < 2:
+                continue
+            n = np.array([xy[0] - pose[0], xy[1] - pose[1]])
+            norm = float(np.hypot(*n))
+            n = n / norm if norm > 1e-6 else np.array([math.cos(pose[2]), math.sin(pose[2])])
+            dx, dy = np.asarray(tr[1][i0:i1]) - xy[0], np.asarray(tr[2][i0:i1]) - xy[1]
+            ahead = dx * n[0] + dy * n[1]  # < 0: the side the robot faced it from
+            side = dy * n[0] - dx * n[1]
+            for i in np.flatnonzero((ahead[:-1] < 0) != (ahead[1:] < 0)):
+                u = ahead[i] / (ahead[i] - ahead[i + 1])
+                if abs(side[i] + u * (side[i + 1] - side[i])) <= self.cfg.door_pass_m:
+                    return True
+        return False
+
+    def _in_context(self, kept, ids, rooms, own=None) -> dict:
+        """The class of every kept instance (§16 "Room context"): its own (``own``: after "Doors are passages"), unless ``context`` is on, the
         builder has a co-occurrence matrix, and another non-door class c its stops' frames were read as, which
         none of the other non-door objects of its room has, has
         votes(c)·f(c) > votes(own)·f(own) with f(c) > f(own), f the factor of :func:`context_factor` for the
         other non-door objects of its room (their own classes). Doors are never changed nor counted."""
-        out = {k: self.instances[k].cls for k in kept}
+        out = dict(own) if own is not None else {k: self.instances[k].cls for k in kept}
         self.counts["nodes_context_relabelled"] = 0
         if not self.cfg.context or self.cooccurrence is None:
             return out
@@ -976,33 +1055,34 @@ class MapBuilder:
         index = {c: j for j, c in enumerate(self.objects)
                  if not np.allclose(cm[j], cm.min(axis=0), rtol=1e-12, atol=0.0)}
         members: dict = {}
+        base = dict(out)
         for k in kept:
-            if self.instances[k].cls != self.door_class and self.instances[k].cls in index:
+            if base[k] != self.door_class and base[k] in index:
                 members.setdefault(rooms[ids[k]], []).append(k)
         for room, ks in members.items():
             for k in ks:
                 inst = self.instances[k]
-                others = [self.instances[j].cls for j in ks if j != k]
+                others = [base[j] for j in ks if j != k]
                 # a class the room already has is no candidate: the co-occurrence says whether a class is in a
                 # scene, not how many (the kitchen's sink does not make its table a second sink)
-                cand = [c for c, q in inst.votes.items() if q > 0 and c != inst.cls and c != self.door_class
+                cand = [c for c, q in inst.votes.items() if q > 0 and c != base[k] and c != self.door_class
                         and c in index and c not in others]
                 if not cand:
                     continue
                 f = context_factor(self.cooccurrence, [index[c] for c in others])
-                own = inst.votes.get(inst.cls, 0.0) * f[index[inst.cls]]
+                mine = inst.votes.get(base[k], 0.0) * f[index[base[k]]]
                 best = max(cand, key=lambda c: (inst.votes[c] * f[index[c]], -index[c]))
-                if f[index[best]] > f[index[inst.cls]] and inst.votes[best] * f[index[best]] > own:
+                if f[index[best]] > f[index[base[k]]] and inst.votes[best] * f[index[best]] > mine:
                     out[k] = best
                     self.counts["nodes_context_relabelled"] += 1
         return out
 
-    def _rooms(self, kept, ids, seqs, pairs) -> tuple[dict, dict]:
+    def _rooms(self, kept, ids, seqs, pairs, doors=None) -> tuple[dict, dict]:
         """Room of every node (§16 "Rooms"): the majority mark of its visits when marks are given, else the
         connected components of the edges between non-door nodes; a door belongs to the room it was first
         approached from."""
         n = len(kept)
-        is_door = [self.instances[k].cls == self.door_class for k in kept]
+        is_door = [(k in doors) if doors is not None else self.instances[k].cls == self.door_class for k in kept]
         marked: dict = {}
         scene_of: dict = {}
         for seq in seqs:
@@ -1114,7 +1194,7 @@ class MapBuilder:
         per: dict = {}
         for nd in w.nodes:
             per[nd.object] = per.get(nd.object, 0) + 1
-        out["nodes_context_relabelled"] = b.counts["nodes_context_relabelled"]  # of this world()
+        out.update({key: b.counts[key] for key in _OF_WORLD})  # of this world()
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(b.instances) - w.N, tours=len({v.tour for v in b.visits}))
@@ -1141,6 +1221,15 @@ class MapBuilder:
 # s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Edges"): a
 # stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s by the float64 rounding of 1.7e9 s stamps
 STAMP_TOL_S = 1e-3
+
+
+#: counts that each world() sets afresh (of the map it made), not summed over the stream
+_OF_WORLD = ("nodes_context_relabelled", "doors_not_passed", "nodes_passage_relabelled")
+
+
+def _door_stop(v: View) -> tuple:
+    """What :meth:`MapBuilder.driven_through` needs of a door stop: (tour, t_start, t_end, xy, pose), raw."""
+    return v.tour, v.t_start, v.t_end, v.position, v.pose
 
 
 def _summed(votes) -> dict:

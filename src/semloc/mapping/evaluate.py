@@ -200,7 +200,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
     r = compare_maps(built, truth)
     out = {"world": key, "seed": seed, "walk": walk, "build_s": secs, "frames": summary["frames"],
-           "nodes_context_relabelled": summary["nodes_context_relabelled"],
+           **{k: summary[k] for k in ("nodes_context_relabelled", "doors_not_passed", "nodes_passage_relabelled")},
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}

@@ -388,6 +388,9 @@ class MappingNode:
         stat.add("views joined", str(s.get("views_short_joined", 0)) if cfg.flicker else "off")
         # ... and nodes whose class their room's other objects changed (§16 "Room context")
         stat.add("nodes relabelled by context", str(s.get("nodes_context_relabelled", 0)) if cfg.context else "off")
+        # ... and nodes read as a door the robot never drove through, given another class (§16 "Doors are passages")
+        stat.add("doors not driven through", str(s.get("doors_not_passed", 0)) if cfg.door_passage else "off")
+        stat.add("doors relabelled", str(s.get("nodes_passage_relabelled", 0)) if cfg.door_passage else "off")
         stat.add("rooms", str(0 if w is None else w.M))
         stat.add("bad messages", str(self.bad.total))
         if self.saved:
