@@ -114,8 +114,8 @@ class MappingConfig(ParamTable):
                                low=0.0, high=3600.0)
     door_unpassed_share: float = param(0.3, "... it takes the non-door class with the most summed class "
                                             "probability over its frames when that is more than this share of "
-                                            "the door's (development tours: 0.13 at most on true doors, 0.67 "
-                                            "at least on cabinets)", "§16", low=0.0, high=1e6)
+                                            "the door's (development tours: 0.19 at most on true doors, 0.67 "
+                                            "on the cabinet)", "§16", low=0.0, high=1e6)
     pose_graph_iters: int = param(4, "pose-graph solve / re-associate rounds", "§16", low=1, high=20)
     loop_search: float = param(6.0, "pose graph: a run of stops the association took for new places is matched, as "
                                     "a constellation, onto the instances seen before within this shift (m): "
