@@ -79,6 +79,11 @@ def test_a_door_never_driven_through_takes_the_class_its_frames_also_read():
     assert b.world().M == 1  # it splits no room
     s = b.summary()
     assert s["doors_not_passed"] == 1 and s["nodes_passage_relabelled"] == 1
+    from semloc.cli.map import format_summary
+
+    assert "; 1 read as a door the robot never drove through, given the class its frames also read" in \
+        format_summary(dict(s, tours=[], detector="svm"))
+    assert "never drove through" not in format_summary(dict(_tour(through=True).summary(), tours=[], detector="svm"))
     # the rule off: the door as read
     off = _tour(through=False, cfg=MappingConfig(door_passage=False))
     assert "door" in _nodes(off) and off.summary()["nodes_passage_relabelled"] == 0
