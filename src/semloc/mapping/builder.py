@@ -232,7 +232,8 @@ class _Instance:
     others: list = field(default_factory=list)  # points where its stops saw another object of its class
     beside: list = field(default_factory=list)  # (cls, x, y): other detections its stops' frames located
     votes: dict = field(default_factory=dict)  # {cls: summed class probability} of its stops' frames (§16 "Room context")
-    door_stops: list = field(default_factory=list)  # (tour, t_start, t_end, xy, pose) of its door stops, raw (§16 "Doors are passages")
+    # (tour, t_start, t_end, xy, pose) of its door stops, on the tour's own odometry (§16 "Doors are passages")
+    door_stops: list = field(default_factory=list)
     passed: bool = False  # driven through in a tour merged in (§16 "Doors are passages")
 
     @property
@@ -990,9 +991,10 @@ class MapBuilder:
 
     def _passages(self, kept) -> tuple[set, dict]:
         """§16 "Doors are passages": (the kept instances that are doors, the class of every kept instance before
-        room context). A door-class instance the robot never drove through (:meth:`driven_through`) is no door
-        when ``door_passage`` is on: it takes the non-door class its stops' frames were read as most (summed
-        class probability; first in the map's objects on a tie), or keeps its class when there is none."""
+        room context). With ``door_passage`` on, a door-class instance the robot never drove through
+        (:meth:`driven_through`) takes the non-door class with the largest summed class probability over its
+        stops' frames (first in the map's objects on a tie) when that is more than ``door_unpassed_share`` times
+        the door's, and is then no door; otherwise it keeps its class (a door it looked at and did not use)."""
         own = {k: self.instances[k].cls for k in kept}
         doors = {k for k in kept if own[k] == self.door_class}
         self.counts["doors_not_passed"] = self.counts["nodes_passage_relabelled"] = 0
@@ -1041,8 +1043,9 @@ class MapBuilder:
         return False
 
     def _in_context(self, kept, ids, rooms, own=None) -> dict:
-        """The class of every kept instance (§16 "Room context"): its own (``own``: after "Doors are passages"), unless ``context`` is on, the
-        builder has a co-occurrence matrix, and another non-door class c its stops' frames were read as, which
+        """The class of every kept instance (§16 "Room context"): its own (``own``: after "Doors are passages"),
+        unless ``context`` is on, the builder has a co-occurrence matrix, and another non-door class c its stops'
+        frames were read as, which
         none of the other non-door objects of its room has, has
         votes(c)·f(c) > votes(own)·f(own) with f(c) > f(own), f the factor of :func:`context_factor` for the
         other non-door objects of its room (their own classes). Doors are never changed nor counted."""
