@@ -367,6 +367,24 @@ def test_params_fixed_cases(name, value, needle):
         Params().updated({name: value})
 
 
+def test_command_line_numbers_in_exponent_form():
+    """YAML 1.1 reads 1e-3 (no dot) as a string; on the command line it is a number for a float parameter, and
+    text that is no number, or a number out of range, is still refused."""
+    from semloc.core.params import ParamError, Params
+    from semloc.mapping import MappingConfig
+
+    assert Params.parse_text("kappa", "2e0") == 2.0 and Params.parse_text("kappa", " 1.5E1 ") == 15.0
+    assert MappingConfig.parse_text("door_pass_s", "1e1") == 10.0
+    with pytest.raises(ParamError, match="<= 3600"):
+        MappingConfig.parse_text("door_pass_s", "1e9")
+    with pytest.raises(ParamError, match="finite"):
+        Params.parse_text("kappa", "1e999")
+    with pytest.raises(ParamError, match="finite number"):
+        Params.parse_text("kappa", "three")
+    with pytest.raises(ParamError, match="integer"):
+        Params.parse_text("n_assign", "1e1")  # an integer parameter takes integers only
+
+
 @FUZZ
 @given(doc=structures, raw=st.binary(max_size=300))
 def test_robot_profile(tmp_path, doc, raw):

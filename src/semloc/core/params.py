@@ -194,6 +194,12 @@ class ParamTable:
             v = yaml.safe_load(text)
         except (yaml.YAMLError, ValueError, TypeError, OverflowError):  # `!!int x` raises ValueError
             raise ParamError(f"{cls._what} {name}={text!r}: not a {spec.type.__name__}") from None
+        if spec.type is float and isinstance(v, str):
+            # YAML 1.1 reads an exponent without a dot (1e-3, 2E6) as a string; the command line means a number
+            try:
+                v = float(v.strip())
+            except ValueError:
+                pass
         return cls.coerce(name, v)
 
     def updated(self, overrides: Optional[Mapping[str, Any]]):
