@@ -935,10 +935,12 @@ class MapBuilder:
         if not (self._short or self._front or self._stop):
             return self
         frames, self._frames = self._frames, {}  # the open view's frames: not needed to close the rest
+        track, self._track = self._track, {}  # the paths: only read when closing, shared rather than copied
         try:
             closed = copy.deepcopy(self)
         finally:
-            self._frames = frames
+            self._frames, self._track = frames, track
+        closed._track = track
         closed._end_flicker()
         closed._drop_front()
         closed._close_stop()
@@ -1042,14 +1044,14 @@ class MapBuilder:
                     return True
         return False
 
-    def _in_context(self, kept, ids, rooms, own=None) -> dict:
+    def _in_context(self, kept, ids, rooms, own: dict) -> dict:
         """The class of every kept instance (§16 "Room context"): its own (``own``: after "Doors are passages"),
         unless ``context`` is on, the builder has a co-occurrence matrix, and another non-door class c its stops'
         frames were read as, which
         none of the other non-door objects of its room has, has
         votes(c)·f(c) > votes(own)·f(own) with f(c) > f(own), f the factor of :func:`context_factor` for the
         other non-door objects of its room (their own classes). Doors are never changed nor counted."""
-        out = dict(own) if own is not None else {k: self.instances[k].cls for k in kept}
+        out = dict(own)
         self.counts["nodes_context_relabelled"] = 0
         if not self.cfg.context or self.cooccurrence is None:
             return out
@@ -1058,7 +1060,7 @@ class MapBuilder:
         index = {c: j for j, c in enumerate(self.objects)
                  if not np.allclose(cm[j], cm.min(axis=0), rtol=1e-12, atol=0.0)}
         members: dict = {}
-        base = dict(out)
+        base = own  # the classes before context (``out`` changes as nodes are relabelled)
         for k in kept:
             if base[k] != self.door_class and base[k] in index:
                 members.setdefault(rooms[ids[k]], []).append(k)
@@ -1080,12 +1082,12 @@ class MapBuilder:
                     self.counts["nodes_context_relabelled"] += 1
         return out
 
-    def _rooms(self, kept, ids, seqs, pairs, doors=None) -> tuple[dict, dict]:
+    def _rooms(self, kept, ids, seqs, pairs, doors: set) -> tuple[dict, dict]:
         """Room of every node (§16 "Rooms"): the majority mark of its visits when marks are given, else the
         connected components of the edges between non-door nodes; a door belongs to the room it was first
         approached from."""
         n = len(kept)
-        is_door = [(k in doors) if doors is not None else self.instances[k].cls == self.door_class for k in kept]
+        is_door = [k in doors for k in kept]  # doors: after §16 "Doors are passages"
         marked: dict = {}
         scene_of: dict = {}
         for seq in seqs:
