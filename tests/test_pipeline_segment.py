@@ -111,3 +111,52 @@ def test_truth_from_another_world_is_a_clear_error(world):
         for k in range(20):
             pipe.localize([Detection("chair", 0.9)], None, None, t=k / 30, truth={"supernode": "kitchen"})
         pipe.flush()
+
+
+# The sim's start time (semloc.sim.record.T0_NS) and 39 more, a frame period apart: float64 rounds a
+# 1.7e9 s stamp to 2.4e-7 s, so a gap of exactly 0.3 s reads a little more than 0.3 on some of them.
+EPOCHS_NS = [1_700_000_000_000_000_000 + k * 100_000_000 for k in range(40)]
+
+
+def feed_stamps(pipe, plan, t_of):
+    """plan: [(class or None, n_frames)] at p 0.9; frame k at time t_of(k). Returns the steps' frame counts."""
+    out, k = [], 0
+    for cls, n in plan:
+        for _ in range(n):
+            dets = [Detection(cls, 0.9, {cls: 0.9, "door": 0.1})] if cls else []
+            r = pipe.localize(dets, None, heading=0.0, t=t_of(k), seq=k)
+            if r.stepped:
+                out.append(r.observation.n_frames)
+            k += 1
+    r = pipe.flush()
+    if r is not None:
+        out.append(r.observation.n_frames)
+    return out
+
+
+@pytest.mark.parametrize("epoch_ns", EPOCHS_NS)
+def test_a_gap_of_exactly_view_gap_s_does_not_end_the_view_whatever_the_epoch(world, epoch_ns):
+    """docs/model.md §11 "Equal times": at 10 Hz two frames without the class are a gap of exactly 0.3 s
+    (view_gap_s), which does not close the view; three are 0.4 s, which does. Stamps as the drivers make
+    them (ns → s)."""
+    pipe = Pipeline(world, load_models=False)
+    at = lambda k: (epoch_ns + k * 100_000_000) / 1e9  # noqa: E731
+    assert feed_stamps(pipe, [("chair", 5), (None, 2), ("chair", 5), (None, 3), ("chair", 5)], at) == [12, 5]
+
+
+def summed(start: float, period: float):
+    """Times start, start + period, ... summed in floats frame by frame (a driver that adds its period)."""
+    ts = [start]
+    def at(k):
+        while len(ts) <= k:
+            ts.append(ts[-1] + period)
+        return ts[k]
+    return at
+
+
+@pytest.mark.parametrize("start", [0.0, 0.05, 0.7, 1.3, 12.5, 100.0, 1.7e9])
+def test_a_view_is_cut_at_exactly_max_view_s_whatever_the_epoch(world, start):
+    """A view that has lasted max_view_s (6 s: 60 periods at 10 Hz) is closed with that frame: 61 frames,
+    then the rest. Stamps summed in floats from the start (0.1 added 60 times is 5.999999999999998 s)."""
+    pipe = Pipeline(world, load_models=False)
+    assert feed_stamps(pipe, [("chair", 70)], summed(start, 0.1)) == [61, 9]

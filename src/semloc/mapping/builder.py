@@ -31,7 +31,7 @@ from semloc.core.params import ParamTable, param
 from semloc.mapping.posegraph import (ScaleEstimator, Stop, WallOdometry, close_loops, corrected, corrected_others,
                                       covisible_points, distinct, reassociate, rescaled, solve, wall_drift)
 from semloc.errors import SemlocError
-from semloc.pipeline.segment import FrameObs, PipelineConfig, ViewSegmenter, circular_mean
+from semloc.pipeline.segment import STAMP_TOL_S, FrameObs, PipelineConfig, ViewSegmenter, circular_mean
 
 __all__ = ["MapBuilder", "MappingConfig", "MappingError", "View", "locate"]
 
@@ -516,7 +516,8 @@ class MapBuilder:
         first; otherwise the run ends and a new one starts with it. Returns the views the run made."""
         out = []
         run = self._short
-        if run and not (v.tour == run[-1].tour and v.t_start - run[-1].t_end <= self.segmenter.cfg.view_gap_s
+        gap = self.segmenter.cfg.view_gap_s + STAMP_TOL_S
+        if run and not (v.tour == run[-1].tour and v.t_start - run[-1].t_end <= gap
                         and v.position is not None and run[0].position is not None
                         and math.hypot(v.position[0] - run[0].position[0], v.position[1] - run[0].position[1])
                         <= self.cfg.stop_m):
@@ -595,8 +596,8 @@ class MapBuilder:
     def _continues(self, a: View, b: View) -> bool:
         """Whether located view ``b`` continues the stop whose last view is ``a``: same tour, at most
         ``stop_gap_s`` after it ends, within ``stop_m`` of it (§16 "Stops")."""
-        return (a.tour == b.tour and b.t_start - a.t_end <= self.cfg.stop_gap_s and b.position is not None
-                and math.hypot(b.position[0] - a.position[0], b.position[1] - a.position[1]) <= self.cfg.stop_m)
+        return (a.tour == b.tour and b.t_start - a.t_end <= self.cfg.stop_gap_s + STAMP_TOL_S
+                and b.position is not None and math.hypot(b.position[0] - a.position[0], b.position[1] - a.position[1]) <= self.cfg.stop_m)
 
     def _drop_front(self) -> None:
         self.counts["views_short_dropped"] += len(self._front)
@@ -1029,7 +1030,7 @@ class MapBuilder:
             tr = self._track.get(tour)
             if pose is None or xy is None or tr is None:
                 return True
-            i0, i1 = bisect.bisect_left(tr[0], t0 - w), bisect.bisect_right(tr[0], t1 + w)
+            i0, i1 = bisect.bisect_left(tr[0], t0 - w - STAMP_TOL_S), bisect.bisect_right(tr[0], t1 + w + STAMP_TOL_S)
             if i1 - i0 < 2:
                 continue
             n = np.array([xy[0] - pose[0], xy[1] - pose[1]])
@@ -1223,9 +1224,9 @@ class MapBuilder:
                              "relocks": sum(w.relocks for w in wo)}}
 
 
-# s: a duration compared with a setting is this much short of it before it counts as shorter (§16 "Edges"): a
-# stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s by the float64 rounding of 1.7e9 s stamps
-STAMP_TOL_S = 1e-3
+# STAMP_TOL_S (the pipeline's, §11 "Equal times"): a duration compared with a setting is this much short of it
+# before it counts as shorter (§16 "Edges"): a stop faced in 3 frames at 5 Hz spans 0.39999986 or 0.40000010 s
+# by the float64 rounding of 1.7e9 s stamps
 
 
 #: counts that each world() sets afresh (of the map it made), not summed over the stream

@@ -27,7 +27,13 @@ import numpy as np
 from semloc.core.detection import Detection
 from semloc.core.params import ParamTable, param
 
-__all__ = ["FrameObs", "Observation", "PipelineConfig", "ViewSegmenter", "circular_mean"]
+__all__ = ["FrameObs", "Observation", "PipelineConfig", "STAMP_TOL_S", "ViewSegmenter", "circular_mean"]
+
+#: s: two times this close are one instant when a duration is compared with a setting (docs/model.md §11
+#: "Equal times"). A recording's stamps are ~1.7e9 s, where float64 rounds to 2.4e-7 s, so a gap of exactly
+#: three frames at 10 Hz reads 0.29999995 or 0.30000019 s depending on the epoch; the tolerance makes a
+#: recording's steps the same whatever its start time. Far below any frame period, far above the rounding.
+STAMP_TOL_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -41,10 +47,11 @@ class PipelineConfig(ParamTable):
                                      "detection or a scene posterior", "§11", choices=("view", "frame"))
     min_detection_p: float = param(0.5, "detections below this confidence neither open nor extend a view", "§11",
                                    low=0.0, high=1.0)
-    view_gap_s: float = param(0.3, "a view ends when its class has not been seen for this long (s)", "§11",
+    view_gap_s: float = param(0.3, "a view ends when its class has not been seen for longer than this (s)", "§11",
                               low=0.0, high=3600.0)
     min_view_frames: int = param(3, "a view seen in fewer frames is spurious and dropped", "§11", low=1)
-    max_view_s: float = param(6.0, "a longer view is cut into several steps (s)", "§11", low=1e-3, high=3600.0)
+    max_view_s: float = param(6.0, "a view is cut into a step when it has lasted this long (s)", "§11", low=1e-3,
+                              high=3600.0)
     secondary_fraction: float = param(0.5, "another class seen in this fraction of a view's frames is a secondary "
                                            "detection of its step", "§11", low=0.0, high=1.0)
 
@@ -146,7 +153,8 @@ class ViewSegmenter:
             return [self._emit(0 if top is None else 1)]
         out: list[Observation] = []
         top = self.top(fo)
-        if self.cls is not None and self.last_seen is not None and fo.t - self.last_seen > self.cfg.view_gap_s:
+        gap = None if self.last_seen is None else fo.t - self.last_seen
+        if self.cls is not None and gap is not None and gap > self.cfg.view_gap_s + STAMP_TOL_S:
             out += self._close()
         if top is None:
             if self.cls is not None:
@@ -158,7 +166,7 @@ class ViewSegmenter:
             self.cls, self.frames = top.cls, []
         self.frames.append(fo)
         self.last_seen = fo.t
-        if fo.t - self.frames[0].t >= self.cfg.max_view_s:
+        if fo.t - self.frames[0].t >= self.cfg.max_view_s - STAMP_TOL_S:
             out += self._close()
         return out
 
