@@ -597,7 +597,8 @@ class MapBuilder:
         """Whether located view ``b`` continues the stop whose last view is ``a``: same tour, at most
         ``stop_gap_s`` after it ends, within ``stop_m`` of it (§16 "Stops")."""
         return (a.tour == b.tour and b.t_start - a.t_end <= self.cfg.stop_gap_s + STAMP_TOL_S
-                and b.position is not None and math.hypot(b.position[0] - a.position[0], b.position[1] - a.position[1]) <= self.cfg.stop_m)
+                and b.position is not None
+                and math.hypot(b.position[0] - a.position[0], b.position[1] - a.position[1]) <= self.cfg.stop_m)
 
     def _drop_front(self) -> None:
         self.counts["views_short_dropped"] += len(self._front)
@@ -1030,7 +1031,8 @@ class MapBuilder:
             tr = self._track.get(tour)
             if pose is None or xy is None or tr is None:
                 return True
-            i0, i1 = bisect.bisect_left(tr[0], t0 - w - STAMP_TOL_S), bisect.bisect_right(tr[0], t1 + w + STAMP_TOL_S)
+            w_tol = w + STAMP_TOL_S
+            i0, i1 = bisect.bisect_left(tr[0], t0 - w_tol), bisect.bisect_right(tr[0], t1 + w_tol)
             if i1 - i0 < 2:
                 continue
             n = np.array([xy[0] - pose[0], xy[1] - pose[1]])
