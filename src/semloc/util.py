@@ -331,3 +331,41 @@ def stop_process_group(proc, timeout: float = 30.0) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(5)
+
+
+def source_version(root: Union[str, os.PathLike]) -> dict:
+    """What the code that made a figure was: ``{"commit": sha, "dirty": bool, "measured": UTC time}`` when
+    ``root`` is semloc's own git checkout (its top level holds ``src/semloc``), else ``{"measured": ...}`` only
+    (an installed package, no git). ``dirty``: tracked files differ from the commit (None if git cannot say).
+    Written into the summaries of ``make evaluate`` and ``semloc map evaluate`` so that a quoted figure can be
+    checked against the commit it came from."""
+    import datetime
+    import subprocess
+
+    out: dict = {"measured": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")}
+
+    def git(*args) -> Optional[str]:
+        try:
+            r = subprocess.run(["git", "-C", os.fspath(root), *args], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    top = git("rev-parse", "--show-toplevel")
+    if not top or not os.path.isfile(os.path.join(top, "src", "semloc", "__init__.py")):
+        return out
+    sha = git("rev-parse", "HEAD")
+    if sha:
+        status = git("status", "--porcelain", "--untracked-files=no")
+        out.update(commit=sha, dirty=None if status is None else bool(status))
+    return out
+
+
+def source_line(src: dict) -> str:
+    """One line for a summary of :func:`source_version`'s dict:
+    "Measured at commit 1a2b3c4 (with uncommitted changes), 2026-12-24T18:09:55Z."."""
+    when = src.get("measured", "an unknown time")
+    if not src.get("commit"):
+        return f"Measured {when}, not from a git checkout."
+    dirty = {True: " (with uncommitted changes)", None: " (uncommitted changes unknown)"}.get(src.get("dirty"), "")
+    return f"Measured at commit {src['commit'][:7]}{dirty}, {when}."

@@ -142,7 +142,12 @@ def _pp(v) -> str:
 
 
 def format_markdown(summary: dict, title: str = "semloc held-out evaluation") -> str:
+    from semloc.util import source_line
+
     L = [f"# {title}", ""]
+    src = (summary.get("settings") or {}).get("source")
+    if src:
+        L += [source_line(src), ""]
     for w, s in summary["worlds"].items():
         L += [f"## {w} (seeds {s['seeds'][0]}–{s['seeds'][-1]})", "",
               "| figure | min | mean | max |", "|---|---|---|---|"]
@@ -196,9 +201,10 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
     """Every (world, seed): :func:`evaluate_seed`; then summary.json and summary.md in ``out_dir``.
     ``params`` overrides docs/model.md parameters of every world's map (as ``--param``)."""
     from semloc.perception import Recognizer
-    from semloc.util import atomic_write
+    from semloc.util import atomic_write, source_version
 
     os.makedirs(out_dir, exist_ok=True)
+    source = source_version(ROOT)  # the code this run measures, as it starts
     rec = Recognizer.load(models_dir)
     tasks = [(w, s) for w in worlds for s in seeds]
     if jobs > 1:
@@ -217,7 +223,7 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
             _log_row(rows[-1], log)
     summary = summarize(rows)
     summary["settings"] = {"duration_s": duration, "fps": fps, "models": rec.path, "seeds": list(seeds),
-                           "worlds": list(worlds), "params": dict(params or {})}
+                           "worlds": list(worlds), "params": dict(params or {}), "source": source}
     atomic_write(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=1, default=str))
     atomic_write(os.path.join(out_dir, "summary.md"), format_markdown(summary))
     return summary

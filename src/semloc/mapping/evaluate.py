@@ -451,7 +451,9 @@ def _drift_floor_figures(tour: str, truth: WorldMap, config: Optional[MappingCon
             "drift_floor_odometry": d["odometry"]["within_0.5"]}
 
 
-def _from_results(paths) -> list:
+def _from_results(paths, sources: Optional[list] = None) -> list:
+    """The rows of earlier runs' results.json (or progress logs); ``sources`` collects each results file's
+    ``source`` (the commit it was measured at, :func:`semloc.util.source_version`) where it has one."""
     from semloc.mapping.compare import compare_maps
 
     rows = []
@@ -459,7 +461,10 @@ def _from_results(paths) -> list:
         with open(p) as fh:
             text = fh.read()
         try:
-            found = json.loads(text)["rows"]
+            doc = json.loads(text)
+            found = doc["rows"]
+            if sources is not None and isinstance(doc.get("source"), dict):
+                sources.append({"results": os.fspath(p), **doc["source"]})
         except (ValueError, KeyError, TypeError):  # the progress log of a run (one row per line on stderr)
             found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
         if not found:
@@ -481,8 +486,9 @@ def _from_results(paths) -> list:
 
 
 def run(args) -> int:
+    import semloc
     from semloc.cli.common import parse_param_overrides
-    from semloc.util import atomic_write
+    from semloc.util import atomic_write, source_line, source_version
 
     worlds = [w.strip() for w in args.worlds.split(",") if w.strip()]
     for w in worlds:
@@ -497,20 +503,26 @@ def run(args) -> int:
             print(json.dumps({"tour": os.path.basename(path), **drift_floor(path, truth, cfg)}), flush=True)
         return 0
     if args.from_results:
+        sources: list = []
         try:
-            rows = _from_results(args.from_results)
+            rows = _from_results(args.from_results, sources)
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
             raise MappingError(f"--from-results: not the results of semloc map evaluate "
                                f"({type(exc).__name__}: {str(exc)[:100]})") from None
         summary = summarize(rows)
         atomic_write(os.path.join(args.out_dir, "summary.json"),
-                     json.dumps({"rows": rows, "summary": summary}, indent=1, default=str), make_dirs=True)
+                     json.dumps({"rows": rows, "summary": summary, "sources": sources}, indent=1, default=str),
+                     make_dirs=True)
+        commits = sorted({x["commit"][:7] + ("+" if x.get("dirty") else "") for x in sources if x.get("commit")})
+        if commits:
+            print(f"Measured at commit(s) {', '.join(commits)} ('+': with uncommitted changes).\n")
         print(format_summary(summary))
         print("\nPer seed:\n\n" + format_seeds(rows))
         return 0
     seeds = parse_seeds(args.seeds)
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
+    source = source_version(os.path.dirname(semloc.__file__))
     for key in worlds:
         for k, s in enumerate(seeds):
             nxt = seeds[(k + 1) % len(seeds)]
@@ -520,7 +532,9 @@ def run(args) -> int:
             print(json.dumps(r, default=str), file=sys.stderr, flush=True)
     summary = summarize(rows)
     atomic_write(os.path.join(args.out_dir, "results.json"),
-                 json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict()}, indent=1, default=str))
+                 json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict(), "source": source}, indent=1,
+                            default=str))
+    print(source_line(source) + "\n")
     print(format_summary(summary))
     print("\nPer seed:\n\n" + format_seeds(rows))
     return 0
