@@ -29,7 +29,7 @@ help:
 	@echo "make demo   - set up (apt, venv, pip, catkin) and run the paper's experiment"
 	@echo "make test   - set up and run the whole test suite"
 	@echo "make bench  - set up and run the benchmarks (figures, not pass/fail)"
-	@echo "make evaluate - held-out accuracy figures: seeds 1-10 of uc3m and building (out/evaluate/summary.md, ~10-20 min)"
+	@echo "make evaluate - held-out accuracy figures: seeds 1-10 of uc3m and building (out/evaluate/summary.md, ~6 min)"
 	@echo "make evaluate-mapping - build maps of held-out simulated tours and score them (docs/mapping.md)"
 	@echo "make clean  - remove the venv, the catkin workspace and generated files"
 

@@ -5,7 +5,7 @@
 #   step-level scene accuracy of P0 and P(xi|O) (min, mean), object precision/recall per class,
 #   node/room gains and MAP accuracies with and without semantics (docs/model.md §10).
 # Output: out/evaluate/summary.md and summary.json (recordings deleted unless KEEP=1).
-# About 10 min on 2 cores (the geometric walk gives 30-55 observation steps in 240 s). Fewer seeds: SEEDS="1 2 3"; other models: MODELS=DIR.
+# About 6 min on 2 cores (the geometric walk gives 30-55 observation steps in 240 s). Fewer seeds: SEEDS="1 2 3"; other models: MODELS=DIR.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # duration and frame rate: the module's defaults (DURATION_S, FPS in semloc/experiments/heldout.py), unless set
