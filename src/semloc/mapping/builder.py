@@ -33,7 +33,7 @@ from semloc.mapping.posegraph import (ScaleEstimator, Stop, WallOdometry, close_
 from semloc.errors import SemlocError
 from semloc.pipeline.segment import STAMP_TOL_S, FrameObs, PipelineConfig, ViewSegmenter, circular_mean
 
-__all__ = ["MapBuilder", "MappingConfig", "MappingError", "View", "locate"]
+__all__ = ["MapBuilder", "MappingConfig", "MappingError", "View", "WORLD_COUNTS", "locate"]
 
 
 class MappingError(SemlocError, ValueError):
@@ -235,6 +235,17 @@ class _Instance:
     # (tour, t_start, t_end, xy, pose) of its door stops, on the tour's own odometry (§16 "Doors are passages")
     door_stops: list = field(default_factory=list)
     passed: bool = False  # driven through in a tour merged in (§16 "Doors are passages")
+
+    def count(self, v: "View", door_class: str) -> None:
+        """What view ``v`` adds besides its position and heading (the association's and the pose-graph solve's
+        alike): its frames, its class votes, its tour and travel, and, for a door, its stop."""
+        self.frames += v.n_frames
+        self.views += 1
+        self.votes = _summed([self.votes, v.votes])
+        self.last_travelled = v.travelled
+        self.tours.add(v.tour)
+        if v.cls == door_class:
+            self.door_stops.append((v.tour, v.t_start, v.t_end, v.position, v.pose))  # raw, for driven_through
 
     @property
     def position(self) -> Optional[tuple]:
@@ -651,13 +662,7 @@ class MapBuilder:
         inst.beside.extend((c, float(x + self.correction[0]), float(y + self.correction[1])) for c, x, y in v.beside)
         if v.heading is not None:
             inst.headings.append(float(v.heading))
-        inst.frames += v.n_frames
-        inst.views += 1
-        inst.votes = _summed([inst.votes, v.votes])
-        inst.last_travelled = v.travelled
-        inst.tours.add(v.tour)
-        if v.cls == self.door_class:
-            inst.door_stops.append(_door_stop(v))
+        inst.count(v, self.door_class)
         mark = self.mark_at(0.5 * (v.t_start + v.t_end))
         faced = v.t_end - v.t_start if v.facing is None else (
             0.0 if math.isnan(v.facing[0]) else v.facing[1] - v.facing[0])
@@ -863,13 +868,7 @@ class MapBuilder:
             h = None if v.heading is None else float(wrap_angle(v.heading + P[i, 2] - v.pose[2]))
             if h is not None:
                 inst.headings.append(h)
-            inst.frames += v.n_frames
-            inst.views += 1
-            inst.votes = _summed([inst.votes, v.votes])
-            inst.last_travelled = v.travelled
-            inst.tours.add(v.tour)
-            if v.cls == self.door_class:
-                inst.door_stops.append(_door_stop(v))
+            inst.count(v, self.door_class)
             visits[vi] = replace(visits[vi], inst=k, heading=h)
         order = sorted(instances)
         index = {k: j for j, k in enumerate(order)}
@@ -919,7 +918,7 @@ class MapBuilder:
                 return closed.world(name)
             finally:
                 self._kept_beside = closed.nodes_seen_beside
-                for key in _OF_WORLD:
+                for key in WORLD_COUNTS:
                     self.counts[key] = closed.counts[key]
         sol = self._solved()
         if sol is None:
@@ -1026,13 +1025,12 @@ class MapBuilder:
         (the door is taken as read)."""
         if inst.passed:
             return True
-        w = self.cfg.door_pass_s
+        w = self.cfg.door_pass_s + STAMP_TOL_S
         for tour, t0, t1, xy, pose in inst.door_stops:
             tr = self._track.get(tour)
             if pose is None or xy is None or tr is None:
                 return True
-            w_tol = w + STAMP_TOL_S
-            i0, i1 = bisect.bisect_left(tr[0], t0 - w_tol), bisect.bisect_right(tr[0], t1 + w_tol)
+            i0, i1 = bisect.bisect_left(tr[0], t0 - w), bisect.bisect_right(tr[0], t1 + w)
             if i1 - i0 < 2:
                 continue
             n = np.array([xy[0] - pose[0], xy[1] - pose[1]])
@@ -1062,25 +1060,24 @@ class MapBuilder:
         cm = self.cooccurrence
         index = {c: j for j, c in enumerate(self.objects)
                  if not np.allclose(cm[j], cm.min(axis=0), rtol=1e-12, atol=0.0)}
-        members: dict = {}
-        base = own  # the classes before context (``out`` changes as nodes are relabelled)
+        members: dict = {}  # ``own``: the classes before context (``out`` changes as nodes are relabelled)
         for k in kept:
-            if base[k] != self.door_class and base[k] in index:
+            if own[k] != self.door_class and own[k] in index:
                 members.setdefault(rooms[ids[k]], []).append(k)
         for room, ks in members.items():
             for k in ks:
                 inst = self.instances[k]
-                others = [base[j] for j in ks if j != k]
+                others = [own[j] for j in ks if j != k]
                 # a class the room already has is no candidate: the co-occurrence says whether a class is in a
                 # scene, not how many (the kitchen's sink does not make its table a second sink)
-                cand = [c for c, q in inst.votes.items() if q > 0 and c != base[k] and c != self.door_class
+                cand = [c for c, q in inst.votes.items() if q > 0 and c != own[k] and c != self.door_class
                         and c in index and c not in others]
                 if not cand:
                     continue
                 f = context_factor(self.cooccurrence, [index[c] for c in others])
-                mine = inst.votes.get(base[k], 0.0) * f[index[base[k]]]
+                mine = inst.votes.get(own[k], 0.0) * f[index[own[k]]]
                 best = max(cand, key=lambda c: (inst.votes[c] * f[index[c]], -index[c]))
-                if f[index[best]] > f[index[base[k]]] and inst.votes[best] * f[index[best]] > mine:
+                if f[index[best]] > f[index[own[k]]] and inst.votes[best] * f[index[best]] > mine:
                     out[k] = best
                     self.counts["nodes_context_relabelled"] += 1
         return out
@@ -1202,7 +1199,7 @@ class MapBuilder:
         per: dict = {}
         for nd in w.nodes:
             per[nd.object] = per.get(nd.object, 0) + 1
-        out.update({key: b.counts[key] for key in _OF_WORLD})  # of this world()
+        out.update({key: b.counts[key] for key in WORLD_COUNTS})  # of this world()
         out.update(nodes=w.N, per_class=per, rooms=w.M, edges=len(w.edges),
                    doors=sum(nd.kind == "door" for nd in w.nodes),
                    instances_dropped=len(b.instances) - w.N, tours=len({v.tour for v in b.visits}))
@@ -1232,12 +1229,7 @@ class MapBuilder:
 
 
 #: counts that each world() sets afresh (of the map it made), not summed over the stream
-_OF_WORLD = ("nodes_context_relabelled", "doors_not_passed", "nodes_passage_relabelled")
-
-
-def _door_stop(v: View) -> tuple:
-    """What :meth:`MapBuilder.driven_through` needs of a door stop: (tour, t_start, t_end, xy, pose), raw."""
-    return v.tour, v.t_start, v.t_end, v.position, v.pose
+WORLD_COUNTS = ("nodes_context_relabelled", "doors_not_passed", "nodes_passage_relabelled")
 
 
 def _summed(votes) -> dict:

@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from semloc.core.maps import WorldMap, load_map, save_map
-from semloc.mapping.builder import MappingConfig, MappingError
+from semloc.mapping.builder import WORLD_COUNTS, MappingConfig, MappingError
 
 WORLDS = {"uc3m": ("uc3m", None), "floor0": ("building", "floor0")}  # key: (bundled world, floor)
 DURATION = {"uc3m": 600.0, "floor0": 2000.0}  # s: long enough for a covering tour (uc3m 249-324 s, floor 0 1660-1768 s)
@@ -200,7 +200,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
     r = compare_maps(built, truth)
     out = {"world": key, "seed": seed, "walk": walk, "build_s": secs, "frames": summary["frames"],
-           **{k: summary[k] for k in ("nodes_context_relabelled", "doors_not_passed", "nodes_passage_relabelled")},
+           **{k: summary[k] for k in WORLD_COUNTS},
            **{k: r[k] for k in ("node_precision", "node_recall", "rooms_right", "all_rooms_right", "edge_recall",
                                 "edge_spurious", "built_nodes", "true_nodes", "built_edges", "true_edges",
                                 "built_rooms", "true_rooms", "position_error_mean", "bearing_error_mean")}}

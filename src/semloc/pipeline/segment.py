@@ -153,8 +153,8 @@ class ViewSegmenter:
             return [self._emit(0 if top is None else 1)]
         out: list[Observation] = []
         top = self.top(fo)
-        gap = None if self.last_seen is None else fo.t - self.last_seen
-        if self.cls is not None and gap is not None and gap > self.cfg.view_gap_s + STAMP_TOL_S:
+        if (self.cls is not None and self.last_seen is not None
+                and fo.t - self.last_seen > self.cfg.view_gap_s + STAMP_TOL_S):
             out += self._close()
         if top is None:
             if self.cls is not None:
