@@ -4,7 +4,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from semloc.perception.features import SceneFeatureSettings, _band_features, frame_features, object_mask
+from semloc.perception.features import (SceneFeatureSettings, _band_features, frame_features, object_mask,
+                                       power_normalise)
 
 
 def _frame(seed=0, h=240, w=320):
@@ -19,7 +20,7 @@ def test_masking_nothing_is_the_unmasked_layout():
     same statistics, in the same order, computed another way)."""
     color, depth = _frame()
     s = SceneFeatureSettings()
-    plain = _band_features(color, depth, s)
+    plain = power_normalise(_band_features(color, depth, s), s.power)
     np.testing.assert_allclose(frame_features(color, depth, s, [(-200, -200, 50, 50)]), plain, atol=1e-5)
     np.testing.assert_array_equal(frame_features(color, depth, s, []), plain)
     np.testing.assert_array_equal(frame_features(color, depth, s, None), plain)
@@ -50,7 +51,7 @@ def test_a_band_covered_by_boxes_uses_the_rest_of_the_frame():
     f = frame_features(color, depth, s, [(0, 120, 320, 120)])  # the two lower bands wholly covered
     assert np.all(np.isfinite(f))
     f_all = frame_features(color, depth, s, [(0, 0, 320, 240)])  # everything covered: the unmasked frame
-    np.testing.assert_allclose(f_all, _band_features(color, depth, s), atol=1e-5)
+    np.testing.assert_allclose(f_all, power_normalise(_band_features(color, depth, s), s.power), atol=1e-5)
 
 
 def test_object_mask_grows_each_box_by_one_cell():
@@ -88,3 +89,42 @@ def test_the_recognizer_masks_its_detections_boxes_when_its_model_does():
         assert np.abs(unmasked - r.p0).max() > 0  # the boxes made a difference
     with pytest.raises(ValueError, match="unknown scene feature layout"):
         SceneFeatureSettings.from_json({**s.to_json(), "layout": "rings"})
+
+
+def test_power_normalisation_compresses_every_feature_and_older_models_read_it_as_none():
+    """SceneFeatureSettings.power (docs/model.md §7): each feature x becomes sign(x)·|x|^power; 0.5 for models
+    trained now, 1 (the features as they were) for models written before the setting existed."""
+    color, depth = _frame(4)
+    s = SceneFeatureSettings()
+    assert s.power == 0.5
+    raw = frame_features(color, depth, replace(s, power=1.0))
+    f = frame_features(color, depth, s)
+    np.testing.assert_allclose(f, np.sign(raw) * np.sqrt(np.abs(raw)), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(power_normalise(np.array([-4.0, 0.0, 0.25], np.float32), 0.5), [-2.0, 0.0, 0.5])
+    assert np.abs(f - raw).max() > 0.05
+    np.testing.assert_array_equal(power_normalise(raw, 1.0), raw)
+    d = s.to_json()
+    del d["power"]
+    assert SceneFeatureSettings.from_json(d).power == 1.0
+    for bad in (0, -0.5, 1.5, "half", True):
+        with pytest.raises(ValueError, match="scene feature power"):
+            SceneFeatureSettings.from_json({**s.to_json(), "power": bad})
+
+
+def test_a_model_with_a_bad_power_is_refused_in_one_line(tmp_path):
+    import shutil
+
+    from semloc.perception import ModelError, Recognizer
+    from semloc.perception.model_io import encode_model, read_model
+    from semloc.perception.recognizer import default_models_dir
+
+    src = default_models_dir()
+    for name in ("objects.slm", "cooccurrence.slm"):
+        shutil.copy(f"{src}/{name}", tmp_path / name)
+    h, a = read_model(f"{src}/scenes.slm", "scenes")
+    h = {k: v for k, v in h.items() if k not in ("arrays", "payload_size", "format_version", "kind")}
+    h["features"] = {**h["features"], "power": 2.0}
+    (tmp_path / "scenes.slm").write_bytes(encode_model("scenes", h, a))
+    with pytest.raises(ModelError, match="scene feature power 2.0") as e:
+        Recognizer.load(str(tmp_path))
+    assert "\n" not in str(e.value)

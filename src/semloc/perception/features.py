@@ -91,6 +91,10 @@ class SceneFeatureSettings:
     mask_objects: bool = True
     mask_min_fraction: float = 0.1  # a band with less left than this uses the frame's remaining pixels, a
     # frame with less left than this is described whole
+    # every feature x becomes sign(x)·|x|^power (power normalisation: the means, spreads, edge fractions and
+    # depth quantiles of the layout get the square-root compression its histograms already have). Models
+    # written before this setting existed read it as 1 (features unchanged).
+    power: float = 0.5
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -102,8 +106,11 @@ class SceneFeatureSettings:
         d = dict(d)
         d.setdefault("layout", "grid")  # models written before the band layout existed
         d.setdefault("mask_objects", False)  # models written before object masking existed
+        d.setdefault("power", 1.0)  # models written before power normalisation existed
         if d["layout"] not in ("grid", "bands"):
             raise ValueError(f"unknown scene feature layout {d['layout']!r} (known: grid, bands)")
+        if not isinstance(d["power"], (int, float)) or isinstance(d["power"], bool) or not 0 < d["power"] <= 1:
+            raise ValueError(f"scene feature power {d['power']!r} is not a number in (0, 1]")
         kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
         if "grad_cells" in kw:
             kw["grad_cells"] = tuple(kw["grad_cells"])
@@ -241,8 +248,17 @@ def frame_features(color: np.ndarray, depth: np.ndarray, settings: SceneFeatureS
     ``settings.mask_objects`` (bands layout); None or [] = nothing masked.
     """
     if settings.layout == "bands":
-        return _band_features(color, depth, settings, boxes if settings.mask_objects else None)
-    return _grid_features(color, depth, settings)
+        f = _band_features(color, depth, settings, boxes if settings.mask_objects else None)
+    else:
+        f = _grid_features(color, depth, settings)
+    return power_normalise(f, settings.power)
+
+
+def power_normalise(f: np.ndarray, power: float) -> np.ndarray:
+    """sign(f)·|f|^power elementwise (float32); ``power`` 1 returns ``f`` unchanged."""
+    if power == 1:
+        return f
+    return (np.sign(f) * np.abs(f) ** power).astype(np.float32)
 
 
 def object_mask(boxes, shape: tuple, size: tuple) -> np.ndarray:
