@@ -105,3 +105,58 @@ def test_scenes_only_needs_marks(tours, tmp_path, capsys):
     _, paths = tours
     rc = main(["train", "--scenes-only", paths[0], "--map", UC3M, "--out", str(tmp_path)])
     assert rc == 2 and "no room marks" in capsys.readouterr().err
+
+
+def test_scene_svm_only_trains_the_scene_svm_from_ground_truth_and_keeps_the_other_two_files(tours, capsys):
+    """semloc train --recordings ... --scene-svm-only (regenerate_scenes.sh, the shipped scene model's recipe):
+    a new scenes.slm from the recordings' true scenes; objects.slm and cooccurrence.slm byte for byte those of
+    --models; held-out figures printed; the models directory loads and the pipeline runs with it."""
+    from semloc.perception.recognizer import default_models_dir
+
+    d, paths = tours
+    out = d / "svm_only"
+    rc = main(["train", "--recordings", *paths, "--scene-svm-only", "--out", str(out), "--block", "5",
+               "--holdout-every", "3", "--json", str(d / "svm_only.json")])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "held-out figures per room type" in text and "true objects" in text
+    src = default_models_dir()
+    for name in ("objects.slm", "cooccurrence.slm"):
+        assert (out / name).read_bytes() == open(os.path.join(src, name), "rb").read(), name
+    sh, _ = read_model(str(out / "scenes.slm"), "scenes")
+    assert sh["labels"] == "ground truth" and sh["features"]["power"] == 0.5
+    samples = dict(zip(sh["classes"], sh["samples"]))
+    assert samples["laboratory"] > 0 and samples["garage"] > 0 and samples["office"] == 0
+    assert sh["trained_on"] == [os.path.basename(p) for p in paths]
+    fig = json.loads((d / "svm_only.json").read_text())["figures"]
+    assert fig["frames"] > 0 and 0.0 <= fig["scene_accuracy_p0"] <= 1.0
+    rec = Recognizer.load(str(out))
+    assert rec.scene_features.power == 0.5
+    assert main(["replay", paths[1], "--map", UC3M, "--models", str(out), "--max-frames", "15"]) == 0
+
+
+def test_scene_svm_only_refuses_another_vocabulary_and_scenes_only(tours, tmp_path, capsys):
+    _, paths = tours
+    rc = main(["train", "--recordings", paths[0], "--scene-svm-only", "--map", UC3M, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "co-occurrence" in err and "differ" in err and len(err.strip().splitlines()) == 1
+    rc = main(["train", "--recordings", paths[0], "--scene-svm-only", "--scenes-only", paths[0],
+               "--out", str(tmp_path)])
+    assert rc == 2 and "give one of them" in capsys.readouterr().err
+    assert not os.listdir(tmp_path)
+
+
+def test_scene_c_sets_the_scene_svms_regularisation_and_refuses_a_bad_value(tours, tmp_path, capsys):
+    _, paths = tours
+    out = tmp_path / "c"
+    rc = main(["train", "--recordings", *paths, "--scene-svm-only", "--scene-c", "0.2", "--out", str(out),
+               "--holdout-every", "0"])
+    assert rc == 0, capsys.readouterr().err
+    sh, _ = read_model(str(out / "scenes.slm"), "scenes")
+    assert sh["train_settings"]["scene_C"] == 0.2
+    for bad in ("0", "-1", "nan", "inf"):
+        rc = main(["train", "--recordings", paths[0], "--scene-svm-only", "--scene-c", bad,
+                   "--out", str(tmp_path / "bad")])
+        err = capsys.readouterr().err
+        assert rc == 2 and f"--scene-c {float(bad)}" in err, err
+    assert not (tmp_path / "bad").exists()

@@ -56,6 +56,10 @@ def add_arguments(p) -> None:
                         "labelled by room marks (the tour's /semloc/room_mark, or --marks), objects from the detector "
                         "(--detector; default the svm of --models). Writes scenes.slm and cooccurrence.slm "
                         "(and the svm's objects.slm) into --out")
+    p.add_argument("--scene-svm-only", action="store_true",
+                   help="with --recordings: train only the scene SVM, from the recordings' ground-truth scenes (no "
+                        "object regions are extracted, so it is fast); objects.slm and cooccurrence.slm are copied "
+                        "unchanged from --models (default: the shipped models)")
     p.add_argument("--marks", action="append", metavar="MARKS.yaml", default=[],
                    help="with --scenes-only: the room marks of a tour as time intervals (docs/mapping.md); repeat once "
                         "per TOUR in order; tours without one use their recorded marks")
@@ -65,8 +69,28 @@ def add_arguments(p) -> None:
     p.add_argument("--no-mask-objects", action="store_true",
                    help="scene features of the whole frame, objects included (the models before the objects were "
                         "masked out of them; docs/model.md §7)")
+    p.add_argument("--scene-c", type=float, default=None, metavar="C",
+                   help="regularisation C of the scene SVM (default %g; larger fits the training rooms more "
+                        "closely)" % _default_scene_c())
     p.add_argument("--seed", type=int, default=0, help="random seed of the training (default 0)")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
+
+
+def _default_scene_c() -> float:
+    from semloc.perception.training import TrainSettings
+
+    return TrainSettings.scene_C
+
+
+def _train_settings(args, **kw):
+    """TrainSettings of the command line (``--scene-c`` checked here, before any frame is read)."""
+    from semloc.perception.training import TrainSettings
+
+    if args.scene_c is not None:
+        if not 0 < args.scene_c < float("inf"):
+            raise CLIError(f"--scene-c {args.scene_c}: must be a positive number")
+        kw["scene_C"] = args.scene_c
+    return TrainSettings(block=args.block, holdout_every=args.holdout_every, seed=args.seed, **kw)
 
 
 def _vocabulary(maps):
@@ -209,7 +233,7 @@ def run_scenes_only(args) -> int:
         raise CLIError(str(exc)) from None
     detector = rec.detector
     classes = list(getattr(detector, "model_classes", None) or detector.classes)
-    settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, seed=args.seed, scene_step=1)
+    settings = _train_settings(args, scene_step=1)
     sf = _scene_features(args)
     frames, skipped, offset = [], {}, 0
     for i, path in enumerate(tours):
@@ -250,6 +274,61 @@ def run_scenes_only(args) -> int:
     return 0
 
 
+def run_scene_svm_only(args) -> int:
+    """semloc train --recordings ... --scene-svm-only: a new scene SVM beside the object SVM and
+    co-occurrence matrix of --models (the recipe of the shipped scene model, regenerate.sh)."""
+    from semloc.perception import ModelError, PerceptionError, Recognizer
+    from semloc.perception import training as T
+    from semloc.perception.recognizer import FILES, models_directory
+
+    for path in args.recordings:
+        _check_recording(path)
+    _check_outputs(args, models=True)
+    _, scenes = _vocabulary(args.map)
+    try:
+        rec = Recognizer.load(args.models)
+    except (ModelError, PerceptionError) as exc:
+        raise CLIError(str(exc)) from None
+    if list(rec.model_scenes) != list(scenes):
+        raise CLIError(f"--scene-svm-only keeps the co-occurrence matrix of {rec.path}, whose scenes "
+                       f"{rec.model_scenes} differ from the vocabulary's {scenes} (--map)")
+    classes = list(rec.model_classes)
+    settings = _train_settings(args, scene_step=1)
+    sf = _scene_features(args)
+    frames, skipped, offset = [], {}, 0
+    for path in args.recordings:
+        T.extract_scene_truth(_frames(path, args.max_frames), classes, scenes, settings, scene_features=sf,
+                              frames=frames, group_offset=offset, source=os.path.basename(path),
+                              progress=_bar(path, args.max_frames), skipped=skipped)
+        offset = max((f.group for f in frames), default=-1) + 1
+    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+    if skipped:
+        log(f"semloc train: frames not used (no scene, or a scene outside the vocabulary): {skipped}")
+    groups = sorted({f.group for f in frames})
+    held = {g for g in groups if args.holdout_every and g % args.holdout_every == args.holdout_every - 1}
+    trained_on = [os.path.basename(p) for p in args.recordings]
+    try:
+        figures = None
+        if held:
+            ssvm = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, exclude_groups=held,
+                                trained_on=trained_on, log=log)[0]
+            figures = T.evaluate_scenes(ssvm, rec.counts_all, frames, scenes, held)
+            print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
+                                                  f"{args.block} frames; P(xi|O) with the true objects)"))
+        ssvm, _, sh, _ = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, trained_on=trained_on,
+                                      log=log)
+    except (ModelError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    sh["labels"] = "ground truth"
+    d = models_directory(args.models)
+    paths = T.save_scenes(args.out, ssvm, None, sh, None, os.path.join(d, FILES["objects"]), figures,
+                          cooccurrence_file=os.path.join(d, FILES["cooccurrence"]))
+    _write_json(args.json, {"figures": figures, "models": paths})
+    print(f"wrote {', '.join(paths)}; a scene SVM from {len(frames)} frames of {len(args.recordings)} "
+          f"recording(s), {len({f.room for f in frames})} room instances; objects and co-occurrence of {d}")
+    return 0
+
+
 def _scene_features(args):
     from semloc.perception.features import SceneFeatureSettings
 
@@ -260,6 +339,9 @@ def run(args) -> int:
     if args.evaluate:
         return run_evaluate(args)
     if args.scenes_only:
+        if args.scene_svm_only:
+            raise CLIError("--scene-svm-only trains from --recordings with ground truth; --scenes-only from room "
+                           "marks: give one of them")
         return run_scenes_only(args)
     if not args.recordings:
         raise CLIError("give --recordings REC.mcap ... to train, or --evaluate REC.mcap to evaluate models")
@@ -272,6 +354,8 @@ def run(args) -> int:
     for v, flag in ((args.min_gt_area, "--min-gt-area"), (args.min_visible, "--min-visible")):
         if not 0 <= v <= 1:
             raise CLIError(f"{flag} {v}: must be a fraction in [0, 1]")
+    if args.scene_svm_only:
+        return run_scene_svm_only(args)
     for path in args.recordings:
         _check_recording(path)
     _check_outputs(args, models=True)
@@ -279,8 +363,7 @@ def run(args) -> int:
     from semloc.perception import training as T
 
     objects, scenes = _vocabulary(args.map)
-    settings = T.TrainSettings(block=args.block, holdout_every=args.holdout_every, min_gt_area=args.min_gt_area,
-                               min_visible=args.min_visible, seed=args.seed)
+    settings = _train_settings(args, min_gt_area=args.min_gt_area, min_visible=args.min_visible)
     ds = None
     offset = 0
     sf = _scene_features(args)

@@ -432,6 +432,36 @@ def extract_scenes(samples: Iterable, detector, classes: list, scenes: list, set
     return out
 
 
+def extract_scene_truth(samples: Iterable, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
+                        scene_features: SceneFeatureSettings = SceneFeatureSettings(), frames: Optional[list] = None,
+                        group_offset: int = 0, source: str = "", progress: Optional[Callable] = None,
+                        skipped: Optional[dict] = None) -> list:
+    """Scene frames from labelled ``(color, depth, intrinsics, truth)`` samples (as :func:`extract`): the
+    truth's scene and room (``source/supernode``), the truth's objects in ``classes`` as detections with
+    p = 1 and their boxes masked (``mask_objects``). No candidate regions are proposed, so this is the fast
+    path to a scene SVM alone (``semloc train --scene-svm-only``). Frames without a scene of ``scenes``
+    are skipped and counted in ``skipped``."""
+    out = [] if frames is None else frames
+    cidx = {c: i for i, c in enumerate(classes)}
+    kidx = {s: i for i, s in enumerate(scenes)}
+    skipped = {} if skipped is None else skipped
+    it = samples if progress is None else progress(samples)
+    for n, (color, depth, intrinsics, truth) in enumerate(it):
+        truth = truth or {}
+        scene = truth.get("scene")
+        if scene is None or scene not in kidx:
+            key = "no scene" if scene is None else str(scene)
+            skipped[key] = skipped.get(key, 0) + 1
+            continue
+        color, depth = _check_images(color, depth)
+        objs = [o for o in truth.get("objects") or [] if o.get("bbox") is not None]
+        dets = [(cidx[o["class"]], 1.0) for o in objs if o.get("class") in cidx]
+        out.append(SceneFrame(group_offset + n // settings.block, f"{source}/{truth.get('supernode', '')}",
+                              kidx[scene], frame_features(color, depth, scene_features, [o["bbox"] for o in objs]),
+                              dets))
+    return out
+
+
 def fit_scenes(frames: list, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
                scene_features: SceneFeatureSettings = SceneFeatureSettings(), exclude_groups=frozenset(),
                trained_on: Optional[list] = None, log: Callable = lambda s: None) -> tuple:
@@ -493,20 +523,23 @@ def format_scene_figures(fig: dict, title: str = "held-out scene figures") -> st
     return "\n".join(lines)
 
 
-def save_scenes(out_dir: str, scene_svm: LinearProbSVM, counts: np.ndarray, scenes_header: dict, cooc_header: dict,
-                objects_file: Optional[str] = None, figures: Optional[dict] = None) -> list:
+def save_scenes(out_dir: str, scene_svm: LinearProbSVM, counts: Optional[np.ndarray], scenes_header: dict,
+                cooc_header: Optional[dict], objects_file: Optional[str] = None, figures: Optional[dict] = None,
+                cooccurrence_file: Optional[str] = None) -> list:
     """scenes.slm and cooccurrence.slm into ``out_dir`` (and a copy of the detector's objects.slm when the
-    detector is the svm one, so the directory is a complete models directory)."""
+    detector is the svm one, so the directory is a complete models directory). ``cooccurrence_file``: copy
+    that file as it is instead of writing ``counts`` (a scene SVM trained alone keeps its co-occurrence)."""
     sh = dict(scenes_header)
     if figures is not None:
         sh["figures"] = figures
-    files = {os.path.join(out_dir, FILES["scenes"]): encode_model("scenes", sh, scene_svm.arrays()),
-             os.path.join(out_dir, FILES["cooccurrence"]): encode_model("cooccurrence", cooc_header,
-                                                                        {"counts": counts})}
-    if objects_file:
-        dst = os.path.join(out_dir, FILES["objects"])
-        if os.path.abspath(dst) != os.path.abspath(objects_file):
-            with open(objects_file, "rb") as fh:
+    files = {os.path.join(out_dir, FILES["scenes"]): encode_model("scenes", sh, scene_svm.arrays())}
+    if cooccurrence_file is None:
+        files[os.path.join(out_dir, FILES["cooccurrence"])] = encode_model("cooccurrence", cooc_header,
+                                                                           {"counts": counts})
+    for key, src in (("cooccurrence", cooccurrence_file), ("objects", objects_file)):
+        dst = os.path.join(out_dir, FILES[key])
+        if src and os.path.abspath(dst) != os.path.abspath(src):
+            with open(src, "rb") as fh:
                 files[dst] = fh.read()
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_many(files)
