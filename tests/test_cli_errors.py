@@ -124,7 +124,8 @@ def cases(b, out):
         + [["compare", m, mp] for m in maps] + [["compare", mp, m] for m in maps]
         + [["compare", mp, mp, "--match", "0"], ["evaluate", "--seeds", "x"], ["evaluate", "--worlds", "nope"],
            ["evaluate", "--from-results", b["garbage"]], ["evaluate", "--from-results", b["text"]],
-           ["evaluate", "--from-results", b["empty"]], ["evaluate", "--drift-floor", b["missing"]],
+           ["evaluate", "--from-results", b["empty"]], ["evaluate", "--from-results", b["missing"]],
+           ["evaluate", "--from-results", b["dir"]], ["evaluate", "--drift-floor", b["missing"]],
            ["evaluate", "--drift-floor", b["garbage"]], ["evaluate", "--worlds", "nope", "--drift-floor", b["garbage"]]],
         "teleop": [["--profile", b["missing"]], ["--profile", b["garbage"]], ["--profile", b["yaml_not_map"]],
                    ["--profile", b["deep"]], ["--profile", b["dir"]], ["--rate", "0"], ["--config", b["garbage"]],

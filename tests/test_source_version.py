@@ -128,3 +128,13 @@ def test_from_results_keeps_the_commit_of_every_results_file(tmp_path, capsys):
     doc = json.loads((out / "summary.json").read_text())
     assert [x["commit"] for x in doc["sources"]] == ["a" * 40, "b" * 40] and len(doc["rows"]) == 3
     assert [x["results"] for x in doc["sources"]] == paths
+
+
+def test_from_results_names_a_missing_file_as_missing_not_as_a_format_error(tmp_path, capsys):
+    missing = tmp_path / "nope" / "results.json"
+    assert map_evaluate(["--from-results", str(missing), "--out-dir", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith(f"--from-results {missing}: no such file") and "not the results" not in err
+    assert map_evaluate(["--from-results", str(tmp_path), "--out-dir", str(tmp_path / "o")]) == 2
+    assert "not a readable file" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

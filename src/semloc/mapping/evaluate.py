@@ -451,19 +451,19 @@ def _drift_floor_figures(tour: str, truth: WorldMap, config: Optional[MappingCon
             "drift_floor_odometry": d["odometry"]["within_0.5"]}
 
 
-def _from_results(paths, sources: Optional[list] = None) -> list:
-    """The rows of earlier runs' results.json (or progress logs); ``sources`` collects each results file's
+def _from_results(paths) -> tuple:
+    """(rows, sources) of earlier runs' results.json (or progress logs); ``sources`` lists each results file's
     ``source`` (the commit it was measured at, :func:`semloc.util.source_version`) where it has one."""
     from semloc.mapping.compare import compare_maps
 
-    rows = []
+    rows, sources = [], []
     for p in paths:
         with open(p) as fh:
             text = fh.read()
         try:
             doc = json.loads(text)
             found = doc["rows"]
-            if sources is not None and isinstance(doc.get("source"), dict):
+            if isinstance(doc.get("source"), dict):
                 sources.append({"results": os.fspath(p), **doc["source"]})
         except (ValueError, KeyError, TypeError):  # the progress log of a run (one row per line on stderr)
             found = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
@@ -482,7 +482,7 @@ def _from_results(paths, sources: Optional[list] = None) -> list:
             if "drift_floor" not in r and os.path.exists(tour):  # older rows: from the tour kept beside them
                 r.update(_drift_floor_figures(tour, load_map(os.path.join(d, f"{r['world']}-truth.yaml")), None))
             rows.append(r)
-    return rows
+    return rows, sources
 
 
 def run(args) -> int:
@@ -503,9 +503,12 @@ def run(args) -> int:
             print(json.dumps({"tour": os.path.basename(path), **drift_floor(path, truth, cfg)}), flush=True)
         return 0
     if args.from_results:
-        sources: list = []
+        for p in args.from_results:
+            if not os.path.isfile(p) or not os.access(p, os.R_OK):
+                why = "no such file" if not os.path.exists(p) else "not a readable file"
+                raise MappingError(f"--from-results {p}: {why}")
         try:
-            rows = _from_results(args.from_results, sources)
+            rows, sources = _from_results(args.from_results)
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
             raise MappingError(f"--from-results: not the results of semloc map evaluate "
                                f"({type(exc).__name__}: {str(exc)[:100]})") from None
