@@ -9,7 +9,7 @@
 # 15 kitchens). One frame a second spreads them over long tours: the geometric
 # walk stops in front of a few objects a minute, so a short tour at 5 Hz holds few distinct looks of a room.
 # Features: the bands layout with power normalisation (power 0.5), unmasked (MASK=1: objects masked out).
-# About 6 min of simulation on 2 cores and 2 min of training.
+# About 10 min of simulation on 2 cores and 2 min of training (measured).
 # Usage (from the repository root, in the project environment):
 #   source scripts/semloc_env.sh && scripts/train_scene_svm.sh [WORKDIR]
 #   python -m semloc.experiments.heldout --seeds 200 201 ... --models out/scene-svm   # compare on dev seeds
