@@ -276,7 +276,7 @@ def run_scenes_only(args) -> int:
 
 def run_scene_svm_only(args) -> int:
     """semloc train --recordings ... --scene-svm-only: a new scene SVM beside the object SVM and
-    co-occurrence matrix of --models (the recipe of the shipped scene model, regenerate.sh)."""
+    co-occurrence matrix of --models, so only P0 changes (scripts/train_scene_svm.sh)."""
     from semloc.perception import ModelError, PerceptionError, Recognizer
     from semloc.perception import training as T
     from semloc.perception.recognizer import FILES, models_directory

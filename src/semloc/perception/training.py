@@ -437,8 +437,8 @@ def extract_scene_truth(samples: Iterable, classes: list, scenes: list, settings
                         group_offset: int = 0, source: str = "", progress: Optional[Callable] = None,
                         skipped: Optional[dict] = None) -> list:
     """Scene frames from labelled ``(color, depth, intrinsics, truth)`` samples (as :func:`extract`): the
-    truth's scene and room (``source/supernode``), the truth's objects in ``classes`` as detections with
-    p = 1 and their boxes masked (``mask_objects``). No candidate regions are proposed, so this is the fast
+    truth's scene and room (``source/supernode``), the truth's objects of ``classes`` as detections with
+    p = 1 and their boxes masked (``mask_objects``; the same boxes as :func:`extract` masks). No candidate regions are proposed, so this is the fast
     path to a scene SVM alone (``semloc train --scene-svm-only``). Frames without a scene of ``scenes``
     are skipped and counted in ``skipped``."""
     out = [] if frames is None else frames
@@ -454,11 +454,10 @@ def extract_scene_truth(samples: Iterable, classes: list, scenes: list, settings
             skipped[key] = skipped.get(key, 0) + 1
             continue
         color, depth = _check_images(color, depth)
-        objs = [o for o in truth.get("objects") or [] if o.get("bbox") is not None]
-        dets = [(cidx[o["class"]], 1.0) for o in objs if o.get("class") in cidx]
+        objs = [o for o in truth.get("objects") or [] if o.get("bbox") is not None and o.get("class") in cidx]
         out.append(SceneFrame(group_offset + n // settings.block, f"{source}/{truth.get('supernode', '')}",
                               kidx[scene], frame_features(color, depth, scene_features, [o["bbox"] for o in objs]),
-                              dets))
+                              [(cidx[o["class"]], 1.0) for o in objs]))
     return out
 
 
