@@ -247,24 +247,9 @@ def run_scenes_only(args) -> int:
                          scene_features=sf, frames=frames, group_offset=offset, progress=_bar(path, args.max_frames),
                          skipped=skipped)
         offset = max((f.group for f in frames), default=-1) + 1
-    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     if skipped:
-        log(f"semloc train: frames not used (no mark, or a mark without a known scene): {skipped}")
-    groups = sorted({f.group for f in frames})
-    held = {g for g in groups if args.holdout_every and g % args.holdout_every == args.holdout_every - 1}
-    trained_on = [os.path.basename(p) for p in tours]
-    try:
-        figures = None
-        if held:
-            m = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, exclude_groups=held,
-                             trained_on=trained_on, log=log)
-            figures = T.evaluate_scenes(m[0], m[1], frames, scenes, held)
-            print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
-                                                  f"{args.block} frames)"))
-        ssvm, counts, sh, ch = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf,
-                                            trained_on=trained_on, log=log)
-    except (ModelError, ValueError) as exc:
-        raise CLIError(str(exc)) from None
+        print(f"semloc train: frames not used (no mark, or a mark without a known scene): {skipped}", file=sys.stderr)
+    ssvm, counts, sh, ch, figures = _fit_scene_side(args, frames, classes, scenes, settings, sf, tours)
     sh["detector"] = detector.name
     objects_file = os.path.join(models_directory(args.models), "objects.slm") if detector.name == "svm" else None
     paths = T.save_scenes(args.out, ssvm, counts, sh, ch, objects_file, figures)
@@ -272,6 +257,30 @@ def run_scenes_only(args) -> int:
     print(f"wrote {', '.join(paths)}; {len(frames)} marked frames of {len(tours)} tour(s), "
           f"{len({f.room for f in frames})} room instances, {len(scenes)} scenes, detector {detector.name}")
     return 0
+
+
+def _fit_scene_side(args, frames, classes, scenes, settings, sf, sources, eval_counts=None, note=""):
+    """(scene SVM, counts, scenes header, co-occurrence header, held-out figures or None) from scene frames:
+    with hold-out blocks, a fit without them is scored on them (P(ξ | O) with ``eval_counts``, default the
+    counts of that fit) and printed; then the fit on every frame."""
+    from semloc.perception import ModelError
+    from semloc.perception import training as T
+
+    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+    held = T.held_out_groups(frames, args.holdout_every)
+    trained_on = [os.path.basename(p) for p in sources]
+    try:
+        figures = None
+        if held:
+            ssvm, counts = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, exclude_groups=held,
+                                        trained_on=trained_on, log=log)[:2]
+            figures = T.evaluate_scenes(ssvm, counts if eval_counts is None else eval_counts, frames, scenes, held)
+            print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
+                                                  f"{args.block} frames{note})"))
+        return (*T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, trained_on=trained_on, log=log),
+                figures)
+    except (ModelError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
 
 
 def run_scene_svm_only(args) -> int:
@@ -301,24 +310,11 @@ def run_scene_svm_only(args) -> int:
                               frames=frames, group_offset=offset, source=os.path.basename(path),
                               progress=_bar(path, args.max_frames), skipped=skipped)
         offset = max((f.group for f in frames), default=-1) + 1
-    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
     if skipped:
-        log(f"semloc train: frames not used (no scene, or a scene outside the vocabulary): {skipped}")
-    groups = sorted({f.group for f in frames})
-    held = {g for g in groups if args.holdout_every and g % args.holdout_every == args.holdout_every - 1}
-    trained_on = [os.path.basename(p) for p in args.recordings]
-    try:
-        figures = None
-        if held:
-            ssvm = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, exclude_groups=held,
-                                trained_on=trained_on, log=log)[0]
-            figures = T.evaluate_scenes(ssvm, rec.counts_all, frames, scenes, held)
-            print(T.format_scene_figures(figures, f"held-out figures per room type ({len(held)} blocks of "
-                                                  f"{args.block} frames; P(xi|O) with the true objects)"))
-        ssvm, _, sh, _ = T.fit_scenes(frames, classes, scenes, settings, scene_features=sf, trained_on=trained_on,
-                                      log=log)
-    except (ModelError, ValueError) as exc:
-        raise CLIError(str(exc)) from None
+        print(f"semloc train: frames not used (no scene, or a scene outside the vocabulary): {skipped}",
+              file=sys.stderr)
+    ssvm, _, sh, _, figures = _fit_scene_side(args, frames, classes, scenes, settings, sf, args.recordings,
+                                              eval_counts=rec.counts_all, note="; P(xi|O) with the true objects")
     sh["labels"] = "ground truth"
     d = models_directory(args.models)
     paths = T.save_scenes(args.out, ssvm, None, sh, None, os.path.join(d, FILES["objects"]), figures,

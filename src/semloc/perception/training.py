@@ -123,10 +123,14 @@ class Dataset:
     unknown_scenes: dict = field(default_factory=dict)
 
     def held_out(self, every: int) -> set:
-        if every <= 0:
-            return set()
-        groups = sorted({f.group for f in self.frames})
-        return {g for g in groups if g % every == every - 1}
+        return held_out_groups(self.frames, every)
+
+
+def held_out_groups(frames: Iterable, every: int) -> set:
+    """The hold-out blocks of ``frames`` (anything with a ``group``): every ``every``-th block (none for 0)."""
+    if every <= 0:
+        return set()
+    return {g for g in {f.group for f in frames} if g % every == every - 1}
 
 
 def extract(samples: Iterable, classes: list, scenes: list, settings: TrainSettings = TrainSettings(),
