@@ -239,3 +239,34 @@ def test_drift_floor_of_a_tour_from_its_ground_truth(tour, semloc_cmd_m):
     assert r["pose_graph"]["within_0.5_rooms"] >= r["pose_graph"]["within_0.5"]
     p = run(semloc_cmd_m, "map", "evaluate", "--worlds", "uc3m", "--drift-floor", tour, check=False)
     assert p.returncode == 0 and json.loads(p.stdout.splitlines()[0])["tour"] == "tour.mcap", p.stderr
+
+
+def test_map_evaluate_builds_and_localizes_with_the_models_it_is_given(tmp_path, monkeypatch):
+    """semloc map evaluate --models DIR: the maps are built and the recordings localized with DIR's recognizers
+    (every load names DIR), and results.json says which models made its figures ("shipped" without the flag)."""
+    import shutil
+
+    from semloc.data import models_dir as shipped_models_dir
+    from semloc.mapping.evaluate import main as map_evaluate
+    from semloc.perception import recognizer as recognizer_mod
+
+    mine = tmp_path / "my-models"
+    shutil.copytree(shipped_models_dir(), mine)
+    loaded = []
+    real = recognizer_mod.Recognizer.load.__func__
+
+    def spy(cls, models_dir=None, *a, **kw):
+        loaded.append(models_dir)
+        return real(cls, models_dir, *a, **kw)
+
+    monkeypatch.setattr(recognizer_mod.Recognizer, "load", classmethod(spy))
+    args = ["--worlds", "uc3m", "--seeds", "100", "--duration", "60", "--fps", "5"]
+    assert map_evaluate(args + ["--models", str(mine), "--out-dir", str(tmp_path / "a")]) == 0
+    res = json.load(open(tmp_path / "a" / "results.json"))
+    assert os.path.samefile(res["models"], mine)
+    assert len(loaded) >= 3 and all(d is not None and os.path.samefile(d, mine) for d in loaded), loaded
+    assert res["rows"][0]["loc_built"]["steps"] > 0
+    loaded.clear()
+    assert map_evaluate(args + ["--no-localization", "--out-dir", str(tmp_path / "b")]) == 0
+    assert json.load(open(tmp_path / "b" / "results.json"))["models"] == "shipped"
+    assert loaded and all(d is None for d in loaded), loaded

@@ -182,7 +182,9 @@ def tour_truth(path: str) -> tuple[set, set]:
 
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
                  config: Optional[MappingConfig] = None, localization: bool = True, root: Optional[str] = None,
-                 walk: str = "cover") -> dict:
+                 walk: str = "cover", models_dir: Optional[str] = None) -> dict:
+    """One seed of ``key``: simulate its tour, build, compare, and localize the next seed's recording on the
+    built and the true map. ``models_dir``: the recognizers used to build and to localize (None: shipped)."""
     from semloc.mapping.compare import compare_maps
     from semloc.mapping.tour import build_map
 
@@ -195,7 +197,8 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     # localization recording stays a random walk
     tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}-{walk}.mcap"), seed, dur, fps, walk)
     t0 = time.perf_counter()
-    built, summary = build_map([tour], truth.objects, truth.scenes, config=config, name=f"{key}-{seed}")
+    built, summary = build_map([tour], truth.objects, truth.scenes, models_dir=models_dir, config=config,
+                               name=f"{key}-{seed}")
     secs = time.perf_counter() - t0
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
     r = compare_maps(built, truth)
@@ -219,7 +222,8 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
                edge_recall_driven=len(found & driven) / len(driven) if driven else None)
     if localization:
         rec = simulate_tour(truth, os.path.join(work, f"{key}-{next_seed}.mcap"), next_seed, dur, fps)
-        on_truth, on_built = localize_on(rec, [(truth, None, None), (built, r["match"], r["room_match"])])
+        on_truth, on_built = localize_on(rec, [(truth, None, None), (built, r["match"], r["room_match"])],
+                                         models_dir)
         rr = compare_maps(built, truth, per_room=True)  # diagnostic: identity through the per-room matching
         out.update(loc_seed=next_seed, loc_truth=on_truth, loc_built=on_built,
                    loc_built_rooms=score_steps(on_built["detail"], rr["match"], rr["room_match"]))
@@ -328,6 +332,8 @@ def add_arguments(p):
                    help="the map-building tours' walk (default cover: every object visited; the localization "
                         "recording is always a random walk)")
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
+    p.add_argument("--models", metavar="DIR", help="the recognizers' models directory used to build the maps and "
+                   "to localize (default: the shipped models; e.g. one written by semloc train)")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
     p.add_argument("--drift-floor", nargs="+", metavar="TOUR.mcap",
                    help="only print what odometry drift alone leaves of these simulated tours' maps (perfect "
@@ -523,6 +529,11 @@ def run(args) -> int:
         print("\nPer seed:\n\n" + format_seeds(rows))
         return 0
     seeds = parse_seeds(args.seeds)
+    models = None
+    if args.models:
+        from semloc.perception.recognizer import Recognizer
+
+        models = Recognizer.load(args.models).path  # a bad directory fails here, before minutes of simulation
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
     source = source_version(os.path.dirname(semloc.__file__))
@@ -530,14 +541,16 @@ def run(args) -> int:
         for k, s in enumerate(seeds):
             nxt = seeds[(k + 1) % len(seeds)]
             r = evaluate_one(key, s, nxt, args.out_dir, args.fps, args.duration, cfg,
-                             localization=not args.no_localization)
+                             localization=not args.no_localization, models_dir=models)
             rows.append(r)
             print(json.dumps(r, default=str), file=sys.stderr, flush=True)
     summary = summarize(rows)
     atomic_write(os.path.join(args.out_dir, "results.json"),
-                 json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict(), "source": source}, indent=1,
-                            default=str))
+                 json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict(), "source": source,
+                             "models": models or "shipped"}, indent=1, default=str))
     print(source_line(source) + "\n")
+    if models:
+        print(f"Models: {models}\n")
     print(format_summary(summary))
     print("\nPer seed:\n\n" + format_seeds(rows))
     return 0
