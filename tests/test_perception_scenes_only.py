@@ -160,3 +160,54 @@ def test_scene_c_sets_the_scene_svms_regularisation_and_refuses_a_bad_value(tour
         err = capsys.readouterr().err
         assert rc == 2 and f"--scene-c {float(bad)}" in err, err
     assert not (tmp_path / "bad").exists()
+
+
+def test_object_svm_only_trains_the_object_svm_and_keeps_the_other_two_files(tours, capsys):
+    """semloc train --recordings ... --object-svm-only (scripts/train_object_svm.sh): a new objects.slm from the
+    recordings' boxes; scenes.slm and cooccurrence.slm byte for byte those of --models; held-out figures with
+    that scene side; the directory loads and the pipeline runs with it."""
+    from semloc.perception.recognizer import default_models_dir
+
+    d, paths = tours
+    out = d / "obj_only"
+    rc = main(["train", "--recordings", *paths, "--object-svm-only", "--out", str(out), "--block", "5",
+               "--holdout-every", "3", "--json", str(d / "obj_only.json")])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "held-out figures" in text and "the scene side of" in text
+    src = default_models_dir()
+    for name in ("scenes.slm", "cooccurrence.slm"):
+        assert (out / name).read_bytes() == open(os.path.join(src, name), "rb").read(), name
+    assert (out / "objects.slm").read_bytes() != open(os.path.join(src, "objects.slm"), "rb").read()
+    oh, _ = read_model(str(out / "objects.slm"), "objects")
+    assert oh["trained_on"] == [os.path.basename(p) for p in paths]
+    samples = dict(zip(oh["classes"], oh["samples"]))
+    assert samples["background"] > 0 and sum(samples.values()) > samples["background"]
+    fig = json.loads((d / "obj_only.json").read_text())["figures"]
+    assert fig["frames"] > 0 and fig["objects"] and 0.0 <= fig["scene_accuracy_p0"] <= 1.0
+    Recognizer.load(str(out))
+    assert main(["replay", paths[1], "--map", UC3M, "--models", str(out), "--max-frames", "15"]) == 0
+
+
+def test_object_svm_only_fits_the_same_object_svm_as_full_training(tours, tmp_path, capsys):
+    """Training the object SVM alone is the object half of full training, not another recipe: on the same
+    recordings and seed, objects.slm is the same file byte for byte."""
+    _, paths = tours
+    common = ["--recordings", *paths, "--holdout-every", "0", "--seed", "3"]
+    assert main(["train", *common, "--out", str(tmp_path / "full")]) == 0
+    assert main(["train", *common, "--object-svm-only", "--out", str(tmp_path / "alone")]) == 0
+    capsys.readouterr()
+    assert (tmp_path / "full" / "objects.slm").read_bytes() == (tmp_path / "alone" / "objects.slm").read_bytes()
+
+
+def test_object_svm_only_refuses_another_vocabulary_and_other_modes(tours, tmp_path, capsys):
+    _, paths = tours
+    rc = main(["train", "--recordings", paths[0], "--object-svm-only", "--map", UC3M, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "co-occurrence" in err and "differ" in err and len(err.strip().splitlines()) == 1
+    rc = main(["train", "--recordings", paths[0], "--object-svm-only", "--scene-svm-only", "--out", str(tmp_path)])
+    assert rc == 2 and "give one of them" in capsys.readouterr().err
+    rc = main(["train", "--recordings", paths[0], "--object-svm-only", "--scenes-only", paths[0],
+               "--out", str(tmp_path)])
+    assert rc == 2 and "--object-svm-only" in capsys.readouterr().err
+    assert not os.listdir(tmp_path)

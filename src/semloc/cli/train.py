@@ -60,6 +60,10 @@ def add_arguments(p) -> None:
                    help="with --recordings: train only the scene SVM, from the recordings' ground-truth scenes (no "
                         "object regions are extracted, so it is fast); objects.slm and cooccurrence.slm are copied "
                         "unchanged from --models (default: the shipped models)")
+    p.add_argument("--object-svm-only", action="store_true",
+                   help="with --recordings: train only the object SVM, from the recordings' ground-truth boxes; "
+                        "scenes.slm and cooccurrence.slm are copied unchanged from --models (default: the shipped "
+                        "models), so only the detections change (scripts/train_object_svm.sh)")
     p.add_argument("--marks", action="append", metavar="MARKS.yaml", default=[],
                    help="with --scenes-only: the room marks of a tour as time intervals (docs/mapping.md); repeat once "
                         "per TOUR in order; tours without one use their recorded marks")
@@ -325,6 +329,60 @@ def run_scene_svm_only(args) -> int:
     return 0
 
 
+def run_object_svm_only(args) -> int:
+    """semloc train --recordings ... --object-svm-only: a new object SVM beside the scene SVM and co-occurrence
+    matrix of --models, so only the detections change (scripts/train_object_svm.sh)."""
+    from semloc.perception import ModelError, PerceptionError, Recognizer
+    from semloc.perception import training as T
+    from semloc.perception.recognizer import FILES, models_directory
+
+    for path in args.recordings:
+        _check_recording(path)
+    _check_outputs(args, models=True)
+    objects, scenes = _vocabulary(args.map)
+    try:
+        rec = Recognizer.load(args.models)
+    except (ModelError, PerceptionError) as exc:
+        raise CLIError(str(exc)) from None
+    if list(rec.model_classes) != list(objects):
+        raise CLIError(f"--object-svm-only keeps the co-occurrence matrix of {rec.path}, whose object classes "
+                       f"{rec.model_classes} differ from the vocabulary's {objects} (--map)")
+    settings = _train_settings(args, min_gt_area=args.min_gt_area, min_visible=args.min_visible)
+    sf = rec.scene_features  # the kept scene SVM's own features: its held-out P0 is the one the models give
+    ds, offset = None, 0
+    for path in args.recordings:
+        ds = T.extract(_frames(path, args.max_frames), objects, list(rec.model_scenes), settings,
+                       progress=_bar(path, args.max_frames), scene_features=sf, group_offset=offset, dataset=ds,
+                       source=os.path.basename(path))
+        offset = max((f.group for f in ds.frames), default=-1) + 1
+    log = lambda s: print(s, file=sys.stderr)  # noqa: E731
+    if ds.unknown_classes:
+        log(f"semloc train: ignored ground-truth objects of classes outside the vocabulary: {ds.unknown_classes}")
+    held = ds.held_out(args.holdout_every)
+    trained_on = [os.path.basename(p) for p in args.recordings]
+
+    def with_scene_side(osvm, oh):
+        return Recognizer(oh, osvm, rec.scenes_header, rec.scene_svm, rec.counts_all, rec.cooc_header, path=rec.path)
+
+    try:
+        figures = None
+        if held:
+            osvm, oh = T.fit_objects(ds, settings, exclude_groups=held, trained_on=trained_on, log=log)
+            figures = T.evaluate_dataset(with_scene_side(osvm, oh), ds, held)
+            print(T.format_figures(figures, f"held-out figures ({len(held)} blocks of {args.block} frames; "
+                                            f"the scene side of {rec.path})"))
+        osvm, oh = T.fit_objects(ds, settings, trained_on=trained_on, log=log)
+    except (ModelError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    d = models_directory(args.models)
+    paths = T.save_objects(args.out, osvm, oh, os.path.join(d, FILES["scenes"]),
+                           os.path.join(d, FILES["cooccurrence"]), figures)
+    _write_json(args.json, {"figures": figures, "models": paths})
+    print(f"wrote {', '.join(paths)}; an object SVM from {ds.n_frames} frames of {len(args.recordings)} "
+          f"recording(s); scenes and co-occurrence of {d}")
+    return 0
+
+
 def _scene_features(args):
     from semloc.perception.features import SceneFeatureSettings
 
@@ -334,9 +392,13 @@ def _scene_features(args):
 def run(args) -> int:
     if args.evaluate:
         return run_evaluate(args)
+    if args.object_svm_only and args.scene_svm_only:
+        raise CLIError("--object-svm-only and --scene-svm-only each keep the other's model: give one of them "
+                       "(neither trains everything)")
     if args.scenes_only:
-        if args.scene_svm_only:
-            raise CLIError("--scene-svm-only trains from --recordings with ground truth; --scenes-only from room "
+        if args.scene_svm_only or args.object_svm_only:
+            flag = "--scene-svm-only" if args.scene_svm_only else "--object-svm-only"
+            raise CLIError(f"{flag} trains from --recordings with ground truth; --scenes-only from room "
                            "marks: give one of them")
         return run_scenes_only(args)
     if not args.recordings:
@@ -352,6 +414,8 @@ def run(args) -> int:
             raise CLIError(f"{flag} {v}: must be a fraction in [0, 1]")
     if args.scene_svm_only:
         return run_scene_svm_only(args)
+    if args.object_svm_only:
+        return run_object_svm_only(args)
     for path in args.recordings:
         _check_recording(path)
     _check_outputs(args, models=True)

@@ -192,8 +192,37 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
         scene_features: SceneFeatureSettings = SceneFeatureSettings(), exclude_groups=frozenset(),
         trained_on: Optional[list] = None, log: Callable = lambda s: None) -> Recognizer:
     """The three models from a dataset (frames of ``exclude_groups`` left out)."""
+    Xs, ys, rooms = [], [], []
+    for f in ds.frames:
+        if f.group in exclude_groups:
+            continue
+        if f.scene_train and f.scene >= 0 and f.scene_x is not None:
+            Xs.append(f.scene_x)
+            ys.append(f.scene)
+            rooms.append(f.room)
+    osvm, oh = fit_objects(ds, settings, regions, object_features, exclude_groups, trained_on, log)
+    if not Xs:
+        raise ModelError("no frames with a known scene in the training frames")
+    Xs, ys = np.asarray(Xs), np.asarray(ys)
+    n_sc = np.bincount(ys, minlength=len(ds.scenes))
+    log(f"scene SVM: {len(ys)} frames ({', '.join(f'{s} {k}' for s, k in zip(ds.scenes, n_sc))})")
+    ssvm = fit_scene_svm(Xs, ys, rooms, ds.scenes, settings)
+    counts = sum((c for g, c in ds.counts.items() if g not in exclude_groups),
+                 np.zeros((len(ds.classes), len(ds.scenes))))
+    common = {"trained_on": trained_on or [], "train_settings": settings.to_json()}
+    sh = dict(common, classes=list(ds.scenes), features=scene_features.to_json(), samples=n_sc.tolist())
+    ch = dict(common, classes=list(ds.classes), scenes=list(ds.scenes))
+    return Recognizer(oh, osvm, sh, ssvm, counts, ch)
+
+
+def fit_objects(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionSettings = RegionSettings(),
+                object_features: ObjectFeatureSettings = ObjectFeatureSettings(), exclude_groups=frozenset(),
+                trained_on: Optional[list] = None, log: Callable = lambda s: None) -> tuple:
+    """The object SVM alone from a dataset (frames of ``exclude_groups`` left out): ``(svm, objects header)``.
+    Every labelled region of a frame is kept, and at most ``settings.max_background_per_frame`` of its
+    background regions, drawn with ``settings.seed``."""
     rng = np.random.default_rng(settings.seed)
-    Xo, yo, Xs, ys, rooms = [], [], [], [], []
+    Xo, yo = [], []
     for f in ds.frames:
         if f.group in exclude_groups:
             continue
@@ -206,33 +235,19 @@ def fit(ds: Dataset, settings: TrainSettings = TrainSettings(), regions: RegionS
             if len(sel):
                 Xo.append(f.X[sel])
                 yo.append(f.labels[sel])
-        if f.scene_train and f.scene >= 0 and f.scene_x is not None:
-            Xs.append(f.scene_x)
-            ys.append(f.scene)
-            rooms.append(f.room)
     if not Xo:
         raise ModelError("no labelled object regions in the training frames (do the recordings carry "
                          "/semloc/ground_truth with object boxes, and is there depth?)")
-    if not Xs:
-        raise ModelError("no frames with a known scene in the training frames")
     Xo, yo = np.concatenate(Xo), np.concatenate(yo)
-    Xs, ys = np.asarray(Xs), np.asarray(ys)
     obj_classes = [BACKGROUND] + list(ds.classes)
     n_per = np.bincount(yo, minlength=len(obj_classes))
     log(f"object SVM: {len(yo)} regions ({', '.join(f'{c} {k}' for c, k in zip(obj_classes, n_per))})")
     osvm = LinearProbSVM.fit(Xo, yo, obj_classes, C=settings.object_C, seed=settings.seed)
-    n_sc = np.bincount(ys, minlength=len(ds.scenes))
-    log(f"scene SVM: {len(ys)} frames ({', '.join(f'{s} {k}' for s, k in zip(ds.scenes, n_sc))})")
-    ssvm = fit_scene_svm(Xs, ys, rooms, ds.scenes, settings)
-    counts = sum((c for g, c in ds.counts.items() if g not in exclude_groups),
-                 np.zeros((len(ds.classes), len(ds.scenes))))
-    common = {"trained_on": trained_on or [], "train_settings": settings.to_json()}
-    oh = dict(common, classes=obj_classes, regions=regions.to_json(), features=object_features.to_json(),
+    oh = dict(trained_on=trained_on or [], train_settings=settings.to_json(), classes=obj_classes,
+              regions=regions.to_json(), features=object_features.to_json(),
               min_probability=settings.min_probability, samples=n_per.tolist(),
               nms={"iou": settings.nms_iou, "inside": settings.nms_inside, "inside_any": settings.nms_inside_any})
-    sh = dict(common, classes=list(ds.scenes), features=scene_features.to_json(), samples=n_sc.tolist())
-    ch = dict(common, classes=list(ds.classes), scenes=list(ds.scenes))
-    return Recognizer(oh, osvm, sh, ssvm, counts, ch)
+    return osvm, oh
 
 
 def fit_scene_svm(X, y, rooms, scenes, settings: TrainSettings = TrainSettings()) -> LinearProbSVM:
@@ -257,6 +272,25 @@ def save(recognizer: Recognizer, out_dir: str, figures: Optional[dict] = None) -
                        paths[1]: encode_model("scenes", sh, r.scene_svm.arrays()),
                        paths[2]: encode_model("cooccurrence", ch, {"counts": r.counts_all})})
     return paths
+
+
+def save_objects(out_dir: str, object_svm: LinearProbSVM, objects_header: dict, scenes_file: str,
+                 cooccurrence_file: str, figures: Optional[dict] = None) -> list:
+    """objects.slm into ``out_dir`` beside copies, byte for byte, of ``scenes_file`` and ``cooccurrence_file``
+    (an object SVM trained alone keeps the scene side it is given); all three on disk before any replaces its
+    old version. Returns the paths written."""
+    oh = dict(objects_header)
+    if figures is not None:
+        oh["figures"] = figures
+    files = {os.path.join(out_dir, FILES["objects"]): encode_model("objects", oh, object_svm.arrays())}
+    for key, src in (("scenes", scenes_file), ("cooccurrence", cooccurrence_file)):
+        dst = os.path.join(out_dir, FILES[key])
+        if os.path.abspath(dst) != os.path.abspath(src):
+            with open(src, "rb") as fh:
+                files[dst] = fh.read()
+    os.makedirs(out_dir, exist_ok=True)
+    atomic_write_many(files)
+    return list(files)
 
 
 # ------------------------------------------------------------------ evaluation
