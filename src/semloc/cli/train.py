@@ -329,6 +329,24 @@ def run_scene_svm_only(args) -> int:
     return 0
 
 
+def _extract(args, objects, scenes, settings, sf):
+    """The training dataset of ``args.recordings`` (object regions and scene features, groups numbered across the
+    recordings), saying on stderr which ground truth fell outside the vocabulary."""
+    from semloc.perception import training as T
+
+    ds, offset = None, 0
+    for path in args.recordings:
+        ds = T.extract(_frames(path, args.max_frames), objects, scenes, settings, progress=_bar(path, args.max_frames),
+                       scene_features=sf, group_offset=offset, dataset=ds, source=os.path.basename(path))
+        offset = max((f.group for f in ds.frames), default=-1) + 1
+    if ds.unknown_classes:
+        print(f"semloc train: ignored ground-truth objects of classes outside the vocabulary: {ds.unknown_classes}",
+              file=sys.stderr)
+    if ds.unknown_scenes:
+        print(f"semloc train: ignored frames of scenes outside the vocabulary: {ds.unknown_scenes}", file=sys.stderr)
+    return ds
+
+
 def run_object_svm_only(args) -> int:
     """semloc train --recordings ... --object-svm-only: a new object SVM beside the scene SVM and co-occurrence
     matrix of --models, so only the detections change (scripts/train_object_svm.sh)."""
@@ -349,15 +367,8 @@ def run_object_svm_only(args) -> int:
                        f"{rec.model_classes} differ from the vocabulary's {objects} (--map)")
     settings = _train_settings(args, min_gt_area=args.min_gt_area, min_visible=args.min_visible)
     sf = rec.scene_features  # the kept scene SVM's own features: its held-out P0 is the one the models give
-    ds, offset = None, 0
-    for path in args.recordings:
-        ds = T.extract(_frames(path, args.max_frames), objects, list(rec.model_scenes), settings,
-                       progress=_bar(path, args.max_frames), scene_features=sf, group_offset=offset, dataset=ds,
-                       source=os.path.basename(path))
-        offset = max((f.group for f in ds.frames), default=-1) + 1
+    ds = _extract(args, objects, list(rec.model_scenes), settings, sf)
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
-    if ds.unknown_classes:
-        log(f"semloc train: ignored ground-truth objects of classes outside the vocabulary: {ds.unknown_classes}")
     held = ds.held_out(args.holdout_every)
     trained_on = [os.path.basename(p) for p in args.recordings]
 
@@ -424,18 +435,9 @@ def run(args) -> int:
 
     objects, scenes = _vocabulary(args.map)
     settings = _train_settings(args, min_gt_area=args.min_gt_area, min_visible=args.min_visible)
-    ds = None
-    offset = 0
     sf = _scene_features(args)
-    for path in args.recordings:
-        ds = T.extract(_frames(path, args.max_frames), objects, scenes, settings, progress=_bar(path, args.max_frames),
-                       scene_features=sf, group_offset=offset, dataset=ds, source=os.path.basename(path))
-        offset = max((f.group for f in ds.frames), default=-1) + 1
+    ds = _extract(args, objects, scenes, settings, sf)
     log = lambda s: print(s, file=sys.stderr)  # noqa: E731
-    if ds.unknown_classes:
-        log(f"semloc train: ignored ground-truth objects of classes outside the vocabulary: {ds.unknown_classes}")
-    if ds.unknown_scenes:
-        log(f"semloc train: ignored frames of scenes outside the vocabulary: {ds.unknown_scenes}")
     held = ds.held_out(args.holdout_every)
     trained_on = [os.path.basename(p) for p in args.recordings]
     try:
