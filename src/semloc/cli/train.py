@@ -287,24 +287,34 @@ def _fit_scene_side(args, frames, classes, scenes, settings, sf, sources, eval_c
         raise CLIError(str(exc)) from None
 
 
-def run_scene_svm_only(args) -> int:
-    """semloc train --recordings ... --scene-svm-only: a new scene SVM beside the object SVM and
-    co-occurrence matrix of --models, so only P0 changes (scripts/train_scene_svm.sh)."""
+def _models_to_keep(args, flag: str, side: str):
+    """What a training of one side (``flag``) checks before reading a frame: the recordings, the outputs, and
+    that the co-occurrence matrix of --models, which it keeps, has the vocabulary's ``side`` ("scenes" or
+    "object classes"). Returns (the --models recognizer, the vocabulary's objects, its scenes)."""
     from semloc.perception import ModelError, PerceptionError, Recognizer
-    from semloc.perception import training as T
-    from semloc.perception.recognizer import FILES, models_directory
 
     for path in args.recordings:
         _check_recording(path)
     _check_outputs(args, models=True)
-    _, scenes = _vocabulary(args.map)
+    objects, scenes = _vocabulary(args.map)
     try:
         rec = Recognizer.load(args.models)
     except (ModelError, PerceptionError) as exc:
         raise CLIError(str(exc)) from None
-    if list(rec.model_scenes) != list(scenes):
-        raise CLIError(f"--scene-svm-only keeps the co-occurrence matrix of {rec.path}, whose scenes "
-                       f"{rec.model_scenes} differ from the vocabulary's {scenes} (--map)")
+    kept, wanted = (rec.model_scenes, scenes) if side == "scenes" else (rec.model_classes, objects)
+    if list(kept) != list(wanted):
+        raise CLIError(f"{flag} keeps the co-occurrence matrix of {rec.path}, whose {side} {kept} differ from the "
+                       f"vocabulary's {wanted} (--map)")
+    return rec, objects, scenes
+
+
+def run_scene_svm_only(args) -> int:
+    """semloc train --recordings ... --scene-svm-only: a new scene SVM beside the object SVM and
+    co-occurrence matrix of --models, so only P0 changes (scripts/train_scene_svm.sh)."""
+    from semloc.perception import training as T
+    from semloc.perception.recognizer import FILES, models_directory
+
+    rec, _, scenes = _models_to_keep(args, "--scene-svm-only", "scenes")
     classes = list(rec.model_classes)
     settings = _train_settings(args, scene_step=1)
     sf = _scene_features(args)
@@ -350,21 +360,11 @@ def _extract(args, objects, scenes, settings, sf):
 def run_object_svm_only(args) -> int:
     """semloc train --recordings ... --object-svm-only: a new object SVM beside the scene SVM and co-occurrence
     matrix of --models, so only the detections change (scripts/train_object_svm.sh)."""
-    from semloc.perception import ModelError, PerceptionError, Recognizer
+    from semloc.perception import ModelError, Recognizer
     from semloc.perception import training as T
     from semloc.perception.recognizer import FILES, models_directory
 
-    for path in args.recordings:
-        _check_recording(path)
-    _check_outputs(args, models=True)
-    objects, scenes = _vocabulary(args.map)
-    try:
-        rec = Recognizer.load(args.models)
-    except (ModelError, PerceptionError) as exc:
-        raise CLIError(str(exc)) from None
-    if list(rec.model_classes) != list(objects):
-        raise CLIError(f"--object-svm-only keeps the co-occurrence matrix of {rec.path}, whose object classes "
-                       f"{rec.model_classes} differ from the vocabulary's {objects} (--map)")
+    rec, objects, _ = _models_to_keep(args, "--object-svm-only", "object classes")
     settings = _train_settings(args, min_gt_area=args.min_gt_area, min_visible=args.min_visible)
     sf = rec.scene_features  # the kept scene SVM's own features: its held-out P0 is the one the models give
     ds = _extract(args, objects, list(rec.model_scenes), settings, sf)

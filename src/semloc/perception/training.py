@@ -283,14 +283,22 @@ def save_objects(out_dir: str, object_svm: LinearProbSVM, objects_header: dict, 
     if figures is not None:
         oh["figures"] = figures
     files = {os.path.join(out_dir, FILES["objects"]): encode_model("objects", oh, object_svm.arrays())}
-    for key, src in (("scenes", scenes_file), ("cooccurrence", cooccurrence_file)):
-        dst = os.path.join(out_dir, FILES[key])
-        if os.path.abspath(dst) != os.path.abspath(src):
-            with open(src, "rb") as fh:
-                files[dst] = fh.read()
+    files.update(_copies(out_dir, (("scenes", scenes_file), ("cooccurrence", cooccurrence_file))))
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_many(files)
     return list(files)
+
+
+def _copies(out_dir: str, sources) -> dict:
+    """The bytes of model files kept from another directory, by their path in ``out_dir``: ``sources`` are
+    (kind, path) pairs; a path that is None, or that is already the file in ``out_dir``, is left out."""
+    files = {}
+    for key, src in sources:
+        dst = os.path.join(out_dir, FILES[key])
+        if src and os.path.abspath(dst) != os.path.abspath(src):
+            with open(src, "rb") as fh:
+                files[dst] = fh.read()
+    return files
 
 
 # ------------------------------------------------------------------ evaluation
@@ -573,11 +581,7 @@ def save_scenes(out_dir: str, scene_svm: LinearProbSVM, counts: Optional[np.ndar
     if cooccurrence_file is None:
         files[os.path.join(out_dir, FILES["cooccurrence"])] = encode_model("cooccurrence", cooc_header,
                                                                            {"counts": counts})
-    for key, src in (("cooccurrence", cooccurrence_file), ("objects", objects_file)):
-        dst = os.path.join(out_dir, FILES[key])
-        if src and os.path.abspath(dst) != os.path.abspath(src):
-            with open(src, "rb") as fh:
-                files[dst] = fh.read()
+    files.update(_copies(out_dir, (("cooccurrence", cooccurrence_file), ("objects", objects_file))))
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_many(files)
     return list(files)
