@@ -23,11 +23,12 @@ from semloc.core.errors import CoreError
 from semloc.core.events import Event, EventError, parse_event
 from semloc.core.filter import LevelEstimate, SemanticLocalizer, StepResult
 from semloc.core.maps import MapError, WorldMap, load_map, parse_map, save_map
-from semloc.core.metrics import format_figures, run_figures, step_record
+from semloc.core.metrics import format_figures, run_figures, step_record, time_figures
 from semloc.core.params import ParamError, Params, ParamSpec, ParamTable
 from semloc.core.pose import MetricPose, metric_pose, position_prior, room_outlines
 
 __all__ = ["CoreError", "Detection", "Event", "EventError", "LevelEstimate", "MapError", "MetricPose", "ParamError",
            "ParamSpec", "ParamTable", "Params", "ProbabilityError", "SUM_TOL", "SemanticLocalizer", "StepResult", "WorldMap",
            "check_distribution", "check_probability", "format_figures", "load_map", "metric_pose", "parse_event",
-           "parse_map", "position_prior", "room_outlines", "run_figures", "save_map", "step_record"]
+           "parse_map", "position_prior", "room_outlines", "run_figures", "save_map", "step_record",
+           "time_figures"]

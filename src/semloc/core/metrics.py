@@ -7,6 +7,7 @@ so that a run file is readable without its map.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Iterable, Optional, Sequence
 
@@ -138,6 +139,44 @@ def run_figures(records: Iterable[dict]) -> dict:
     return fig
 
 
+def time_figures(records: Iterable[dict], frames: Iterable[tuple]) -> dict:
+    """docs/model.md §10 "Over time": MAP accuracy weighted by time instead of by step.
+
+    records: a replay's step records, each with ``frames`` = [first, last] frame seq of its view;
+    frames: (seq, node, supernode) per frame in time order, the frame's ground truth (ids as in the
+    map, None where it has none; ``node`` is None while the robot faces no object).
+
+    A frame is judged by the step of the view it belongs to, else by the latest step whose view ended
+    before it (what the robot believes between views); a frame before the first step has no estimate
+    and counts as wrong. Returns ``time_accuracy`` {node, node_g, supernode, supernode_g} (fractions of
+    the frames with that truth; None where none has it) and ``time_frames`` {node, supernode} (how many
+    frames each level was judged on)."""
+    spans = []
+    for r in records:
+        fr = r.get("frames")
+        if fr is None:
+            continue
+        spans.append((int(fr[0]), int(fr[1]), r))
+    spans.sort(key=lambda s: (s[0], s[1]))
+    firsts = [s[0] for s in spans]
+    right = {"node": 0, "node_g": 0, "supernode": 0, "supernode_g": 0}
+    n = {"node": 0, "supernode": 0}
+    for seq, node, sup in frames:
+        k = bisect.bisect_right(firsts, int(seq)) - 1
+        rec = spans[k][2] if k >= 0 else None  # the view holding seq, or the latest one before it
+        for level, truth in (("node", node), ("supernode", sup)):
+            if truth is None:
+                continue
+            n[level] += 1
+            if rec is None:
+                continue
+            for key in (level, level + "_g"):
+                if str(rec["map_" + key]) == str(truth):
+                    right[key] += 1
+    acc = {k: (right[k] / n[k.replace("_g", "")] if n[k.replace("_g", "")] else None) for k in right}
+    return {"time_accuracy": acc, "time_frames": n}
+
+
 def _fmt(v, pct=False):
     if v is None:
         return "n/a"
@@ -160,4 +199,10 @@ def format_figures(fig: dict) -> str:
         f"{fig['ties_broken']['node']}/{fig['ties_broken']['supernode']}",
         f"steps to converge after start/kidnap (supernode): {c['steps']} without, {c['steps_g']} with semantics",
     ]
+    if fig.get("time_accuracy"):
+        t = fig["time_accuracy"]
+        lines.insert(4, f"{'node MAP, over time':24s}{_fmt(t['node'], True):>12s}{_fmt(t['node_g'], True):>12s}"
+                        f"{'':>14s}  of {fig['time_frames']['node']} frames facing an object")
+        lines.insert(5, f"{'supernode MAP, over time':24s}{_fmt(t['supernode'], True):>12s}"
+                        f"{_fmt(t['supernode_g'], True):>12s}{'':>14s}  of {fig['time_frames']['supernode']} frames")
     return "\n".join(lines)

@@ -72,6 +72,7 @@ def evaluate_seed(world, seed: int, duration: float, fps: float, work: str, reco
             "node_pp": f["node_improvement_pp"], "room_pp": f["supernode_improvement_pp"],
             "acc_node": f["map_accuracy"]["node"], "acc_node_g": f["map_accuracy"]["node_g"],
             "acc_room": f["map_accuracy"]["supernode"], "acc_room_g": f["map_accuracy"]["supernode_g"],
+            **{f"time_{k}": v for k, v in (f.get("time_accuracy") or {}).items()},
             "labels": dict(zip([str(s) for s in world.supernode_ids], res.labels)),
             "object_confusion": ev.obj_conf.tolist(), "classes": list(r.classes)}
 

@@ -10,7 +10,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-from semloc.core import WorldMap, run_figures
+from semloc.core import WorldMap, run_figures, time_figures
+from semloc.core.metrics import truth_indices
 from semloc.pipeline.pipeline import FrameResult, Pipeline
 from semloc.pipeline.records import event_of, frame_detections_record, step_record
 from semloc.pipeline.segment import PipelineConfig
@@ -66,6 +67,7 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
     pipe = Pipeline(world, recognizer=recognizer, semantic=semantic, config=config, models_dir=models_dir,
                     detector=detector)
     records: list = []
+    truths: list = []  # (seq, node, supernode) per frame, for the figures over time (docs/model.md §10)
     t0 = time.perf_counter()
     problems: list = []
 
@@ -91,6 +93,10 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
                 frames = progress(frames, total=drv.frame_count())
             for frame in frames:
                 res = pipe.process(frame)
+                if frame.truth:
+                    i, m = truth_indices(world, frame.truth)
+                    truths.append((frame.seq, None if i is None else world.node_ids[i],
+                                   None if m is None else world.supernode_ids[m]))
                 if outs[2]:
                     outs[2].write(json.dumps(frame_detections_record(frame, res.detections),
                                              separators=(",", ":")) + "\n")
@@ -103,6 +109,8 @@ def replay_recording(path: str, world: WorldMap, recognizer=None, models_dir: Op
             problems = list(drv.problems)
     secs = time.perf_counter() - t0
     fig = run_figures(records)
+    if truths:
+        fig.update(time_figures(records, truths))
     fig["scene_accuracy_frames"] = pipe.scene_accuracy()
     n = pipe.frames
     fig["frames"] = n
