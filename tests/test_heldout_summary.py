@@ -5,7 +5,7 @@ from semloc.experiments.heldout import summarize
 
 
 def _row(seed, p0, post, node=(0.5, 0.5), room=(0.9, 0.9)):
-    return {"world": "w", "seed": seed, "p0": p0, "post": post, "node_pp": 0.0, "room_pp": 0.0,
+    return {"world": "w", "seed": seed, "steps": 10, "p0": p0, "post": post, "node_pp": 0.0, "room_pp": 0.0,
             "acc_node": node[0], "acc_node_g": node[1], "acc_room": room[0], "acc_room_g": room[1],
             "classes": ["chair"], "object_confusion": [[3, 0], [0, 0]]}
 
@@ -46,6 +46,32 @@ def test_a_bad_param_is_refused_before_any_simulation(tmp_path, capsys, item, sa
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) >= 1 and "error:" in err[-1] and says in err[-1]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("item, says", [("min_view_frames=0", "min_view_frames"), ("view_gap=1", "view_gap"),
+                                        ("max_view_s=x", "max_view_s")])
+def test_a_bad_setting_is_refused_before_any_simulation(tmp_path, capsys, item, says):
+    from semloc.experiments.heldout import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(tmp_path / "out"), "--seeds", "1", "--worlds", "uc3m", "--setting", item])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "error: --setting" in err[-1] and says in err[-1]
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_figures_over_time_are_summarized_and_printed_when_the_rows_have_them():
+    from semloc.experiments.heldout import format_markdown
+
+    rows = [dict(_row(1, 1.0, 1.0), time_node=0.5, time_node_g=0.6, time_supernode=0.8, time_supernode_g=0.9),
+            dict(_row(2, 1.0, 1.0), time_node=0.7, time_node_g=0.8, time_supernode=0.6, time_supernode_g=0.7)]
+    s = summarize(rows)
+    assert s["worlds"]["w"]["time_node_g"]["min"] == 0.6 and s["worlds"]["w"]["time_supernode_g"]["mean"] == 0.8
+    md = format_markdown(s)
+    assert "| node MAP over time, semantic | 60.0 % | 70.0 % | 80.0 % |" in md
+    old = summarize([_row(1, 1.0, 1.0)])  # rows made before the figures over time: no such line, no error
+    assert "MAP over time" not in format_markdown(old)
 
 
 def test_params_reach_every_worlds_map():

@@ -34,10 +34,12 @@ FPS = 10.0
 
 
 def evaluate_seed(world, seed: int, duration: float, fps: float, work: str, recognizer,
-                  keep: bool = False) -> dict:
-    """Simulate ``seed`` of ``world`` and replay it once: the seed's figures and its object counts."""
+                  keep: bool = False, config=None) -> dict:
+    """Simulate ``seed`` of ``world`` and replay it once: the seed's figures and its object counts.
+    ``config``: the PipelineConfig of the replay (None: the defaults)."""
     from semloc.perception.training import Evaluation, split_countable
     from semloc.pipeline.replay import replay_recording
+    from semloc.pipeline.segment import PipelineConfig
     from semloc.report import scene_accuracy
     from semloc.sim.record import simulate
 
@@ -59,7 +61,7 @@ def evaluate_seed(world, seed: int, duration: float, fps: float, work: str, reco
     try:
         simulate(world, path, duration=duration, seed=seed, fps=fps)
         t0 = time.perf_counter()
-        res = replay_recording(path, world, recognizer=r, on_frame=on_frame)
+        res = replay_recording(path, world, recognizer=r, on_frame=on_frame, config=config or PipelineConfig())
         secs = time.perf_counter() - t0
     finally:
         if not keep and os.path.exists(path):
@@ -105,8 +107,9 @@ def summarize(rows: list) -> dict:
     out: dict = {"worlds": {}, "findings": []}
     for w in dict.fromkeys(r["world"] for r in rows):
         rs = [r for r in rows if r["world"] == w]
-        keys = ("p0", "post", "node_pp", "room_pp", "acc_node", "acc_node_g", "acc_room", "acc_room_g")
-        s = {k: _stat([r[k] for r in rs]) for k in keys}
+        keys = ("p0", "post", "node_pp", "room_pp", "acc_node", "acc_node_g", "acc_room", "acc_room_g",
+                "time_node", "time_node_g", "time_supernode", "time_supernode_g")
+        s = {k: _stat([r.get(k) for r in rs]) for k in keys}
         s["objects"] = _objects(rs)
         s["seeds"] = [r["seed"] for r in rs]
         out["worlds"][w] = s
@@ -157,8 +160,14 @@ def format_markdown(summary: dict, title: str = "semloc held-out evaluation") ->
                              ("acc_node", "node MAP accuracy, HMM alone", _pct),
                              ("acc_node_g", "node MAP accuracy, semantic", _pct),
                              ("acc_room", "room MAP accuracy, HMM alone", _pct),
-                             ("acc_room_g", "room MAP accuracy, semantic", _pct)):
-            v = s[k]
+                             ("acc_room_g", "room MAP accuracy, semantic", _pct),
+                             ("time_node", "node MAP over time, HMM alone", _pct),
+                             ("time_node_g", "node MAP over time, semantic", _pct),
+                             ("time_supernode", "room MAP over time, HMM alone", _pct),
+                             ("time_supernode_g", "room MAP over time, semantic", _pct)):
+            v = s.get(k)
+            if v is None or (k.startswith("time_") and not v["n"]):  # rows made before the figures over time
+                continue
             L.append(f"| {name} | {fmt(v['min'])} | {fmt(v['mean'])} | {fmt(v['max'])} |")
         L += ["", "| class | precision | recall | truth | detections |", "|---|---|---|---|---|"]
         for c, d in s["objects"].items():
@@ -166,11 +175,12 @@ def format_markdown(summary: dict, title: str = "semloc held-out evaluation") ->
                 L.append(f"| {c} | {_pct(d['precision'])} | {_pct(d['recall'])} | {d['truth']} | {d['detections']} |")
         L.append("")
     L += ["## Per seed", "", "| world | seed | steps | P0 | P(ξ|O) | node gain | room gain | node acc. HMM → sem. | "
-          "room acc. HMM → sem. |", "|---|---|---|---|---|---|---|---|---|"]
+          "room acc. HMM → sem. | node / room over time, sem. |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["per_seed"]:
         L.append(f"| {r['world']} | {r['seed']} | {r['steps']} | {_pct(r['p0'])} | {_pct(r['post'])} | "
                  f"{_pp(r['node_pp'])} | {_pp(r['room_pp'])} | {_pct(r['acc_node'])} → {_pct(r['acc_node_g'])} | "
-                 f"{_pct(r['acc_room'])} → {_pct(r['acc_room_g'])} |")
+                 f"{_pct(r['acc_room'])} → {_pct(r['acc_room_g'])} | "
+                 f"{_pct(r.get('time_node_g'))} / {_pct(r.get('time_supernode_g'))} |")
     L += ["", "## Findings", ""] + [f"- {x}" for x in summary["findings"]]
     return "\n".join(L) + "\n"
 
@@ -184,10 +194,12 @@ def _world(w: str, params: Optional[dict] = None):
     return world
 
 
-def _task(w, s, duration, fps, out_dir, models_dir, keep, rec=None, params=None) -> dict:
+def _task(w, s, duration, fps, out_dir, models_dir, keep, rec=None, params=None, settings=None) -> dict:
     from semloc.perception import Recognizer
+    from semloc.pipeline.segment import PipelineConfig
 
-    return evaluate_seed(_world(w, params), s, duration, fps, out_dir, rec or Recognizer.load(models_dir), keep)
+    return evaluate_seed(_world(w, params), s, duration, fps, out_dir, rec or Recognizer.load(models_dir), keep,
+                         PipelineConfig().updated(settings or {}))
 
 
 def _log_row(r: dict, log: Callable) -> None:
@@ -198,9 +210,10 @@ def _log_row(r: dict, log: Callable) -> None:
 
 def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] = SEEDS, duration: float = DURATION_S,
              fps: float = FPS, models_dir: Optional[str] = None, log: Callable = print, keep: bool = False, jobs: int = 1,
-             params: Optional[dict] = None) -> dict:
+             params: Optional[dict] = None, settings: Optional[dict] = None) -> dict:
     """Every (world, seed): :func:`evaluate_seed`; then summary.json and summary.md in ``out_dir``.
-    ``params`` overrides docs/model.md parameters of every world's map (as ``--param``)."""
+    ``params`` overrides docs/model.md parameters of every world's map (as ``--param``), ``settings`` the
+    pipeline settings of every replay (as ``--setting``, docs/pipeline.md)."""
     from semloc.perception import Recognizer
     from semloc.util import atomic_write, source_version
 
@@ -212,7 +225,7 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            futs = [pool.submit(_task, w, s, duration, fps, out_dir, models_dir, keep, None, params) for w, s in tasks]
+            futs = [pool.submit(_task, w, s, duration, fps, out_dir, models_dir, keep, None, params, settings) for w, s in tasks]
             rows = []
             for fu in futs:
                 rows.append(fu.result())
@@ -220,11 +233,12 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
     else:
         rows = []
         for w, s in tasks:
-            rows.append(_task(w, s, duration, fps, out_dir, models_dir, keep, rec, params))
+            rows.append(_task(w, s, duration, fps, out_dir, models_dir, keep, rec, params, settings))
             _log_row(rows[-1], log)
     summary = summarize(rows)
     summary["settings"] = {"duration_s": duration, "fps": fps, "models": rec.path, "seeds": list(seeds),
-                           "worlds": list(worlds), "params": dict(params or {}), "source": source}
+                           "worlds": list(worlds), "params": dict(params or {}), "settings": dict(settings or {}),
+                           "source": source}
     atomic_write(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=1, default=str))
     atomic_write(os.path.join(out_dir, "summary.md"), format_markdown(summary))
     return summary
@@ -243,6 +257,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="seeds evaluated in parallel (default 2)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a docs/model.md parameter of every map (repeatable), e.g. --param relabel=true")
+    p.add_argument("--setting", action="append", default=[], metavar="NAME=VALUE",
+                   help="a pipeline setting of every replay (repeatable, docs/pipeline.md), e.g. "
+                        "--setting min_view_frames=5")
     a = p.parse_args(argv)
     from semloc.cli import CLIError
     from semloc.cli.common import parse_param_overrides
@@ -250,13 +267,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         params = parse_param_overrides(a.param)
+        from semloc.pipeline.segment import PipelineConfig
+
+        settings = parse_param_overrides(a.setting, PipelineConfig, "--setting")
+        PipelineConfig().updated(settings)  # a bad value fails here, before minutes of simulation
     except CLIError as exc:
         p.error(str(exc))
     try:  # before minutes of simulation
         check_output_dir(a.out, "--out")
     except OutputError as exc:
         p.error(str(exc))
-    s = evaluate(a.out, a.worlds, a.seeds, a.duration, a.fps, a.models, keep=a.keep, jobs=a.jobs, params=params)
+    s = evaluate(a.out, a.worlds, a.seeds, a.duration, a.fps, a.models, keep=a.keep, jobs=a.jobs, params=params,
+                 settings=settings)
     print(format_markdown(s))
     return 0
 
