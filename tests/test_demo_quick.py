@@ -59,6 +59,14 @@ def test_summary_matches_jsonl_recomputed_independently(demo_dir):
     assert acc["supernode_g"] == pytest.approx(np.mean(ok["sg"]))
     assert list(summary["experiments"]) == ["mapping", "baseline", "kidnap"]
     assert summary["replay"]["frames"] == 25 * 30
+    # the figures over time (docs/model.md §10): every one of the replay's frames has a room truth
+    assert summary["time_frames"]["supernode"] == 25 * 30 and 0 < summary["time_frames"]["node"] < 25 * 30
+    assert 0 <= summary["time_accuracy"]["supernode_g"] <= 1
+
+
+def test_the_demo_prints_the_figures_over_time(demo_dir):
+    _, r = demo_dir
+    assert "supernode MAP, over time" in r.stdout and "of 750 frames" in r.stdout
 
 
 def test_the_demo_builds_a_map_and_localizes_on_it(demo_dir):

@@ -220,6 +220,8 @@ def run(args) -> int:
                          "dropped_views": result.figures["dropped_views"], "labels": result.labels,
                          "recording": {"frames": summ.frames, "megabytes": summ.size_bytes / 1e6,
                                        "seconds": summ.duration}}
+    # MAP accuracy over time (docs/model.md §10): the replay has each frame's truth, the records alone do not
+    summary.update({k: result.figures[k] for k in ("time_accuracy", "time_frames") if k in result.figures})
     atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2, default=str))
     if not args.keep_recording and os.path.exists(rec_path):
         os.unlink(rec_path)
