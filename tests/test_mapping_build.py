@@ -650,6 +650,18 @@ def test_the_pipelines_min_view_frames_is_refused_for_map_building():
     with pytest.raises(MappingError, match=r"^--pipeline-setting min_view_frames: map building has its own .*"
                                            r"set --setting min_view_frames=N$"):
         refuse_pipeline_min_view({"min_view_frames": 3}, "--pipeline-setting ", "--setting min_view_frames=N")
+    with pytest.raises(MappingError, match=r"^--pipeline-setting min_view_s: map building has its own min_view_frames"):
+        refuse_pipeline_min_view({"min_view_s": 0.2}, "--pipeline-setting ", "--setting min_view_frames=N")
+
+
+def test_map_building_counts_frames_whatever_the_pipelines_min_view_s():
+    """§16 "Views and stops": the builder's segmenter takes mapping's own minimum in frames and no min_view_s,
+    so a pipeline configuration with one builds the same views."""
+    from semloc.pipeline import PipelineConfig
+
+    world = load_map(UC3M)
+    b = MapBuilder(world.objects, world.scenes, pipeline=PipelineConfig(min_view_s=2.0))
+    assert b.segmenter.cfg.min_view_s == 0.0 and b.segmenter.cfg.min_view_frames == 1  # flicker: every view
 
 
 def test_close_loops_finds_a_revisit_beyond_the_gate_by_its_constellation():

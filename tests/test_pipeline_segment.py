@@ -160,3 +160,30 @@ def test_a_view_is_cut_at_exactly_max_view_s_whatever_the_epoch(world, start):
     then the rest. Stamps summed in floats from the start (0.1 added 60 times is 5.999999999999998 s)."""
     pipe = Pipeline(world, load_models=False)
     assert feed_stamps(pipe, [("chair", 70)], summed(start, 0.1)) == [61, 9]
+
+
+def test_min_view_s_drops_views_seen_over_less_time_whatever_the_frame_rate(world):
+    """docs/model.md §11: min_view_s bounds the time from a view's first to last sighting, so a flicker of 3
+    frames is dropped at 30 Hz (0.067 s) as it is at 10 Hz by min_view_frames alone; 0 leaves it to frames."""
+    at30 = lambda k: k / 30  # noqa: E731
+    plan = [("chair", 3), (None, 30), ("table", 7), (None, 30), ("monitor", 6), (None, 30)]
+    assert feed_stamps(Pipeline(world, load_models=False, config=PipelineConfig(min_view_s=0.0)), plan, at30) == [3, 7, 6]
+    timed = Pipeline(world, load_models=False, config=PipelineConfig(min_view_s=0.2))
+    assert feed_stamps(timed, plan, at30) == [7]  # 7 frames span 0.2 s; 6 span 0.167 s
+    assert timed.segmenter.dropped_views == 2
+
+
+@pytest.mark.parametrize("epoch_ns", EPOCHS_NS)
+def test_min_view_s_of_exactly_the_span_keeps_the_view_whatever_the_epoch(world, epoch_ns):
+    """Three frames at 10 Hz span exactly 0.2 s: min_view_s 0.2 keeps them on every epoch (§11 "Equal times"),
+    so at 10 Hz it drops nothing that min_view_frames 3 keeps."""
+    pipe = Pipeline(world, load_models=False, config=PipelineConfig(min_view_s=0.2))
+    at = lambda k: (epoch_ns + k * 100_000_000) / 1e9  # noqa: E731
+    assert feed_stamps(pipe, [("chair", 3), (None, 5), ("table", 2), (None, 5)], at) == [3]
+
+
+def test_min_view_s_is_checked_like_every_setting():
+    from semloc.core import ParamError
+
+    with pytest.raises(ParamError, match="min_view_s"):
+        PipelineConfig().updated({"min_view_s": -0.1})

@@ -272,9 +272,10 @@ def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> No
     building) sets ``min_view_frames``: map building has its own (``MappingConfig.min_view_frames``), so the
     pipeline's would be silently ignored. ``where``: what precedes the name in the message (a flag and a space, or a parameter prefix);
     ``instead``: how to set mapping's own."""
-    if "min_view_frames" in (pipeline_overrides or ()):
-        raise MappingError(f"{where}min_view_frames: map building has its own min_view_frames (default "
-                           f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")
+    for name in ("min_view_frames", "min_view_s"):
+        if name in (pipeline_overrides or ()):
+            raise MappingError(f"{where}{name}: map building has its own min_view_frames (default "
+                               f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")
 
 
 class MapBuilder:
@@ -302,10 +303,12 @@ class MapBuilder:
                 raise MappingError(f"co-occurrence matrix of shape {cm.shape}: room context needs one positive row "
                                    f"per object class ({len(self.objects)})")
             self.cooccurrence = cm
-        # the views of map building: the pipeline's rules, with mapping's own minimum length (§16)
-        # (with ``flicker`` the segmenter keeps every view and the builder applies min_view_frames: §16 "Flicker")
+        # the views of map building: the pipeline's rules, with mapping's own minimum length (§16), in frames
+        # only (the pipeline's min_view_s plays no part); with ``flicker`` the segmenter keeps every view and
+        # the builder applies min_view_frames (§16 "Flicker")
         self.segmenter = ViewSegmenter(pipeline.updated(
-            {"min_view_frames": 1 if self.cfg.flicker else self.cfg.min_view_frames}), self.objects)
+            {"min_view_frames": 1 if self.cfg.flicker else self.cfg.min_view_frames, "min_view_s": 0.0}),
+            self.objects)
         self._short: list = []  # the short views of the current flicker run (§16 "Flicker")
         self._front: list = []  # ... of a run too short to pool, kept for the front of the next stop
         self.instances: list[_Instance] = []

@@ -50,6 +50,9 @@ class PipelineConfig(ParamTable):
     view_gap_s: float = param(0.3, "a view ends when its class has not been seen for longer than this (s)", "§11",
                               low=0.0, high=3600.0)
     min_view_frames: int = param(3, "a view seen in fewer frames is spurious and dropped", "§11", low=1)
+    min_view_s: float = param(0.2, "a view whose class was seen over less than this time (s, first to last sighting) "
+                                   "is spurious and dropped too; 0: min_view_frames alone decides", "§11", low=0.0,
+                              high=3600.0)
     max_view_s: float = param(6.0, "a view is cut into a step when it has lasted this long (s)", "§11", low=1e-3,
                               high=3600.0)
     secondary_fraction: float = param(0.5, "another class seen in this fraction of a view's frames is a secondary "
@@ -181,8 +184,11 @@ class ViewSegmenter:
         # trailing frames after the last sighting belong to the gap, not the view
         while self.frames and self.cls is not None and not self._seen(self.frames[-1]):
             self.frames.pop()
-        seen = sum(1 for f in self.frames if self._seen(f))
-        obs = [self._emit(seen)] if seen >= self.cfg.min_view_frames else []
+        sightings = [f.t for f in self.frames if self._seen(f)]
+        seen = len(sightings)
+        long_enough = seen >= self.cfg.min_view_frames and (
+            self.cfg.min_view_s <= 0 or sightings[-1] - sightings[0] >= self.cfg.min_view_s - STAMP_TOL_S)
+        obs = [self._emit(seen)] if long_enough else []
         if not obs and self.frames:
             self.dropped_views += 1
         self.frames, self.cls, self.last_seen = [], None, None

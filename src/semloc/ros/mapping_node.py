@@ -21,8 +21,8 @@ serves to ``semloc monitor``) and ``~markers`` (RViz). ``save_map``
 (semloc/SaveMap) writes it atomically (the view still open included);
 ``~mark_room`` (semloc/MarkRoom) marks the room. Nothing here computes the map:
 that is :mod:`semloc.mapping`; the parameters of the builder (``~mapping/NAME``)
-and of the view segmentation (``~pipeline/NAME``, all but ``min_view_frames``: map building has its own,
-``~mapping/min_view_frames``) come from their tables.
+and of the view segmentation (``~pipeline/NAME``, all but ``min_view_frames`` and ``min_view_s``: map building
+has its own, ``~mapping/min_view_frames``) come from their tables.
 """
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ PARAMS = [
                                       "none that near: the frame has no pose and locates nothing"),
     diagnostics_param(),
 ] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
-  + [q for q in CONFIG_PARAMS if q.name != "pipeline/min_view_frames"]  # map building's own: ~mapping/min_view_frames
+  + [q for q in CONFIG_PARAMS if q.name not in ("pipeline/min_view_frames", "pipeline/min_view_s")]  # map building's own: ~mapping/min_view_frames
 
 INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
