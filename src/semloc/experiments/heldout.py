@@ -269,8 +269,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         params = parse_param_overrides(a.param)
         from semloc.pipeline.segment import PipelineConfig
 
-        settings = parse_param_overrides(a.setting, PipelineConfig, "--setting")
-        PipelineConfig().updated(settings)  # a bad value fails here, before minutes of simulation
+        settings = parse_param_overrides(a.setting, PipelineConfig, "--setting")  # checked here, before simulating
     except CLIError as exc:
         p.error(str(exc))
     try:  # before minutes of simulation

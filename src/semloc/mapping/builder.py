@@ -267,12 +267,17 @@ class _Visit:
     t_mid: float = math.nan  # the middle of the view: the time its room mark is looked up at
 
 
+#: The pipeline's view settings that map building replaces with its own minimum in frames (§16 "Views and
+#: stops"): setting them for map building would be silently ignored, so they are refused.
+OWN_VIEW_MINIMUM = ("min_view_frames", "min_view_s")
+
+
 def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> None:
     """MappingError when ``pipeline_overrides`` (names of view-segmentation settings a user gave for map
     building) sets ``min_view_frames``: map building has its own (``MappingConfig.min_view_frames``), so the
     pipeline's would be silently ignored. ``where``: what precedes the name in the message (a flag and a space, or a parameter prefix);
     ``instead``: how to set mapping's own."""
-    for name in ("min_view_frames", "min_view_s"):
+    for name in OWN_VIEW_MINIMUM:
         if name in (pipeline_overrides or ()):
             raise MappingError(f"{where}{name}: map building has its own min_view_frames (default "
                                f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")

@@ -38,9 +38,9 @@ from semloc.ros.pipeline_setup import CONFIG_PARAMS, config_of
 from semloc.ros.room_marks import RoomMarkPublisher
 
 try:  # the builder's settings table (semloc.mapping, above the pipeline)
-    from semloc.mapping.builder import MappingConfig
+    from semloc.mapping.builder import OWN_VIEW_MINIMUM, MappingConfig
 except ImportError:  # pragma: no cover - a checkout without semloc.mapping
-    MappingConfig = None
+    MappingConfig, OWN_VIEW_MINIMUM = None, ()
 
 PARAMS = [
     Param("template", "", str, "a map file whose object classes and scene names the built map uses (required; "
@@ -57,7 +57,7 @@ PARAMS = [
                                       "none that near: the frame has no pose and locates nothing"),
     diagnostics_param(),
 ] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
-  + [q for q in CONFIG_PARAMS if q.name not in ("pipeline/min_view_frames", "pipeline/min_view_s")]  # map building's own: ~mapping/min_view_frames
+  + [q for q in CONFIG_PARAMS if q.name.removeprefix("pipeline/") not in OWN_VIEW_MINIMUM]  # map building's own: ~mapping/min_view_frames
 
 INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),
