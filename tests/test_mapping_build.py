@@ -652,6 +652,9 @@ def test_the_pipelines_min_view_frames_is_refused_for_map_building():
         refuse_pipeline_min_view({"min_view_frames": 3}, "--pipeline-setting ", "--setting min_view_frames=N")
     with pytest.raises(MappingError, match=r"^--pipeline-setting min_view_s: map building has its own min_view_frames"):
         refuse_pipeline_min_view({"min_view_s": 0.2}, "--pipeline-setting ", "--setting min_view_frames=N")
+    with pytest.raises(MappingError, match=r"^~pipeline/scene_context: map building does not use the scene "
+                                           r"posteriors"):
+        refuse_pipeline_min_view({"scene_context": "room"}, "~pipeline/", "~mapping/min_view_frames")
 
 
 def test_map_building_counts_frames_whatever_the_pipelines_min_view_s():

@@ -49,6 +49,58 @@ def reclassify(P0: np.ndarray, Cm: np.ndarray, detections: Sequence[tuple[int, f
     return num / z
 
 
+def view_log_likelihood(Cm: np.ndarray, detections: Sequence[tuple[int, float]]) -> np.ndarray:
+    """docs/model.md §7 "Room context": the log object likelihood of one view, Σ_d log L_k(d).
+
+    Parameters
+    ----------
+    Cm : ndarray, shape (C, K)
+        The co-occurrence matrix P(O_c | ξ_k).
+    detections : sequence of (int, float)
+        The view's detections as (class index, confidence p); each gives
+        L_k = p·Cm[c, k] + (1 − p)/C (:func:`object_likelihood`).
+
+    Returns
+    -------
+    logL : ndarray, shape (K,)
+        Zeros for a view without detections.
+    """
+    Cm = np.asarray(Cm, dtype=float)
+    out = np.zeros(Cm.shape[1])
+    for c, p in detections:
+        out += np.log(object_likelihood(Cm, c, p))
+    return out
+
+
+def context_posterior(scene: np.ndarray, log_context: np.ndarray) -> np.ndarray:
+    """docs/model.md §7 "Room context": a step's P(ξ | O) times the object likelihoods of the room's earlier
+    views, P_ctx(ξ_k) ∝ P(ξ_k | O)·exp(Λ_k), with Λ the sum of their :func:`view_log_likelihood`.
+
+    Parameters
+    ----------
+    scene : ndarray, shape (K,)
+        The step's own scene posterior (sums to 1).
+    log_context : ndarray, shape (K,)
+        Λ; zeros leave ``scene`` as it is.
+
+    Returns
+    -------
+    post : ndarray, shape (K,)
+        Normalized; ``scene`` unchanged when the product vanishes or is not finite.
+    """
+    scene = np.asarray(scene, dtype=float)
+    lam = np.asarray(log_context, dtype=float)
+    if scene.shape != lam.shape:
+        raise ValueError(f"scene has {scene.shape} entries, the context {lam.shape}")
+    if not np.all(np.isfinite(lam)):
+        return scene.copy()
+    num = scene * np.exp(lam - lam.max())
+    z = num.sum()
+    if not np.isfinite(z) or z <= 0.0:
+        return scene.copy()
+    return num / z
+
+
 def context_factor(Cm: np.ndarray, others: Sequence[int]) -> np.ndarray:
     """docs/model.md §16 "Room context": how much the other objects of a room make each class more or less
     likely than it is anywhere, f[c] = P(c | O') / P(c).

@@ -270,6 +270,8 @@ class _Visit:
 #: The pipeline's view settings that map building replaces with its own minimum in frames (§16 "Views and
 #: stops"): setting them for map building would be silently ignored, so they are refused.
 OWN_VIEW_MINIMUM = ("min_view_frames", "min_view_s")
+#: Pipeline settings that act on the scene posteriors, which map building does not read: refused as well.
+SCENE_ONLY = ("scene_context",)
 
 
 def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> None:
@@ -281,6 +283,10 @@ def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> No
         if name in (pipeline_overrides or ()):
             raise MappingError(f"{where}{name}: map building has its own min_view_frames (default "
                                f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")
+    for name in SCENE_ONLY:
+        if name in (pipeline_overrides or ()):
+            raise MappingError(f"{where}{name}: map building does not use the scene posteriors it acts on "
+                               "(docs/model.md §16); it is a setting of localization")
 
 
 class MapBuilder:

@@ -16,7 +16,7 @@ JSON is made only where JSON is written (:func:`semloc.pipeline.records.step_rec
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -25,6 +25,7 @@ from semloc.core import Detection, Params, SemanticLocalizer, StepResult, WorldM
 from semloc.core.detection import ProbabilityError, check_distribution
 from semloc.core.model import entropy
 from semloc.core.pose import metric_pose, position_prior
+from semloc.core.scene import context_posterior, view_log_likelihood
 from semloc.errors import SemlocError
 from semloc.pipeline.segment import FrameObs, Observation, PipelineConfig, ViewSegmenter
 
@@ -109,6 +110,10 @@ class Pipeline:
         self.recognizer = recognizer
         self.localizer = SemanticLocalizer(world, self.params, semantic=semantic, initial_node=initial_node)
         self.segmenter = ViewSegmenter(config, world.objects)
+        self._models_dir = models_dir
+        self._context_cm: Optional[np.ndarray] = getattr(recognizer, "Cm", None)
+        self._context: Optional[np.ndarray] = None  # Λ of scene_context "room" (docs/model.md §11)
+        self._door_classes = {n.object for n in world.nodes if n.kind == "door"}
         self.steps = 0
         self.frames = 0
         self.last: Optional[FrameResult] = None
@@ -125,6 +130,7 @@ class Pipeline:
             raise PipelineInputError(str(exc)) from None
         self.segmenter.reset()
         self.evidence = {}
+        self._context = None
 
     def belief(self) -> tuple:
         """(StepResult, SemanticPose) of the current prior — what a reset leaves — with
@@ -275,6 +281,7 @@ class Pipeline:
         prev = self.last
         step, pose, obs = (prev.step, prev.pose, prev.observation) if prev else (None, None, None)
         for obs in obs_list:
+            obs = self._in_context(obs)
             evidence, self.evidence = self.evidence, {}
             step = self.localizer.step(obs.detections, obs.heading, obs.scene, level_evidence=evidence)
             pose = self._pose(step, self.steps, obs.t)
@@ -285,6 +292,31 @@ class Pipeline:
             self.frames += 1
         self.last = res
         return res
+
+    def _in_context(self, obs: Observation) -> Observation:
+        """``scene_context`` "room" (docs/model.md §11, "Room context"): the step's P(ξ | O) times the object
+        likelihoods of the earlier views since the last door view; then this view's join them."""
+        if self.config.scene_context != "room":
+            self._context = None
+            return obs
+        Cm = self._cooccurrence()
+        if obs.cls is not None and obs.cls in self._door_classes:
+            self._context = None
+        out = obs
+        if obs.scene is not None and self._context is not None:
+            out = replace(obs, scene=context_posterior(obs.scene, self._context), scene_view=obs.scene)
+        index = self.world.object_index
+        lam = view_log_likelihood(Cm, [(index[d.cls], float(d.p)) for d in obs.detections])
+        self._context = lam if self._context is None else self._context + lam
+        return out
+
+    def _cooccurrence(self) -> np.ndarray:
+        """Cm over the map's classes × scenes: the recognizer's, else the models' co-occurrence file."""
+        if self._context_cm is None:
+            from semloc.perception.recognizer import load_cooccurrence
+
+            self._context_cm = load_cooccurrence(self._models_dir, self.world.objects, self.world.scenes)
+        return self._context_cm
 
     def _pose(self, s: StepResult, index: int, t: float) -> SemanticPose:
         w = self.world

@@ -42,6 +42,8 @@ def step_record(world: WorldMap, res: FrameResult, header: bool = False) -> Opti
         extra["p0"] = obs.p0.tolist()
     if obs.scene is not None:
         extra["scene"] = obs.scene.tolist()
+    if obs.scene_view is not None:
+        extra["scene_view"] = obs.scene_view.tolist()
     truth = None
     if obs.truth:
         truth = {k: obs.truth.get(k) for k in ("node", "supernode", "scene") if obs.truth.get(k) is not None} or None

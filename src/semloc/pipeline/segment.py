@@ -57,6 +57,9 @@ class PipelineConfig(ParamTable):
                               high=3600.0)
     secondary_fraction: float = param(0.5, "another class seen in this fraction of a view's frames is a secondary "
                                            "detection of its step", "§11", low=0.0, high=1.0)
+    scene_context: str = param("none", '"room": a step\'s P(ξ | O) also counts the objects of the views before it '
+                                        'since the last door view (the co-occurrence of the models); "none": the '
+                                        "step's own frames only (the paper)", "§11", choices=("none", "room"))
 
 
 @dataclass
@@ -89,6 +92,7 @@ class Observation:
     heading: Optional[float]
     truth: Optional[dict]
     n_seen: int = 0  # frames in which its class was detected (the count min_view_frames is checked against)
+    scene_view: Optional[np.ndarray] = None  # the view's own P(ξ | O) when scene_context changed ``scene``
 
 
 def circular_mean(angles) -> Optional[float]:

@@ -22,7 +22,8 @@ serves to ``semloc monitor``) and ``~markers`` (RViz). ``save_map``
 ``~mark_room`` (semloc/MarkRoom) marks the room. Nothing here computes the map:
 that is :mod:`semloc.mapping`; the parameters of the builder (``~mapping/NAME``)
 and of the view segmentation (``~pipeline/NAME``, all but ``min_view_frames`` and ``min_view_s``: map building
-has its own, ``~mapping/min_view_frames``) come from their tables.
+has its own, ``~mapping/min_view_frames``; and but ``scene_context``: map building reads no scene posterior) come
+from their tables.
 """
 from __future__ import annotations
 
@@ -38,9 +39,9 @@ from semloc.ros.pipeline_setup import CONFIG_PARAMS, config_of
 from semloc.ros.room_marks import RoomMarkPublisher
 
 try:  # the builder's settings table (semloc.mapping, above the pipeline)
-    from semloc.mapping.builder import OWN_VIEW_MINIMUM, MappingConfig
+    from semloc.mapping.builder import OWN_VIEW_MINIMUM, SCENE_ONLY, MappingConfig
 except ImportError:  # pragma: no cover - a checkout without semloc.mapping
-    MappingConfig, OWN_VIEW_MINIMUM = None, ()
+    MappingConfig, OWN_VIEW_MINIMUM, SCENE_ONLY = None, (), ()
 
 PARAMS = [
     Param("template", "", str, "a map file whose object classes and scene names the built map uses (required; "
@@ -57,7 +58,7 @@ PARAMS = [
                                       "none that near: the frame has no pose and locates nothing"),
     diagnostics_param(),
 ] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
-  + [q for q in CONFIG_PARAMS if q.name.removeprefix("pipeline/") not in OWN_VIEW_MINIMUM]  # map building's own: ~mapping/min_view_frames
+  + [q for q in CONFIG_PARAMS if q.name.removeprefix("pipeline/") not in OWN_VIEW_MINIMUM + SCENE_ONLY]  # map building's own: ~mapping/min_view_frames
 
 INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),

@@ -80,7 +80,8 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
         except ModelError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
 
-    return Pipeline(world, params=params, semantic=p["semantic"], config=config_of(p), load_models=False)
+    return Pipeline(world, params=params, semantic=p["semantic"], config=config_of(p), load_models=False,
+                    models_dir=p.get("models") or None)
 
 
 def detector_of(p: dict):
