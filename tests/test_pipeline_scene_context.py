@@ -157,3 +157,19 @@ def test_room_context_on_a_real_recording_matches_a_literal_reference(tmp_path):
         earlier.append(ra["detections"])
     assert changed > 5
     json.dumps(b)  # records stay JSON
+
+
+def test_room_context_without_a_cooccurrence_file_is_an_error_at_once(tmp_path):
+    """A pipeline without a recognizer reads the co-occurrence file when it is made (or switched to "room"), so a
+    bad models directory is refused before any frame, naming the file; "none" needs no file."""
+    from semloc.perception import PerceptionError
+
+    world = load_map(UC3M)
+    empty = tmp_path / "models"
+    empty.mkdir()
+    with pytest.raises(PerceptionError, match="cooccurrence"):
+        Pipeline(world, load_models=False, models_dir=str(empty), config=PipelineConfig(scene_context="room"))
+    pipe = Pipeline(world, load_models=False, models_dir=str(empty))
+    with pytest.raises(PerceptionError, match="cooccurrence"):
+        pipe.update(config=PipelineConfig(scene_context="room"))
+    assert pipe.config.scene_context == "none"  # the refused settings did not take effect

@@ -114,6 +114,8 @@ class Pipeline:
         self._context_cm: Optional[np.ndarray] = getattr(recognizer, "Cm", None)
         self._context: Optional[np.ndarray] = None  # Λ of scene_context "room" (docs/model.md §11)
         self._door_classes = {n.object for n in world.nodes if n.kind == "door"}
+        if config.scene_context == "room":
+            self._cooccurrence()  # a missing or corrupt co-occurrence file is an error now, not at the first step
         self.steps = 0
         self.frames = 0
         self.last: Optional[FrameResult] = None
@@ -211,6 +213,8 @@ class Pipeline:
             self.params = params
             self.localizer.set_params(params)
         if config is not None:
+            if config.scene_context == "room":
+                self._cooccurrence()  # before anything changes: a ModelError leaves the old settings
             self.config = config
             self.segmenter.cfg = config
 

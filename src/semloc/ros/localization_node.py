@@ -49,6 +49,7 @@ import sys
 import threading
 import time
 
+from semloc.errors import SemlocError
 from semloc.ros.common import (COMMON_INTERFACE, BadMessages, Diagnostics, Iface, OdomBuffer, Param, ParamError,
                                RateMeter, diagnostics_param, fatal, rate_status, read_params)
 from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline
@@ -246,7 +247,11 @@ class LocalizationNode:
             if what == "model":
                 self.pipeline.update(params=new)
             else:
-                self.pipeline.update(config=new)
+                try:
+                    self.pipeline.update(config=new)
+                except SemlocError as exc:  # scene_context room without a readable co-occurrence file
+                    rospy.logwarn(f"localization_node: dynamic_reconfigure refused: {exc}")
+                    new = current
         changed = {k: v for k, v in new.as_dict().items() if current.as_dict().get(k) != v}
         if changed:
             rospy.loginfo(f"localization_node: {what} parameters now {changed} (from the next step)")

@@ -80,8 +80,13 @@ def make_pipeline(p: dict, need_recognizer: bool = False):
         except ModelError as exc:
             raise ParamError(f"parameter ~models={p['models']!r}: {exc}") from None
 
-    return Pipeline(world, params=params, semantic=p["semantic"], config=config_of(p), load_models=False,
-                    models_dir=p.get("models") or None)
+    from semloc.perception import PerceptionError
+
+    try:
+        return Pipeline(world, params=params, semantic=p["semantic"], config=config_of(p), load_models=False,
+                        models_dir=p.get("models") or None)
+    except (FileNotFoundError, PerceptionError) as exc:  # ~pipeline/scene_context room reads the co-occurrence
+        raise ParamError(f"parameter ~models={p.get('models', '')!r}: {exc}") from None
 
 
 def detector_of(p: dict):
