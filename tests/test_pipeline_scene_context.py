@@ -173,3 +173,18 @@ def test_room_context_without_a_cooccurrence_file_is_an_error_at_once(tmp_path):
     with pytest.raises(PerceptionError, match="cooccurrence"):
         pipe.update(config=PipelineConfig(scene_context="room"))
     assert pipe.config.scene_context == "none"  # the refused settings did not take effect
+
+
+def test_the_localization_nodes_pipeline_takes_scene_context_and_the_models_cooccurrence():
+    """localization_node (no recognizer: its frames come from recognition_node) with ~pipeline/scene_context room
+    reads the co-occurrence of ~models (here the shipped ones) and applies it as replay does."""
+    from semloc.ros.pipeline_setup import CONFIG_PARAMS, PIPELINE_PARAMS, make_pipeline
+
+    p = {q.name: q.default for q in PIPELINE_PARAMS + CONFIG_PARAMS}
+    p.update({"map": UC3M, "pipeline/scene_context": "room"})
+    pipe = make_pipeline(p)
+    assert pipe.recognizer is None and pipe.config.scene_context == "room"
+    world = pipe.world
+    np.testing.assert_array_equal(pipe._cooccurrence(), load_cooccurrence(None, world.objects, world.scenes))
+    p["pipeline/scene_context"] = None  # unset: the table's default
+    assert make_pipeline(p).config.scene_context == PipelineConfig().scene_context
