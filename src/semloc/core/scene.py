@@ -9,6 +9,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+__all__ = ["context_factor", "context_posterior", "cooccurrence", "count_cooccurrence", "object_likelihood",
+           "reclassify", "view_log_likelihood"]
+
 
 def cooccurrence(counts: np.ndarray) -> np.ndarray:
     """docs/model.md §7: Cm[c, k] = (n_ck + 1) / Σ_c' (n_c'k + 1)."""
