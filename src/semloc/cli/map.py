@@ -141,7 +141,9 @@ def format_summary(s: dict) -> str:
         if sc:
             extra += (f"; odometry scale {sc['scale']:.4f} (from depth)" if sc["applied"] else
                       f"; odometry scale not corrected (estimate {sc['estimate']:.4f} from {sc['runs']} runs)")
-        lines.append(f"{t['path']}: {t['frames']} frames ({t['frames_no_pose']} without odometry, skipped), "
+        rate = (f"; {t['frames_skipped']} skipped to keep to max_rate_hz, docs/model.md §16" if t.get("frames_skipped")
+                else "")
+        lines.append(f"{t['path']}: {t['frames']} frames ({t['frames_no_pose']} without odometry, skipped{rate}), "
                      f"{t['views']} views, {t['marks']} room marks{extra}")
     per = ", ".join(f"{c} {n}" for c, n in sorted(s["per_class"].items()))
     beside = (f"; {s['nodes_seen_beside']} kept by the frames that saw them beside another object"
@@ -168,7 +170,8 @@ def format_summary(s: dict) -> str:
         if wl["on"] and wo.get("on"):
             lines.append(f"wall odometry: {wo['frames_used']} frames corrected the heading, {wo['frames_rejected']} "
                          f"outside the gate, {wo['relocks']} relocks")
-    lines.append(f"frames used: {s['frames'] - s['frames_no_pose']} of {s['frames']}; detections located "
+    used = s["frames"] - s["frames_no_pose"] - s.get("frames_skipped", 0)
+    lines.append(f"frames used: {used} of {s['frames']}; detections located "
                  f"{s['detections_located']}, not located {s['detections_unlocated']}; views without a "
                  f"position {s['views_unlocated']}; drift corrections {s['corrections']}")
     return "\n".join(lines)

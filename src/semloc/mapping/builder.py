@@ -57,6 +57,9 @@ class MappingConfig(ParamTable):
                                  "a view with fewer frames of its class is short: dropped, or pooled with the short "
                                  "views next to it (flicker) (map building's own; its default is the pipeline's)",
                                  "§16", low=1)
+    max_rate_hz: float = param(5.0, "frames are taken at most this often (Hz; a faster camera's frames in between "
+                                    "are skipped): the frame counts above (min_frames, min_view_frames, ...) were set "
+                                    "on 5 Hz tours; 0: every frame", "§16", low=0.0, high=1000.0)
     max_range: float = param(8.0, "detections farther than this from the camera (m) are not located", "§16",
                              low=0.1, high=100.0)
     correct_drift: bool = param(True, "on a re-observation of an instance seen far back, shift later positions "
@@ -341,7 +344,9 @@ class MapBuilder:
                        "detections_unlocated": 0, "views": 0, "views_unlocated": 0, "views_relabelled": 0,
                        "corrections": 0, "frames_with_walls": 0, "frames_with_vanishing_walls": 0,
                        "views_short_dropped": 0, "views_pooled": 0, "views_short_joined": 0,
-                       "nodes_context_relabelled": 0, "doors_not_passed": 0, "nodes_passage_relabelled": 0}
+                       "nodes_context_relabelled": 0, "doors_not_passed": 0, "nodes_passage_relabelled": 0,
+                       "frames_skipped": 0}
+        self._last_taken: Optional[float] = None  # the stamp of this tour's last frame taken (max_rate_hz)
 
     # ------------------------------------------------------------------ input
     def add_mark(self, mark) -> None:
@@ -366,6 +371,16 @@ class MapBuilder:
         self.tour += 1
         self.correction = np.zeros(2)
         self._last_xy = None
+        self._last_taken = None
+
+    def takes(self, t: float) -> bool:
+        """Whether :meth:`add_frame` will use a frame stamped ``t`` (§16 "Frame rate"): with ``max_rate_hz`` > 0,
+        only when at least 1/max_rate_hz (− 1 ms) has passed since the last frame taken in this tour, or the
+        stamp went back. Callers may skip the recognition of a frame it will not take."""
+        rate = self.cfg.max_rate_hz
+        if rate <= 0 or self._last_taken is None or t < self._last_taken:
+            return True
+        return t - self._last_taken >= 1.0 / rate - STAMP_TOL_S
 
     def add_frame(self, t: float, detections, pose: Optional[tuple], seq: int = -1,
                   wall: Optional[float] = None, wall_source: str = "depth") -> list[View]:
@@ -378,6 +393,10 @@ class MapBuilder:
         if wall_source not in ("depth", "vanishing"):
             raise ValueError(f"wall_source: {wall_source!r} is neither 'depth' nor 'vanishing'")
         self.counts["frames"] += 1
+        if not self.takes(float(t)):
+            self.counts["frames_skipped"] += 1
+            return []
+        self._last_taken = float(t)
         if pose is None:
             self.counts["frames_no_pose"] += 1
         else:

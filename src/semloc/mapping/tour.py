@@ -102,6 +102,12 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
                 frames = progress(frames, total=drv.frame_count(), desc=os.path.basename(path))
             n = 0
             for frame in frames:
+                if not b.takes(frame.t):  # max_rate_hz: not recognized at all; add_frame counts it as skipped
+                    b.add_frame(frame.t, [], None, frame.seq)
+                    n += 1
+                    if max_frames and n >= max_frames:
+                        break
+                    continue
                 dets = None
                 if det.external:
                     dets = det.detections_for(getattr(frame, "stamp_ns", None), frame.seq, frame.t)
@@ -122,7 +128,7 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
             b.world()
         except MappingError as exc:
             raise MappingError(f"{path}: {exc}") from None
-        info = {"path": path, **{key: b.counts[key] for key in ("frames", "frames_no_pose", "views")},
+        info = {"path": path, **{key: b.counts[key] for key in ("frames", "frames_skipped", "frames_no_pose", "views")},
                 "marks": len(b.marks)}
         sc = b.scales().get(b.tour)
         if sc is not None:

@@ -240,7 +240,10 @@ class MappingNode:
             self.bad.drop(topic, exc)
             return
         pose = self.pose_at(stamp)
-        wall, source = self.wall_at(stamp, dets) if self.sub_depth is not None and pose is not None else (None, None)
+        with self.lock:  # ~mapping/max_rate_hz: a frame the builder will skip needs no wall measurement
+            takes = self.builder.takes(stamp * 1e-9)
+        measure = takes and self.sub_depth is not None and pose is not None
+        wall, source = self.wall_at(stamp, dets) if measure else (None, None)
         try:
             with self.lock:
                 views = self.builder.add_frame(stamp * 1e-9, dets, pose, int(msg.header.seq), wall=wall,
