@@ -128,7 +128,8 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
             b.world()
         except MappingError as exc:
             raise MappingError(f"{path}: {exc}") from None
-        info = {"path": path, **{key: b.counts[key] for key in ("frames", "frames_skipped", "frames_no_pose", "views")},
+        info = {"path": path,
+                **{key: b.counts[key] for key in ("frames", "frames_skipped", "frames_no_pose", "views")},
                 "marks": len(b.marks)}
         sc = b.scales().get(b.tour)
         if sc is not None:

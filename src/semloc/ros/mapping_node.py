@@ -58,7 +58,8 @@ PARAMS = [
                                       "none that near: the frame has no pose and locates nothing"),
     diagnostics_param(),
 ] + (table_params(MappingConfig, prefix="mapping/", inherit=False) if MappingConfig is not None else []) \
-  + [q for q in CONFIG_PARAMS if q.name.removeprefix("pipeline/") not in OWN_VIEW_MINIMUM + SCENE_ONLY]  # map building's own: ~mapping/min_view_frames
+  + [q for q in CONFIG_PARAMS  # not the view minimum (map building's own: ~mapping/min_view_frames), nor scene_context
+     if q.name.removeprefix("pipeline/") not in OWN_VIEW_MINIMUM + SCENE_ONLY]
 
 INTERFACE = COMMON_INTERFACE + [
     Iface("sub", "detections", "semloc/DetectionArray", "the image's detections with their 3-D positions"),

@@ -26,8 +26,9 @@ RECOGNITION_PARAMS = [
 PIPELINE_PARAMS = [
     Param("map", "", str, "the map file (YAML, docs/map-format.md); required", path=True),
     Param("models", "", str, "if set, check at start that these trained recognizers cover the map's "
-                             "vocabulary (what recognition_node will report); localization needs none of them but their "
-                             "co-occurrence with ~pipeline/scene_context room (default: the shipped models')",
+                             "vocabulary (what recognition_node will report); localization needs none of them "
+                             "but their co-occurrence with ~pipeline/scene_context room (default: the shipped "
+                             "models')",
           path=True),
     Param("semantic", True, bool, "fuse scene recognition in (docs/model.md §9); false = the plain HMM"),
 ] + table_params(Params)
