@@ -279,17 +279,17 @@ SCENE_ONLY = ("scene_context",)
 
 def refuse_pipeline_min_view(pipeline_overrides, where: str, instead: str) -> None:
     """MappingError when ``pipeline_overrides`` (names of view-segmentation settings a user gave for map
-    building) sets ``min_view_frames``: map building has its own (``MappingConfig.min_view_frames``), so the
-    pipeline's would be silently ignored. ``where``: what precedes the name in the message (a flag and a space, or a parameter prefix);
-    ``instead``: how to set mapping's own."""
-    for name in OWN_VIEW_MINIMUM:
+    building) sets one that map building would silently ignore: the view minimum of :data:`OWN_VIEW_MINIMUM`
+    (map building has its own, ``MappingConfig.min_view_frames``) or one of :data:`SCENE_ONLY`. ``where``: what
+    precedes the name in the message (a flag and a space, or a parameter prefix); ``instead``: how to set
+    mapping's own minimum."""
+    why = {**{n: f"map building has its own min_view_frames (default {MappingConfig().min_view_frames}, "
+                 f"docs/model.md §16); set {instead}" for n in OWN_VIEW_MINIMUM},
+           **{n: "map building does not use the scene posteriors it acts on (docs/model.md §16); it is a setting "
+                 "of localization" for n in SCENE_ONLY}}
+    for name, reason in why.items():
         if name in (pipeline_overrides or ()):
-            raise MappingError(f"{where}{name}: map building has its own min_view_frames (default "
-                               f"{MappingConfig().min_view_frames}, docs/model.md §16); set {instead}")
-    for name in SCENE_ONLY:
-        if name in (pipeline_overrides or ()):
-            raise MappingError(f"{where}{name}: map building does not use the scene posteriors it acts on "
-                               "(docs/model.md §16); it is a setting of localization")
+            raise MappingError(f"{where}{name}: {reason}")
 
 
 class MapBuilder:

@@ -65,6 +65,24 @@ def tour_marks(path: str, marks_yaml: Optional[str], scenes: Sequence[str]) -> l
     return marks
 
 
+def _recognize_and_add(b: MapBuilder, rec, det, frame) -> None:
+    """One frame of a tour: its detections (the recognizer's, or an external detector's), its odometry pose and,
+    with ``walls``, the walls' direction, into the builder ``b``."""
+    from semloc.perception.walls import frame_walls
+
+    dets = None
+    if det.external:
+        dets = det.detections_for(getattr(frame, "stamp_ns", None), frame.seq, frame.t)
+    r = rec.recognize(frame.color, frame.depth, frame.intrinsics, detections=dets)
+    pose = None
+    if frame.odom_xy is not None and frame.odom_heading is not None:
+        pose = (frame.odom_xy[0], frame.odom_xy[1], frame.odom_heading)
+    wall, source = None, None
+    if b.cfg.walls and pose is not None:
+        wall, source = frame_walls(frame.depth, frame.intrinsics, r.detections, frame.color, b.cfg.wall_vanishing)
+    b.add_frame(frame.t, r.detections, pose, frame.seq, wall=wall, wall_source=source or "depth")
+
+
 def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str], detector=None,
               models_dir: Optional[str] = None, marks: Optional[Sequence[Optional[str]]] = None,
               config: Optional[MappingConfig] = None, pipeline: PipelineConfig = PipelineConfig(),
@@ -84,7 +102,6 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
     mount = default_mount() if mount == "default" else mount
     rec = Recognizer.load(models_dir, detector).for_world(list(objects), list(scenes), "the map being built")
     det = rec.detector
-    from semloc.perception.walls import frame_walls
 
     main: Optional[MapBuilder] = None
     per_tour = []
@@ -102,24 +119,10 @@ def build_map(paths: Sequence[str], objects: Sequence[str], scenes: Sequence[str
                 frames = progress(frames, total=drv.frame_count(), desc=os.path.basename(path))
             n = 0
             for frame in frames:
-                if not b.takes(frame.t):  # max_rate_hz: not recognized at all; add_frame counts it as skipped
+                if b.takes(frame.t):
+                    _recognize_and_add(b, rec, det, frame)
+                else:  # max_rate_hz: not recognized at all; add_frame counts it as skipped
                     b.add_frame(frame.t, [], None, frame.seq)
-                    n += 1
-                    if max_frames and n >= max_frames:
-                        break
-                    continue
-                dets = None
-                if det.external:
-                    dets = det.detections_for(getattr(frame, "stamp_ns", None), frame.seq, frame.t)
-                r = rec.recognize(frame.color, frame.depth, frame.intrinsics, detections=dets)
-                pose = None
-                if frame.odom_xy is not None and frame.odom_heading is not None:
-                    pose = (frame.odom_xy[0], frame.odom_xy[1], frame.odom_heading)
-                wall, source = None, None
-                if b.cfg.walls and pose is not None:
-                    wall, source = frame_walls(frame.depth, frame.intrinsics, r.detections, frame.color,
-                                               b.cfg.wall_vanishing)
-                b.add_frame(frame.t, r.detections, pose, frame.seq, wall=wall, wall_source=source or "depth")
                 n += 1
                 if max_frames and n >= max_frames:
                     break
