@@ -270,3 +270,44 @@ def test_map_evaluate_builds_and_localizes_with_the_models_it_is_given(tmp_path,
     assert map_evaluate(args + ["--no-localization", "--out-dir", str(tmp_path / "b")]) == 0
     assert json.load(open(tmp_path / "b" / "results.json"))["models"] == "shipped"
     assert loaded and all(d is None for d in loaded), loaded
+
+
+def test_map_evaluate_map_models_build_only(tmp_path, monkeypatch, capsys):
+    """--map-models DIR: the maps are built with DIR's recognizers and the recordings localized with --models'
+    (here the shipped ones); results.json names both. A missing directory is one line and exit 2, before any
+    simulation."""
+    import shutil
+
+    from semloc.data import models_dir as shipped_models_dir
+    from semloc.mapping import tour as tour_mod
+    from semloc.mapping.evaluate import main as map_evaluate
+    from semloc.perception import recognizer as recognizer_mod
+
+    mine = tmp_path / "map-models"
+    shutil.copytree(shipped_models_dir(), mine)
+    built_with, loaded = [], []
+    real_build = tour_mod.build_map
+    real = recognizer_mod.Recognizer.load.__func__
+
+    def spy_build(*a, models_dir=None, **kw):
+        built_with.append(models_dir)
+        return real_build(*a, models_dir=models_dir, **kw)
+
+    def spy(cls, models_dir=None, *a, **kw):
+        loaded.append(models_dir)
+        return real(cls, models_dir, *a, **kw)
+
+    monkeypatch.setattr(tour_mod, "build_map", spy_build)
+    monkeypatch.setattr(recognizer_mod.Recognizer, "load", classmethod(spy))
+    args = ["--worlds", "uc3m", "--seeds", "100", "--duration", "60", "--fps", "5"]
+    assert map_evaluate(args + ["--map-models", str(mine), "--out-dir", str(tmp_path / "a")]) == 0
+    res = json.load(open(tmp_path / "a" / "results.json"))
+    assert res["models"] == "shipped" and os.path.samefile(res["map_models"], mine)
+    assert len(built_with) == 1 and os.path.samefile(built_with[0], mine)
+    assert None in loaded  # the localization's recognizers are the shipped ones
+    assert res["rows"][0]["loc_built"]["steps"] > 0
+    capsys.readouterr()
+    assert map_evaluate(args + ["--map-models", str(tmp_path / "nope"), "--out-dir", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "nope" in err and "does not exist" in err
+    assert not (tmp_path / "b").exists() or not any((tmp_path / "b").glob("*.mcap"))

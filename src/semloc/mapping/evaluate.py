@@ -182,9 +182,11 @@ def tour_truth(path: str) -> tuple[set, set]:
 
 def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, duration: Optional[float] = None,
                  config: Optional[MappingConfig] = None, localization: bool = True, root: Optional[str] = None,
-                 walk: str = "cover", models_dir: Optional[str] = None) -> dict:
+                 walk: str = "cover", models_dir: Optional[str] = None,
+                 map_models_dir: Optional[str] = None) -> dict:
     """One seed of ``key``: simulate its tour, build, compare, and localize the next seed's recording on the
-    built and the true map. ``models_dir``: the recognizers used to build and to localize (None: shipped)."""
+    built and the true map. ``models_dir``: the recognizers used to build and to localize (None: shipped);
+    ``map_models_dir``: the recognizers used to build only (None: ``models_dir``'s)."""
     from semloc.mapping.compare import compare_maps
     from semloc.mapping.tour import build_map
 
@@ -197,7 +199,8 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     # localization recording stays a random walk
     tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}-{walk}.mcap"), seed, dur, fps, walk)
     t0 = time.perf_counter()
-    built, summary = build_map([tour], truth.objects, truth.scenes, models_dir=models_dir, config=config,
+    built, summary = build_map([tour], truth.objects, truth.scenes, models_dir=map_models_dir or models_dir,
+                               config=config,
                                name=f"{key}-{seed}")
     secs = time.perf_counter() - t0
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
@@ -334,6 +337,8 @@ def add_arguments(p):
     p.add_argument("--no-localization", action="store_true", help="only build and compare")
     p.add_argument("--models", metavar="DIR", help="the recognizers' models directory used to build the maps and "
                    "to localize (default: the shipped models; e.g. one written by semloc train)")
+    p.add_argument("--map-models", metavar="DIR", help="a models directory used to build the maps only "
+                   "(default: --models'); the localization keeps --models")
     p.add_argument("--setting", action="append", metavar="NAME=VALUE", help="mapping setting")
     p.add_argument("--drift-floor", nargs="+", metavar="TOUR.mcap",
                    help="only print what odometry drift alone leaves of these simulated tours' maps (perfect "
@@ -534,6 +539,11 @@ def run(args) -> int:
         from semloc.perception.recognizer import Recognizer
 
         models = Recognizer.load(args.models).path  # a bad directory fails here, before minutes of simulation
+    map_models = None
+    if args.map_models:
+        from semloc.perception.recognizer import Recognizer
+
+        map_models = Recognizer.load(args.map_models).path
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
     source = source_version(os.path.dirname(semloc.__file__))
@@ -541,16 +551,20 @@ def run(args) -> int:
         for k, s in enumerate(seeds):
             nxt = seeds[(k + 1) % len(seeds)]
             r = evaluate_one(key, s, nxt, args.out_dir, args.fps, args.duration, cfg,
-                             localization=not args.no_localization, models_dir=models)
+                             localization=not args.no_localization, models_dir=models,
+                             map_models_dir=map_models)
             rows.append(r)
             print(json.dumps(r, default=str), file=sys.stderr, flush=True)
     summary = summarize(rows)
     atomic_write(os.path.join(args.out_dir, "results.json"),
                  json.dumps({"rows": rows, "summary": summary, "config": cfg.as_dict(), "source": source,
-                             "models": models or "shipped"}, indent=1, default=str))
+                             "models": models or "shipped", "map_models": map_models or models or "shipped"},
+                            indent=1, default=str))
     print(source_line(source) + "\n")
     if models:
         print(f"Models: {models}\n")
+    if map_models:
+        print(f"Models the maps were built with: {map_models}\n")
     print(format_summary(summary))
     print("\nPer seed:\n\n" + format_seeds(rows))
     return 0
@@ -562,10 +576,11 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     from semloc.cli import CLIError
     from semloc.core.params import ParamError
+    from semloc.perception.model_io import ModelError
 
     try:
         return run(args)
-    except (MappingError, ParamError, CLIError) as exc:  # one line, exit 2, as `semloc map evaluate`
+    except (MappingError, ParamError, CLIError, ModelError) as exc:  # one line, exit 2, as `semloc map evaluate`
         print(f"{p.prog}: error: {exc}", file=sys.stderr)
         return 2
 
