@@ -61,6 +61,30 @@ def test_a_bad_setting_is_refused_before_any_simulation(tmp_path, capsys, item, 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("args, says", [
+    (["--models", "{tmp}/no-such-models"], "--models {tmp}/no-such-models: models directory"),
+    (["--models", "{tmp}/empty"], "--models {tmp}/empty: "),
+    (["--jobs", "0"], "--jobs 0: must be at least 1"),
+    (["--fps", "0"], "--fps 0: must be a positive number"),
+    (["--duration", "nan"], "--duration nan: must be a positive number"),
+    (["--worlds", "house"], "invalid choice: 'house'"),
+])
+def test_bad_arguments_are_one_line_before_any_simulation(tmp_path, capsys, args, says):
+    """A missing or empty models directory (a traceback before), no jobs, a zero frame rate, a NaN duration and
+    an unknown world: one line, exit 2, nothing simulated or written."""
+    from semloc.experiments.heldout import main
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(tmp_path / "out"), "--seeds", "1", "--worlds", "uc3m"]
+             + [a.format(tmp=tmp_path) for a in args])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err)
+    assert "error: " in err[-1] and says.format(tmp=tmp_path) in err[-1], err
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_figures_over_time_are_summarized_and_printed_when_the_rows_have_them():
     from semloc.experiments.heldout import format_markdown
 

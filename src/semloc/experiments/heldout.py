@@ -246,13 +246,18 @@ def evaluate(out_dir: str, worlds: Sequence[str] = WORLDS, seeds: Sequence[int] 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="python -m semloc.experiments.heldout", description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="out/evaluate")
-    p.add_argument("--worlds", nargs="+", default=list(WORLDS))
-    p.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
+    p.add_argument("--out", default="out/evaluate", metavar="DIR",
+                   help="where summary.md and summary.json are written (default out/evaluate)")
+    p.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS,
+                   help=f"bundled worlds (default: {' '.join(WORLDS)})")
+    p.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS),
+                   help=f"simulation seeds (default the held-out {SEEDS[0]}-{SEEDS[-1]}; 100-299 are for "
+                        "training and tuning)")
     p.add_argument("--duration", type=float, default=DURATION_S,
                    help=f"seconds simulated per seed (default {DURATION_S:g}, as make evaluate)")
     p.add_argument("--fps", type=float, default=FPS, help=f"frames per second simulated (default {FPS:g})")
-    p.add_argument("--models", default=None)
+    p.add_argument("--models", default=None, metavar="DIR",
+                   help="trained recognizers' directory (default: the shipped models)")
     p.add_argument("--keep", action="store_true", help="keep the recordings")
     p.add_argument("--jobs", type=int, default=2, help="seeds evaluated in parallel (default 2)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -272,6 +277,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         settings = parse_param_overrides(a.setting, PipelineConfig, "--setting")  # checked here, before simulating
     except CLIError as exc:
         p.error(str(exc))
+    for name in ("duration", "fps"):
+        v = getattr(a, name)
+        if not (v > 0 and v < float("inf")):
+            p.error(f"--{name} {v:g}: must be a positive number")
+    if a.jobs < 1:
+        p.error(f"--jobs {a.jobs}: must be at least 1")
+    if a.models is not None:
+        from semloc.perception import PerceptionError, Recognizer
+
+        try:
+            Recognizer.load(a.models)
+        except PerceptionError as exc:
+            p.error(f"--models {a.models}: {exc}")
     try:  # before minutes of simulation
         check_output_dir(a.out, "--out")
     except OutputError as exc:
