@@ -103,3 +103,32 @@ def test_bundled_event_log_is_reproducible(uc3m, tmp_path):
     assert len(bundled.splitlines()) == 150
     for line in bundled.splitlines()[:5]:
         parse_event(json.loads(line), uc3m)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--steps", "0"], "--steps 0: must be at least 1"),
+    (["--steps", "-3"], "--steps -3: must be at least 1"),
+    (["--kidnap-at", "nan"], "--kidnap-at nan: must be a time"),
+    (["--kidnap-at", "-1"], "--kidnap-at -1: must be a time"),
+])
+def test_bad_counts_and_times_are_one_line(tmp_path, capsys, args, says):
+    """No steps (a traceback before) or a kidnap time that is not a time: one line, exit 2, nothing written."""
+    from semloc.sim.events import main
+
+    out = tmp_path / "ev.jsonl"
+    with pytest.raises(SystemExit) as e:
+        main(["--map", os.path.join(ROOT, "worlds", "uc3m.yaml"), "--out", str(out)] + args)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert says in err[-1] and not out.exists()
+
+
+def test_an_out_in_a_missing_directory_is_refused(tmp_path, capsys):
+    """It used to be created; --out now behaves as semloc replay's: one line naming the directory, exit 2."""
+    from semloc.sim.events import main
+
+    out = tmp_path / "no-such-dir" / "ev.jsonl"
+    assert main(["--map", os.path.join(ROOT, "worlds", "uc3m.yaml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("semloc.sim.events: error: --out") and "does not exist" in err
+    assert not out.parent.exists()

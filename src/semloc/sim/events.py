@@ -330,12 +330,18 @@ def main(argv=None) -> int:
     ap.add_argument("--extra-mode", choices=("room", "same"), default="room", help="what the extra detections are")
     a = ap.parse_args(argv)
     from semloc.core import MapError, load_map
+    from semloc.util import OutputError, check_output_file
 
+    if a.steps < 1:
+        ap.error(f"--steps {a.steps}: must be at least 1")
+    if a.kidnap_at is not None and not (0 <= a.kidnap_at < float("inf")):
+        ap.error(f"--kidnap-at {a.kidnap_at:g}: must be a time in seconds, >= 0")
     try:
+        check_output_file(a.out, "--out")  # a missing directory is refused, as by semloc replay's --out
         world = load_map(a.map)
         cfg = SynthConfig(det_acc=a.det_acc, scene_acc=a.scene_acc, transit_step_prob=a.transit_step_prob,
                           miss_prob=a.miss_prob, extra_detections=a.extra_detections, extra_mode=a.extra_mode)
-    except (MapError, ValueError, OSError) as exc:
+    except (MapError, ValueError, OSError, OutputError) as exc:
         print(f"semloc.sim.events: error: {exc}", file=sys.stderr)
         return 2
     events = synth_events(world, a.seed, steps=a.steps, config=cfg, kidnap_at=a.kidnap_at)
