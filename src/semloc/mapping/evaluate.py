@@ -200,8 +200,7 @@ def evaluate_one(key: str, seed: int, next_seed: int, work: str, fps: float, dur
     tour = simulate_tour(truth, os.path.join(work, f"{key}-{seed}-{walk}.mcap"), seed, dur, fps, walk)
     t0 = time.perf_counter()
     built, summary = build_map([tour], truth.objects, truth.scenes, models_dir=map_models_dir or models_dir,
-                               config=config,
-                               name=f"{key}-{seed}")
+                               config=config, name=f"{key}-{seed}")
     secs = time.perf_counter() - t0
     save_map(built, os.path.join(work, f"{key}-{seed}-built.yaml"))
     r = compare_maps(built, truth)
@@ -534,16 +533,10 @@ def run(args) -> int:
         print("\nPer seed:\n\n" + format_seeds(rows))
         return 0
     seeds = parse_seeds(args.seeds)
-    models = None
-    if args.models:
-        from semloc.perception.recognizer import Recognizer
+    from semloc.perception.recognizer import Recognizer
 
-        models = Recognizer.load(args.models).path  # a bad directory fails here, before minutes of simulation
-    map_models = None
-    if args.map_models:
-        from semloc.perception.recognizer import Recognizer
-
-        map_models = Recognizer.load(args.map_models).path
+    # a bad directory fails here, before minutes of simulation
+    models, map_models = (Recognizer.load(d).path if d else None for d in (args.models, args.map_models))
     rows = []
     os.makedirs(args.out_dir, exist_ok=True)
     source = source_version(os.path.dirname(semloc.__file__))
