@@ -311,3 +311,23 @@ def test_map_evaluate_map_models_build_only(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nope" in err and "does not exist" in err
     assert not (tmp_path / "b").exists() or not any((tmp_path / "b").glob("*.mcap"))
+
+
+@pytest.mark.parametrize("argv0", ["module", "cli"])
+def test_map_evaluate_out_dir_that_is_a_file_is_one_line(tmp_path, capsys, argv0):
+    """--out-dir naming a file was a FileExistsError traceback: one line naming it, exit 2, the file untouched,
+    before anything is simulated (python -m semloc.mapping.evaluate and semloc map evaluate alike)."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    args = ["--worlds", "uc3m", "--seeds", "100", "--out-dir", str(blocker)]
+    if argv0 == "module":
+        from semloc.mapping.evaluate import main as map_evaluate
+
+        assert map_evaluate(args) == 2
+    else:
+        from semloc.cli import main as semloc_main
+
+        assert semloc_main(["map", "evaluate"] + args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--out-dir {blocker}: exists and is not a directory" in err[0], err
+    assert blocker.read_text() == "x" and not list(tmp_path.glob("*.mcap"))

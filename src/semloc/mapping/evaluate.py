@@ -512,6 +512,12 @@ def run(args) -> int:
         for path in args.drift_floor:
             print(json.dumps({"tour": os.path.basename(path), **drift_floor(path, truth, cfg)}), flush=True)
         return 0
+    from semloc.util import OutputError, check_output_dir
+
+    try:  # a file in its place or a read-only parent: refused before minutes of simulation
+        check_output_dir(args.out_dir, "--out-dir", create=False)
+    except OutputError as exc:
+        raise MappingError(str(exc)) from None
     if args.from_results:
         for p in args.from_results:
             if not os.path.isfile(p) or not os.access(p, os.R_OK):
