@@ -797,3 +797,36 @@ def test_an_object_seen_beside_its_neighbour_counts_those_frames():
     assert b.summary()["nodes_seen_beside"] == 1  # `semloc map build` says how many nodes the rule kept
     assert _seen_beside(MapBuilder(world.objects, world.scenes, MappingConfig(beside=False))).summary()[
         "nodes_seen_beside"] == 0
+
+
+def test_bearings_from_headings_average_every_stop_and_keep_the_turns_of_a_node_seen_both_ways():
+    world = load_map(UC3M)
+    rng = np.random.default_rng(201)
+    walk = _walk(world, rng)
+    views = synthetic_views(world, rng, walk, heading_noise=0.25)
+    turns = build(world, views).world()
+    heads = build(world, views, MappingConfig(bearings="headings")).world()
+    assert [n.position for n in turns.nodes] == [n.position for n in heads.nodes]
+    assert [(e.a, e.b) for e in turns.edges] == [(e.a, e.b) for e in heads.edges]
+    e_turns = compare_maps(turns, world)["bearing_error_mean"]
+    e_heads = compare_maps(heads, world)["bearing_error_mean"]
+    assert e_heads < 0.75 * e_turns, (e_heads, e_turns)
+    h = {n.id: n.heading for n in heads.nodes}
+    for e in heads.edges:  # every node of this tour is seen from one direction: every bearing is from headings
+        assert e.bearing == pytest.approx(float(wrap_angle(h[e.b] - h[e.a])), abs=2e-4)
+        assert e.bearing_back == pytest.approx(-e.bearing, abs=1e-9)
+    # a node seen from opposite sides (its headings' mean resultant length < heading_agree) keeps the turns
+    k = walk[len(walk) // 2]
+    seen = [j for j, i in enumerate(walk) if i == k]
+    flipped = [View(v.cls, v.t_start, v.t_end, v.position, float(wrap_angle(v.heading + math.pi)), v.n_frames,
+                    v.travelled, v.tour) if j in seen[1::2] else v for j, v in enumerate(views)]
+    assert len(seen) >= 2
+    both = build(world, flipped, MappingConfig(bearings="headings")).world()
+    same = build(world, flipped).world()
+    nid = next(n.id for n in both.nodes if np.hypot(*(np.array(n.position) - np.array(
+        [views[seen[0]].position[0], views[seen[0]].position[1]]))) < 0.5 and n.object == world.nodes[k].object)
+    for e, f in zip(both.edges, same.edges):
+        if nid in (e.a, e.b):
+            assert (e.bearing, e.bearing_back) == (f.bearing, f.bearing_back)
+    with pytest.raises(ValueError, match="bearings"):
+        MappingConfig(bearings="nodes")

@@ -97,6 +97,14 @@ class MappingConfig(ParamTable):
                                "another object the robot faced, within beside_m of it", "§16")
     beside_m: float = param(0.5, "... this near (m)", "§16", low=0.0, high=10.0)
     beside_min_frames: int = param(3, "... when its own views have at least this many frames", "§16", low=1)
+    bearings: str = param("turns", "an edge's bearing: \"turns\", the circular mean of the heading changes measured on "
+                                   "its traversals (one or two views at each end); \"headings\", the difference "
+                                   "of its two nodes' headings (each the mean over all of its stops) where both "
+                                   "nodes are seen from one direction (heading_agree), the turns elsewhere",
+                          "§16", choices=("turns", "headings"))
+    heading_agree: float = param(0.9, "... a node is seen from one direction when the mean resultant length of its "
+                                      "stops' headings is at least this (1: all equal; a door seen from both "
+                                      "sides is near 0)", "§16", low=0.0, high=1.0)
     flicker: bool = param(True, "views shorter than min_view_frames one straight after the other at one place (a "
                                 "detector flipping between two classes on one object) are pooled into one view, "
                                 "of the class with the most summed class probability, when together they have "
@@ -994,11 +1002,18 @@ class MapBuilder:
                 d = None if (u.heading is None or w.heading is None) else float(wrap_angle(w.heading - u.heading))
                 turns.setdefault((a, b), []).append(d)
         pairs = sorted({tuple(sorted(p)) for p in turns})
+        heading = {ids[k]: _r(circular_mean(self.instances[k].headings)) for k in kept}
+        one_way = {ids[k] for k in kept if self.cfg.bearings == "headings"
+                   and resultant_length(self.instances[k].headings) >= self.cfg.heading_agree}
         edges = []
         for a, b in pairs:
             fwd = [d for d in turns.get((a, b), []) if d is not None]
             back = [d for d in turns.get((b, a), []) if d is not None]
             bearing, bearing_back = circular_mean(fwd), circular_mean(back)
+            if a in one_way and b in one_way and heading[a] is not None and heading[b] is not None:
+                # §16 "Bearings from headings": each heading averages every stop, a turn only its traversals'
+                bearing = float(wrap_angle(heading[b] - heading[a]))
+                bearing_back = -bearing
             if bearing is None and bearing_back is not None:
                 bearing = -bearing_back  # one direction driven: the way back turns the other way
             elif bearing_back is None and bearing is not None:
@@ -1011,7 +1026,7 @@ class MapBuilder:
         for k in kept:
             inst = self.instances[k]
             kind = "door" if k in doors else "object"
-            nodes.append(Node(ids[k], rooms[ids[k]], classes[k], kind, _r(circular_mean(inst.headings)), None,
+            nodes.append(Node(ids[k], rooms[ids[k]], classes[k], kind, heading[ids[k]], None,
                               tuple(round(c, 3) + 0.0 for c in inst.position)))
         # a door that joins nothing (seen only at the end of a tour, or inside one room) is an ordinary node
         room_of = {n.id: n.supernode for n in nodes}
@@ -1272,6 +1287,14 @@ def _summed(votes) -> dict:
         for c, q in (d or {}).items():
             out[c] = out.get(c, 0.0) + float(q)
     return out
+
+
+def resultant_length(angles) -> float:
+    """Mean resultant length of angles (rad): 1 when all are equal, near 0 when they point every way; 0 for none."""
+    a = np.asarray([x for x in angles if x is not None], dtype=float)
+    if not a.size:
+        return 0.0
+    return float(math.hypot(np.mean(np.sin(a)), np.mean(np.cos(a))))
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:
