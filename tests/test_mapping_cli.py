@@ -331,3 +331,20 @@ def test_map_evaluate_out_dir_that_is_a_file_is_one_line(tmp_path, capsys, argv0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--out-dir {blocker}: exists and is not a directory" in err[0], err
     assert blocker.read_text() == "x" and not list(tmp_path.glob("*.mcap"))
+
+
+@pytest.mark.parametrize("flag,value,says", [("--objects", "worlds/uc3m.yaml", "not a file: 'worlds/uc3m.yaml'"),
+                                             ("--scenes", "scenes.yml", "not a file: 'scenes.yml'"),
+                                             ("--objects", ",", "an empty list of names")])
+def test_map_build_vocabulary_flags_take_names_not_files(tmp_path, capsys, flag, value, says):
+    """--objects worlds/uc3m.yaml was taken as one class named 'worlds/uc3m.yaml' and refused later as a model
+    mismatch; a file (or an empty list) is now refused at once, naming the flag and pointing at --template."""
+    from semloc.cli import main as semloc_main
+
+    with pytest.raises(SystemExit) as e:
+        semloc_main(["map", "build", str(tmp_path / "tour.mcap"), "--out", str(tmp_path / "m.yaml"), flag, value])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"argument {flag}: " in err[0] and says in err[0], err
+    assert "--template" in err[0] or "empty" in says
+    assert not (tmp_path / "m.yaml").exists()

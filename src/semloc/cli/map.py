@@ -7,6 +7,7 @@
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 
@@ -17,7 +18,11 @@ from semloc.cli.common import load_world, parse_param_overrides, progress
 def _names(text):
     names = [x.strip() for x in text.split(",") if x.strip()]
     if not names:
-        raise ValueError("an empty list")
+        raise argparse.ArgumentTypeError(f"an empty list of names: {text!r}")
+    files = [x for x in names if "/" in x or x.lower().endswith((".yaml", ".yml"))]
+    if files:
+        raise argparse.ArgumentTypeError(f"class names (A,B,...), not a file: {files[0]!r} (a map's vocabularies: "
+                                         "--template MAP.yaml)")
     return names
 
 
