@@ -31,7 +31,8 @@ from semloc.core.params import ParamTable, param
 from semloc.mapping.posegraph import (ScaleEstimator, Stop, WallOdometry, close_loops, corrected, corrected_others,
                                       covisible_points, distinct, reassociate, rescaled, solve, wall_drift)
 from semloc.errors import SemlocError
-from semloc.pipeline.segment import STAMP_TOL_S, FrameObs, PipelineConfig, ViewSegmenter, circular_mean
+from semloc.pipeline.segment import (STAMP_TOL_S, FrameObs, PipelineConfig, ViewSegmenter, circular_mean,
+                                     resultant_length)
 
 __all__ = ["MapBuilder", "MappingConfig", "MappingError", "View", "WORLD_COUNTS", "locate"]
 
@@ -1287,14 +1288,6 @@ def _summed(votes) -> dict:
         for c, q in (d or {}).items():
             out[c] = out.get(c, 0.0) + float(q)
     return out
-
-
-def resultant_length(angles) -> float:
-    """Mean resultant length of angles (rad): 1 when all are equal, near 0 when they point every way; 0 for none."""
-    a = np.asarray([x for x in angles if x is not None], dtype=float)
-    if not a.size:
-        return 0.0
-    return float(math.hypot(np.mean(np.sin(a)), np.mean(np.cos(a))))
 
 
 def _r(x: Optional[float], nd: int = 4) -> Optional[float]:

@@ -27,7 +27,8 @@ import numpy as np
 from semloc.core.detection import Detection
 from semloc.core.params import ParamTable, param
 
-__all__ = ["FrameObs", "Observation", "PipelineConfig", "STAMP_TOL_S", "ViewSegmenter", "circular_mean"]
+__all__ = ["FrameObs", "Observation", "PipelineConfig", "STAMP_TOL_S", "ViewSegmenter", "circular_mean",
+           "resultant_length"]
 
 #: s: two times this close are one instant when a duration is compared with a setting (docs/model.md §11
 #: "Equal times"). A recording's stamps are ~1.7e9 s, where float64 rounds to 2.4e-7 s, so a gap of exactly
@@ -100,6 +101,15 @@ def circular_mean(angles) -> Optional[float]:
     if not a:
         return None
     return float(math.atan2(np.mean(np.sin(a)), np.mean(np.cos(a))))
+
+
+def resultant_length(angles) -> float:
+    """Mean resultant length of angles (rad), the length of the vector whose direction :func:`circular_mean`
+    gives: 1 when all are equal, near 0 when they point every way; 0 for none."""
+    a = [x for x in angles if x is not None]
+    if not a:
+        return 0.0
+    return float(math.hypot(np.mean(np.sin(a)), np.mean(np.cos(a))))
 
 
 def _majority_truth(truths: list) -> Optional[dict]:
